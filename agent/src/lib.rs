@@ -1,0 +1,7 @@
+//! The rescue robot's agent: sensing (and the simulator), and the stages that will follow it.
+//! `main.rs` holds only the command line.
+
+pub mod geom;
+pub mod rng;
+pub mod runtime;
+pub mod sense;

@@ -1,0 +1,3 @@
+//! Wires the stages together and owns the clock. For now: recording a simulated run to disk.
+
+pub mod sim_recording;

@@ -1,0 +1,176 @@
+//! Sensor data and its sources.
+//!
+//! Every source (the simulator now; real logs and drivers later) produces [`SensorEvent`]s in time
+//! order; every later stage reads only these types. Time is in seconds, lengths in metres, angles
+//! in radians.
+
+pub mod carmen;
+pub mod sim;
+pub mod tum;
+
+use crate::geom::Pose2;
+
+/// A planar laser scan, beams ordered counter-clockwise (right to left).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LaserScan {
+    /// Time of the scan (s).
+    pub time: f64,
+    /// Bearing of the first beam in the laser frame (rad).
+    pub angle_min: f64,
+    /// Angle between consecutive beams (rad).
+    pub angle_increment: f64,
+    /// Shortest range the sensor measures (m); a reading below it is invalid.
+    pub range_min: f64,
+    /// Longest range (m); a reading at or above it means "no return".
+    pub range_max: f64,
+    /// Measured ranges (m), one per beam.
+    pub ranges: Vec<f32>,
+}
+
+impl LaserScan {
+    /// Bearing of beam `i` in the laser frame (rad).
+    pub fn bearing(&self, i: usize) -> f64 {
+        self.angle_min + self.angle_increment * i as f64
+    }
+
+    /// Whether beam `i` is a valid return.
+    pub fn is_valid(&self, i: usize) -> bool {
+        let r = f64::from(self.ranges[i]);
+        r >= self.range_min && r < self.range_max
+    }
+}
+
+/// Wheel odometry: the pose integrated from the encoders since start, and the measured speeds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Odometry {
+    /// Time (s).
+    pub time: f64,
+    /// Integrated pose in the odometry frame.
+    pub pose: Pose2,
+    /// Measured forward speed (m/s).
+    pub linear_velocity: f64,
+    /// Measured turn rate (rad/s).
+    pub angular_velocity: f64,
+}
+
+/// Inertial measurement: attitude from the accelerometers and the gyro's yaw rate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Imu {
+    /// Time (s).
+    pub time: f64,
+    /// Roll about +x (rad; positive lifts the left side).
+    pub roll: f64,
+    /// Pitch about +y (rad; positive lowers the nose).
+    pub pitch: f64,
+    /// Turn rate about +z (rad/s).
+    pub yaw_rate: f64,
+}
+
+/// The arm's joint angles as its encoders report them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmState {
+    /// Time (s).
+    pub time: f64,
+    /// Joint angles (rad), base to wrist.
+    pub joints: [f64; 4],
+}
+
+/// Pinhole intrinsics of a camera, in pixels (pixel centres at integer coordinates).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraIntrinsics {
+    /// Image width (px).
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
+    /// Focal length along u (px).
+    pub fx: f64,
+    /// Focal length along v (px).
+    pub fy: f64,
+    /// Principal point u (px).
+    pub cx: f64,
+    /// Principal point v (px).
+    pub cy: f64,
+}
+
+impl CameraIntrinsics {
+    /// Nominal Kinect v1 intrinsics scaled to `width` × `height` (f ≈ 525 px at 640 × 480).
+    pub fn kinect(width: u32, height: u32) -> Self {
+        let scale = f64::from(width) / 640.0;
+        Self {
+            width,
+            height,
+            fx: 525.0 * scale,
+            fy: 525.0 * scale,
+            cx: f64::from(width) / 2.0 - 0.5,
+            cy: f64::from(height) / 2.0 - 0.5,
+        }
+    }
+
+    /// Number of pixels.
+    pub fn pixel_count(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+/// An organised RGB-D frame, depth registered to colour.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RgbdFrame {
+    /// Time (s).
+    pub time: f64,
+    /// Intrinsics shared by colour and depth.
+    pub intrinsics: CameraIntrinsics,
+    /// Depth along the optical axis (m), row-major; 0 = no measurement.
+    pub depth: Vec<f32>,
+    /// Colour, row-major RGB.
+    pub rgb: Vec<[u8; 3]>,
+    /// The arm's reported joints when the frame was taken.
+    pub arm: ArmState,
+}
+
+/// A low-resolution thermal image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ThermalFrame {
+    /// Time (s).
+    pub time: f64,
+    /// Intrinsics of the thermal camera.
+    pub intrinsics: CameraIntrinsics,
+    /// Apparent temperature per pixel (K), row-major.
+    pub kelvin: Vec<f32>,
+}
+
+/// One reading from any sensor.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SensorEvent {
+    /// A laser scan.
+    Laser(LaserScan),
+    /// Wheel odometry.
+    Odometry(Odometry),
+    /// IMU attitude and yaw rate.
+    Imu(Imu),
+    /// An RGB-D frame.
+    Rgbd(Box<RgbdFrame>),
+    /// A thermal frame.
+    Thermal(ThermalFrame),
+}
+
+impl SensorEvent {
+    /// The event's time (s).
+    pub fn time(&self) -> f64 {
+        match self {
+            SensorEvent::Laser(s) => s.time,
+            SensorEvent::Odometry(o) => o.time,
+            SensorEvent::Imu(i) => i.time,
+            SensorEvent::Rgbd(f) => f.time,
+            SensorEvent::Thermal(f) => f.time,
+        }
+    }
+}
+
+/// A velocity command for the base: forward speed and turn rate.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Twist {
+    /// Forward speed (m/s).
+    pub linear: f64,
+    /// Turn rate (rad/s, counter-clockwise).
+    pub angular: f64,
+}

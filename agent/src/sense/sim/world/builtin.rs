@@ -1,0 +1,14 @@
+//! The worlds built into the binary (also under `agent/worlds/`).
+
+/// Names of the built-in worlds.
+pub const BUILTIN_WORLDS: [&str; 3] = ["maze", "arena", "lab"];
+
+/// The TOML text of a built-in world.
+pub fn builtin_world_source(name: &str) -> Option<&'static str> {
+    match name {
+        "maze" => Some(include_str!("../../../../worlds/maze.toml")),
+        "arena" => Some(include_str!("../../../../worlds/arena.toml")),
+        "lab" => Some(include_str!("../../../../worlds/lab.toml")),
+        _ => None,
+    }
+}

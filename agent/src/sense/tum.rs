@@ -1,0 +1,196 @@
+//! RGB-D frames in the TUM RGB-D benchmark layout: `rgb/` and `depth/` PNGs (depth 16-bit,
+//! 5000 units per metre), `rgb.txt`, `depth.txt` and `groundtruth.txt` (camera poses,
+//! `timestamp tx ty tz qx qy qz qw`). Simulated runs add ground truth beside it.
+
+use crate::geom::Pose3;
+use crate::sense::{CameraIntrinsics, RgbdFrame, ThermalFrame};
+use anyhow::{Context, Result};
+use image::{ImageBuffer, Luma, Rgb};
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Depth PNG units per metre, as in the TUM benchmark.
+pub const DEPTH_SCALE: f64 = 5000.0;
+
+fn create(path: &Path) -> Result<BufWriter<File>> {
+    Ok(BufWriter::new(File::create(path).with_context(|| {
+        format!("cannot create {}", path.display())
+    })?))
+}
+
+fn pose_line(time: f64, pose: &Pose3) -> String {
+    let t = pose.translation;
+    let q = pose.rotation;
+    format!(
+        "{time:.6} {:.6} {:.6} {:.6} {:.7} {:.7} {:.7} {:.7}",
+        t.x, t.y, t.z, q.x, q.y, q.z, q.w
+    )
+}
+
+/// Writes frames into a TUM-layout folder.
+pub struct TumWriter {
+    dir: PathBuf,
+    rgb_index: BufWriter<File>,
+    depth_index: BufWriter<File>,
+    groundtruth: BufWriter<File>,
+    surface_index: BufWriter<File>,
+    robot: BufWriter<File>,
+    arm: BufWriter<File>,
+    thermal_index: BufWriter<File>,
+}
+
+impl TumWriter {
+    /// Creates the folder layout under `dir`.
+    pub fn create(dir: &Path) -> Result<Self> {
+        for sub in ["rgb", "depth", "surface", "thermal"] {
+            fs::create_dir_all(dir.join(sub))
+                .with_context(|| format!("cannot create {}", dir.join(sub).display()))?;
+        }
+        let mut writer = Self {
+            dir: dir.to_path_buf(),
+            rgb_index: create(&dir.join("rgb.txt"))?,
+            depth_index: create(&dir.join("depth.txt"))?,
+            groundtruth: create(&dir.join("groundtruth.txt"))?,
+            surface_index: create(&dir.join("surface.txt"))?,
+            robot: create(&dir.join("robot.txt"))?,
+            arm: create(&dir.join("arm.txt"))?,
+            thermal_index: create(&dir.join("thermal.txt"))?,
+        };
+        writeln!(writer.rgb_index, "# color images\n# timestamp filename")?;
+        writeln!(
+            writer.depth_index,
+            "# depth maps (16-bit PNG, {DEPTH_SCALE} units per metre, 0 = no measurement)\n# timestamp filename"
+        )?;
+        writeln!(
+            writer.groundtruth,
+            "# true camera optical frame (z forward, x right, y down) in the world\n# timestamp tx ty tz qx qy qz qw"
+        )?;
+        writeln!(
+            writer.surface_index,
+            "# per-pixel surface ids (16-bit PNG, 0 = nothing; see surfaces.txt)\n# timestamp filename"
+        )?;
+        writeln!(
+            writer.robot,
+            "# true base_link in the world at each frame\n# timestamp tx ty tz qx qy qz qw"
+        )?;
+        writeln!(
+            writer.arm,
+            "# arm joint angles as the encoders reported them (rad)\n# timestamp q1 q2 q3 q4"
+        )?;
+        writeln!(
+            writer.thermal_index,
+            "# thermal images (16-bit PNG, centikelvin)\n# timestamp filename tx ty tz qx qy qz qw"
+        )?;
+        Ok(writer)
+    }
+
+    /// Writes the intrinsics file (`fx fy cx cy width height depth_scale`).
+    pub fn intrinsics(&self, k: &CameraIntrinsics, name: &str) -> Result<()> {
+        let mut out = create(&self.dir.join(name))?;
+        writeln!(out, "# fx fy cx cy width height depth_scale")?;
+        writeln!(
+            out,
+            "{} {} {} {} {} {} {}",
+            k.fx, k.fy, k.cx, k.cy, k.width, k.height, DEPTH_SCALE
+        )?;
+        Ok(())
+    }
+
+    /// Writes one RGB-D frame with its true camera pose, surface ids and robot pose.
+    pub fn frame(
+        &mut self,
+        frame: &RgbdFrame,
+        camera: &Pose3,
+        surface_ids: &[u32],
+        robot: &Pose3,
+    ) -> Result<()> {
+        let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
+        let name = format!("{:.6}.png", frame.time);
+        let rgb: ImageBuffer<Rgb<u8>, Vec<u8>> =
+            ImageBuffer::from_raw(w, h, frame.rgb.iter().flatten().copied().collect())
+                .context("colour buffer has the wrong size")?;
+        let path = self.dir.join("rgb").join(&name);
+        rgb.save(&path)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        let depth: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(
+            w,
+            h,
+            frame
+                .depth
+                .iter()
+                .map(|&d| (f64::from(d) * DEPTH_SCALE).round().clamp(0.0, 65535.0) as u16)
+                .collect(),
+        )
+        .context("depth buffer has the wrong size")?;
+        let path = self.dir.join("depth").join(&name);
+        depth
+            .save(&path)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        let ids: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(
+            w,
+            h,
+            surface_ids.iter().map(|&i| i.min(65535) as u16).collect(),
+        )
+        .context("surface buffer has the wrong size")?;
+        let path = self.dir.join("surface").join(&name);
+        ids.save(&path)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        writeln!(self.rgb_index, "{:.6} rgb/{name}", frame.time)?;
+        writeln!(self.depth_index, "{:.6} depth/{name}", frame.time)?;
+        writeln!(self.surface_index, "{:.6} surface/{name}", frame.time)?;
+        writeln!(self.groundtruth, "{}", pose_line(frame.time, camera))?;
+        writeln!(self.robot, "{}", pose_line(frame.time, robot))?;
+        let q = frame.arm.joints;
+        writeln!(
+            self.arm,
+            "{:.6} {:.6} {:.6} {:.6} {:.6}",
+            frame.time, q[0], q[1], q[2], q[3]
+        )?;
+        Ok(())
+    }
+
+    /// Writes one thermal frame with its true camera pose.
+    pub fn thermal(&mut self, frame: &ThermalFrame, camera: &Pose3) -> Result<()> {
+        let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
+        let name = format!("{:.6}.png", frame.time);
+        let image: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(
+            w,
+            h,
+            frame
+                .kelvin
+                .iter()
+                .map(|&k| (f64::from(k) * 100.0).round().clamp(0.0, 65535.0) as u16)
+                .collect(),
+        )
+        .context("thermal buffer has the wrong size")?;
+        let path = self.dir.join("thermal").join(&name);
+        image
+            .save(&path)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        let pose = pose_line(frame.time, camera);
+        let pose = pose.split_once(' ').map_or("", |(_, rest)| rest);
+        writeln!(
+            self.thermal_index,
+            "{:.6} thermal/{name} {pose}",
+            frame.time
+        )?;
+        Ok(())
+    }
+
+    /// Flushes every index file.
+    pub fn finish(mut self) -> Result<()> {
+        for out in [
+            &mut self.rgb_index,
+            &mut self.depth_index,
+            &mut self.groundtruth,
+            &mut self.surface_index,
+            &mut self.robot,
+            &mut self.arm,
+            &mut self.thermal_index,
+        ] {
+            out.flush()?;
+        }
+        Ok(())
+    }
+}
