@@ -8,7 +8,7 @@ use super::world::World;
 use crate::geom::Pose3;
 use crate::rng::Rng;
 use crate::sense::{ArmState, CameraIntrinsics, RgbdFrame};
-use glam::DVec3;
+use glam::{DMat3, DVec2, DVec3};
 use serde::Deserialize;
 
 /// RGB-D camera parameters.
@@ -83,7 +83,8 @@ pub struct RgbdCamera {
     config: RgbdConfig,
     intrinsics: CameraIntrinsics,
     buffer: DepthBuffer,
-    rays: Vec<DVec3>,
+    /// Per pixel: the ray through it (z = 1) and its inverse length.
+    rays: Vec<(DVec3, f64)>,
 }
 
 /// What the camera saw at each pixel: surface ids (0 = nothing).
@@ -97,11 +98,12 @@ impl RgbdCamera {
         let rays = (0..h)
             .flat_map(|v| {
                 (0..w).map(move |u| {
-                    DVec3::new(
+                    let ray = DVec3::new(
                         (u as f64 - intrinsics.cx) / intrinsics.fx,
                         (v as f64 - intrinsics.cy) / intrinsics.fy,
                         1.0,
-                    )
+                    );
+                    (ray, 1.0 / ray.length())
                 })
             })
             .collect();
@@ -137,6 +139,7 @@ impl RgbdCamera {
         let c = &self.config;
         let focal_baseline = self.intrinsics.fx * c.baseline;
         let cos_grazing = c.grazing_limit.cos();
+        let steps_per_pixel = 1.0 / c.disparity_step;
         let light = light();
         let n = self.intrinsics.pixel_count();
         let mut depth = vec![0.0f32; n];
@@ -151,6 +154,18 @@ impl RgbdCamera {
             }
             unreachable!("face index beyond the drawn lists")
         };
+        let rotation = DMat3::from_quat(camera.rotation);
+        let eye = camera.translation;
+        let region_bounds: Vec<(DVec2, DVec2)> = world
+            .floor_regions
+            .iter()
+            .map(|r| {
+                r.polygon.iter().fold(
+                    (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+                    |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+                )
+            })
+            .collect();
         for i in 0..n {
             let inv = self.buffer.inverse_depth[i];
             if inv <= 0.0 {
@@ -160,21 +175,28 @@ impl RgbdCamera {
             }
             let face = face_at(self.buffer.face[i] as usize);
             let z = 1.0 / f64::from(inv);
-            let ray_cam = self.rays[i];
-            let point = camera.transform_point(ray_cam * z);
-            let view = camera.transform_vector(ray_cam).normalize();
+            let (ray_cam, inverse_length) = self.rays[i];
+            let ray = rotation * ray_cam;
+            let point = eye + ray * z;
             ids[i] = face.id;
             let (u, v) = face.texture_coordinates(point);
             let surface = match face.owner {
                 FaceOwner::Floor => {
                     let mut s = world.floor_surface;
                     let p = point.truncate();
-                    if let Some(color) = world
-                        .floor_regions
-                        .iter()
-                        .find(|r| r.contains(p))
-                        .and_then(|r| r.color)
-                    {
+                    let region =
+                        world
+                            .floor_regions
+                            .iter()
+                            .zip(&region_bounds)
+                            .find(|(r, (lo, hi))| {
+                                p.x >= lo.x
+                                    && p.y >= lo.y
+                                    && p.x <= hi.x
+                                    && p.y <= hi.y
+                                    && r.contains(p)
+                            });
+                    if let Some(color) = region.and_then(|(r, _)| r.color) {
                         s.color = color;
                         s.color2 = color.map(|c| c / 4 * 3);
                     }
@@ -185,19 +207,28 @@ impl RgbdCamera {
             };
             let base = texture::sample(&surface, u, v);
             let shade = 0.55 + 0.45 * face.normal.dot(light).max(0.0);
-            rgb[i] = base.map(|ch| {
-                let value = f64::from(ch) * shade + c.color_noise * rng.gaussian_fast();
-                value.round().clamp(0.0, 255.0) as u8
+            // Colour noise: a triangular distribution per channel from two random bytes each.
+            let bits = rng.next_u64();
+            let mut channel = 0;
+            rgb[i] = base.map(|value| {
+                let pair = (bits >> (16 * channel)) & 0xFFFF;
+                channel += 1;
+                let unit = ((pair & 0xFF) + (pair >> 8)) as f64 / 255.0 - 1.0;
+                let noisy = f64::from(value) * shade + c.color_noise * 2.449_489_7 * unit;
+                (noisy + 0.5).clamp(0.0, 255.0) as u8
             });
-            let incidence = face.normal.dot(view).abs();
-            if z < c.min_depth || z > c.max_depth || incidence < cos_grazing {
+            let incidence = face.normal.dot(ray).abs() * inverse_length;
+            if incidence < cos_grazing {
                 continue;
             }
             let noisy = z + c.noise_coefficient * z * z * rng.gaussian_fast();
             // Kinect depth comes from disparity measured in fractions of a pixel.
-            let disparity = (focal_baseline / noisy / c.disparity_step).round() * c.disparity_step;
-            if disparity > 0.0 {
-                depth[i] = (focal_baseline / disparity) as f32;
+            // Rounded by a cast: disparities are positive, and round() is a library call.
+            let disparity =
+                ((focal_baseline / noisy * steps_per_pixel + 0.5) as i64) as f64 * c.disparity_step;
+            let measured = focal_baseline / disparity;
+            if disparity > 0.0 && (c.min_depth..=c.max_depth).contains(&measured) {
+                depth[i] = measured as f32;
             }
         }
         let frame = RgbdFrame {

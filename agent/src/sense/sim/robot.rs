@@ -10,6 +10,9 @@ use crate::sense::Twist;
 use glam::DVec2;
 use serde::Deserialize;
 
+/// Clearance (m) the robot must regain before a new contact counts as a new collision.
+const CONTACT_MARGIN: f64 = 0.02;
+
 /// The robot's body and drive.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -270,7 +273,18 @@ impl Robot {
             self.angular = 0.0;
             return TrackMotion::default();
         }
-        self.in_contact = false;
+        if self.in_contact {
+            // Contact ends only once the robot has backed off, so that pressing on against an
+            // obstacle counts as one collision.
+            self.in_contact = scene
+                .footprint_obstacle(
+                    candidate.position(),
+                    c.footprint_radius + CONTACT_MARGIN,
+                    &support,
+                    &self.config,
+                )
+                .is_some();
+        }
         self.distance += (candidate.position() - self.pose.position()).length();
         self.pose = candidate;
         self.z = z;

@@ -2,18 +2,31 @@
 
 use super::world::{Surface, Texture};
 
+/// floor() by an integer cast: without SSE4.1 the float rounding functions are library calls,
+/// and textures take several per pixel.
+#[inline]
+fn floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x { t - 1.0 } else { t }
+}
+
+#[inline]
+fn fract(x: f64) -> f64 {
+    x - floor(x)
+}
+
 fn hash(ix: i64, iy: i64) -> f64 {
-    let mut h = (ix as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ (iy as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
-    h ^= h >> 29;
-    h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    h ^= h >> 32;
-    (h >> 11) as f64 / (1u64 << 53) as f64
+    // A cheap integer hash of the lattice point (32-bit mixing is plenty for a texture).
+    let mut h = (ix as u32).wrapping_mul(0x9E37_79B1) ^ (iy as u32).wrapping_mul(0x85EB_CA77);
+    h ^= h >> 15;
+    h = h.wrapping_mul(0x2C1B_3C6D);
+    h ^= h >> 12;
+    f64::from(h) / f64::from(u32::MAX)
 }
 
 /// Smooth value noise in [0, 1] with features of unit size.
 fn value_noise(u: f64, v: f64) -> f64 {
-    let (fu, fv) = (u.floor(), v.floor());
+    let (fu, fv) = (floor(u), floor(v));
     let (ix, iy) = (fu as i64, fv as i64);
     let (tu, tv) = (u - fu, v - fv);
     let (su, sv) = (tu * tu * (3.0 - 2.0 * tu), tv * tv * (3.0 - 2.0 * tv));
@@ -33,32 +46,33 @@ pub fn sample(surface: &Surface, u: f64, v: f64) -> [f32; 3] {
     match surface.texture {
         Texture::Plain => mix(surface.color, surface.color, 0.0),
         Texture::Checker => {
-            let odd = ((u / s).floor() as i64 + (v / s).floor() as i64).rem_euclid(2) == 1;
+            let odd = (floor(u / s) as i64 + floor(v / s) as i64).rem_euclid(2) == 1;
             mix(surface.color, surface.color2, if odd { 1.0 } else { 0.0 })
         }
         Texture::Stripes => {
-            let odd = ((v / s).floor() as i64).rem_euclid(2) == 1;
+            let odd = (floor(v / s) as i64).rem_euclid(2) == 1;
             mix(surface.color, surface.color2, if odd { 1.0 } else { 0.0 })
         }
         Texture::Bricks => {
             let brick_h = s / 2.0;
-            let row = (v / brick_h).floor();
+            let row = floor(v / brick_h);
             let shifted = u + if (row as i64).rem_euclid(2) == 1 {
                 s / 2.0
             } else {
                 0.0
             };
-            let (fu, fv) = ((shifted / s).fract().abs(), (v / brick_h).fract().abs());
+            let (fu, fv) = (fract(shifted / s), fract(v / brick_h));
             let mortar = 0.06;
             if fu < mortar || fv < mortar * 2.0 {
                 mix(surface.color2, surface.color2, 0.0)
             } else {
-                let shade = hash((shifted / s).floor() as i64, row as i64) * 0.35;
+                let shade = hash(floor(shifted / s) as i64, row as i64) * 0.35;
                 mix(surface.color, [40, 30, 25], shade)
             }
         }
         Texture::Noise => {
-            let n = 0.65 * value_noise(u / s, v / s) + 0.35 * value_noise(u / s * 3.1, v / s * 3.1);
+            let (nu, nv) = (u / s, v / s);
+            let n = 0.65 * value_noise(nu, nv) + 0.35 * value_noise(nu * 3.1, nv * 3.1);
             mix(surface.color, surface.color2, n)
         }
     }

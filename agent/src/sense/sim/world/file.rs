@@ -126,7 +126,7 @@ pub fn describe_toml_error(file: &str, source: &str, err: &toml::de::Error) -> W
     let section = section_before(source, err.span().map_or(0, |s| s.start));
     let mut message = message;
     if column > 0 {
-        message = format!("(column {column}{section}) {message}");
+        message = format!("{message} (column {column}{section})");
     }
     WorldError {
         file: file.to_string(),
@@ -155,7 +155,11 @@ fn key_on_line(source: &str, offset: usize) -> String {
 }
 
 fn section_before(source: &str, offset: usize) -> String {
-    source[..offset.min(source.len())]
+    let offset = offset.min(source.len());
+    let line_end = source[offset..]
+        .find('\n')
+        .map_or(source.len(), |i| offset + i);
+    source[..line_end]
         .lines()
         .rev()
         .map(str::trim)
