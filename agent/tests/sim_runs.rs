@@ -231,7 +231,7 @@ fn agent_sim_writes_a_carmen_log_truth_and_tum_frames() {
     let valid: Vec<u16> = depth.pixels().map(|p| p.0[0]).filter(|&d| d > 0).collect();
     assert!(valid.len() > 10_000);
     assert!(
-        valid.iter().all(|&d| d >= 2500 && d <= 22500),
+        valid.iter().all(|d| (2500..=22500).contains(d)),
         "depth outside 0.5–4.5 m"
     );
     let groundtruth = std::fs::read_to_string(dir.path().join("rgbd/groundtruth.txt")).unwrap();
