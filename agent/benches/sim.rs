@@ -7,6 +7,7 @@ use agent::sense::sim::rgbd::RgbdCamera;
 use agent::sense::sim::world::load_world;
 use agent::sense::sim::{SimConfig, Simulator};
 use criterion::{Criterion, criterion_group, criterion_main};
+use glam::DVec3;
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -21,6 +22,24 @@ fn laser_scan(c: &mut Criterion) {
     let pose = sim.robot().pose3();
     c.bench_function("laser scan, UTM-30LX 1081 beams, arena", |b| {
         b.iter(|| black_box(sim.laser().scan(0.0, &pose, sim.scene(), &mut rng)))
+    });
+    // Baseline: the same 1081 rays tested against every solid, without the grid.
+    let origin = sim.laser().sensor_pose(&pose);
+    let dirs: Vec<DVec3> = (0..1081)
+        .map(|i| {
+            let a = (-135.0 + 0.25 * f64::from(i)).to_radians();
+            origin.transform_vector(DVec3::new(a.cos(), a.sin(), 0.0))
+        })
+        .collect();
+    c.bench_function("laser scan baseline: every solid per ray", |b| {
+        b.iter(|| {
+            for d in &dirs {
+                black_box(
+                    sim.scene()
+                        .cast_ray_exhaustive(origin.translation, *d, 30.0),
+                );
+            }
+        })
     });
 }
 
@@ -39,6 +58,27 @@ fn rgbd_frame(c: &mut Criterion) {
         b.iter(|| black_box(camera.capture(0.0, &pose, arm, sim.world(), &[&faces], &mut rng)))
     });
     let intrinsics = *camera.intrinsics();
+    // Baseline: depth by casting one ray per pixel through the grid.
+    let rays: Vec<DVec3> = (0..480)
+        .flat_map(|v| {
+            (0..640).map(move |u| {
+                DVec3::new(
+                    (f64::from(u) - intrinsics.cx) / intrinsics.fx,
+                    (f64::from(v) - intrinsics.cy) / intrinsics.fy,
+                    1.0,
+                )
+                .normalize()
+            })
+        })
+        .collect();
+    c.bench_function("rgb-d depth baseline: one ray cast per pixel", |b| {
+        b.iter(|| {
+            for r in &rays {
+                let d = pose.transform_vector(*r);
+                black_box(sim.scene().cast_ray(pose.translation, d, 30.0));
+            }
+        })
+    });
     let mut buffer = DepthBuffer::new(640, 480);
     c.bench_function("rgb-d frame 640x480, arena, rasterising only", |b| {
         b.iter(|| {

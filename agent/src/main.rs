@@ -38,11 +38,18 @@ enum Command {
         #[arg(long)]
         rgbd_every: Option<f64>,
     },
+    /// Print the simulator's default robot and sensor configuration (TOML): a starting point for
+    /// `agent sim --config`.
+    SimConfig,
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
+        Command::SimConfig => {
+            print!("{}", agent::sense::sim::SimConfig::default().to_toml());
+            ExitCode::SUCCESS
+        }
         Command::Sim {
             world,
             duration,

@@ -240,6 +240,22 @@ fn agent_sim_writes_a_carmen_log_truth_and_tum_frames() {
         4
     );
     assert!(dir.path().join("world.png").exists());
+    // The reachable area reads back as a map_server map of the same area.
+    let yaml = dir.path().join("reachable.yaml");
+    let map = image::open(dir.path().join("reachable.pgm"))
+        .unwrap()
+        .to_luma8();
+    let free = map.pixels().filter(|p| p.0[0] == 254).count() as f64 * 0.05 * 0.05;
+    assert!(
+        (free - summary.reachable_area).abs() < 1e-6,
+        "{free} vs {}",
+        summary.reachable_area
+    );
+    assert!(
+        std::fs::read_to_string(yaml)
+            .unwrap()
+            .contains("resolution: 0.05")
+    );
 }
 
 #[test]
@@ -258,4 +274,18 @@ fn odometry_drifts_from_the_truth_in_the_arena() {
         "odometry {odometry} m, truth {truth} m"
     );
     assert!(odometry < truth * 1.5);
+}
+
+#[test]
+fn sim_config_prints_every_default_and_reads_back() {
+    let defaults = SimConfig::default();
+    let text = defaults.to_toml();
+    assert!(
+        text.contains("[laser]") && text.contains("beams = 1081"),
+        "{text}"
+    );
+    let back = SimConfig::from_toml(&text, "defaults.toml").unwrap();
+    assert_eq!(back.laser.spec(), defaults.laser.spec());
+    assert_eq!(back.robot, defaults.robot);
+    assert_eq!(back.rgbd.intrinsics(), defaults.rgbd.intrinsics());
 }

@@ -281,3 +281,51 @@ fn on_a_ramp_the_pose_tilts_and_a_fixed_laser_hits_the_floor() {
         "fixed {ahead_fixed}"
     );
 }
+
+#[test]
+fn a_320_by_240_camera_scales_its_focal_length_and_sees_the_same_wall() {
+    let mut config = noiseless();
+    camera_facing_wall(&mut config);
+    config.rgbd.width = 320;
+    config.rgbd.height = 240;
+    let mut sim = Simulator::new(room(2.0, ""), config, 1);
+    let expected = 2.0 - sim.camera_pose().translation.x;
+    let event = next_of(&mut sim, is_rgbd);
+    let SensorEvent::Rgbd(frame) = &event.sensor else {
+        unreachable!()
+    };
+    assert_eq!(frame.intrinsics.fx, 262.5);
+    assert_eq!(frame.depth.len(), 320 * 240);
+    let d = f64::from(frame.depth[120 * 320 + 160]);
+    assert!((d - expected).abs() < 1e-3, "{d} vs {expected}");
+}
+
+#[test]
+fn grazing_surfaces_and_surfaces_out_of_range_give_no_depth() {
+    let mut config = noiseless();
+    camera_facing_wall(&mut config);
+    // Looking along a long corridor: the side walls are seen ever more obliquely, the far wall
+    // is beyond 4.5 m.
+    let corridor = "[[walls]]\npoints = [[-1.0, 0.5], [9.0, 0.5]]\n[[walls]]\npoints = [[-1.0, -0.5], [9.0, -0.5]]\n";
+    let mut world = room(6.0, corridor);
+    world.start.x = -0.5;
+    let mut sim = Simulator::new(world, config, 1);
+    let event = next_of(&mut sim, is_rgbd);
+    let SensorEvent::Rgbd(frame) = &event.sensor else {
+        unreachable!()
+    };
+    let w = 640;
+    let middle = frame.depth[240 * w + 320];
+    assert_eq!(middle, 0.0, "the far wall is out of range");
+    // Near the image's side edges the side walls are close and seen at a fair angle: valid.
+    let near_side = frame.depth[240 * w + 5];
+    assert!(near_side > 0.5 && near_side < 1.5, "{near_side}");
+    // Towards the middle the side wall is hit at grazing incidence: invalid before out of range.
+    let row = &frame.depth[240 * w..240 * w + 320];
+    let first_invalid = row.iter().position(|&d| d == 0.0).unwrap();
+    let last_valid = row[first_invalid - 1];
+    assert!(
+        last_valid < 4.5,
+        "validity ended by range, not by angle: {last_valid}"
+    );
+}

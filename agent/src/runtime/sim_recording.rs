@@ -269,6 +269,9 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
     let mut view = TopView::new(sim.world(), sim.scene(), Some(sim.reachable()));
     view.polyline(&odometry_path, [240, 140, 0], 0);
     view.polyline(&path, [20, 60, 220], 1);
+    sim.reachable()
+        .write_map_server(out, "reachable")
+        .with_context(|| format!("cannot write the reachable-area map in {}", out.display()))?;
     let png = out.join("world.png");
     view.image
         .save(&png)

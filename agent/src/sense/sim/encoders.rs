@@ -5,10 +5,10 @@ use super::robot::TrackMotion;
 use crate::geom::{Pose2, normalize_angle};
 use crate::rng::Rng;
 use crate::sense::Odometry;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Encoder and odometry parameters.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct EncoderConfig {
     /// Odometry messages per second.

@@ -3,10 +3,10 @@
 
 use crate::rng::Rng;
 use crate::sense::Imu;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// IMU parameters.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct ImuConfig {
     /// Readings per second.

@@ -6,10 +6,10 @@ use crate::geom::Pose3;
 use crate::rng::Rng;
 use crate::sense::LaserScan;
 use glam::{DQuat, DVec3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Scanner models with their data-sheet figures.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum LaserModel {
     /// Hokuyo UTM-30LX: 270°, 1081 beams, 0.1–30 m, 40 Hz.
@@ -20,7 +20,7 @@ pub enum LaserModel {
 }
 
 /// How the scanner is mounted.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum LaserMount {
     /// On a servo mount that keeps the scan plane horizontal within `level_limit`.
@@ -31,7 +31,7 @@ pub enum LaserMount {
 }
 
 /// Laser parameters; unset figures come from the model.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct LaserConfig {
     /// Scanner model.

@@ -31,14 +31,14 @@ use reachable::ReachableArea;
 use rgbd::{RgbdCamera, RgbdConfig, SurfaceIds};
 use robot::{Robot, RobotConfig};
 use scene::Scene;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::path::Path;
 use thermal::{ThermalCamera, ThermalConfig};
 use world::{World, WorldError};
 
 /// The simulation clock.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct ClockConfig {
     /// Physics ticks per second; every sensor period is rounded to whole ticks.
@@ -54,7 +54,7 @@ impl Default for ClockConfig {
 }
 
 /// Everything about the simulated robot, one section per part (all optional, with defaults).
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
     /// `[clock]`
@@ -94,6 +94,22 @@ impl SimConfig {
             toml::from_str(source).map_err(|e| world::file_error(file, source, &e))?;
         config.check(file)?;
         Ok(config)
+    }
+
+    /// The configuration as TOML, with every value the model would otherwise fill in written out.
+    pub fn to_toml(&self) -> String {
+        let mut explicit = self.clone();
+        let spec = explicit.laser.spec();
+        let laser = &mut explicit.laser;
+        laser.fov = Some(spec.fov);
+        laser.beams = Some(spec.beams);
+        laser.range_min = Some(spec.range_min);
+        laser.range_max = Some(spec.range_max);
+        laser.rate_hz = Some(spec.rate_hz);
+        laser.noise = Some(spec.noise);
+        laser.noise_per_metre = Some(spec.noise_per_metre);
+        explicit.rgbd.focal_length = Some(explicit.rgbd.intrinsics().fx);
+        toml::to_string(&explicit).expect("a configuration always serialises")
     }
 
     fn check(&self, file: &str) -> Result<(), WorldError> {

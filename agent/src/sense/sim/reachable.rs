@@ -97,6 +97,24 @@ impl ReachableArea {
         self.cells.iter().filter(|&&c| c).count() as f64 * RESOLUTION * RESOLUTION
     }
 
+    /// Writes the area as a ROS map_server map: `NAME.pgm` (reachable cells white, the rest
+    /// black) and `NAME.yaml`, so tools that read occupancy maps can use it as ground truth.
+    pub fn write_map_server(&self, dir: &std::path::Path, name: &str) -> std::io::Result<()> {
+        let mut pgm = format!("P5\n{} {}\n255\n", self.width, self.height).into_bytes();
+        for row in (0..self.height).rev() {
+            let cells = &self.cells[row * self.width..(row + 1) * self.width];
+            pgm.extend(cells.iter().map(|&free| if free { 254u8 } else { 0 }));
+        }
+        std::fs::write(dir.join(format!("{name}.pgm")), pgm)?;
+        std::fs::write(
+            dir.join(format!("{name}.yaml")),
+            format!(
+                "image: {name}.pgm\nresolution: {RESOLUTION}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+                self.origin.x, self.origin.y
+            ),
+        )
+    }
+
     /// Whether the cell containing `p` is reachable.
     pub fn contains(&self, p: DVec2) -> bool {
         let rel = (p - self.origin) / RESOLUTION;

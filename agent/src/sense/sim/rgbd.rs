@@ -9,10 +9,10 @@ use crate::geom::Pose3;
 use crate::rng::Rng;
 use crate::sense::{ArmState, CameraIntrinsics, RgbdFrame};
 use glam::{DMat3, DVec2, DVec3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// RGB-D camera parameters.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct RgbdConfig {
     /// Whether the camera runs.

@@ -8,13 +8,13 @@ use crate::geom::{Pose2, Pose3, normalize_angle};
 use crate::rng::Rng;
 use crate::sense::Twist;
 use glam::DVec2;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Clearance (m) the robot must regain before a new contact counts as a new collision.
 const CONTACT_MARGIN: f64 = 0.02;
 
 /// The robot's body and drive.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotConfig {
     /// Top forward speed (m/s).
@@ -57,7 +57,7 @@ impl Default for RobotConfig {
 }
 
 /// Track slip: how far the body's motion falls short of, or strays from, what the tracks turned.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct SlipConfig {
     /// Fraction of track travel lost on dry floor.

@@ -292,6 +292,36 @@ impl Scene {
         self.finish(best_t, best)
     }
 
+    /// The same query as [`Scene::cast_ray`] by testing every solid: the reference the grid
+    /// traversal is checked and benchmarked against.
+    pub fn cast_ray_exhaustive(&self, origin: DVec3, dir: DVec3, max_range: f64) -> Option<RayHit> {
+        let mut best_t = max_range;
+        let mut best = None;
+        if dir.z < -1e-12 && origin.z >= 0.0 {
+            let t = -origin.z / dir.z;
+            if t < best_t {
+                best_t = t;
+                best = Some((HitTarget::Floor, DVec3::Z));
+            }
+        }
+        for i in 0..self.solids.len() {
+            let planes = self.solid_planes(i);
+            if let Some((t, p)) = intersect(planes, origin, dir, best_t) {
+                best_t = t;
+                best = Some((HitTarget::Solid(i), planes[p].n));
+            }
+        }
+        for (i, (planes, _)) in self.people.iter().enumerate() {
+            let slice =
+                &self.people_planes[planes.first as usize..(planes.first + planes.count) as usize];
+            if let Some((t, p)) = intersect(slice, origin, dir, best_t) {
+                best_t = t;
+                best = Some((HitTarget::Person(i), slice[p].n));
+            }
+        }
+        self.finish(best_t, best)
+    }
+
     fn finish(&self, t: f64, best: Option<(HitTarget, DVec3)>) -> Option<RayHit> {
         best.map(|(target, normal)| RayHit {
             distance: t,
@@ -367,5 +397,69 @@ impl Scene {
                 let hb = self.solid_data[b].top.height_at(p);
                 ha.total_cmp(&hb)
             })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use crate::sense::sim::world::load_world;
+
+    #[test]
+    fn grid_traversal_finds_what_testing_every_solid_finds() {
+        let robot = RobotConfig::default();
+        for name in ["arena", "maze", "lab"] {
+            let world = load_world(name, &robot).unwrap();
+            let scene = Scene::new(&world);
+            let (lo, hi) = world.bounds();
+            let mut rng = Rng::new(5, "rays");
+            for _ in 0..5000 {
+                let origin = DVec3::new(
+                    rng.uniform_in(lo.x, hi.x),
+                    rng.uniform_in(lo.y, hi.y),
+                    rng.uniform_in(0.01, 2.0),
+                );
+                let yaw = rng.uniform_in(-3.2, 3.2);
+                let elevation = rng.uniform_in(-0.6, 0.6);
+                let dir = DVec3::new(
+                    yaw.cos() * elevation.cos(),
+                    yaw.sin() * elevation.cos(),
+                    elevation.sin(),
+                );
+                let fast = scene.cast_ray(origin, dir, 30.0);
+                let slow = scene.cast_ray_exhaustive(origin, dir, 30.0);
+                match (fast, slow) {
+                    (None, None) => {}
+                    (Some(a), Some(b)) => {
+                        assert!(
+                            (a.distance - b.distance).abs() < 1e-9,
+                            "{name}: {a:?} vs {b:?}"
+                        );
+                    }
+                    other => panic!("{name}: from {origin:?} along {dir:?}: {other:?}"),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_ray_hits_a_ramp_on_its_tilted_top() {
+        let robot = RobotConfig::default();
+        let source = "[start]\nx = 0.0\ny = 0.0\n\n[[ramps]]\ncenter = [2.0, 0.0]\nsize = [2.0, 1.0]\nslope = 0.2618\n";
+        let world =
+            crate::sense::sim::world::load_world_from_str(source, "t.toml", None, &robot).unwrap();
+        let scene = Scene::new(&world);
+        // Straight down onto the middle of the ramp: height = 1 m along it × tan(15°).
+        let hit = scene
+            .cast_ray(DVec3::new(2.0, 0.0, 2.0), DVec3::NEG_Z, 10.0)
+            .unwrap();
+        assert!((hit.distance - (2.0 - 0.2618f64.tan())).abs() < 1e-9);
+        assert!((hit.normal.dot(DVec3::Z) - 0.2618f64.cos()).abs() < 1e-9);
+        assert!(matches!(hit.target, HitTarget::Solid(0)));
+        assert_eq!(
+            scene.ground_height(glam::DVec2::new(2.0, 0.0), 1.0),
+            0.2618f64.tan()
+        );
     }
 }

@@ -6,10 +6,10 @@ use super::world::World;
 use crate::geom::Pose3;
 use crate::rng::Rng;
 use crate::sense::{CameraIntrinsics, ThermalFrame};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Thermal camera parameters.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct ThermalConfig {
     /// Whether the camera runs.
