@@ -208,23 +208,7 @@ impl Scene {
 
     /// The first surface along the ray from `origin` in unit direction `dir`, up to `max_range`.
     pub fn cast_ray(&self, origin: DVec3, dir: DVec3, max_range: f64) -> Option<RayHit> {
-        let mut best_t = max_range;
-        let mut best: Option<(HitTarget, DVec3)> = None;
-        if dir.z < -1e-12 && origin.z >= 0.0 {
-            let t = -origin.z / dir.z;
-            if t < best_t {
-                best_t = t;
-                best = Some((HitTarget::Floor, DVec3::Z));
-            }
-        }
-        for (i, (planes, _)) in self.people.iter().enumerate() {
-            let slice =
-                &self.people_planes[planes.first as usize..(planes.first + planes.count) as usize];
-            if let Some((t, p)) = intersect(slice, origin, dir, best_t) {
-                best_t = t;
-                best = Some((HitTarget::Person(i), slice[p].n));
-            }
-        }
+        let (mut best_t, mut best) = self.cast_floor_and_people(origin, dir, max_range);
         // 2D DDA over the grid cells the ray's ground track crosses.
         let size = DVec2::new(self.nx as f64, self.ny as f64) * CELL;
         let o = DVec2::new(origin.x, origin.y) - self.origin;
@@ -295,6 +279,24 @@ impl Scene {
     /// The same query as [`Scene::cast_ray`] by testing every solid: the reference the grid
     /// traversal is checked and benchmarked against.
     pub fn cast_ray_exhaustive(&self, origin: DVec3, dir: DVec3, max_range: f64) -> Option<RayHit> {
+        let (mut best_t, mut best) = self.cast_floor_and_people(origin, dir, max_range);
+        for i in 0..self.solids.len() {
+            let planes = self.solid_planes(i);
+            if let Some((t, p)) = intersect(planes, origin, dir, best_t) {
+                best_t = t;
+                best = Some((HitTarget::Solid(i), planes[p].n));
+            }
+        }
+        self.finish(best_t, best)
+    }
+
+    /// The nearest of the floor and the people along a ray, within `max_range`.
+    fn cast_floor_and_people(
+        &self,
+        origin: DVec3,
+        dir: DVec3,
+        max_range: f64,
+    ) -> (f64, Option<(HitTarget, DVec3)>) {
         let mut best_t = max_range;
         let mut best = None;
         if dir.z < -1e-12 && origin.z >= 0.0 {
@@ -302,13 +304,6 @@ impl Scene {
             if t < best_t {
                 best_t = t;
                 best = Some((HitTarget::Floor, DVec3::Z));
-            }
-        }
-        for i in 0..self.solids.len() {
-            let planes = self.solid_planes(i);
-            if let Some((t, p)) = intersect(planes, origin, dir, best_t) {
-                best_t = t;
-                best = Some((HitTarget::Solid(i), planes[p].n));
             }
         }
         for (i, (planes, _)) in self.people.iter().enumerate() {
@@ -319,7 +314,7 @@ impl Scene {
                 best = Some((HitTarget::Person(i), slice[p].n));
             }
         }
-        self.finish(best_t, best)
+        (best_t, best)
     }
 
     fn finish(&self, t: f64, best: Option<(HitTarget, DVec3)>) -> Option<RayHit> {
