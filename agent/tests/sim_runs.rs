@@ -213,6 +213,19 @@ fn agent_sim_writes_a_carmen_log_truth_and_tum_frames() {
         }
     }
     assert!(params.contains(&"laser_front_laser_fov".to_string()));
+    // Our reader takes the geometry back from the PARAM lines.
+    let reader = agent::sense::carmen::CarmenReader::new(log.as_bytes(), "laser.clf");
+    let scan = reader
+        .filter_map(|r| match r.unwrap() {
+            agent::sense::carmen::CarmenRecord::Laser(l) => Some(l),
+            _ => None,
+        })
+        .next()
+        .unwrap();
+    assert!((scan.scan.angle_min + 135f64.to_radians()).abs() < 1e-9);
+    assert!((scan.scan.angle_increment - 0.25f64.to_radians()).abs() < 1e-9);
+    assert!((scan.mount.x - 0.12).abs() < 1e-9);
+    assert_eq!(scan.scan.range_max, 30.0);
     assert!(params.contains(&"robot_frontlaser_offset".to_string()));
     let truth = std::fs::read_to_string(dir.path().join("truth.txt")).unwrap();
     let truth_times: Vec<f64> = truth
