@@ -302,3 +302,22 @@ fn sim_config_prints_every_default_and_reads_back() {
     assert_eq!(back.robot, defaults.robot);
     assert_eq!(back.rgbd.intrinsics(), defaults.rgbd.intrinsics());
 }
+
+#[test]
+fn a_robot_pressed_against_a_wall_can_still_turn_away() {
+    let script = "[[script]]\nduration = 6.0\nlinear = 0.5\n\n[[script]]\nduration = 3.0\nlinear = 0.3\nangular = 1.0\n";
+    let mut sim = Simulator::new(room(2.0, script), noiseless(), 1);
+    run_until(&mut sim, 6.0);
+    let heading_at_wall = sim.robot().pose2().theta;
+    run_until(&mut sim, 9.0);
+    let pose = sim.robot().pose2();
+    assert!(
+        (pose.theta - heading_at_wall).abs() > 1.0,
+        "did not turn: {}",
+        pose.theta
+    );
+    assert!(
+        pose.y.abs() > 0.1,
+        "did not drive off along the wall: {pose:?}"
+    );
+}

@@ -270,3 +270,31 @@ mod occupancy_maps {
         assert!(world.solids.iter().any(|s| (s.top.z0 - 0.8).abs() < 1e-12));
     }
 }
+
+#[test]
+fn a_world_in_millimetres_is_refused_before_it_fills_memory() {
+    let err = error_of(
+        "[start]\nx = 0.0\ny = 0.0\n\n[[walls]]\npoints = [[-2000.0, -2000.0], [2000.0, -2000.0]]\n",
+    );
+    assert!(
+        err.to_string().contains("are its lengths in metres"),
+        "{err}"
+    );
+}
+
+#[test]
+fn arm_and_slip_settings_are_checked() {
+    for (text, key) in [
+        ("[arm]\nbacklash = -0.1\n", "arm.backlash"),
+        ("[arm]\nmax_joint_speed = nan\n", "arm.max_joint_speed"),
+        ("[robot.slip]\nnoise = -1.0\n", "robot.slip.noise"),
+        (
+            "[thermal]\nhorizontal_fov = 3.5\n",
+            "thermal.horizontal_fov",
+        ),
+        ("[rgbd]\nfocal_length = 0.0\n", "rgbd.focal_length"),
+    ] {
+        let err = SimConfig::from_toml(text, "robot.toml").unwrap_err();
+        assert_eq!(err.key, key, "{err}");
+    }
+}

@@ -218,7 +218,9 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
                 )?;
             }
             SensorEvent::Laser(scan) => {
-                carmen.laser(scan, last_odometry.compose(&laser_offset), last_odometry)?;
+                // The odometry pose at the scan's own tick (odometry messages come at their rate).
+                let odometry = sim.encoders().pose();
+                carmen.laser(scan, odometry.compose(&laser_offset), odometry)?;
                 let p = event.truth.robot.to_pose2();
                 writeln!(
                     truth,
@@ -228,7 +230,7 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
                 summary.scans += 1;
                 if (p.position() - *path.last().expect("path starts non-empty")).length() > 0.05 {
                     path.push(p.position());
-                    odometry_path.push(start.compose(&last_odometry).position());
+                    odometry_path.push(start.compose(&odometry).position());
                 }
                 progress.set_position((time * 10.0) as u64);
                 progress.set_message(format!("{time:.0}/{:.0}", options.duration));

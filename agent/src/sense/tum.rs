@@ -127,12 +127,17 @@ impl TumWriter {
         depth
             .save(&path)
             .with_context(|| format!("cannot write {}", path.display()))?;
-        let ids: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(
-            w,
-            h,
-            surface_ids.iter().map(|&i| i.min(65535) as u16).collect(),
-        )
-        .context("surface buffer has the wrong size")?;
+        let ids = surface_ids
+            .iter()
+            .map(|&i| u16::try_from(i))
+            .collect::<Result<Vec<u16>, _>>()
+            .map_err(|_| {
+                anyhow::anyhow!(
+                    "the world has more than 65535 faces: surface ids do not fit the 16-bit PNGs"
+                )
+            })?;
+        let ids: ImageBuffer<Luma<u16>, Vec<u16>> =
+            ImageBuffer::from_raw(w, h, ids).context("surface buffer has the wrong size")?;
         let path = self.dir.join("surface").join(&name);
         ids.save(&path)
             .with_context(|| format!("cannot write {}", path.display()))?;

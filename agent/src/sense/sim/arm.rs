@@ -8,7 +8,7 @@ use crate::sense::ArmState;
 use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
-/// One Denavit–Hartenberg link: A = Rz(θ + offset)·Tz(d)·Tx(a)·Rx(α).
+/// One Denavit–Hartenberg link: A = Rz(θ)·Tz(d)·Tx(a)·Rx(α).
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DhLink {

@@ -91,6 +91,11 @@ impl Encoders {
         self.distance += forward.abs();
     }
 
+    /// The integrated odometry pose now.
+    pub fn pose(&self) -> Pose2 {
+        self.pose
+    }
+
     /// Distance the odometry believes was driven (m).
     pub fn distance(&self) -> f64 {
         self.distance

@@ -153,6 +153,105 @@ impl SimConfig {
                 ));
             }
         }
+        let non_negative = [
+            ("arm.max_joint_speed", self.arm.max_joint_speed),
+            ("arm.backlash", self.arm.backlash),
+            ("arm.encoder_noise", self.arm.encoder_noise),
+            ("arm.encoder_offset_sigma", self.arm.encoder_offset_sigma),
+            ("arm.pan_period", self.arm.pan_period),
+            ("robot.max_step_height", self.robot.max_step_height),
+            (
+                "robot.slip.dry_longitudinal",
+                self.robot.slip.dry_longitudinal,
+            ),
+            (
+                "robot.slip.slippery_longitudinal",
+                self.robot.slip.slippery_longitudinal,
+            ),
+            (
+                "robot.slip.uphill_longitudinal",
+                self.robot.slip.uphill_longitudinal,
+            ),
+            (
+                "robot.slip.slippery_rotational",
+                self.robot.slip.slippery_rotational,
+            ),
+            ("robot.slip.noise", self.robot.slip.noise),
+            (
+                "robot.slip.correlation_time",
+                self.robot.slip.correlation_time,
+            ),
+            ("robot.slip.side_slide", self.robot.slip.side_slide),
+            (
+                "encoders.scale_error_sigma",
+                self.encoders.scale_error_sigma,
+            ),
+            ("imu.attitude_noise", self.imu.attitude_noise),
+            ("imu.attitude_bias_sigma", self.imu.attitude_bias_sigma),
+            ("imu.gyro_noise", self.imu.gyro_noise),
+            ("imu.gyro_bias_sigma", self.imu.gyro_bias_sigma),
+            ("laser.dropout", self.laser.dropout),
+            ("laser.level_limit", self.laser.level_limit),
+            ("rgbd.noise_coefficient", self.rgbd.noise_coefficient),
+            ("rgbd.color_noise", self.rgbd.color_noise),
+            ("thermal.noise", self.thermal.noise),
+        ];
+        for (key, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(bad(key, &format!("must be zero or more, found {value}")));
+            }
+        }
+        let finite = [
+            ("robot.slip.dry_rotational", self.robot.slip.dry_rotational),
+            ("arm.pan_amplitude", self.arm.pan_amplitude),
+        ]
+        .into_iter()
+        .chain(self.arm.pose.iter().map(|&q| ("arm.pose", q)))
+        .chain(self.arm.base.iter().map(|&q| ("arm.base", q)))
+        .chain(
+            self.arm
+                .camera_offset
+                .iter()
+                .map(|&q| ("arm.camera_offset", q)),
+        )
+        .chain(self.laser.position.iter().map(|&q| ("laser.position", q)))
+        .chain(
+            self.arm
+                .links
+                .iter()
+                .flat_map(|l| [l.d, l.a, l.alpha])
+                .map(|q| ("arm.links", q)),
+        );
+        for (key, value) in finite {
+            if !value.is_finite() {
+                return Err(bad(key, &format!("must be a finite number, found {value}")));
+            }
+        }
+        if self.thermal.horizontal_fov >= std::f64::consts::PI {
+            return Err(bad("thermal.horizontal_fov", "must be below π (radians)"));
+        }
+        if self
+            .rgbd
+            .focal_length
+            .is_some_and(|f| !(f.is_finite() && f > 0.0))
+        {
+            return Err(bad(
+                "rgbd.focal_length",
+                "must be a positive number of pixels",
+            ));
+        }
+        if !(self.rgbd.disparity_step.is_finite() && self.rgbd.disparity_step > 0.0) {
+            return Err(bad(
+                "rgbd.disparity_step",
+                "must be a positive number of pixels",
+            ));
+        }
+        if !(self.rgbd.min_depth >= 0.0 && self.rgbd.min_depth < self.rgbd.max_depth) {
+            return Err(bad(
+                "rgbd.min_depth",
+                "must be at least 0 and below rgbd.max_depth",
+            ));
+        }
         let spec = self.laser.spec();
         if spec.beams < 2 || spec.range_min >= spec.range_max {
             return Err(bad(

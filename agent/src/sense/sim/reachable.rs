@@ -1,5 +1,5 @@
 //! Ground truth for exploration: the free area the robot can actually reach from its start,
-//! on a grid, respecting its footprint, step height and slopes.
+//! on a grid, respecting its footprint and step height.
 
 use super::robot::{RobotConfig, rest_on};
 use super::scene::Scene;
@@ -30,7 +30,7 @@ impl ReachableArea {
         let width = ((hi.x - lo.x) / RESOLUTION).ceil() as usize;
         let height = ((hi.y - lo.y) / RESOLUTION).ceil() as usize;
         let mut cells = vec![false; width * height];
-        let mut ground = vec![f32::NAN; width * height];
+
         let center = |i: usize| {
             lo + DVec2::new(
                 ((i % width) as f64 + 0.5) * RESOLUTION,
@@ -51,7 +51,9 @@ impl ReachableArea {
         let first = sy * width + sx;
         let mut stack = vec![(first, 0.0f64)];
         while let Some((i, from_height)) = stack.pop() {
-            if cells[i] || !ground[i].is_nan() {
+            // A cell is settled only once accepted: one refused when reached from a low
+            // neighbour may still be reachable from a higher one.
+            if cells[i] {
                 continue;
             }
             let p = center(i);
@@ -61,7 +63,6 @@ impl ReachableArea {
                 &TopPlane::flat(from_height),
                 robot,
             );
-            ground[i] = z as f32;
             if (z - from_height).abs() > robot.max_step_height
                 || scene
                     .footprint_obstacle(p, robot.footprint_radius, &support, robot)

@@ -33,7 +33,7 @@ pub struct RobotConfig {
     pub track_width: f64,
     /// Highest edge it climbs (m).
     pub max_step_height: f64,
-    /// Steepest slope it climbs (rad).
+    /// Steepest ramp a world may hold for this robot (rad); steeper ramps are refused at load.
     pub max_climb_slope: f64,
     /// How the tracks slip.
     pub slip: SlipConfig,
@@ -268,10 +268,15 @@ impl Robot {
                 self.collisions += 1;
             }
             self.in_contact = true;
-            // The body stops dead against the obstacle; the stalled tracks stop too.
+            // The body stops dead against the obstacle, but the round footprint can still turn
+            // on the spot: keep the turn so that a driver can steer away.
             self.linear = 0.0;
-            self.angular = 0.0;
-            return TrackMotion::default();
+            self.pose.theta = normalize_angle(self.pose.theta + w_body * dt);
+            return TrackMotion {
+                left: -w * half_track,
+                right: w * half_track,
+                body_yaw_rate: w_body,
+            };
         }
         if self.in_contact {
             // Contact ends only once the robot has backed off, so that pressing on against an
@@ -333,5 +338,6 @@ pub fn rest_on(
         gx: world_g.x,
         gy: world_g.y,
     };
-    (z, gy.atan(), -gx.atan(), support)
+    // With R = Rz·Ry·Rx the body's z axis is the surface normal (−gx, −gy, 1) for this roll.
+    (z, (gy / (1.0 + gx * gx).sqrt()).atan(), -gx.atan(), support)
 }

@@ -671,6 +671,9 @@ fn build_world(
             ));
         }
         let base = here.finite("base", r.base)?;
+        if base < 0.0 {
+            return Err(here.error("base", "a ramp cannot start below the floor"));
+        }
         let yaw = here.finite("yaw", r.yaw)?;
         let mut solid = Solid::rectangle(
             SolidKind::Ramp,
@@ -707,9 +710,6 @@ fn build_world(
             gx: grad.x,
             gy: grad.y,
         };
-        if base > 0.0 {
-            solid.z_bottom = 0.0;
-        }
         solids.push(solid);
     }
 
@@ -1014,13 +1014,27 @@ fn build_world(
     Ok(world)
 }
 
-/// The start pose must be free, and the robot must have room to move from it.
+/// Largest extent of a world (m): beyond it, grids would not fit in memory (and the file is
+/// most likely written in millimetres).
+const MAX_EXTENT: f64 = 1000.0;
+
+/// The world must be of a sane size, the start pose free, and the robot must have room to move.
 fn check_drivable(
     world: &World,
     robot: &RobotConfig,
     start: &Located,
     whole: &Located,
 ) -> Result<(), WorldError> {
+    let (lo, hi) = world.bounds();
+    let extent = (hi - lo).max_element();
+    if extent.is_nan() || extent > MAX_EXTENT {
+        return Err(whole.error(
+            "",
+            format!(
+                "the world spans {extent:.0} m, more than {MAX_EXTENT} m: are its lengths in metres?"
+            ),
+        ));
+    }
     let scene = Scene::new(world);
     let p = world.start.position();
     let ground = TopPlane::flat(scene.ground_height(p, robot.max_step_height));
