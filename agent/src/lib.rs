@@ -1,7 +1,10 @@
 //! The rescue robot's agent: sensing (and the simulator), and the stages that will follow it.
 //! `main.rs` holds only the command line.
 
+pub mod eval;
 pub mod geom;
 pub mod rng;
 pub mod runtime;
 pub mod sense;
+pub mod slam;
+pub mod track;

@@ -12,6 +12,14 @@ struct Cli {
     command: Command,
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum TrackerChoice {
+    /// Scan to a local grid of many earlier scans.
+    OgMbicp,
+    /// Scan to the previous scan.
+    Mbicp,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate the robot in a world and write its sensor logs with ground truth.
@@ -41,11 +49,100 @@ enum Command {
     /// Print the simulator's default robot and sensor configuration (TOML): a starting point for
     /// `agent sim --config`.
     SimConfig,
+    /// Track and map a recorded laser log (CARMEN): encoder-free by default.
+    Slam {
+        /// The log.
+        log: PathBuf,
+        /// Only the scan-matching tracker, no particle filter.
+        #[arg(long)]
+        tracker_only: bool,
+        /// Use the log's wheel odometry as the tracker's motion prior.
+        #[arg(long)]
+        odometry: bool,
+        /// The scan matcher: og-mbicp (scan to local grid) or mbicp (scan to scan).
+        #[arg(long, value_enum, default_value = "og-mbicp")]
+        tracker: TrackerChoice,
+        /// Particles.
+        #[arg(long, default_value_t = 30)]
+        particles: usize,
+        /// Worker threads (0: one per core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Go on past malformed lines, counting them.
+        #[arg(long)]
+        skip_bad_lines: bool,
+        /// Trajectory output: `timestamp x y theta`, one line per scan.
+        #[arg(long)]
+        trajectory: PathBuf,
+        /// Map output (ROS map_server YAML; PGM and a PNG with the path beside it).
+        #[arg(long)]
+        map: Option<PathBuf>,
+    },
+    /// Score a trajectory: against benchmark relations, or a simulator's true trajectory.
+    Eval {
+        /// The trajectory (`timestamp x y theta`).
+        #[arg(long)]
+        trajectory: PathBuf,
+        /// A `.relations` file of true relative motions.
+        #[arg(long, required_unless_present = "truth")]
+        relations: Option<PathBuf>,
+        /// A true trajectory (the simulator's `truth.txt`).
+        #[arg(long)]
+        truth: Option<PathBuf>,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
+        Command::Slam {
+            log,
+            tracker_only,
+            odometry,
+            tracker,
+            particles,
+            threads,
+            skip_bad_lines,
+            trajectory,
+            map,
+        } => {
+            let options = agent::runtime::offline_slam::SlamOptions {
+                log,
+                tracker_only,
+                odometry,
+                tracker: match tracker {
+                    TrackerChoice::OgMbicp => agent::track::TrackerKind::OgMbicp,
+                    TrackerChoice::Mbicp => agent::track::TrackerKind::Mbicp,
+                },
+                particles,
+                threads,
+                skip_bad_lines,
+                trajectory,
+                map,
+                progress: true,
+            };
+            match agent::runtime::offline_slam::run(&options) {
+                Ok(summary) => {
+                    println!("{summary}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Eval {
+            trajectory,
+            relations,
+            truth,
+        } => match evaluate(&trajectory, relations.as_deref(), truth.as_deref()) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
         Command::SimConfig => {
             print!("{}", agent::sense::sim::SimConfig::default().to_toml());
             ExitCode::SUCCESS
@@ -82,4 +179,39 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+fn evaluate(
+    trajectory: &std::path::Path,
+    relations: Option<&std::path::Path>,
+    truth: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    use agent::eval::{absolute_error, read_relations, read_trajectory, relation_error};
+    let estimate = read_trajectory(trajectory)?;
+    if let Some(path) = relations {
+        let relations = read_relations(path)?;
+        let e = relation_error(&estimate, &relations);
+        println!(
+            "translation error  {:.4} ± {:.4} m",
+            e.translation.mean, e.translation.std
+        );
+        println!(
+            "rotation error     {:.3} ± {:.3} °",
+            e.rotation_deg.mean, e.rotation_deg.std
+        );
+        println!("relations matched  {} of {}", e.matched, e.total);
+        anyhow::ensure!(
+            e.matched > 0,
+            "no relation matched the trajectory's timestamps"
+        );
+    }
+    if let Some(path) = truth {
+        let truth = read_trajectory(path)?;
+        let (ate, n) = absolute_error(&estimate, &truth)?;
+        println!(
+            "absolute error     {:.4} ± {:.4} m over {n} poses",
+            ate.mean, ate.std
+        );
+    }
+    Ok(())
 }

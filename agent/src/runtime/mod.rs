@@ -1,3 +1,4 @@
 //! Wires the stages together and owns the clock. For now: recording a simulated run to disk.
 
+pub mod offline_slam;
 pub mod sim_recording;

@@ -1,0 +1,231 @@
+//! Trajectory accuracy: the relation metric of Kümmerle et al. (2009) used by the public SLAM
+//! benchmarks, and the absolute error against a simulator's ground truth.
+
+use crate::geom::{Pose2, normalize_angle};
+use anyhow::{Context, Result, bail};
+use std::path::Path;
+
+/// A trajectory: one pose per scan, in file order.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trajectory {
+    /// (time, pose) per scan.
+    pub poses: Vec<(f64, Pose2)>,
+}
+
+/// Reads `timestamp x y theta` lines (comments with `#`).
+pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read trajectory {}", path.display()))?;
+    let mut poses = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let values: Vec<f64> = line
+            .split_whitespace()
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .ok()
+            .filter(|v: &Vec<f64>| v.len() == 4 && v.iter().all(|x| x.is_finite()))
+            .with_context(|| {
+                format!(
+                    "{}:{}: expected `timestamp x y theta`, found `{line}`",
+                    path.display(),
+                    i + 1
+                )
+            })?;
+        poses.push((values[0], Pose2::new(values[1], values[2], values[3])));
+    }
+    Ok(Trajectory { poses })
+}
+
+/// One ground-truth relation: the motion from the pose at `t1` to the pose at `t2`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Relation {
+    /// First scan's time.
+    pub t1: f64,
+    /// Second scan's time.
+    pub t2: f64,
+    /// True motion, in the first pose's frame.
+    pub motion: Pose2,
+}
+
+/// Reads a `.relations` file: `t1 t2 dx dy dz droll dpitch dyaw` per line.
+pub fn read_relations(path: &Path) -> Result<Vec<Relation>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read relations {}", path.display()))?;
+    let mut relations = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .ok()
+            .filter(|v: &Vec<f64>| v.len() == 8 && v.iter().all(|x| x.is_finite()))
+            .with_context(|| {
+                format!(
+                    "{}:{}: expected `t1 t2 dx dy dz droll dpitch dyaw`",
+                    path.display(),
+                    i + 1
+                )
+            })?;
+        relations.push(Relation {
+            t1: v[0],
+            t2: v[1],
+            motion: Pose2::new(v[2], v[3], v[7]),
+        });
+    }
+    Ok(relations)
+}
+
+/// Mean and standard deviation of a set of errors.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Spread {
+    /// Mean.
+    pub mean: f64,
+    /// Standard deviation.
+    pub std: f64,
+}
+
+fn spread(values: &[f64]) -> Spread {
+    if values.is_empty() {
+        return Spread::default();
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    Spread {
+        mean,
+        std: var.sqrt(),
+    }
+}
+
+/// The relation metric's result.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RelationError {
+    /// Translational error (m).
+    pub translation: Spread,
+    /// Rotational error (degrees).
+    pub rotation_deg: Spread,
+    /// Relations whose two scans were found in the trajectory.
+    pub matched: usize,
+    /// Relations in the file.
+    pub total: usize,
+    /// Per matched relation: (t1, translational error, rotational error in degrees).
+    pub per_relation: Vec<(f64, f64, f64)>,
+}
+
+/// Finds the pose of the scan at `time` (within 1 ms).
+fn pose_at(sorted: &[(f64, Pose2)], time: f64) -> Option<Pose2> {
+    let i = sorted.partition_point(|(t, _)| *t < time - 1e-3);
+    sorted
+        .get(i)
+        .filter(|(t, _)| (t - time).abs() <= 1e-3)
+        .map(|(_, p)| *p)
+}
+
+/// Scores a trajectory with relations: error of each = δ_true⁻¹ ∘ δ_estimated.
+pub fn relation_error(trajectory: &Trajectory, relations: &[Relation]) -> RelationError {
+    let mut sorted = trajectory.poses.clone();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut result = RelationError {
+        total: relations.len(),
+        ..Default::default()
+    };
+    let (mut trans, mut rot) = (Vec::new(), Vec::new());
+    for r in relations {
+        let (Some(a), Some(b)) = (pose_at(&sorted, r.t1), pose_at(&sorted, r.t2)) else {
+            continue;
+        };
+        let estimated = a.inverse().compose(&b);
+        let error = r.motion.inverse().compose(&estimated);
+        let t = error.position().length();
+        let d = normalize_angle(error.theta).abs().to_degrees();
+        trans.push(t);
+        rot.push(d);
+        result.per_relation.push((r.t1, t, d));
+    }
+    result.matched = trans.len();
+    result.translation = spread(&trans);
+    result.rotation_deg = spread(&rot);
+    result
+}
+
+/// Absolute trajectory error against a true trajectory (same scans, matched by time), after
+/// aligning both at their first pose: mean and std of the position error (m).
+pub fn absolute_error(estimate: &Trajectory, truth: &Trajectory) -> Result<(Spread, usize)> {
+    let mut sorted = truth.poses.clone();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let Some(&(t0, first_estimate)) = estimate.poses.first() else {
+        bail!("the trajectory is empty");
+    };
+    let first_truth =
+        pose_at(&sorted, t0).context("the truth has no pose at the trajectory's first scan")?;
+    let align = first_truth.compose(&first_estimate.inverse());
+    let errors: Vec<f64> = estimate
+        .poses
+        .iter()
+        .filter_map(|(t, p)| {
+            pose_at(&sorted, *t)
+                .map(|truth| (align.compose(p).position() - truth.position()).length())
+        })
+        .collect();
+    Ok((spread(&errors), errors.len()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_perfect_trajectory_scores_zero_and_a_bent_one_does_not() {
+        let truth: Vec<(f64, Pose2)> = (0..10)
+            .map(|i| (i as f64, Pose2::new(i as f64 * 0.5, 0.0, 0.1 * i as f64)))
+            .collect();
+        let relations: Vec<Relation> = (0..9)
+            .map(|i| Relation {
+                t1: i as f64,
+                t2: i as f64 + 1.0,
+                motion: truth[i].1.inverse().compose(&truth[i + 1].1),
+            })
+            .collect();
+        let exact = relation_error(
+            &Trajectory {
+                poses: truth.clone(),
+            },
+            &relations,
+        );
+        assert_eq!(exact.matched, 9);
+        assert!(exact.translation.mean < 1e-12 && exact.rotation_deg.mean < 1e-9);
+        // Shift one pose 0.1 m sideways in its own frame: two relations see it.
+        let mut bent = truth.clone();
+        bent[5].1 = bent[5].1.compose(&Pose2::new(0.0, 0.1, 0.0));
+        let err = relation_error(&Trajectory { poses: bent }, &relations);
+        assert!(
+            (err.translation.mean - 2.0 * 0.1 / 9.0).abs() < 0.01,
+            "{:?}",
+            err.translation
+        );
+        // A whole-trajectory offset changes nothing in relations.
+        let moved: Vec<_> = truth
+            .iter()
+            .map(|(t, p)| (*t, Pose2::new(3.0, -1.0, 0.7).compose(p)))
+            .collect();
+        let err = relation_error(
+            &Trajectory {
+                poses: moved.clone(),
+            },
+            &relations,
+        );
+        assert!(err.translation.mean < 1e-9);
+        let (ate, n) =
+            absolute_error(&Trajectory { poses: moved }, &Trajectory { poses: truth }).unwrap();
+        assert_eq!(n, 10);
+        assert!(ate.mean < 1e-9);
+    }
+}

@@ -1,0 +1,239 @@
+//! `agent slam`: runs tracking (and FastSLAM) over a recorded laser log and writes the
+//! trajectory, one pose per scan, and the map.
+
+use crate::geom::Pose2;
+use crate::sense::carmen::{CarmenReader, CarmenRecord, LaserKind};
+use crate::slam::fastslam::{FastSlam, FastSlamConfig};
+use crate::slam::grid::{LogOdds, OccupancyGrid};
+use crate::track::{Tracker, TrackerConfig};
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::fmt;
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Write};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// What to run and where to write it.
+#[derive(Clone, Debug)]
+pub struct SlamOptions {
+    /// The CARMEN log.
+    pub log: PathBuf,
+    /// Only track (no particle filter): the map is drawn along the tracker's path.
+    pub tracker_only: bool,
+    /// Use the log's wheel odometry as the tracker's motion prior.
+    pub odometry: bool,
+    /// The scan matcher.
+    pub tracker: crate::track::TrackerKind,
+    /// Particles (FastSLAM).
+    pub particles: usize,
+    /// Worker threads (0: all cores).
+    pub threads: usize,
+    /// Go on past malformed log lines.
+    pub skip_bad_lines: bool,
+    /// Trajectory output.
+    pub trajectory: PathBuf,
+    /// Map output (map_server YAML; the PGM beside it), and a PNG with the path.
+    pub map: Option<PathBuf>,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+/// Figures of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SlamSummary {
+    /// Scans processed.
+    pub scans: usize,
+    /// Scans whose match failed (pose from the motion prior).
+    pub failed_matches: usize,
+    /// Failed matches by reason (first word of the reason), most frequent first.
+    pub failure_reasons: Vec<(String, usize)>,
+    /// Malformed lines skipped.
+    pub skipped_lines: usize,
+    /// Seconds of data (last scan time − first).
+    pub data_seconds: f64,
+    /// Wall seconds.
+    pub wall_seconds: f64,
+    /// Particles (0 for tracker only).
+    pub particles: usize,
+    /// Filter updates.
+    pub updates: usize,
+    /// Resamplings.
+    pub resamplings: usize,
+    /// Peak resident memory (bytes), where the system reports it.
+    pub peak_memory: Option<u64>,
+}
+
+impl fmt::Display for SlamSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "scans              {} ({} failed matches)",
+            self.scans, self.failed_matches
+        )?;
+        for (reason, count) in &self.failure_reasons {
+            writeln!(f, "  {count:>6} × {reason}")?;
+        }
+        if self.skipped_lines > 0 {
+            writeln!(f, "skipped lines      {}", self.skipped_lines)?;
+        }
+        writeln!(f, "data seconds       {:.1}", self.data_seconds)?;
+        writeln!(
+            f,
+            "wall seconds       {:.2} ({:.1}× real time)",
+            self.wall_seconds,
+            self.data_seconds / self.wall_seconds.max(1e-9)
+        )?;
+        writeln!(
+            f,
+            "particles          {} ({} updates, {} resamplings)",
+            self.particles, self.updates, self.resamplings
+        )?;
+        match self.peak_memory {
+            Some(bytes) => write!(f, "peak memory        {:.1} MB", bytes as f64 / 1e6),
+            None => write!(f, "peak memory        not reported by this system"),
+        }
+    }
+}
+
+/// Peak resident set size of this process (Linux), in bytes.
+pub fn peak_memory() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Runs the log through the tracker (and FastSLAM) and writes the outputs.
+pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
+    let file = File::open(&options.log)
+        .with_context(|| format!("cannot open the log {}", options.log.display()))?;
+    let size = file.metadata().map(|m| m.len()).unwrap_or(0);
+    let name = options.log.display().to_string();
+    let progress = if options.progress {
+        ProgressBar::new(size)
+    } else {
+        ProgressBar::hidden()
+    };
+    progress.set_style(
+        ProgressStyle::with_template("{bar:40} {bytes}/{total_bytes} {msg} {elapsed_precise}")
+            .expect("a valid progress template"),
+    );
+    let input = BufReader::new(progress.wrap_read(file));
+    let mut reader = CarmenReader::new(input, &name).skip_bad_lines(options.skip_bad_lines);
+    let tracker_config = TrackerConfig {
+        use_odometry: options.odometry,
+        kind: options.tracker,
+        ..TrackerConfig::default()
+    };
+    let mut tracker = Tracker::new(tracker_config);
+    let slam_config = FastSlamConfig {
+        particles: options.particles.max(1),
+        ..FastSlamConfig::default()
+    };
+    let mut filter = (!options.tracker_only).then(|| FastSlam::new(slam_config.clone()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.threads)
+        .build()
+        .context("cannot start the worker threads")?;
+    let started = Instant::now();
+    let mut stamps: Vec<String> = Vec::new();
+    let mut tracker_poses: Vec<Pose2> = Vec::new();
+    let mut scans_for_map = Vec::new();
+    let mut failed = 0;
+    let mut reasons = std::collections::BTreeMap::new();
+    let (mut first_time, mut last_time) = (None, 0.0);
+    let mut last_odometry: Option<Pose2> = None;
+    for record in reader.by_ref() {
+        let record = record?;
+        let laser = match record {
+            CarmenRecord::Laser(l) if l.kind != LaserKind::Rear => l,
+            CarmenRecord::Odometry(o) => {
+                last_odometry = Some(o.pose);
+                continue;
+            }
+            _ => continue,
+        };
+        let odometry = if laser.kind == LaserKind::Robot || laser.odometry != Pose2::default() {
+            Some(laser.odometry)
+        } else {
+            last_odometry
+        };
+        let update = tracker.track(&laser.scan, laser.mount, odometry, None);
+        if let Err(e) = &update.outcome {
+            failed += 1;
+            let reason = e.to_string();
+            let key = reason.split(':').next().unwrap_or(&reason).to_string();
+            *reasons.entry(key).or_insert(0usize) += 1;
+        }
+        first_time.get_or_insert(laser.scan.time);
+        last_time = laser.scan.time;
+        let index = stamps.len();
+        stamps.push(laser.stamp.clone());
+        tracker_poses.push(update.pose);
+        if let Some(filter) = filter.as_mut() {
+            pool.install(|| filter.process(index, &laser.scan, laser.mount, update.increment));
+        } else if options.map.is_some() {
+            scans_for_map.push((laser.scan.clone(), laser.mount));
+        }
+        if index.is_multiple_of(200) {
+            progress.set_message(format!("{index} scans"));
+        }
+    }
+    progress.finish_and_clear();
+    let poses = match &filter {
+        Some(f) => f.best_trajectory(&tracker_poses),
+        None => tracker_poses.clone(),
+    };
+    let mut out = BufWriter::new(
+        File::create(&options.trajectory)
+            .with_context(|| format!("cannot create {}", options.trajectory.display()))?,
+    );
+    writeln!(out, "# timestamp x y theta (one line per scan)")?;
+    for (stamp, p) in stamps.iter().zip(&poses) {
+        writeln!(out, "{stamp} {:.6} {:.6} {:.6}", p.x, p.y, p.theta)?;
+    }
+    out.flush()?;
+    if let Some(map_path) = &options.map {
+        let grid = match &filter {
+            Some(f) => f.best_map().clone(),
+            None => {
+                let mut grid = OccupancyGrid::new(slam_config.resolution);
+                let model = LogOdds::default();
+                for ((scan, mount), pose) in scans_for_map.iter().zip(&poses) {
+                    crate::slam::fastslam::integrate_scan(
+                        &mut grid,
+                        scan,
+                        pose.compose(mount),
+                        slam_config.max_range,
+                        &model,
+                    );
+                }
+                grid
+            }
+        };
+        grid.write_map_server(map_path)
+            .with_context(|| format!("cannot write the map {}", map_path.display()))?;
+        crate::slam::picture::map_with_path(&grid, &poses)
+            .save(map_path.with_extension("png"))
+            .with_context(|| {
+                format!("cannot write the map picture beside {}", map_path.display())
+            })?;
+    }
+    Ok(SlamSummary {
+        scans: stamps.len(),
+        failed_matches: failed,
+        failure_reasons: {
+            let mut r: Vec<(String, usize)> = reasons.into_iter().collect();
+            r.sort_by_key(|x| std::cmp::Reverse(x.1));
+            r
+        },
+        skipped_lines: reader.skipped(),
+        data_seconds: first_time.map_or(0.0, |t| last_time - t),
+        wall_seconds: started.elapsed().as_secs_f64(),
+        particles: filter.as_ref().map_or(0, |f| f.config().particles),
+        updates: filter.as_ref().map_or(0, |f| f.updates()),
+        resamplings: filter.as_ref().map_or(0, |f| f.resamplings()),
+        peak_memory: peak_memory(),
+    })
+}

@@ -1,0 +1,367 @@
+//! Encoder-free position tracking by scan matching: each scan is matched against earlier scans to
+//! give the robot's motion, with no need for wheel odometry (useless on rescue ground).
+//!
+//! `mbicp` matches a scan to the previous scan; `ogmbicp` (the default) matches it to a local
+//! grid of many earlier scans. Both use the MBICP metric and closed-form step of `metric`.
+
+pub mod mbicp;
+pub mod metric;
+pub mod ogmbicp;
+pub mod points;
+
+use crate::geom::Pose2;
+use crate::sense::LaserScan;
+use mbicp::{MbicpConfig, match_scans};
+use ogmbicp::{LocalMap, OgMbicpConfig};
+use points::ScanPoints;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// How well a match went.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MatchQuality {
+    /// Iterations used.
+    pub iterations: usize,
+    /// Associations in the final step.
+    pub associations: usize,
+    /// Points of the new scan.
+    pub points: usize,
+    /// Mean distance between associated points (m).
+    pub mean_residual: f64,
+}
+
+/// Why a match failed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MatchError {
+    /// Too few valid returns to match.
+    TooFewPoints(usize),
+    /// Too few points found a partner.
+    Association {
+        /// Points associated.
+        associated: usize,
+        /// Points of the scan.
+        points: usize,
+    },
+    /// The least-squares system was singular (a featureless view).
+    Degenerate,
+    /// No convergence within the iteration limit.
+    NotConverged(usize),
+    /// The result departs from the motion prior more than a robot can.
+    Implausible {
+        /// Distance from the prior (m).
+        distance: f64,
+        /// Angle from the prior (rad).
+        angle: f64,
+    },
+    /// The scan was taken tilted beyond the limit (IMU roll and pitch).
+    Tilted {
+        /// Roll (rad).
+        roll: f64,
+        /// Pitch (rad).
+        pitch: f64,
+    },
+}
+
+impl fmt::Display for MatchError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            MatchError::TooFewPoints(n) => write!(f, "only {n} valid points"),
+            MatchError::Association { associated, points } => {
+                write!(f, "only {associated} of {points} points associated")
+            }
+            MatchError::Degenerate => write!(f, "degenerate geometry (singular system)"),
+            MatchError::NotConverged(n) => write!(f, "no convergence in {n} iterations"),
+            MatchError::Implausible { distance, angle } => write!(
+                f,
+                "implausible: {distance:.2} m and {:.1}° from the motion prior",
+                angle.to_degrees()
+            ),
+            MatchError::Tilted { roll, pitch } => write!(
+                f,
+                "scan dropped: tilted {:.1}° roll, {:.1}° pitch",
+                roll.to_degrees(),
+                pitch.to_degrees()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for MatchError {}
+
+/// Which matcher tracks.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrackerKind {
+    /// Scan to local grid of many scans (default).
+    #[default]
+    OgMbicp,
+    /// Scan to the previous scan.
+    Mbicp,
+}
+
+/// Tracker parameters.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackerConfig {
+    /// The matcher.
+    pub kind: TrackerKind,
+    /// Use wheel odometry as the motion prior when the log has it (else constant velocity).
+    pub use_odometry: bool,
+    /// Scans taken with |roll| or |pitch| beyond this are dropped (rad).
+    pub tilt_limit: f64,
+    /// Use every n-th beam.
+    pub beam_step: usize,
+    /// Returns nearer than this are ignored (m): the robot's own body.
+    pub min_range: f64,
+    /// Returns farther than this are ignored (m).
+    pub max_range: f64,
+    /// Largest departure of a match from the motion prior (m).
+    pub max_correction: f64,
+    /// Largest departure of a match from the motion prior (rad).
+    pub max_correction_angle: f64,
+    /// Failed matches in a row after which the local map is started afresh.
+    pub max_failures: usize,
+    /// Scan-to-scan matcher settings.
+    pub mbicp: MbicpConfig,
+    /// Scan-to-grid matcher settings.
+    pub ogmbicp: OgMbicpConfig,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self {
+            kind: TrackerKind::OgMbicp,
+            use_odometry: false,
+            tilt_limit: 0.1,
+            beam_step: 1,
+            min_range: 0.1,
+            max_range: 20.0,
+            max_correction: 0.3,
+            max_correction_angle: 0.5,
+            max_failures: 5,
+            mbicp: MbicpConfig::default(),
+            ogmbicp: OgMbicpConfig::default(),
+        }
+    }
+}
+
+/// The tracker's answer for one scan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrackUpdate {
+    /// The robot's pose in the tracker's frame (origin at the first scan).
+    pub pose: Pose2,
+    /// Motion since the previous scan, in the previous pose's frame.
+    pub increment: Pose2,
+    /// The match, or why there was none (the pose then follows the motion prior).
+    pub outcome: Result<MatchQuality, MatchError>,
+}
+
+/// Tracks the robot from scan to scan.
+pub struct Tracker {
+    config: TrackerConfig,
+    pose: Pose2,
+    last_increment: Pose2,
+    last_odometry: Option<Pose2>,
+    reference: Option<(ScanPoints, Pose2)>,
+    local: LocalMap,
+    failures: usize,
+    started: bool,
+}
+
+impl Tracker {
+    /// A tracker at the origin.
+    pub fn new(config: TrackerConfig) -> Self {
+        Self {
+            local: LocalMap::new(config.ogmbicp.clone()),
+            config,
+            pose: Pose2::default(),
+            last_increment: Pose2::default(),
+            last_odometry: None,
+            reference: None,
+            failures: 0,
+            started: false,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrackerConfig {
+        &self.config
+    }
+
+    /// The current pose.
+    pub fn pose(&self) -> Pose2 {
+        self.pose
+    }
+
+    /// Tracks one scan taken by a laser mounted at `mount` on the robot, with the odometry pose
+    /// logged with it (if any) and the IMU attitude (if any).
+    pub fn track(
+        &mut self,
+        scan: &LaserScan,
+        mount: Pose2,
+        odometry: Option<Pose2>,
+        attitude: Option<(f64, f64)>,
+    ) -> TrackUpdate {
+        let c = &self.config;
+        let prior = match (c.use_odometry, odometry, self.last_odometry) {
+            (true, Some(now), Some(before)) => before.inverse().compose(&now),
+            _ => self.last_increment,
+        };
+        self.last_odometry = odometry;
+        let points = ScanPoints::from_scan(scan, c.beam_step, c.min_range, c.max_range);
+        let guess = self.pose.compose(&prior);
+        if let Some((roll, pitch)) = attitude
+            && (roll.abs() > c.tilt_limit || pitch.abs() > c.tilt_limit)
+        {
+            return self.fail(guess, prior, MatchError::Tilted { roll, pitch });
+        }
+        if !self.started {
+            self.started = true;
+            self.insert(&points, self.pose.compose(&mount));
+            self.reference = Some((points, self.pose));
+            return TrackUpdate {
+                pose: self.pose,
+                increment: Pose2::default(),
+                outcome: Ok(MatchQuality {
+                    iterations: 0,
+                    associations: 0,
+                    points: 0,
+                    mean_residual: 0.0,
+                }),
+            };
+        }
+        let result = match c.kind {
+            TrackerKind::OgMbicp => self
+                .local
+                .match_scan(&points, guess.compose(&mount))
+                .map(|(laser, q)| (laser.compose(&mount.inverse()), q)),
+            TrackerKind::Mbicp => {
+                let (reference, at) = self.reference.as_ref().expect("started");
+                // The new laser frame in the reference laser frame.
+                let reference_laser = at.compose(&mount);
+                let laser_guess = reference_laser.inverse().compose(&guess.compose(&mount));
+                match_scans(reference, &points, laser_guess, &c.mbicp).map(|(laser, q)| {
+                    (reference_laser.compose(&laser).compose(&mount.inverse()), q)
+                })
+            }
+        };
+        let checked = result.and_then(|(pose, quality)| {
+            let off = guess.inverse().compose(&pose);
+            let distance = off.position().length();
+            if distance > c.max_correction || off.theta.abs() > c.max_correction_angle {
+                Err(MatchError::Implausible {
+                    distance,
+                    angle: off.theta,
+                })
+            } else {
+                Ok((pose, quality))
+            }
+        });
+        match checked {
+            Ok((pose, quality)) => {
+                let increment = self.pose.inverse().compose(&pose);
+                self.pose = pose;
+                self.last_increment = increment;
+                self.failures = 0;
+                self.insert(&points, pose.compose(&mount));
+                self.reference = Some((points, pose));
+                TrackUpdate {
+                    pose,
+                    increment,
+                    outcome: Ok(quality),
+                }
+            }
+            Err(e) => self.fail(guess, prior, e),
+        }
+    }
+
+    fn insert(&mut self, points: &ScanPoints, laser: Pose2) {
+        if self.config.kind == TrackerKind::OgMbicp {
+            let world: Vec<_> = points
+                .points
+                .iter()
+                .map(|p| laser.transform_point(*p))
+                .collect();
+            self.local.insert(&world, laser.position());
+        }
+    }
+
+    /// A failed match: follow the prior, leave the local map alone (a bad match baked into it
+    /// would attract later scans), and start afresh after too many failures in a row.
+    fn fail(&mut self, guess: Pose2, prior: Pose2, error: MatchError) -> TrackUpdate {
+        self.pose = guess;
+        self.failures += 1;
+        if self.failures >= self.config.max_failures {
+            self.local.clear();
+            self.started = false;
+            self.last_increment = Pose2::default();
+            self.failures = 0;
+        }
+        TrackUpdate {
+            pose: guess,
+            increment: prior,
+            outcome: Err(error),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::Pose3;
+    use crate::rng::Rng;
+    use crate::sense::sim::laser::{Laser, LaserConfig};
+    use crate::sense::sim::robot::RobotConfig;
+    use crate::sense::sim::scene::Scene;
+    use crate::sense::sim::world::load_world;
+
+    fn scan_at(scene: &Scene, laser: &Laser, pose: Pose2, rng: &mut Rng) -> LaserScan {
+        let body = Pose3::from_xyz_rpy(pose.x, pose.y, 0.0, 0.0, 0.0, pose.theta);
+        laser.scan(0.0, &body, scene, rng)
+    }
+
+    fn recover(kind: TrackerKind, motion: Pose2, noise: bool) -> Pose2 {
+        let world = load_world("maze", &RobotConfig::default()).unwrap();
+        let scene = Scene::new(&world);
+        let mut config = LaserConfig {
+            position: [0.0, 0.0, 0.35],
+            ..LaserConfig::default()
+        };
+        if !noise {
+            config.noise = Some(0.0);
+            config.noise_per_metre = Some(0.0);
+            config.dropout = 0.0;
+        }
+        let laser = Laser::new(config);
+        let mut rng = Rng::new(1, "test");
+        let start = world.start;
+        let first = scan_at(&scene, &laser, start, &mut rng);
+        let second = scan_at(&scene, &laser, start.compose(&motion), &mut rng);
+        let mut tracker = Tracker::new(TrackerConfig {
+            kind,
+            ..TrackerConfig::default()
+        });
+        tracker.track(&first, Pose2::default(), None, None);
+        let update = tracker.track(&second, Pose2::default(), None, None);
+        if let Err(e) = update.outcome {
+            panic!("{kind:?} noise {noise}: {e}");
+        }
+        update.increment
+    }
+
+    #[test]
+    fn both_trackers_recover_a_known_rigid_motion() {
+        let motion = Pose2::new(0.12, -0.05, 0.08);
+        for kind in [TrackerKind::Mbicp, TrackerKind::OgMbicp] {
+            for noise in [false, true] {
+                let got = recover(kind, motion, noise);
+                let error = motion.inverse().compose(&got);
+                let tolerance = if noise { 0.01 } else { 0.002 };
+                assert!(
+                    error.position().length() < tolerance && error.theta.abs() < tolerance,
+                    "{kind:?} noise {noise}: {got:?} for {motion:?}"
+                );
+            }
+        }
+    }
+}
