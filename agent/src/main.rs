@@ -77,6 +77,9 @@ enum Command {
         /// Map output (ROS map_server YAML; PGM and a PNG with the path beside it).
         #[arg(long)]
         map: Option<PathBuf>,
+        /// Tracker and filter settings (TOML, sections [tracker] and [fastslam]).
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// Score a trajectory: against benchmark relations, or a simulator's true trajectory.
     Eval {
@@ -105,8 +108,20 @@ fn main() -> ExitCode {
             skip_bad_lines,
             trajectory,
             map,
+            config,
         } => {
+            let config = match config {
+                Some(path) => match agent::runtime::offline_slam::SlamConfig::load(&path) {
+                    Ok(c) => c,
+                    Err(e) => {
+                        eprintln!("error: {e:#}");
+                        return ExitCode::FAILURE;
+                    }
+                },
+                None => Default::default(),
+            };
             let options = agent::runtime::offline_slam::SlamOptions {
+                config,
                 log,
                 tracker_only,
                 odometry,

@@ -14,6 +14,27 @@ use std::io::{BufReader, BufWriter, Write};
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// The `[tracker]` and `[fastslam]` sections of a SLAM configuration file.
+#[derive(Clone, Debug, Default, serde::Deserialize, serde::Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct SlamConfig {
+    /// Scan matching.
+    pub tracker: TrackerConfig,
+    /// The particle filter.
+    pub fastslam: FastSlamConfig,
+}
+
+impl SlamConfig {
+    /// Reads a configuration file (TOML); errors name the file, line and key.
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let file = path.display().to_string();
+        let source = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the configuration {file}"))?;
+        toml::from_str(&source)
+            .map_err(|e| crate::sense::sim::world::file_error(&file, &source, &e).into())
+    }
+}
+
 /// What to run and where to write it.
 #[derive(Clone, Debug)]
 pub struct SlamOptions {
@@ -37,6 +58,8 @@ pub struct SlamOptions {
     pub map: Option<PathBuf>,
     /// Show a progress bar.
     pub progress: bool,
+    /// Tracker and filter settings (the command-line flags override theirs).
+    pub config: SlamConfig,
 }
 
 /// Figures of a run.
@@ -124,12 +147,12 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     let tracker_config = TrackerConfig {
         use_odometry: options.odometry,
         kind: options.tracker,
-        ..TrackerConfig::default()
+        ..options.config.tracker.clone()
     };
     let mut tracker = Tracker::new(tracker_config);
     let slam_config = FastSlamConfig {
         particles: options.particles.max(1),
-        ..FastSlamConfig::default()
+        ..options.config.fastslam.clone()
     };
     let mut filter = (!options.tracker_only).then(|| FastSlam::new(slam_config.clone()));
     let pool = rayon::ThreadPoolBuilder::new()

@@ -33,10 +33,10 @@ pub struct MotionNoise {
 impl Default for MotionNoise {
     fn default() -> Self {
         Self {
-            translation_per_metre: 0.08,
+            translation_per_metre: 0.2,
             translation_floor: 0.01,
-            rotation_per_radian: 0.08,
-            rotation_per_metre: 0.04,
+            rotation_per_radian: 0.2,
+            rotation_per_metre: 0.2,
             rotation_floor: 0.005,
         }
     }
@@ -229,43 +229,65 @@ fn observe(
     (score, log_likelihood)
 }
 
-/// Hill-climbs the laser pose on the particle's map from `start`.
+/// Occupancy probability of a cell for matching: unknown 0.5, free below, occupied above.
+#[inline]
+fn occupancy(map: &OccupancyGrid, c: (i32, i32)) -> f64 {
+    1.0 / (1.0 + (-f64::from(map.log_odds(c))).exp())
+}
+
+/// Bilinearly interpolated occupancy at `p` and its gradient (per metre).
+fn occupancy_and_gradient(map: &OccupancyGrid, p: DVec2) -> (f64, DVec2) {
+    let res = map.resolution();
+    let g = p / res - DVec2::splat(0.5);
+    let (x0, y0) = (g.x.floor(), g.y.floor());
+    let (fx, fy) = (g.x - x0, g.y - y0);
+    let (ix, iy) = (x0 as i32, y0 as i32);
+    let v00 = occupancy(map, (ix, iy));
+    let v10 = occupancy(map, (ix + 1, iy));
+    let v01 = occupancy(map, (ix, iy + 1));
+    let v11 = occupancy(map, (ix + 1, iy + 1));
+    let value = (1.0 - fy) * ((1.0 - fx) * v00 + fx * v10) + fy * ((1.0 - fx) * v01 + fx * v11);
+    let dx = ((1.0 - fy) * (v10 - v00) + fy * (v11 - v01)) / res;
+    let dy = ((1.0 - fx) * (v01 - v00) + fx * (v11 - v10)) / res;
+    (value, DVec2::new(dx, dy))
+}
+
+/// Refines the laser pose on the particle's own map from `start` by Gauss–Newton on the
+/// interpolated occupancy at the beam endpoints (as Hector SLAM matches scans): sub-cell
+/// accurate, a few iterations. Keeps `start` if the match does not improve the score.
 fn refine(map: &OccupancyGrid, start: Pose2, points: &[DVec2], config: &FastSlamConfig) -> Pose2 {
-    let mut best = start;
-    let mut best_score = observe(map, best, points, config).0;
-    let (mut step_xy, mut step_th) = (config.resolution, 0.02);
-    for _ in 0..4 {
-        let mut improved = true;
-        let mut rounds = 0;
-        while improved && rounds < 8 {
-            improved = false;
-            rounds += 1;
-            let moves = [
-                (step_xy, 0.0, 0.0),
-                (-step_xy, 0.0, 0.0),
-                (0.0, step_xy, 0.0),
-                (0.0, -step_xy, 0.0),
-                (0.0, 0.0, step_th),
-                (0.0, 0.0, -step_th),
-            ];
-            let mut round_best = (best_score, best);
-            for (dx, dy, dth) in moves {
-                let candidate = Pose2::new(best.x + dx, best.y + dy, best.theta + dth);
-                let s = observe(map, candidate, points, config).0;
-                if s > round_best.0 {
-                    round_best = (s, candidate);
-                }
-            }
-            if round_best.0 > best_score {
-                best_score = round_best.0;
-                best = round_best.1;
-                improved = true;
-            }
+    let mut pose = start;
+    for _ in 0..8 {
+        let (s, c) = pose.theta.sin_cos();
+        let mut h = glam::DMat3::ZERO;
+        let mut g = glam::DVec3::ZERO;
+        for p in points {
+            let world = pose.transform_point(*p);
+            let (value, grad) = occupancy_and_gradient(map, world);
+            let d_theta = DVec2::new(-s * p.x - c * p.y, c * p.x - s * p.y);
+            let j = glam::DVec3::new(grad.x, grad.y, grad.dot(d_theta));
+            h += glam::DMat3::from_cols(j * j.x, j * j.y, j * j.z);
+            g += j * (1.0 - value);
         }
-        step_xy /= 2.0;
-        step_th /= 2.0;
+        // A little damping keeps the step sane where the map constrains a direction weakly.
+        h += glam::DMat3::from_diagonal(glam::DVec3::splat(1e-3 * points.len() as f64));
+        if h.determinant().abs() < 1e-12 {
+            break;
+        }
+        let step = h.inverse() * g;
+        let step = glam::DVec3::new(
+            step.x.clamp(-0.1, 0.1),
+            step.y.clamp(-0.1, 0.1),
+            step.z.clamp(-0.1, 0.1),
+        );
+        pose = Pose2::new(pose.x + step.x, pose.y + step.y, pose.theta + step.z);
+        if step.truncate().length() < 1e-4 && step.z.abs() < 1e-4 {
+            break;
+        }
     }
-    best
+    let before = observe(map, start, points, config).0;
+    let after = observe(map, pose, points, config).0;
+    if after >= before { pose } else { start }
 }
 
 impl FastSlam {
