@@ -80,6 +80,9 @@ enum Command {
         /// Tracker and filter settings (TOML, sections [tracker] and [fastslam]).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Stop after this many scans.
+        #[arg(long)]
+        max_scans: Option<usize>,
     },
     /// Score a trajectory: against benchmark relations, or a simulator's true trajectory.
     Eval {
@@ -109,6 +112,7 @@ fn main() -> ExitCode {
             trajectory,
             map,
             config,
+            max_scans,
         } => {
             let config = match config {
                 Some(path) => match agent::runtime::offline_slam::SlamConfig::load(&path) {
@@ -122,6 +126,7 @@ fn main() -> ExitCode {
             };
             let options = agent::runtime::offline_slam::SlamOptions {
                 config,
+                max_scans,
                 log,
                 tracker_only,
                 odometry,

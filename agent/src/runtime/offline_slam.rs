@@ -60,6 +60,8 @@ pub struct SlamOptions {
     pub progress: bool,
     /// Tracker and filter settings (the command-line flags override theirs).
     pub config: SlamConfig,
+    /// Stop after this many scans (a slice of a long log).
+    pub max_scans: Option<usize>,
 }
 
 /// Figures of a run.
@@ -168,6 +170,9 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     let (mut first_time, mut last_time) = (None, 0.0);
     let mut last_odometry: Option<Pose2> = None;
     for record in reader.by_ref() {
+        if options.max_scans.is_some_and(|n| stamps.len() >= n) {
+            break;
+        }
         let record = record?;
         let laser = match record {
             CarmenRecord::Laser(l) if l.kind != LaserKind::Rear => l,

@@ -139,6 +139,7 @@ struct Particle {
 }
 
 /// The particle filter.
+#[derive(Clone)]
 pub struct FastSlam {
     config: FastSlamConfig,
     particles: Vec<Particle>,

@@ -1,0 +1,181 @@
+//! Tracking and FastSLAM end to end: on simulated runs with ground truth, and on a slice of the
+//! real Intel log with its relations.
+
+mod common;
+
+use agent::eval::{absolute_error, read_relations, read_trajectory, relation_error};
+use agent::geom::Pose2;
+use agent::runtime::offline_slam::{SlamConfig, SlamOptions, run};
+use agent::runtime::sim_recording::{SimRunOptions, record};
+use agent::sense::SensorEvent;
+use agent::sense::sim::world::load_world;
+use agent::sense::sim::{SimConfig, Simulator};
+use agent::slam::fastslam::{FastSlam, FastSlamConfig};
+use agent::track::{Tracker, TrackerConfig, TrackerKind};
+use std::path::{Path, PathBuf};
+
+fn quiet_sim(world: &str, seed: u64) -> Simulator {
+    let mut config = SimConfig::default();
+    config.rgbd.enabled = false;
+    config.thermal.enabled = false;
+    let world = load_world(world, &config.robot).unwrap();
+    Simulator::new(world, config, seed)
+}
+
+#[test]
+fn tracking_round_the_maze_island_closes_the_loop() {
+    // The maze route starts by driving once round the island (about 18 m, back to its start).
+    let mut sim = quiet_sim("maze", 4);
+    let mut tracker = Tracker::new(TrackerConfig {
+        beam_step: 3,
+        ..TrackerConfig::default()
+    });
+    let start = sim.robot().pose2();
+    let mut last = None;
+    while sim.time() < 62.0 {
+        let event = sim.next_event();
+        if let SensorEvent::Laser(scan) = &event.sensor {
+            let update = tracker.track(scan, Pose2::new(0.12, 0.0, 0.0), None, None);
+            last = Some((update.pose, event.truth.robot.to_pose2()));
+        }
+    }
+    let (estimate, truth) = last.unwrap();
+    let truth = start.inverse().compose(&truth);
+    let error = (estimate.position() - truth.position()).length();
+    assert!(
+        sim.robot().distance() > 15.0,
+        "drove {} m",
+        sim.robot().distance()
+    );
+    assert!(
+        error < 0.25,
+        "after the loop: {estimate:?} vs {truth:?} ({error} m)"
+    );
+}
+
+#[test]
+fn copy_on_write_maps_share_what_particles_have_in_common() {
+    let mut sim = quiet_sim("arena", 2);
+    // Short beams: each update writes a few tiles of a map that keeps growing, as in a building
+    // much larger than the laser's reach.
+    let config = FastSlamConfig {
+        particles: 100,
+        max_range: 3.0,
+        ..FastSlamConfig::default()
+    };
+    let mut filter = FastSlam::new(config);
+    let mut tracker = Tracker::new(TrackerConfig {
+        beam_step: 3,
+        ..TrackerConfig::default()
+    });
+    let mut index = 0;
+    while sim.time() < 70.0 {
+        if let SensorEvent::Laser(scan) = sim.next_event().sensor {
+            let update = tracker.track(&scan, Pose2::new(0.12, 0.0, 0.0), None, None);
+            filter.process(index, &scan, Pose2::new(0.12, 0.0, 0.0), update.increment);
+            index += 1;
+        }
+    }
+    assert!(filter.updates() > 10, "{} updates", filter.updates());
+    let one_map = filter.best_map().tile_count()
+        * std::mem::size_of::<f32>()
+        * agent::slam::grid::TILE
+        * agent::slam::grid::TILE;
+    let all = filter.distinct_tile_bytes();
+    assert!(
+        all < 100 * one_map / 2,
+        "100 particles hold {all} bytes of tiles; one map is {one_map}"
+    );
+}
+
+fn sim_log(dir: &Path, seconds: f64) -> PathBuf {
+    record(&SimRunOptions {
+        world: "maze".to_string(),
+        config: None,
+        duration: seconds,
+        seed: 5,
+        out: dir.to_path_buf(),
+        realtime: false,
+        rgbd_every: Some(0.0),
+        progress: false,
+    })
+    .unwrap();
+    dir.join("laser.clf")
+}
+
+fn slam_options(log: PathBuf, dir: &Path, tracker_only: bool) -> SlamOptions {
+    let mut config = SlamConfig::default();
+    config.tracker.beam_step = 3;
+    SlamOptions {
+        log,
+        tracker_only,
+        odometry: false,
+        tracker: TrackerKind::OgMbicp,
+        particles: 10,
+        threads: 2,
+        skip_bad_lines: false,
+        trajectory: dir.join("trajectory.txt"),
+        map: Some(dir.join("map.yaml")),
+        progress: false,
+        config,
+        max_scans: None,
+    }
+}
+
+#[test]
+fn agent_slam_on_a_simulated_log_follows_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = sim_log(dir.path(), 30.0);
+    let truth = read_trajectory(&dir.path().join("truth.txt")).unwrap();
+    for tracker_only in [true, false] {
+        let summary = run(&slam_options(log.clone(), dir.path(), tracker_only)).unwrap();
+        assert_eq!(summary.scans, truth.poses.len());
+        let estimate = read_trajectory(&dir.path().join("trajectory.txt")).unwrap();
+        assert_eq!(estimate.poses.len(), truth.poses.len());
+        let (error, matched) = absolute_error(&estimate, &truth).unwrap();
+        assert_eq!(matched, truth.poses.len());
+        assert!(error.mean < 0.15, "tracker only {tracker_only}: {error:?}");
+        let map = image::open(dir.path().join("map.pgm")).unwrap().to_luma8();
+        let occupied = map.pixels().filter(|p| p.0[0] == 0).count();
+        assert!(occupied > 500, "{occupied} occupied cells");
+    }
+}
+
+fn shared_data(relative: &str) -> PathBuf {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data")
+        .join(relative);
+    assert!(
+        path.exists(),
+        "missing real data {}: the tests need ../shared/data beside the repository",
+        path.display()
+    );
+    path
+}
+
+#[test]
+fn tracking_a_slice_of_the_intel_log_is_locally_accurate() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = slam_options(shared_data("intel/intel.clf"), dir.path(), true);
+    options.config.tracker.beam_step = 1;
+    options.max_scans = Some(2500);
+    options.map = None;
+    let summary = run(&options).unwrap();
+    assert_eq!(summary.scans, 2500);
+    let estimate = read_trajectory(&options.trajectory).unwrap();
+    // The tracker alone drifts over long loops; between scans less than 10 s apart it must be
+    // accurate (published plain scan matching: 0.22 m over all relations).
+    let relations: Vec<_> = read_relations(&shared_data("intel/intel.relations"))
+        .unwrap()
+        .into_iter()
+        .filter(|r| (r.t2 - r.t1).abs() < 10.0)
+        .collect();
+    let error = relation_error(&estimate, &relations);
+    assert!(
+        error.matched > 200,
+        "{} relations in the slice",
+        error.matched
+    );
+    assert!(error.translation.mean < 0.06, "{:?}", error.translation);
+    assert!(error.rotation_deg.mean < 1.2, "{:?}", error.rotation_deg);
+}
