@@ -230,41 +230,47 @@ fn observe(
     (score, log_likelihood)
 }
 
-/// Occupancy probability of a cell for matching: unknown 0.5, free below, occupied above.
+/// Occupancy probability for matching of the `level`×`level` block of cells at block index `c`
+/// (the most occupied cell of the block): unknown 0.5, free below, occupied above.
 #[inline]
-fn occupancy(map: &OccupancyGrid, c: (i32, i32)) -> f64 {
-    1.0 / (1.0 + (-f64::from(map.log_odds(c))).exp())
+fn occupancy(map: &OccupancyGrid, c: (i32, i32), level: i32) -> f64 {
+    let mut l = f32::NEG_INFINITY;
+    for dy in 0..level {
+        for dx in 0..level {
+            l = l.max(map.log_odds((c.0 * level + dx, c.1 * level + dy)));
+        }
+    }
+    1.0 / (1.0 + (-f64::from(l)).exp())
 }
 
-/// Bilinearly interpolated occupancy at `p` and its gradient (per metre).
-fn occupancy_and_gradient(map: &OccupancyGrid, p: DVec2) -> (f64, DVec2) {
-    let res = map.resolution();
+/// Bilinearly interpolated occupancy at `p` on the map coarsened by `level`, and its gradient.
+fn occupancy_and_gradient(map: &OccupancyGrid, p: DVec2, level: i32) -> (f64, DVec2) {
+    let res = map.resolution() * f64::from(level);
     let g = p / res - DVec2::splat(0.5);
     let (x0, y0) = (g.x.floor(), g.y.floor());
     let (fx, fy) = (g.x - x0, g.y - y0);
     let (ix, iy) = (x0 as i32, y0 as i32);
-    let v00 = occupancy(map, (ix, iy));
-    let v10 = occupancy(map, (ix + 1, iy));
-    let v01 = occupancy(map, (ix, iy + 1));
-    let v11 = occupancy(map, (ix + 1, iy + 1));
+    let v00 = occupancy(map, (ix, iy), level);
+    let v10 = occupancy(map, (ix + 1, iy), level);
+    let v01 = occupancy(map, (ix, iy + 1), level);
+    let v11 = occupancy(map, (ix + 1, iy + 1), level);
     let value = (1.0 - fy) * ((1.0 - fx) * v00 + fx * v10) + fy * ((1.0 - fx) * v01 + fx * v11);
     let dx = ((1.0 - fy) * (v10 - v00) + fy * (v11 - v01)) / res;
     let dy = ((1.0 - fx) * (v01 - v00) + fx * (v11 - v10)) / res;
     (value, DVec2::new(dx, dy))
 }
 
-/// Refines the laser pose on the particle's own map from `start` by Gauss–Newton on the
-/// interpolated occupancy at the beam endpoints (as Hector SLAM matches scans): sub-cell
-/// accurate, a few iterations. Keeps `start` if the match does not improve the score.
-fn refine(map: &OccupancyGrid, start: Pose2, points: &[DVec2], config: &FastSlamConfig) -> Pose2 {
+/// Gauss–Newton on the interpolated occupancy at the beam endpoints, at one map level.
+fn gauss_newton(map: &OccupancyGrid, start: Pose2, points: &[DVec2], level: i32) -> Pose2 {
     let mut pose = start;
-    for _ in 0..8 {
+    let limit = 0.05 * f64::from(level) * 2.0;
+    for _ in 0..6 {
         let (s, c) = pose.theta.sin_cos();
         let mut h = glam::DMat3::ZERO;
         let mut g = glam::DVec3::ZERO;
         for p in points {
             let world = pose.transform_point(*p);
-            let (value, grad) = occupancy_and_gradient(map, world);
+            let (value, grad) = occupancy_and_gradient(map, world, level);
             let d_theta = DVec2::new(-s * p.x - c * p.y, c * p.x - s * p.y);
             let j = glam::DVec3::new(grad.x, grad.y, grad.dot(d_theta));
             h += glam::DMat3::from_cols(j * j.x, j * j.y, j * j.z);
@@ -277,14 +283,25 @@ fn refine(map: &OccupancyGrid, start: Pose2, points: &[DVec2], config: &FastSlam
         }
         let step = h.inverse() * g;
         let step = glam::DVec3::new(
-            step.x.clamp(-0.1, 0.1),
-            step.y.clamp(-0.1, 0.1),
-            step.z.clamp(-0.1, 0.1),
+            step.x.clamp(-limit, limit),
+            step.y.clamp(-limit, limit),
+            step.z.clamp(-limit, limit),
         );
         pose = Pose2::new(pose.x + step.x, pose.y + step.y, pose.theta + step.z);
         if step.truncate().length() < 1e-4 && step.z.abs() < 1e-4 {
             break;
         }
+    }
+    pose
+}
+
+/// Refines the laser pose on the particle's own map from `start` (as Hector SLAM matches scans):
+/// coarse to fine over map levels, so that a particle that has drifted a few cells is still
+/// pulled in, then sub-cell accurate. Keeps `start` if the match does not improve the score.
+fn refine(map: &OccupancyGrid, start: Pose2, points: &[DVec2], config: &FastSlamConfig) -> Pose2 {
+    let mut pose = start;
+    for level in [4, 2, 1] {
+        pose = gauss_newton(map, pose, points, level);
     }
     let before = observe(map, start, points, config).0;
     let after = observe(map, pose, points, config).0;

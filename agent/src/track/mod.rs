@@ -231,10 +231,30 @@ impl Tracker {
             };
         }
         let result = match c.kind {
-            TrackerKind::OgMbicp => self
-                .local
-                .match_scan(&points, guess.compose(&mount))
-                .map(|(laser, q)| (laser.compose(&mount.inverse()), q)),
+            TrackerKind::OgMbicp => {
+                // Two starting guesses: the motion prior, and standing still (robots stop and
+                // start abruptly, where a constant-velocity prior is furthest off). The match
+                // that explains more of the scan wins.
+                let moving = self.local.match_scan(&points, guess.compose(&mount));
+                let still = if prior.position().length() > 1e-3 || prior.theta.abs() > 1e-3 {
+                    self.local.match_scan(&points, self.pose.compose(&mount))
+                } else {
+                    Err(MatchError::Degenerate)
+                };
+                // Standing still must explain clearly more: in a corridor both guesses fit the
+                // walls equally, and the prior is then the better judge along it.
+                let better = |a: &MatchQuality, b: &MatchQuality| {
+                    a.associations as f64 > 1.05 * b.associations as f64
+                        && a.mean_residual < b.mean_residual
+                };
+                let best = match (moving, still) {
+                    (Ok(m), Ok(s)) => Ok(if better(&s.1, &m.1) { s } else { m }),
+                    (Ok(m), Err(_)) => Ok(m),
+                    (Err(_), Ok(s)) => Ok(s),
+                    (Err(e), Err(_)) => Err(e),
+                };
+                best.map(|(laser, q)| (laser.compose(&mount.inverse()), q))
+            }
             TrackerKind::Mbicp => {
                 let (reference, at) = self.reference.as_ref().expect("started");
                 // The new laser frame in the reference laser frame.
