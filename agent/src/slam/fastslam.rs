@@ -150,8 +150,9 @@ pub struct FastSlam {
     log_odds: LogOdds,
 }
 
-/// Integrates a scan taken from `laser` into `grid`: hits for returns within `max_range`, free
-/// space only up to `max_range` for longer returns, nothing for beams without a return.
+/// Integrates a scan taken from `laser` into `grid`: returns within `max_range` clear the cells
+/// they cross and mark the cell they end in. Longer returns and beams without a return are left
+/// out: many lasers report "no return" as a long range, which would clear real walls.
 pub fn integrate_scan(
     grid: &mut OccupancyGrid,
     scan: &LaserScan,
@@ -169,8 +170,6 @@ pub fn integrate_scan(
         let dir = DVec2::new(a.cos(), a.sin());
         if r < max_range {
             grid.integrate_beam(origin, origin + dir * r, true, model);
-        } else {
-            grid.integrate_beam(origin, origin + dir * max_range, false, model);
         }
     }
 }

@@ -121,6 +121,9 @@ pub struct TrackerConfig {
     pub max_correction_angle: f64,
     /// Failed matches in a row after which the local map is started afresh.
     pub max_failures: usize,
+    /// Also match from "standing still" when the motion prior is not zero, and keep that match
+    /// where it clearly explains more of the scan.
+    pub try_standing_still: bool,
     /// Scan-to-scan matcher settings.
     pub mbicp: MbicpConfig,
     /// Scan-to-grid matcher settings.
@@ -139,6 +142,7 @@ impl Default for TrackerConfig {
             max_correction: 0.3,
             max_correction_angle: 0.5,
             max_failures: 5,
+            try_standing_still: true,
             mbicp: MbicpConfig::default(),
             ogmbicp: OgMbicpConfig::default(),
         }
@@ -236,7 +240,9 @@ impl Tracker {
                 // start abruptly, where a constant-velocity prior is furthest off). The match
                 // that explains more of the scan wins.
                 let moving = self.local.match_scan(&points, guess.compose(&mount));
-                let still = if prior.position().length() > 1e-3 || prior.theta.abs() > 1e-3 {
+                let still = if c.try_standing_still
+                    && (prior.position().length() > 1e-3 || prior.theta.abs() > 1e-3)
+                {
                     self.local.match_scan(&points, self.pose.compose(&mount))
                 } else {
                     Err(MatchError::Degenerate)
