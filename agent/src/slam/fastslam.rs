@@ -151,8 +151,9 @@ pub struct FastSlam {
 }
 
 /// Integrates a scan taken from `laser` into `grid`: returns within `max_range` clear the cells
-/// they cross and mark the cell they end in. Longer returns and beams without a return are left
-/// out: many lasers report "no return" as a long range, which would clear real walls.
+/// they cross and mark the cell they end in; longer returns clear up to `max_range` (the space
+/// before a far wall is free); beams without a return (at or beyond the scan's `range_max`)
+/// are left out.
 pub fn integrate_scan(
     grid: &mut OccupancyGrid,
     scan: &LaserScan,
@@ -170,6 +171,8 @@ pub fn integrate_scan(
         let dir = DVec2::new(a.cos(), a.sin());
         if r < max_range {
             grid.integrate_beam(origin, origin + dir * r, true, model);
+        } else {
+            grid.integrate_beam(origin, origin + dir * max_range, false, model);
         }
     }
 }

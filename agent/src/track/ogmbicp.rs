@@ -34,6 +34,9 @@ pub struct OgMbicpConfig {
     pub search_cells: i32,
     /// Best-ranked cells whose points are examined.
     pub candidate_cells: usize,
+    /// Rank candidate cells by distance divided by observation count (crosbot) rather than by
+    /// distance alone.
+    pub rank_by_observations: bool,
     /// Cells seen fewer times are ignored.
     pub min_cell_count: u32,
     /// Cap of the observation count.
@@ -66,6 +69,7 @@ impl Default for OgMbicpConfig {
             max_align_distance: 0.3,
             search_cells: 3,
             candidate_cells: 4,
+            rank_by_observations: true,
             min_cell_count: 3,
             max_observations: 1000,
             life_ratio: 3.0,
@@ -232,9 +236,10 @@ impl LocalMap {
                             (f64::from(tag.0) + 0.5) * c.cell_size,
                             (f64::from(tag.1) + 0.5) * c.cell_size,
                         );
-                        let h = distance_squared(rel, centre - origin, l)
-                            * f64::from(c.max_observations)
-                            / f64::from(cell.observations);
+                        let mut h = distance_squared(rel, centre - origin, l);
+                        if c.rank_by_observations {
+                            h *= f64::from(c.max_observations) / f64::from(cell.observations);
+                        }
                         ranked.push((h, tag));
                     }
                 }
