@@ -2,7 +2,10 @@
 //! polyline under the MBICP metric (within an angular window), trim the worst, solve the 3×3
 //! least-squares step in closed form, repeat until the step vanishes.
 
-use super::metric::{Pair, accelerate, distance_squared, least_squares_step, nearest_on_segment};
+use super::metric::{
+    Pair, accelerate, distance_squared, least_squares_step, nearest_on_segment,
+    translation_conditioning,
+};
 use super::points::ScanPoints;
 use super::{MatchError, MatchQuality};
 use crate::geom::Pose2;
@@ -122,7 +125,12 @@ pub fn match_scans(
         pairs.extend(scored.iter().take(keep).map(|(_, p)| *p));
         let raw = least_squares_step(&pairs).ok_or(MatchError::Degenerate)?;
         let (x, y, th) = raw;
-        let (ax, ay, ath) = accelerate(raw, previous, config.l);
+        // Never extrapolate along a direction the scan hardly constrains (a corridor).
+        let (ax, ay, ath) = if translation_conditioning(&pairs) > 0.05 {
+            accelerate(raw, previous, config.l)
+        } else {
+            raw
+        };
         previous = Some(raw);
         estimate = Pose2::new(ax, ay, ath).compose(&estimate);
         let small = x.abs() < config.converged_step

@@ -92,6 +92,26 @@ pub fn least_squares_step(pairs: &[Pair]) -> Option<(f64, f64, f64)> {
     Some((q.x, q.y, q.z))
 }
 
+/// How well the associations pin down translation: the ratio of the smaller to the larger
+/// eigenvalue of the system's translational block (near 0 in a featureless corridor).
+pub fn translation_conditioning(pairs: &[Pair]) -> f64 {
+    let (mut a11, mut a12, mut a22) = (0.0, 0.0, 0.0);
+    for pair in pairs {
+        let r = pair.reference;
+        let k = r.length_squared() + pair.l * pair.l;
+        a11 += pair.weight * (1.0 - r.y * r.y / k);
+        a12 += pair.weight * (r.x * r.y / k);
+        a22 += pair.weight * (1.0 - r.x * r.x / k);
+    }
+    let mean = (a11 + a22) / 2.0;
+    let spread = (((a11 - a22) / 2.0).powi(2) + a12 * a12).sqrt();
+    if mean + spread <= 0.0 {
+        0.0
+    } else {
+        ((mean - spread) / (mean + spread)).max(0.0)
+    }
+}
+
 /// Accelerates a slowly converging iteration (Besl and McKay's accelerated ICP): when a step
 /// points the way the previous one did and is shorter, the remaining steps form a geometric
 /// series, so jump to its sum. Plain ICP creeps along walls at a steady ratio; stopping it when

@@ -4,7 +4,10 @@
 //! outlives transient returns. The grid is toroidal: a cell is addressed by its world index
 //! modulo the window and tagged with that index, so the window follows the robot without copying.
 
-use super::metric::{Pair, accelerate, distance_squared, least_squares_step, nearest_on_segment};
+use super::metric::{
+    Pair, accelerate, distance_squared, least_squares_step, nearest_on_segment,
+    translation_conditioning,
+};
 use super::points::ScanPoints;
 use super::{MatchError, MatchQuality};
 use crate::geom::Pose2;
@@ -291,7 +294,13 @@ impl LocalMap {
             let pairs: Vec<Pair> = scored.iter().take(keep).map(|(_, p)| *p).collect();
             let raw = least_squares_step(&pairs).ok_or(MatchError::Degenerate)?;
             let (x, y, th) = raw;
-            let (ax, ay, ath) = accelerate(raw, previous, c.l);
+            // Never extrapolate along a direction the scan hardly constrains: in a corridor that
+            // would run away along it.
+            let (ax, ay, ath) = if translation_conditioning(&pairs) > 0.05 {
+                accelerate(raw, previous, c.l)
+            } else {
+                raw
+            };
             previous = Some(raw);
             // The step rotates about the laser's origin: move the origin, turn the heading.
             estimate = Pose2::new(origin.x + ax, origin.y + ay, estimate.theta + ath);
