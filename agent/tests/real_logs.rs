@@ -3,20 +3,9 @@
 use agent::sense::carmen::{CarmenReader, CarmenRecord};
 use std::fs::File;
 use std::io::BufReader;
-use std::path::PathBuf;
+mod common;
 
-/// A file under the shared data folder beside the repository, or a loud failure naming it.
-fn shared_data(relative: &str) -> PathBuf {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data")
-        .join(relative);
-    assert!(
-        path.exists(),
-        "missing real data {}: the tests need ../shared/data beside the repository (see its README)",
-        path.display()
-    );
-    path
-}
+use common::shared_data;
 
 fn count(relative: &str) -> (usize, usize, usize, f64) {
     let path = shared_data(relative);

@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::shared_data;
+
 use agent::eval::{absolute_error, read_relations, read_trajectory, relation_error};
 use agent::geom::Pose2;
 use agent::runtime::offline_slam::{SlamConfig, SlamOptions, run};
@@ -139,18 +141,6 @@ fn agent_slam_on_a_simulated_log_follows_the_truth() {
         let occupied = map.pixels().filter(|p| p.0[0] == 0).count();
         assert!(occupied > 500, "{occupied} occupied cells");
     }
-}
-
-fn shared_data(relative: &str) -> PathBuf {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data")
-        .join(relative);
-    assert!(
-        path.exists(),
-        "missing real data {}: the tests need ../shared/data beside the repository",
-        path.display()
-    );
-    path
 }
 
 #[test]

@@ -138,20 +138,7 @@ pub fn match_scans(
             && th.abs() < config.converged_step;
         converged = if small { converged + 1 } else { 0 };
         if converged >= config.converged_iterations {
-            let residual = pairs
-                .iter()
-                .map(|p| p.new.distance(p.reference))
-                .sum::<f64>()
-                / pairs.len() as f64;
-            return Ok((
-                estimate,
-                MatchQuality {
-                    iterations: iteration,
-                    associations: pairs.len(),
-                    points: new.len(),
-                    mean_residual: residual,
-                },
-            ));
+            return Ok((estimate, MatchQuality::of(&pairs, iteration, new.len())));
         }
     }
     Err(MatchError::NotConverged(config.max_iterations))

@@ -30,6 +30,23 @@ pub struct MatchQuality {
     pub mean_residual: f64,
 }
 
+impl MatchQuality {
+    /// The quality of a finished match from its final associations.
+    pub fn of(pairs: &[metric::Pair], iterations: usize, points: usize) -> Self {
+        let residual = pairs
+            .iter()
+            .map(|p| p.new.distance(p.reference))
+            .sum::<f64>()
+            / pairs.len().max(1) as f64;
+        Self {
+            iterations,
+            associations: pairs.len(),
+            points,
+            mean_residual: residual,
+        }
+    }
+}
+
 /// Why a match failed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum MatchError {

@@ -309,20 +309,7 @@ impl LocalMap {
                 && y.abs() < c.converged_step
                 && th.abs() < c.converged_step
             {
-                let residual = pairs
-                    .iter()
-                    .map(|p| p.new.distance(p.reference))
-                    .sum::<f64>()
-                    / pairs.len() as f64;
-                return Ok((
-                    estimate,
-                    MatchQuality {
-                        iterations: iteration,
-                        associations: pairs.len(),
-                        points: scan.len(),
-                        mean_residual: residual,
-                    },
-                ));
+                return Ok((estimate, MatchQuality::of(&pairs, iteration, scan.len())));
             }
         }
         Err(MatchError::NotConverged(c.max_iterations))

@@ -64,3 +64,16 @@ pub fn run_until(sim: &mut Simulator, time: f64) {
         sim.next_event();
     }
 }
+
+/// A file under the shared data folder beside the repository, or a loud failure naming it.
+pub fn shared_data(relative: &str) -> std::path::PathBuf {
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data")
+        .join(relative);
+    assert!(
+        path.exists(),
+        "missing real data {}: the tests need ../shared/data beside the repository (see its README)",
+        path.display()
+    );
+    path
+}
