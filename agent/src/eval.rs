@@ -12,11 +12,12 @@ pub struct Trajectory {
     pub poses: Vec<(f64, Pose2)>,
 }
 
-/// Reads `timestamp x y theta` lines (comments with `#`).
-pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
+/// Reads a text file of rows of `columns` numbers (`#` comments, blank lines skipped); an error
+/// names the line and the expected layout.
+fn read_rows(path: &Path, what: &str, columns: usize, layout: &str) -> Result<Vec<Vec<f64>>> {
     let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read trajectory {}", path.display()))?;
-    let mut poses = Vec::new();
+        .with_context(|| format!("cannot read {what} {}", path.display()))?;
+    let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
@@ -27,17 +28,28 @@ pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
             .map(str::parse)
             .collect::<Result<_, _>>()
             .ok()
-            .filter(|v: &Vec<f64>| v.len() == 4 && v.iter().all(|x| x.is_finite()))
+            .filter(|v: &Vec<f64>| v.len() == columns && v.iter().all(|x| x.is_finite()))
             .with_context(|| {
                 format!(
-                    "{}:{}: expected `timestamp x y theta`, found `{line}`",
+                    "{}:{}: expected `{layout}`, found `{line}`",
                     path.display(),
                     i + 1
                 )
             })?;
-        poses.push((values[0], Pose2::new(values[1], values[2], values[3])));
+        rows.push(values);
     }
-    Ok(Trajectory { poses })
+    Ok(rows)
+}
+
+/// Reads `timestamp x y theta` lines (comments with `#`).
+pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
+    let rows = read_rows(path, "trajectory", 4, "timestamp x y theta")?;
+    Ok(Trajectory {
+        poses: rows
+            .into_iter()
+            .map(|v| (v[0], Pose2::new(v[1], v[2], v[3])))
+            .collect(),
+    })
 }
 
 /// One ground-truth relation: the motion from the pose at `t1` to the pose at `t2`.
@@ -53,34 +65,15 @@ pub struct Relation {
 
 /// Reads a `.relations` file: `t1 t2 dx dy dz droll dpitch dyaw` per line.
 pub fn read_relations(path: &Path) -> Result<Vec<Relation>> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read relations {}", path.display()))?;
-    let mut relations = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let v: Vec<f64> = line
-            .split_whitespace()
-            .map(str::parse)
-            .collect::<Result<_, _>>()
-            .ok()
-            .filter(|v: &Vec<f64>| v.len() == 8 && v.iter().all(|x| x.is_finite()))
-            .with_context(|| {
-                format!(
-                    "{}:{}: expected `t1 t2 dx dy dz droll dpitch dyaw`",
-                    path.display(),
-                    i + 1
-                )
-            })?;
-        relations.push(Relation {
+    let rows = read_rows(path, "relations", 8, "t1 t2 dx dy dz droll dpitch dyaw")?;
+    Ok(rows
+        .into_iter()
+        .map(|v| Relation {
             t1: v[0],
             t2: v[1],
             motion: Pose2::new(v[2], v[3], v[7]),
-        });
-    }
-    Ok(relations)
+        })
+        .collect())
 }
 
 /// Mean and standard deviation of a set of errors.
@@ -181,6 +174,23 @@ pub fn absolute_error(estimate: &Trajectory, truth: &Trajectory) -> Result<(Spre
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_malformed_line_names_its_file_and_line() {
+        let dir = std::env::temp_dir().join(format!("eval-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.txt");
+        std::fs::write(&path, "# header\n1.0 0 0 0\n2.0 0 zero 0\n").unwrap();
+        let err = read_trajectory(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("t.txt:3:") && err.contains("timestamp x y theta"),
+            "{err}"
+        );
+        std::fs::write(&path, "1 2 3 4 5 6 7\n").unwrap();
+        let err = read_relations(&path).unwrap_err().to_string();
+        assert!(err.contains("t.txt:1:") && err.contains("dyaw"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_perfect_trajectory_scores_zero_and_a_bent_one_does_not() {

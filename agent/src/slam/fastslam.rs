@@ -475,18 +475,22 @@ impl FastSlam {
         self.resample_if_needed();
     }
 
-    /// Effective number of particles from the normalised weights.
-    pub fn effective_particles(&self) -> f64 {
+    /// Particle weights relative to the largest (in (0, 1]), from the log weights.
+    fn relative_weights(&self) -> Vec<f64> {
         let max = self
             .particles
             .iter()
             .map(|p| p.log_weight)
             .fold(f64::NEG_INFINITY, f64::max);
-        let w: Vec<f64> = self
-            .particles
+        self.particles
             .iter()
             .map(|p| (p.log_weight - max).exp())
-            .collect();
+            .collect()
+    }
+
+    /// Effective number of particles from the normalised weights.
+    pub fn effective_particles(&self) -> f64 {
+        let w = self.relative_weights();
         let sum: f64 = w.iter().sum();
         1.0 / w.iter().map(|x| (x / sum).powi(2)).sum::<f64>()
     }
@@ -497,16 +501,7 @@ impl FastSlam {
             return;
         }
         self.resamplings += 1;
-        let max = self
-            .particles
-            .iter()
-            .map(|p| p.log_weight)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let weights: Vec<f64> = self
-            .particles
-            .iter()
-            .map(|p| (p.log_weight - max).exp())
-            .collect();
+        let weights = self.relative_weights();
         let total: f64 = weights.iter().sum();
         // Low-variance (systematic) resampling: one random offset, N evenly spaced pointers.
         let mut rng = Rng::new(self.config.seed ^ self.updates as u64, "resampling");
