@@ -83,6 +83,12 @@ enum Command {
         /// Stop after this many scans.
         #[arg(long)]
         max_scans: Option<usize>,
+        /// Start from a saved map (map_server YAML, e.g. an earlier run's --map).
+        #[arg(long)]
+        prior_map: Option<PathBuf>,
+        /// Localise on the prior map and never change it.
+        #[arg(long, requires = "prior_map")]
+        localize: bool,
     },
     /// Score a trajectory: against benchmark relations, or a simulator's true trajectory.
     Eval {
@@ -113,6 +119,8 @@ fn main() -> ExitCode {
             map,
             config,
             max_scans,
+            prior_map,
+            localize,
         } => {
             let config = match config {
                 Some(path) => match agent::runtime::offline_slam::SlamConfig::load(&path) {
@@ -127,6 +135,8 @@ fn main() -> ExitCode {
             let options = agent::runtime::offline_slam::SlamOptions {
                 config,
                 max_scans,
+                prior_map,
+                localize,
                 log,
                 tracker_only,
                 odometry,

@@ -121,6 +121,8 @@ fn slam_options(log: PathBuf, dir: &Path, tracker_only: bool) -> SlamOptions {
         progress: false,
         config,
         max_scans: None,
+        prior_map: None,
+        localize: false,
     }
 }
 
@@ -168,4 +170,27 @@ fn tracking_a_slice_of_the_intel_log_is_locally_accurate() {
     );
     assert!(error.translation.mean < 0.06, "{:?}", error.translation);
     assert!(error.rotation_deg.mean < 1.2, "{:?}", error.rotation_deg);
+}
+
+#[test]
+fn localising_on_a_saved_map_follows_the_truth_and_leaves_the_map_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = sim_log(dir.path(), 30.0);
+    // Build a map, then localise the same run on it.
+    run(&slam_options(log.clone(), dir.path(), false)).unwrap();
+    let before = std::fs::read(dir.path().join("map.pgm")).unwrap();
+    let mut options = slam_options(log, dir.path(), false);
+    options.prior_map = Some(dir.path().join("map.yaml"));
+    options.localize = true;
+    options.map = Some(dir.path().join("localised.yaml"));
+    run(&options).unwrap();
+    let truth = read_trajectory(&dir.path().join("truth.txt")).unwrap();
+    let estimate = read_trajectory(&options.trajectory).unwrap();
+    let (error, _) = absolute_error(&estimate, &truth).unwrap();
+    assert!(error.mean < 0.15, "{error:?}");
+    // The map written after localisation is the prior map, unchanged.
+    let after = std::fs::read(dir.path().join("localised.pgm")).unwrap();
+    assert_eq!(before.len(), after.len());
+    let differing = before.iter().zip(&after).filter(|(a, b)| a != b).count();
+    assert!(differing < before.len() / 100, "{differing} bytes changed");
 }

@@ -62,6 +62,10 @@ pub struct SlamOptions {
     pub config: SlamConfig,
     /// Stop after this many scans (a slice of a long log).
     pub max_scans: Option<usize>,
+    /// Start from this saved map (map_server YAML) instead of nothing.
+    pub prior_map: Option<PathBuf>,
+    /// Localise on the prior map without changing it.
+    pub localize: bool,
 }
 
 /// Figures of a run.
@@ -156,7 +160,32 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
         particles: options.particles.max(1),
         ..options.config.fastslam.clone()
     };
-    let mut filter = (!options.tracker_only).then(|| FastSlam::new(slam_config.clone()));
+    anyhow::ensure!(
+        !options.localize || options.prior_map.is_some(),
+        "--localize needs a map to localise on (--prior-map M.yaml)"
+    );
+    let mut filter = if options.tracker_only {
+        None
+    } else if let Some(path) = &options.prior_map {
+        let map = crate::sense::sim::world::read_map_server(path)?;
+        anyhow::ensure!(
+            map.origin.theta.abs() < 1e-9,
+            "{}: a map origin turned by {} rad is not supported; the map must be axis-aligned",
+            path.display(),
+            map.origin.theta
+        );
+        let config = FastSlamConfig {
+            update_map: !options.localize,
+            resolution: map.resolution,
+            ..slam_config.clone()
+        };
+        Some(FastSlam::with_map(
+            config,
+            OccupancyGrid::from_map_server(&map, 4.0),
+        ))
+    } else {
+        Some(FastSlam::new(slam_config.clone()))
+    };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.threads)
         .build()

@@ -238,6 +238,31 @@ impl OccupancyGrid {
         bounds
     }
 
+    /// A grid from a ROS map_server map (occupied cells strongly occupied, free strongly free,
+    /// unknown left at 0), for localisation on a saved map. The map must be axis-aligned.
+    pub fn from_map_server(map: &crate::sense::sim::world::MapServerMap, strength: f32) -> Self {
+        let mut grid = Self::new(map.resolution);
+        let offset = (
+            (map.origin.x / map.resolution).round() as i32,
+            (map.origin.y / map.resolution).round() as i32,
+        );
+        for row in 0..map.height {
+            for col in 0..map.width {
+                let delta = match map.cell(col, row) {
+                    Some(true) => strength,
+                    Some(false) => -strength,
+                    None => continue,
+                };
+                grid.add(
+                    (offset.0 + col as i32, offset.1 + row as i32),
+                    delta,
+                    strength,
+                );
+            }
+        }
+        grid
+    }
+
     /// Writes the map as a ROS map_server PGM + YAML pair (`stem.pgm`, `stem.yaml`).
     pub fn write_map_server(&self, yaml: &std::path::Path) -> std::io::Result<()> {
         let ((x0, y0), (x1, y1)) = self.cell_bounds().unwrap_or(((0, 0), (0, 0)));

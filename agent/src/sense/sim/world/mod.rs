@@ -12,6 +12,7 @@ mod occupancy_map;
 pub use builtin::{BUILTIN_WORLDS, builtin_world_source};
 pub use file::describe_toml_error as file_error;
 pub use file::{WorldError, load_world, load_world_from_str};
+pub use occupancy_map::{MapServerMap, read_map_server};
 
 use crate::geom::Pose2;
 use crate::sense::Twist;

@@ -34,6 +34,7 @@ struct MapYaml {
     origin: [f64; 3],
     negate: bool,
     occupied_thresh: f64,
+    free_thresh: f64,
 }
 
 fn parse_yaml(text: &str, file: &str) -> Result<MapYaml, WorldError> {
@@ -42,6 +43,7 @@ fn parse_yaml(text: &str, file: &str) -> Result<MapYaml, WorldError> {
     let mut origin = None;
     let mut negate = false;
     let mut occupied_thresh = 0.65;
+    let mut free_thresh = 0.196;
     for (index, raw) in text.lines().enumerate() {
         let line = index + 1;
         let content = raw.split('#').next().unwrap_or("").trim();
@@ -75,9 +77,7 @@ fn parse_yaml(text: &str, file: &str) -> Result<MapYaml, WorldError> {
             }
             "negate" => negate = number(value)? != 0.0,
             "occupied_thresh" => occupied_thresh = number(value)?,
-            "free_thresh" => {
-                number(value)?;
-            }
+            "free_thresh" => free_thresh = number(value)?,
             "mode" => {
                 if !matches!(value, "trinary" | "scale" | "raw") {
                     return Err(here.error(key, format!("unknown mode `{value}`")));
@@ -93,15 +93,35 @@ fn parse_yaml(text: &str, file: &str) -> Result<MapYaml, WorldError> {
         origin: origin.ok_or_else(|| missing("origin"))?,
         negate,
         occupied_thresh,
+        free_thresh,
     })
 }
 
-/// Reads a map_server YAML and its image; returns one box solid per rectangle of occupied cells.
-pub(crate) fn load(
-    yaml_path: &Path,
-    wall_height: f64,
-    surface: Surface,
-) -> Result<Vec<Solid>, WorldError> {
+/// A map_server map read back: each cell occupied, free or unknown.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapServerMap {
+    /// Metres per cell.
+    pub resolution: f64,
+    /// Pose of the lower-left cell's corner in the map frame.
+    pub origin: Pose2,
+    /// Cells along x.
+    pub width: u32,
+    /// Cells along y.
+    pub height: u32,
+    /// Row-major from the bottom row: Some(true) occupied, Some(false) free, None unknown.
+    pub cells: Vec<Option<bool>>,
+}
+
+impl MapServerMap {
+    /// The state of the cell in column `col`, row `row` counted from the bottom.
+    pub fn cell(&self, col: u32, row: u32) -> Option<bool> {
+        self.cells[(row * self.width + col) as usize]
+    }
+}
+
+/// Reads a ROS map_server YAML and its image, classifying every cell with the YAML's
+/// thresholds. Errors name the file, line and key.
+pub fn read_map_server(yaml_path: &Path) -> Result<MapServerMap, WorldError> {
     let file = yaml_path.display().to_string();
     let text = std::fs::read_to_string(yaml_path).map_err(|e| {
         Located::new(&file, "", 0).error("", format!("cannot read the map YAML: {e}"))
@@ -119,12 +139,42 @@ pub(crate) fn load(
             )
         })?
         .to_luma8();
-    let (w, h) = image.dimensions();
-    let occupied = |col: u32, row: u32| {
-        let value = f64::from(image.get_pixel(col, row).0[0]) / 255.0;
-        let p = if meta.negate { value } else { 1.0 - value };
-        p > meta.occupied_thresh
-    };
+    let (width, height) = image.dimensions();
+    let mut cells = Vec::with_capacity((width * height) as usize);
+    for row in 0..height {
+        // Image row 0 is the top of the map.
+        let image_row = height - 1 - row;
+        for col in 0..width {
+            let value = f64::from(image.get_pixel(col, image_row).0[0]) / 255.0;
+            let p = if meta.negate { value } else { 1.0 - value };
+            cells.push(if p > meta.occupied_thresh {
+                Some(true)
+            } else if p < meta.free_thresh {
+                Some(false)
+            } else {
+                None
+            });
+        }
+    }
+    Ok(MapServerMap {
+        resolution: meta.resolution,
+        origin: Pose2::new(meta.origin[0], meta.origin[1], meta.origin[2]),
+        width,
+        height,
+        cells,
+    })
+}
+
+/// Reads a map_server YAML and its image; returns one box solid per rectangle of occupied cells.
+pub(crate) fn load(
+    yaml_path: &Path,
+    wall_height: f64,
+    surface: Surface,
+) -> Result<Vec<Solid>, WorldError> {
+    let map = read_map_server(yaml_path)?;
+    let (w, h) = (map.width, map.height);
+    // `row` below counts image rows from the top, as the rectangle merge was written.
+    let occupied = |col: u32, row: u32| map.cell(col, h - 1 - row) == Some(true);
     // Merge occupied cells into rectangles: runs along rows, extended down while identical.
     let mut open: Vec<(u32, u32, u32)> = Vec::new(); // (first col, last col, first row)
     let mut rects = Vec::new();
@@ -156,8 +206,8 @@ pub(crate) fn load(
         still_open.extend(runs.into_iter().map(|(a, b)| (a, b, row)));
         open = still_open;
     }
-    let res = meta.resolution;
-    let origin = Pose2::new(meta.origin[0], meta.origin[1], meta.origin[2]);
+    let res = map.resolution;
+    let origin = map.origin;
     Ok(rects
         .into_iter()
         .map(|(c0, c1, r0, r1)| {
