@@ -53,9 +53,12 @@ enum Command {
     Slam {
         /// The log.
         log: PathBuf,
-        /// Only the scan-matching tracker, no particle filter.
+        /// Only the scan-matching tracker, no particle filter, no loop closure.
         #[arg(long)]
         tracker_only: bool,
+        /// FastSLAM alone: no loop closure by the pose graph.
+        #[arg(long)]
+        no_loop_closure: bool,
         /// Use the log's wheel odometry as the tracker's motion prior.
         #[arg(long)]
         odometry: bool,
@@ -77,7 +80,8 @@ enum Command {
         /// Map output (ROS map_server YAML; PGM and a PNG with the path beside it).
         #[arg(long)]
         map: Option<PathBuf>,
-        /// Tracker and filter settings (TOML, sections [tracker] and [fastslam]).
+        /// Tracker, filter and loop-closure settings (TOML, sections [tracker], [fastslam] and
+        /// [graph]).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Stop after this many scans.
@@ -101,6 +105,9 @@ enum Command {
         /// A true trajectory (the simulator's `truth.txt`).
         #[arg(long)]
         truth: Option<PathBuf>,
+        /// A picture of the relation errors along the log (PNG).
+        #[arg(long, requires = "relations")]
+        plot: Option<PathBuf>,
     },
 }
 
@@ -110,6 +117,7 @@ fn main() -> ExitCode {
         Command::Slam {
             log,
             tracker_only,
+            no_loop_closure,
             odometry,
             tracker,
             particles,
@@ -139,6 +147,7 @@ fn main() -> ExitCode {
                 localize,
                 log,
                 tracker_only,
+                no_loop_closure,
                 odometry,
                 tracker: match tracker {
                     TrackerChoice::OgMbicp => agent::track::TrackerKind::OgMbicp,
@@ -166,7 +175,13 @@ fn main() -> ExitCode {
             trajectory,
             relations,
             truth,
-        } => match evaluate(&trajectory, relations.as_deref(), truth.as_deref()) {
+            plot,
+        } => match evaluate(
+            &trajectory,
+            relations.as_deref(),
+            truth.as_deref(),
+            plot.as_deref(),
+        ) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e:#}");
@@ -215,6 +230,7 @@ fn evaluate(
     trajectory: &std::path::Path,
     relations: Option<&std::path::Path>,
     truth: Option<&std::path::Path>,
+    plot: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     use agent::eval::{absolute_error, read_relations, read_trajectory, relation_error};
     let estimate = read_trajectory(trajectory)?;
@@ -234,6 +250,13 @@ fn evaluate(
             e.matched > 0,
             "no relation matched the trajectory's timestamps"
         );
+        if let Some(plot) = plot {
+            agent::eval::plot::error_plot(&e.per_relation)
+                .save(plot)
+                .map_err(|err| {
+                    anyhow::anyhow!("cannot write the plot {}: {err}", plot.display())
+                })?;
+        }
     }
     if let Some(path) = truth {
         let truth = read_trajectory(path)?;

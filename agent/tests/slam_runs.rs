@@ -111,6 +111,7 @@ fn slam_options(log: PathBuf, dir: &Path, tracker_only: bool) -> SlamOptions {
     SlamOptions {
         log,
         tracker_only,
+        no_loop_closure: false,
         odometry: false,
         tracker: TrackerKind::OgMbicp,
         particles: 10,
@@ -193,4 +194,57 @@ fn localising_on_a_saved_map_follows_the_truth_and_leaves_the_map_alone() {
     assert_eq!(before.len(), after.len());
     let differing = before.iter().zip(&after).filter(|(a, b)| a != b).count();
     assert!(differing < before.len() / 100, "{differing} bytes changed");
+}
+
+#[test]
+fn loop_closure_on_a_slice_of_the_intel_log_corrects_the_trackers_drift() {
+    use agent::sense::carmen::{CarmenReader, CarmenRecord, LaserKind};
+    use agent::slam::graph::{GraphConfig, LoopClosing};
+    let path = shared_data("intel/intel.clf");
+    let file = std::fs::File::open(&path).unwrap();
+    let reader = CarmenReader::new(std::io::BufReader::new(file), "intel.clf");
+    let mut tracker = Tracker::new(TrackerConfig::default());
+    let mut graph = LoopClosing::new(GraphConfig::default());
+    let (mut stamps, mut tracked) = (Vec::new(), Vec::new());
+    for record in reader {
+        let CarmenRecord::Laser(laser) = record.unwrap() else {
+            continue;
+        };
+        if laser.kind == LaserKind::Rear {
+            continue;
+        }
+        let update = tracker.track(&laser.scan, laser.mount, None, None);
+        graph.process(tracked.len(), &laser.scan, laser.mount, update.pose);
+        stamps.push(laser.scan.time);
+        tracked.push(update.pose);
+        if tracked.len() == 4000 {
+            break;
+        }
+    }
+    let corrected = graph.trajectory(&tracked);
+    let stats = graph.stats();
+    assert!(stats.closures > 50, "{stats:?}");
+    let as_trajectory = |poses: &[Pose2]| agent::eval::Trajectory {
+        poses: stamps.iter().copied().zip(poses.iter().copied()).collect(),
+    };
+    // Relations between scans far apart in time: where drift shows.
+    let relations: Vec<_> = read_relations(&shared_data("intel/intel.relations"))
+        .unwrap()
+        .into_iter()
+        .filter(|r| (r.t2 - r.t1).abs() > 30.0)
+        .collect();
+    let before = relation_error(&as_trajectory(&tracked), &relations);
+    let after = relation_error(&as_trajectory(&corrected), &relations);
+    assert!(
+        after.matched > 100,
+        "{} relations in the slice",
+        after.matched
+    );
+    assert!(
+        after.translation.mean < 0.5 * before.translation.mean,
+        "tracker {:?}, with loop closure {:?}",
+        before.translation,
+        after.translation
+    );
+    assert!(after.translation.mean < 0.25, "{:?}", after.translation);
 }

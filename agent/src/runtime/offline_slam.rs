@@ -4,6 +4,7 @@
 use crate::geom::Pose2;
 use crate::sense::carmen::{CarmenReader, CarmenRecord, LaserKind};
 use crate::slam::fastslam::{FastSlam, FastSlamConfig};
+use crate::slam::graph::{GraphConfig, GraphStats, LoopClosing};
 use crate::slam::grid::{LogOdds, OccupancyGrid};
 use crate::track::{Tracker, TrackerConfig};
 use anyhow::{Context, Result};
@@ -14,7 +15,7 @@ use std::io::{BufReader, BufWriter, Write};
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// The `[tracker]` and `[fastslam]` sections of a SLAM configuration file.
+/// The `[tracker]`, `[fastslam]` and `[graph]` sections of a SLAM configuration file.
 #[derive(Clone, Debug, Default, serde::Deserialize, serde::Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct SlamConfig {
@@ -22,6 +23,8 @@ pub struct SlamConfig {
     pub tracker: TrackerConfig,
     /// The particle filter.
     pub fastslam: FastSlamConfig,
+    /// Loop closure and global optimisation.
+    pub graph: GraphConfig,
 }
 
 impl SlamConfig {
@@ -40,8 +43,11 @@ impl SlamConfig {
 pub struct SlamOptions {
     /// The CARMEN log.
     pub log: PathBuf,
-    /// Only track (no particle filter): the map is drawn along the tracker's path.
+    /// Only track (no particle filter, no loop closure): the map is drawn along the tracker's
+    /// path.
     pub tracker_only: bool,
+    /// Leave out loop closure: the trajectory is FastSLAM's best particle's.
+    pub no_loop_closure: bool,
     /// Use the log's wheel odometry as the tracker's motion prior.
     pub odometry: bool,
     /// The scan matcher.
@@ -89,6 +95,8 @@ pub struct SlamSummary {
     pub updates: usize,
     /// Resamplings.
     pub resamplings: usize,
+    /// What loop closure did (None when it did not run).
+    pub graph: Option<GraphStats>,
     /// Peak resident memory (bytes), where the system reports it.
     pub peak_memory: Option<u64>,
 }
@@ -118,6 +126,18 @@ impl fmt::Display for SlamSummary {
             "particles          {} ({} updates, {} resamplings)",
             self.particles, self.updates, self.resamplings
         )?;
+        if let Some(g) = &self.graph {
+            writeln!(
+                f,
+                "loop closure       {} nodes, {} submaps, {} closures kept of {} searches ({} dropped)",
+                g.nodes, g.submaps, g.closures, g.searches, g.rejected
+            )?;
+            writeln!(
+                f,
+                "                   {:.1} s searching, {:.1} s in {} optimisations",
+                g.search_seconds, g.optimize_seconds, g.optimizations
+            )?;
+        }
         match self.peak_memory {
             Some(bytes) => write!(f, "peak memory        {:.1} MB", bytes as f64 / 1e6),
             None => write!(f, "peak memory        not reported by this system"),
@@ -186,6 +206,11 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     } else {
         Some(FastSlam::new(slam_config.clone()))
     };
+    let mut loop_closing = (!options.tracker_only
+        && !options.no_loop_closure
+        && !options.localize
+        && options.config.graph.enabled)
+        .then(|| LoopClosing::new(options.config.graph.clone()));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.threads)
         .build()
@@ -230,7 +255,11 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
         tracker_poses.push(update.pose);
         if let Some(filter) = filter.as_mut() {
             pool.install(|| filter.process(index, &laser.scan, laser.mount, update.increment));
-        } else if options.map.is_some() {
+        }
+        if let Some(graph) = loop_closing.as_mut() {
+            graph.process(index, &laser.scan, laser.mount, update.pose);
+        }
+        if options.map.is_some() && (filter.is_none() || loop_closing.is_some()) {
             scans_for_map.push((laser.scan.clone(), laser.mount));
         }
         if index.is_multiple_of(200) {
@@ -238,9 +267,10 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
         }
     }
     progress.finish_and_clear();
-    let poses = match &filter {
-        Some(f) => f.best_trajectory(&tracker_poses),
-        None => tracker_poses.clone(),
+    let poses = match (&mut loop_closing, &filter) {
+        (Some(graph), _) => graph.trajectory(&tracker_poses),
+        (None, Some(f)) => f.best_trajectory(&tracker_poses),
+        (None, None) => tracker_poses.clone(),
     };
     let mut out = BufWriter::new(
         File::create(&options.trajectory)
@@ -252,9 +282,9 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     }
     out.flush()?;
     if let Some(map_path) = &options.map {
-        let grid = match &filter {
-            Some(f) => f.best_map().clone(),
-            None => {
+        let grid = match (&filter, &loop_closing) {
+            (Some(f), None) => f.best_map().clone(),
+            _ => {
                 let mut grid = OccupancyGrid::new(slam_config.resolution);
                 let model = LogOdds::default();
                 for ((scan, mount), pose) in scans_for_map.iter().zip(&poses) {
@@ -291,6 +321,7 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
         particles: filter.as_ref().map_or(0, |f| f.config().particles),
         updates: filter.as_ref().map_or(0, |f| f.updates()),
         resamplings: filter.as_ref().map_or(0, |f| f.resamplings()),
+        graph: loop_closing.as_ref().map(LoopClosing::stats),
         peak_memory: peak_memory(),
     })
 }

@@ -1,6 +1,8 @@
 //! Trajectory accuracy: the relation metric of Kümmerle et al. (2009) used by the public SLAM
 //! benchmarks, and the absolute error against a simulator's ground truth.
 
+pub mod plot;
+
 use crate::geom::{Pose2, normalize_angle};
 use anyhow::{Context, Result, bail};
 use std::path::Path;

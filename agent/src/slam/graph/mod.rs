@@ -1,0 +1,465 @@
+//! Global optimisation: loop closures found by correlative matching against submaps, in a pose
+//! graph whose chain comes from the tracker. FastSLAM closes the loops its particles happen to
+//! cover; this stage closes the ones they miss, as graph SLAM and Cartographer do, and corrects
+//! the whole trajectory (keyframes and landmarks follow the nodes).
+//!
+//! Nodes are taken every `node_distance` / `node_angle` of tracked motion; consecutive nodes are
+//! joined by the tracker's relative motion. Every `submap_nodes` nodes make a submap: the scans
+//! between them drawn into a small grid in the frame of its first node (its anchor). A node is
+//! searched for in the finished submaps near it; a match becomes an edge anchor → node.
+
+pub mod correlative;
+pub mod pose_graph;
+
+use crate::geom::{Pose2, normalize_angle};
+use crate::sense::LaserScan;
+use crate::slam::grid::{LogOdds, OccupancyGrid};
+use correlative::{LikelihoodField, SearchWindow};
+use glam::{DMat3, DVec2, DVec3};
+use pose_graph::{Edge, PoseGraph};
+use serde::{Deserialize, Serialize};
+
+/// Loop-closure and optimisation parameters.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct GraphConfig {
+    /// Run this stage at all.
+    pub enabled: bool,
+    /// A node after this much travel (m)…
+    pub node_distance: f64,
+    /// …or this much turning (rad).
+    pub node_angle: f64,
+    /// Nodes per submap.
+    pub submap_nodes: usize,
+    /// Grid resolution of the submaps (m).
+    pub resolution: f64,
+    /// Longest beam used in submaps and matching (m).
+    pub max_range: f64,
+    /// Blur of the submaps' walls for matching (m): the laser's noise plus the grid's.
+    pub field_sigma: f64,
+    /// Search for a closure at every n-th node.
+    pub search_every: usize,
+    /// Translation search half-width right after a closure (m)…
+    pub search_linear: f64,
+    /// …growing with the path travelled since the last closure (m/m), as the tracker's drift
+    /// does…
+    pub search_linear_per_metre: f64,
+    /// …up to this (m).
+    pub search_linear_max: f64,
+    /// Rotation search half-width right after a closure (rad)…
+    pub search_angular: f64,
+    /// …growing with the path since the last closure (rad/m)…
+    pub search_angular_per_metre: f64,
+    /// …up to this (rad).
+    pub search_angular_max: f64,
+    /// Least mean field value of a match that is taken as a closure.
+    pub min_score: f64,
+    /// Tracker increment noise: position per metre travelled (m/m)…
+    pub odometry_sigma_per_metre: f64,
+    /// …and per node (m).
+    pub odometry_sigma_floor: f64,
+    /// Tracker heading noise per radian turned (rad/rad)…
+    pub odometry_sigma_per_radian: f64,
+    /// …per metre travelled (rad/m)…
+    pub odometry_sigma_angle_per_metre: f64,
+    /// …and per node (rad).
+    pub odometry_sigma_angle_floor: f64,
+    /// Standard deviation of a closure's position in its best-constrained direction (m).
+    pub closure_sigma: f64,
+    /// Standard deviation of a closure's heading (rad).
+    pub closure_sigma_angle: f64,
+    /// Huber threshold on closures (standard deviations).
+    pub huber: f64,
+    /// A closure still this many standard deviations off after optimisation is dropped.
+    pub reject_chi: f64,
+    /// Optimise after this many new closures…
+    pub optimize_after: usize,
+    /// …once this many nodes have come since the last optimisation.
+    pub optimize_every_nodes: usize,
+}
+
+impl Default for GraphConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            node_distance: 0.25,
+            node_angle: 10f64.to_radians(),
+            submap_nodes: 30,
+            resolution: 0.05,
+            max_range: 15.0,
+            field_sigma: 0.05,
+            search_every: 2,
+            search_linear: 1.5,
+            search_linear_per_metre: 0.05,
+            search_linear_max: 8.0,
+            search_angular: 15f64.to_radians(),
+            search_angular_per_metre: 0.3f64.to_radians(),
+            search_angular_max: 45f64.to_radians(),
+            min_score: 0.62,
+            odometry_sigma_per_metre: 0.03,
+            odometry_sigma_floor: 0.005,
+            odometry_sigma_per_radian: 0.03,
+            odometry_sigma_angle_per_metre: 0.05,
+            odometry_sigma_angle_floor: 0.002,
+            closure_sigma: 0.03,
+            closure_sigma_angle: 0.01,
+            huber: 3.0,
+            reject_chi: 10.0,
+            optimize_after: 5,
+            optimize_every_nodes: 40,
+        }
+    }
+}
+
+struct Node {
+    scan: usize,
+    tracker: Pose2,
+    /// Scan points in the robot frame, for matching.
+    points: Vec<DVec2>,
+}
+
+struct Submap {
+    anchor: usize,
+    last: usize,
+    field: LikelihoodField,
+    /// Centre of the nodes in the anchor frame, and the farthest node from it (m).
+    centre: DVec2,
+    radius: f64,
+}
+
+/// Counts of what the stage did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GraphStats {
+    /// Nodes in the graph.
+    pub nodes: usize,
+    /// Finished submaps.
+    pub submaps: usize,
+    /// Searches run (node × submap).
+    pub searches: usize,
+    /// Closures kept.
+    pub closures: usize,
+    /// Closures dropped after optimisation as inconsistent.
+    pub rejected: usize,
+    /// Optimisations run.
+    pub optimizations: usize,
+    /// Wall seconds spent searching for closures.
+    pub search_seconds: f64,
+    /// Wall seconds spent optimising.
+    pub optimize_seconds: f64,
+}
+
+/// The loop-closing pose graph, fed scan by scan.
+pub struct LoopClosing {
+    config: GraphConfig,
+    graph: PoseGraph,
+    nodes: Vec<Node>,
+    submaps: Vec<Submap>,
+    /// Scans since the current submap's anchor, with their tracker poses and laser mounts.
+    pending: Vec<(LaserScan, Pose2, Pose2)>,
+    current_anchor: usize,
+    closures_since_optimize: usize,
+    last_optimized: usize,
+    /// Path length since the last closure (m).
+    since_closure: f64,
+    stats: GraphStats,
+    log_odds: LogOdds,
+}
+
+impl LoopClosing {
+    /// An empty graph.
+    pub fn new(config: GraphConfig) -> Self {
+        Self {
+            config,
+            graph: PoseGraph::default(),
+            nodes: Vec::new(),
+            submaps: Vec::new(),
+            pending: Vec::new(),
+            current_anchor: 0,
+            closures_since_optimize: 0,
+            last_optimized: 0,
+            since_closure: 0.0,
+            stats: GraphStats::default(),
+            log_odds: LogOdds::default(),
+        }
+    }
+
+    /// What the stage did so far.
+    pub fn stats(&self) -> GraphStats {
+        GraphStats {
+            nodes: self.nodes.len(),
+            submaps: self.submaps.len(),
+            ..self.stats
+        }
+    }
+
+    /// Takes scan number `index` (laser at `mount`) with the tracker's pose for it.
+    pub fn process(&mut self, index: usize, scan: &LaserScan, mount: Pose2, tracker: Pose2) {
+        self.pending.push((scan.clone(), tracker, mount));
+        let due = match self.nodes.last() {
+            None => true,
+            Some(last) => {
+                let moved = last.tracker.inverse().compose(&tracker);
+                moved.position().length() >= self.config.node_distance
+                    || moved.theta.abs() >= self.config.node_angle
+            }
+        };
+        if !due {
+            return;
+        }
+        let points = robot_points(scan, mount, self.config.max_range);
+        let node = match self.nodes.last() {
+            None => self.graph.add_node(Pose2::default()),
+            Some(last) => {
+                let previous = self.nodes.len() - 1;
+                let step = last.tracker.inverse().compose(&tracker);
+                self.since_closure += step.position().length();
+                let initial = self.graph.poses[previous].compose(&step);
+                let node = self.graph.add_node(initial);
+                self.graph.add_edge(Edge {
+                    from: previous,
+                    to: node,
+                    measurement: step,
+                    information: self.odometry_information(step),
+                    robust: false,
+                });
+                node
+            }
+        };
+        self.nodes.push(Node {
+            scan: index,
+            tracker,
+            points,
+        });
+        if node - self.current_anchor >= self.config.submap_nodes {
+            self.finish_submap(node);
+        }
+        if node % self.config.search_every.max(1) == 0 {
+            self.search_closures(node);
+        }
+        if self.closures_since_optimize >= self.config.optimize_after.max(1)
+            && node >= self.last_optimized + self.config.optimize_every_nodes
+        {
+            self.optimize(3, false);
+        }
+    }
+
+    fn odometry_information(&self, step: Pose2) -> DMat3 {
+        let c = &self.config;
+        let d = step.position().length();
+        let sxy = c.odometry_sigma_floor + c.odometry_sigma_per_metre * d;
+        let sth = c.odometry_sigma_angle_floor
+            + c.odometry_sigma_per_radian * step.theta.abs()
+            + c.odometry_sigma_angle_per_metre * d;
+        DMat3::from_diagonal(DVec3::new(
+            1.0 / (sxy * sxy),
+            1.0 / (sxy * sxy),
+            1.0 / (sth * sth),
+        ))
+    }
+
+    /// Draws the pending scans into a grid in the anchor's frame and starts the next submap at
+    /// `last`.
+    fn finish_submap(&mut self, last: usize) {
+        let anchor = self.current_anchor;
+        let anchor_tracker = self.nodes[anchor].tracker;
+        let mut grid = OccupancyGrid::new(self.config.resolution);
+        for (scan, tracker, mount) in &self.pending {
+            let laser = anchor_tracker.inverse().compose(tracker).compose(mount);
+            crate::slam::fastslam::integrate_scan(
+                &mut grid,
+                scan,
+                laser,
+                self.config.max_range,
+                &self.log_odds,
+            );
+        }
+        let positions: Vec<DVec2> = (anchor..=last)
+            .map(|k| {
+                anchor_tracker
+                    .inverse()
+                    .compose(&self.nodes[k].tracker)
+                    .position()
+            })
+            .collect();
+        let centre = positions.iter().copied().sum::<DVec2>() / positions.len() as f64;
+        let radius = positions
+            .iter()
+            .map(|p| p.distance(centre))
+            .fold(0.0, f64::max);
+        if let Some(field) = LikelihoodField::from_grid(&grid, self.config.field_sigma) {
+            self.submaps.push(Submap {
+                anchor,
+                last,
+                field,
+                centre,
+                radius,
+            });
+        }
+        // The next submap starts with the scan of its anchor.
+        let keep = self.pending.pop();
+        self.pending.clear();
+        self.pending.extend(keep);
+        self.current_anchor = last;
+    }
+
+    fn search_closures(&mut self, node: usize) {
+        let started = std::time::Instant::now();
+        let pose = self.graph.poses[node];
+        let c = &self.config;
+        let window = SearchWindow {
+            linear: (c.search_linear + c.search_linear_per_metre * self.since_closure)
+                .min(c.search_linear_max),
+            angular: (c.search_angular + c.search_angular_per_metre * self.since_closure)
+                .min(c.search_angular_max),
+        };
+        let mut found = Vec::new();
+        for (k, submap) in self.submaps.iter().enumerate() {
+            // The submap just before the node's own is already tied to it by the chain.
+            if submap.last + self.config.submap_nodes >= node {
+                continue;
+            }
+            let anchor = self.graph.poses[submap.anchor];
+            let centre = anchor.transform_point(submap.centre);
+            if centre.distance(pose.position()) > submap.radius + window.linear {
+                continue;
+            }
+            self.stats.searches += 1;
+            let guess = anchor.inverse().compose(&pose);
+            let points = &self.nodes[node].points;
+            if let Some(m) =
+                correlative::search(&submap.field, points, guess, window, self.config.min_score)
+            {
+                found.push((k, m));
+            }
+        }
+        if !found.is_empty() {
+            self.since_closure = 0.0;
+        }
+        for (k, m) in found {
+            let information = self.closure_information(&m.curvature);
+            self.graph.add_edge(Edge {
+                from: self.submaps[k].anchor,
+                to: node,
+                measurement: m.pose,
+                information,
+                robust: true,
+            });
+            self.stats.closures += 1;
+            self.closures_since_optimize += 1;
+        }
+        self.stats.search_seconds += started.elapsed().as_secs_f64();
+    }
+
+    /// A closure's information: `closure_sigma` in the best-constrained direction, weaker where
+    /// the match's curvature is weaker (along a corridor).
+    fn closure_information(&self, curvature: &DMat3) -> DMat3 {
+        let c = &self.config;
+        let (a, b, d) = (curvature.x_axis.x, curvature.y_axis.x, curvature.y_axis.y);
+        // Eigenvalues of the 2×2 translation block.
+        let mean = 0.5 * (a + d);
+        let spread = (0.25 * (a - d) * (a - d) + b * b).sqrt();
+        let largest = (mean + spread).max(1e-12);
+        let scale = 1.0 / (c.closure_sigma * c.closure_sigma * largest);
+        let t = DMat3::from_cols(
+            DVec3::new(a * scale, b * scale, 0.0),
+            DVec3::new(b * scale, d * scale, 0.0),
+            DVec3::new(
+                0.0,
+                0.0,
+                1.0 / (c.closure_sigma_angle * c.closure_sigma_angle),
+            ),
+        );
+        // Keep a floor so no direction is entirely free.
+        let floor = 1e-3 / (c.closure_sigma * c.closure_sigma);
+        t + DMat3::from_diagonal(DVec3::new(floor, floor, 0.0))
+    }
+
+    /// Optimises; with `prune`, then drops closures that stay inconsistent and optimises again
+    /// if any went.
+    pub fn optimize(&mut self, iterations: usize, prune: bool) {
+        let started = std::time::Instant::now();
+        self.closures_since_optimize = 0;
+        self.last_optimized = self.nodes.len().saturating_sub(1);
+        self.graph.optimize(iterations, self.config.huber);
+        self.stats.optimizations += 1;
+        if !prune {
+            self.stats.optimize_seconds += started.elapsed().as_secs_f64();
+            return;
+        }
+        let before = self.graph.edges.len();
+        let poses = &self.graph.poses;
+        let limit = self.config.reject_chi;
+        self.graph
+            .edges
+            .retain(|e| !e.robust || e.chi(poses) <= limit);
+        let dropped = before - self.graph.edges.len();
+        if dropped > 0 {
+            self.stats.rejected += dropped;
+            self.stats.closures -= dropped;
+            self.graph.optimize(iterations, self.config.huber);
+            self.stats.optimizations += 1;
+        }
+        self.stats.optimize_seconds += started.elapsed().as_secs_f64();
+    }
+
+    /// Finishes the graph (a last optimisation) and returns one pose per scan: each scan placed
+    /// from the nodes before and after it by the tracker's relative motion, blended by position
+    /// in between so the corrections change smoothly.
+    pub fn trajectory(&mut self, tracker: &[Pose2]) -> Vec<Pose2> {
+        if self.stats.closures > 0 || self.closures_since_optimize > 0 {
+            self.optimize(20, true);
+        }
+        let mut out = Vec::with_capacity(tracker.len());
+        let mut next = 0;
+        for (k, t) in tracker.iter().enumerate() {
+            while next < self.nodes.len() && self.nodes[next].scan <= k {
+                next += 1;
+            }
+            let Some(before) = next.checked_sub(1) else {
+                out.push(*t);
+                continue;
+            };
+            let from_before = self.place(before, t);
+            let Some(after) = self.nodes.get(next) else {
+                out.push(from_before);
+                continue;
+            };
+            let from_after = self.place(next, t);
+            let span = (after.scan - self.nodes[before].scan) as f64;
+            let w = (k - self.nodes[before].scan) as f64 / span.max(1.0);
+            out.push(Pose2::new(
+                from_before.x + w * (from_after.x - from_before.x),
+                from_before.y + w * (from_after.y - from_before.y),
+                normalize_angle(
+                    from_before.theta + w * normalize_angle(from_after.theta - from_before.theta),
+                ),
+            ));
+        }
+        out
+    }
+
+    /// Scan pose `tracker` placed relative to node `node`.
+    fn place(&self, node: usize, tracker: &Pose2) -> Pose2 {
+        let relative = self.nodes[node].tracker.inverse().compose(tracker);
+        self.graph.poses[node].compose(&relative)
+    }
+
+    /// Bytes held by the submaps' fields.
+    pub fn memory_bytes(&self) -> usize {
+        self.submaps.iter().map(|s| s.field.memory_bytes()).sum()
+    }
+}
+
+/// Valid returns shorter than `max_range`, in the robot frame, thinned to at most about 360.
+fn robot_points(scan: &LaserScan, mount: Pose2, max_range: f64) -> Vec<DVec2> {
+    let step = scan.ranges.len().div_ceil(360).max(1);
+    (0..scan.ranges.len())
+        .step_by(step)
+        .filter(|&i| scan.is_valid(i) && f64::from(scan.ranges[i]) < max_range)
+        .map(|i| {
+            let r = f64::from(scan.ranges[i]);
+            let a = scan.bearing(i);
+            mount.transform_point(DVec2::new(r * a.cos(), r * a.sin()))
+        })
+        .collect()
+}
