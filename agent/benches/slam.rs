@@ -1,4 +1,4 @@
-//! Tracking and FastSLAM speed on the real Intel log.
+//! Tracking, FastSLAM and loop-closure search speed on the real Intel log.
 //! `cargo bench -p agent --bench slam`
 
 use agent::geom::Pose2;
@@ -76,5 +76,42 @@ fn filter_update(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, tracking, filter_update);
+/// One loop-closure search of a scan in a submap of the scans before it, from a guess 0.64 m
+/// and 6° off: branch and bound against the exhaustive search of the same window.
+fn closure_search(c: &mut Criterion) {
+    use agent::slam::graph::correlative::{LikelihoodField, SearchWindow, Strategy, search_with};
+    use agent::slam::grid::{LogOdds, OccupancyGrid};
+    let scans = intel_scans(SCANS + 1);
+    let mut tracker = Tracker::new(TrackerConfig::default());
+    let mut grid = OccupancyGrid::new(0.05);
+    for scan in &scans[..SCANS] {
+        let pose = tracker.track(scan, Pose2::default(), None, None).pose;
+        agent::slam::fastslam::integrate_scan(&mut grid, scan, pose, 15.0, &LogOdds::default());
+    }
+    let last = &scans[SCANS];
+    let truth = tracker.track(last, Pose2::default(), None, None).pose;
+    let field = LikelihoodField::from_grid(&grid, 0.05).expect("the submap has walls");
+    let points: Vec<glam::DVec2> = (0..last.ranges.len())
+        .filter(|&i| last.is_valid(i) && last.ranges[i] < 15.0)
+        .map(|i| {
+            let (r, a) = (f64::from(last.ranges[i]), last.bearing(i));
+            glam::DVec2::new(r * a.cos(), r * a.sin())
+        })
+        .collect();
+    let guess = truth.compose(&Pose2::new(0.5, -0.4, 0.1));
+    let window = SearchWindow {
+        linear: 1.5,
+        angular: 15f64.to_radians(),
+    };
+    let mut group = c.benchmark_group("loop closure search, 1.5 m x 15 deg");
+    group.sample_size(10);
+    for strategy in [Strategy::BranchAndBound, Strategy::Exhaustive] {
+        group.bench_function(format!("{strategy:?}"), |b| {
+            b.iter(|| black_box(search_with(&field, &points, guess, window, 0.5, strategy)))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, tracking, filter_update, closure_search);
 criterion_main!(benches);

@@ -165,6 +165,15 @@ struct Candidate {
     score: u32,
 }
 
+/// How the discrete search space is covered.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Strategy {
+    /// Branch and bound over the coarse maxima (the default).
+    BranchAndBound,
+    /// Every translation and rotation scored: the reference the bound must agree with.
+    Exhaustive,
+}
+
 /// Finds the pose within `window` of `guess` that scores best, if any scores at least
 /// `min_score`; `points` are in the frame whose pose is sought.
 pub fn search(
@@ -173,6 +182,25 @@ pub fn search(
     guess: Pose2,
     window: SearchWindow,
     min_score: f64,
+) -> Option<Match> {
+    search_with(
+        field,
+        points,
+        guess,
+        window,
+        min_score,
+        Strategy::BranchAndBound,
+    )
+}
+
+/// [`search`] with a choice of strategy.
+pub fn search_with(
+    field: &LikelihoodField,
+    points: &[DVec2],
+    guess: Pose2,
+    window: SearchWindow,
+    min_score: f64,
+    strategy: Strategy,
 ) -> Option<Match> {
     if points.is_empty() {
         return None;
@@ -205,6 +233,57 @@ pub fn search(
             .sum()
     };
     let threshold = (min_score * 255.0 * points.len() as f64).ceil() as u32;
+    let best = match strategy {
+        Strategy::BranchAndBound => branch_and_bound(&rotated, cells, threshold, &total),
+        Strategy::Exhaustive => exhaustive(rotated.len(), cells, threshold, &total),
+    }?;
+    let coarse = Pose2::new(
+        guess.x + f64::from(best.dx) * res,
+        guess.y + f64::from(best.dy) * res,
+        rotated[best.angle].0,
+    );
+    let (pose, curvature) = refine(field, coarse, points);
+    let score = field.score(pose, points);
+    (score >= min_score).then_some(Match {
+        pose,
+        score,
+        curvature,
+    })
+}
+
+/// The best cell-level candidate scoring at least `threshold`, every one scored.
+fn exhaustive(
+    angles: usize,
+    cells: i32,
+    threshold: u32,
+    total: &dyn Fn(usize, i32, i32, usize) -> u32,
+) -> Option<Candidate> {
+    let mut best: Option<Candidate> = None;
+    for angle in 0..angles {
+        for dx in -cells..=cells {
+            for dy in -cells..=cells {
+                let score = total(angle, dx, dy, 0);
+                if score >= threshold && best.as_ref().is_none_or(|b| score > b.score) {
+                    best = Some(Candidate {
+                        angle,
+                        dx,
+                        dy,
+                        score,
+                    });
+                }
+            }
+        }
+    }
+    best
+}
+
+/// The best cell-level candidate scoring at least `threshold`, by branch and bound.
+fn branch_and_bound(
+    rotated: &[(f64, Vec<(i32, i32)>)],
+    cells: i32,
+    threshold: u32,
+    total: &dyn Fn(usize, i32, i32, usize) -> u32,
+) -> Option<Candidate> {
     let top = LEVELS - 1;
     let block = 1i32 << top;
     let mut roots = Vec::new();
@@ -261,19 +340,7 @@ pub fn search(
         children.sort_unstable_by_key(|c| c.score);
         stack.extend(children.into_iter().map(|c| (level - 1, c)));
     }
-    let best = best?;
-    let coarse = Pose2::new(
-        guess.x + f64::from(best.dx) * res,
-        guess.y + f64::from(best.dy) * res,
-        rotated[best.angle].0,
-    );
-    let (pose, curvature) = refine(field, coarse, points);
-    let score = field.score(pose, points);
-    (score >= min_score).then_some(Match {
-        pose,
-        score,
-        curvature,
-    })
+    best
 }
 
 /// Gauss–Newton on 1 − field value at the points, from `start`; returns the pose and the
@@ -375,6 +442,32 @@ mod tests {
         );
         assert!((found.pose.theta - truth.theta).abs() < 0.01, "{found:?}");
         assert!(found.score > 0.8, "{found:?}");
+    }
+
+    #[test]
+    fn branch_and_bound_finds_the_exhaustive_optimum() {
+        let (grid, world) = room();
+        let field = LikelihoodField::from_grid(&grid, 0.05).expect("a field");
+        let mut rng = crate::rng::Rng::new(3, "bnb");
+        for _ in 0..5 {
+            let truth = Pose2::new(rng.normal(0.3), rng.normal(0.3), rng.normal(0.1));
+            let seen: Vec<DVec2> = world
+                .iter()
+                .map(|p| truth.inverse().transform_point(*p))
+                .collect();
+            let guess = Pose2::new(truth.x + 0.4, truth.y - 0.3, truth.theta + 0.05);
+            let window = SearchWindow {
+                linear: 0.6,
+                angular: 0.1,
+            };
+            let fast = search(&field, &seen, guess, window, 0.3).expect("a match");
+            let slow = search_with(&field, &seen, guess, window, 0.3, Strategy::Exhaustive)
+                .expect("a match");
+            assert!(
+                (fast.score - slow.score).abs() < 1e-9,
+                "bound {fast:?} exhaustive {slow:?}"
+            );
+        }
     }
 
     #[test]
