@@ -138,6 +138,10 @@ pub struct TrackerConfig {
     pub max_correction_angle: f64,
     /// Failed matches in a row after which the local map is started afresh.
     pub max_failures: usize,
+    /// Without odometry, take OG-MBICP's motion prior from matching the scan to the previous
+    /// one (MBICP) rather than from constant velocity: along a corridor the grid match barely
+    /// moves from its prior, and a constant-velocity prior lets the speed run down.
+    pub scan_to_scan_prior: bool,
     /// Also match from "standing still" when the motion prior is not zero, and keep that match
     /// where it clearly explains more of the scan.
     pub try_standing_still: bool,
@@ -159,6 +163,7 @@ impl Default for TrackerConfig {
             max_correction: 0.3,
             max_correction_angle: 0.5,
             max_failures: 5,
+            scan_to_scan_prior: true,
             try_standing_still: true,
             mbicp: MbicpConfig::default(),
             ogmbicp: OgMbicpConfig::default(),
@@ -224,12 +229,19 @@ impl Tracker {
         attitude: Option<(f64, f64)>,
     ) -> TrackUpdate {
         let c = &self.config;
-        let prior = match (c.use_odometry, odometry, self.last_odometry) {
-            (true, Some(now), Some(before)) => before.inverse().compose(&now),
-            _ => self.last_increment,
+        let odometry_prior = match (c.use_odometry, odometry, self.last_odometry) {
+            (true, Some(now), Some(before)) => Some(before.inverse().compose(&now)),
+            _ => None,
         };
         self.last_odometry = odometry;
         let points = ScanPoints::from_scan(scan, c.beam_step, c.min_range, c.max_range);
+        let prior = match odometry_prior {
+            Some(p) => p,
+            None if c.kind == TrackerKind::OgMbicp && c.scan_to_scan_prior => self
+                .scan_to_scan(&points, mount)
+                .unwrap_or(self.last_increment),
+            None => self.last_increment,
+        };
         let guess = self.pose.compose(&prior);
         if let Some((roll, pitch)) = attitude
             && (roll.abs() > c.tilt_limit || pitch.abs() > c.tilt_limit)
@@ -327,6 +339,18 @@ impl Tracker {
                 .collect();
             self.local.insert(&world, laser.position());
         }
+    }
+
+    /// The robot's motion since the previous scan by matching the scan to it (from the
+    /// constant-velocity guess), or None if that match fails.
+    fn scan_to_scan(&self, points: &ScanPoints, mount: Pose2) -> Option<Pose2> {
+        let (reference, at) = self.reference.as_ref()?;
+        let reference_laser = at.compose(&mount);
+        let guess = self.pose.compose(&self.last_increment);
+        let laser_guess = reference_laser.inverse().compose(&guess.compose(&mount));
+        let (laser, _) = match_scans(reference, points, laser_guess, &self.config.mbicp).ok()?;
+        let pose = reference_laser.compose(&laser).compose(&mount.inverse());
+        Some(self.pose.inverse().compose(&pose))
     }
 
     /// A failed match: follow the prior, leave the local map alone (a bad match baked into it
