@@ -169,8 +169,9 @@ fn tracking_a_slice_of_the_intel_log_is_locally_accurate() {
         "{} relations in the slice",
         error.matched
     );
-    assert!(error.translation.mean < 0.06, "{:?}", error.translation);
-    assert!(error.rotation_deg.mean < 1.2, "{:?}", error.rotation_deg);
+    // Measured 0.028 m and 0.23° with the release build.
+    assert!(error.translation.mean < 0.04, "{:?}", error.translation);
+    assert!(error.rotation_deg.mean < 0.5, "{:?}", error.rotation_deg);
 }
 
 #[test]
