@@ -143,7 +143,8 @@ pub struct TrackerConfig {
     /// moves from its prior, and a constant-velocity prior lets the speed run down.
     pub scan_to_scan_prior: bool,
     /// Also match from "standing still" when the motion prior is not zero, and keep that match
-    /// where it clearly explains more of the scan.
+    /// where it clearly explains more of the scan. Off by default: the scan-to-scan prior
+    /// already sees a stop (measured on Intel: 0.036 m without, 0.038 m with, and faster).
     pub try_standing_still: bool,
     /// Scan-to-scan matcher settings.
     pub mbicp: MbicpConfig,
@@ -164,7 +165,7 @@ impl Default for TrackerConfig {
             max_correction_angle: 0.5,
             max_failures: 5,
             scan_to_scan_prior: true,
-            try_standing_still: true,
+            try_standing_still: false,
             mbicp: MbicpConfig::default(),
             ogmbicp: OgMbicpConfig::default(),
         }
