@@ -183,6 +183,9 @@ pub struct TrackUpdate {
     pub outcome: Result<MatchQuality, MatchError>,
 }
 
+/// Most points per scan in the scan-to-scan prior match.
+const PRIOR_POINTS: usize = 360;
+
 /// Tracks the robot from scan to scan.
 pub struct Tracker {
     config: TrackerConfig,
@@ -346,6 +349,12 @@ impl Tracker {
     /// constant-velocity guess), or None if that match fails.
     fn scan_to_scan(&self, points: &ScanPoints, mount: Pose2) -> Option<Pose2> {
         let (reference, at) = self.reference.as_ref()?;
+        // A prior needs no more than a degree's resolution; MBICP's cost grows with the points.
+        let (reference, points) = (
+            reference.thinned(PRIOR_POINTS),
+            points.thinned(PRIOR_POINTS),
+        );
+        let (reference, points) = (&reference, &points);
         let reference_laser = at.compose(&mount);
         let guess = self.pose.compose(&self.last_increment);
         let laser_guess = reference_laser.inverse().compose(&guess.compose(&mount));

@@ -29,6 +29,15 @@ impl ScanPoints {
         out
     }
 
+    /// Every k-th point, k chosen so that at most `max` remain (a copy either way).
+    pub fn thinned(&self, max: usize) -> ScanPoints {
+        let step = self.points.len().div_ceil(max.max(1)).max(1);
+        ScanPoints {
+            points: self.points.iter().step_by(step).copied().collect(),
+            ranges: self.ranges.iter().step_by(step).copied().collect(),
+        }
+    }
+
     /// Number of points.
     pub fn len(&self) -> usize {
         self.points.len()
