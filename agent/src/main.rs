@@ -162,8 +162,14 @@ fn main() -> ExitCode {
             };
             match agent::runtime::offline_slam::run(&options) {
                 Ok(summary) => {
-                    println!("{summary}");
-                    ExitCode::SUCCESS
+                    use std::io::Write;
+                    match writeln!(std::io::stdout().lock(), "{summary}") {
+                        Ok(()) => ExitCode::SUCCESS,
+                        Err(e) => {
+                            eprintln!("error: cannot write the summary: {e}");
+                            ExitCode::FAILURE
+                        }
+                    }
                 }
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -213,8 +219,16 @@ fn main() -> ExitCode {
             };
             match record(&options) {
                 Ok(summary) => {
-                    println!("{summary}");
-                    println!("output             {}", out.display());
+                    use std::io::Write;
+                    let written = writeln!(
+                        std::io::stdout().lock(),
+                        "{summary}\noutput             {}",
+                        out.display()
+                    );
+                    if let Err(e) = written {
+                        eprintln!("error: cannot write the summary: {e}");
+                        return ExitCode::FAILURE;
+                    }
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
@@ -233,19 +247,24 @@ fn evaluate(
     plot: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     use agent::eval::{absolute_error, read_relations, read_trajectory, relation_error};
+    use std::io::Write;
+    // Written, not printed: a closed pipe (`| head`) is then an error, not a panic.
+    let mut out = std::io::stdout().lock();
     let estimate = read_trajectory(trajectory)?;
     if let Some(path) = relations {
         let relations = read_relations(path)?;
         let e = relation_error(&estimate, &relations);
-        println!(
+        writeln!(
+            out,
             "translation error  {:.4} ± {:.4} m",
             e.translation.mean, e.translation.std
-        );
-        println!(
+        )?;
+        writeln!(
+            out,
             "rotation error     {:.3} ± {:.3} °",
             e.rotation_deg.mean, e.rotation_deg.std
-        );
-        println!("relations matched  {} of {}", e.matched, e.total);
+        )?;
+        writeln!(out, "relations matched  {} of {}", e.matched, e.total)?;
         anyhow::ensure!(
             e.matched > 0,
             "no relation matched the trajectory's timestamps"
@@ -261,10 +280,11 @@ fn evaluate(
     if let Some(path) = truth {
         let truth = read_trajectory(path)?;
         let (ate, n) = absolute_error(&estimate, &truth)?;
-        println!(
+        writeln!(
+            out,
             "absolute error     {:.4} ± {:.4} m over {n} poses",
             ate.mean, ate.std
-        );
+        )?;
     }
     Ok(())
 }
