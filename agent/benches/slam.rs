@@ -91,13 +91,7 @@ fn closure_search(c: &mut Criterion) {
     let last = &scans[SCANS];
     let truth = tracker.track(last, Pose2::default(), None, None).pose;
     let field = LikelihoodField::from_grid(&grid, 0.05).expect("the submap has walls");
-    let points: Vec<glam::DVec2> = (0..last.ranges.len())
-        .filter(|&i| last.is_valid(i) && last.ranges[i] < 15.0)
-        .map(|i| {
-            let (r, a) = (f64::from(last.ranges[i]), last.bearing(i));
-            glam::DVec2::new(r * a.cos(), r * a.sin())
-        })
-        .collect();
+    let points = agent::track::points::ScanPoints::from_scan(last, 1, 0.0, 15.0).points;
     let guess = truth.compose(&Pose2::new(0.5, -0.4, 0.1));
     let window = SearchWindow {
         linear: 1.5,

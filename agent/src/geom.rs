@@ -12,6 +12,13 @@ pub fn normalize_angle(angle: f64) -> f64 {
     }
 }
 
+/// Eigenvalues (smaller, larger) of the symmetric 2×2 matrix [[a, b], [b, d]].
+pub fn symmetric_eigenvalues(a: f64, b: f64, d: f64) -> (f64, f64) {
+    let mean = 0.5 * (a + d);
+    let spread = (0.25 * (a - d) * (a - d) + b * b).sqrt();
+    (mean - spread, mean + spread)
+}
+
 /// A pose in the plane: position in metres, heading in radians.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Pose2 {

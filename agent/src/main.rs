@@ -130,7 +130,7 @@ fn main() -> ExitCode {
             prior_map,
             localize,
         } => {
-            let config = match config {
+            let mut config = match config {
                 Some(path) => match agent::runtime::offline_slam::SlamConfig::load(&path) {
                     Ok(c) => c,
                     Err(e) => {
@@ -138,8 +138,11 @@ fn main() -> ExitCode {
                         return ExitCode::FAILURE;
                     }
                 },
-                None => Default::default(),
+                None => agent::runtime::offline_slam::SlamConfig::default(),
             };
+            if no_loop_closure {
+                config.graph.enabled = false;
+            }
             let options = agent::runtime::offline_slam::SlamOptions {
                 config,
                 max_scans,
@@ -147,7 +150,6 @@ fn main() -> ExitCode {
                 localize,
                 log,
                 tracker_only,
-                no_loop_closure,
                 odometry,
                 tracker: match tracker {
                     TrackerChoice::OgMbicp => agent::track::TrackerKind::OgMbicp,

@@ -111,7 +111,6 @@ fn slam_options(log: PathBuf, dir: &Path, tracker_only: bool) -> SlamOptions {
     SlamOptions {
         log,
         tracker_only,
-        no_loop_closure: false,
         odometry: false,
         tracker: TrackerKind::OgMbicp,
         particles: 10,

@@ -46,8 +46,6 @@ pub struct SlamOptions {
     /// Only track (no particle filter, no loop closure): the map is drawn along the tracker's
     /// path.
     pub tracker_only: bool,
-    /// Leave out loop closure: the trajectory is FastSLAM's best particle's.
-    pub no_loop_closure: bool,
     /// Use the log's wheel odometry as the tracker's motion prior.
     pub odometry: bool,
     /// The scan matcher.
@@ -206,11 +204,9 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     } else {
         Some(FastSlam::new(slam_config.clone()))
     };
-    let mut loop_closing = (!options.tracker_only
-        && !options.no_loop_closure
-        && !options.localize
-        && options.config.graph.enabled)
-        .then(|| LoopClosing::new(options.config.graph.clone()));
+    let mut loop_closing =
+        (!options.tracker_only && !options.localize && options.config.graph.enabled)
+            .then(|| LoopClosing::new(options.config.graph.clone()));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.threads)
         .build()

@@ -103,12 +103,11 @@ pub fn translation_conditioning(pairs: &[Pair]) -> f64 {
         a12 += pair.weight * (r.x * r.y / k);
         a22 += pair.weight * (1.0 - r.x * r.x / k);
     }
-    let mean = (a11 + a22) / 2.0;
-    let spread = (((a11 - a22) / 2.0).powi(2) + a12 * a12).sqrt();
-    if mean + spread <= 0.0 {
+    let (small, large) = crate::geom::symmetric_eigenvalues(a11, a12, a22);
+    if large <= 0.0 {
         0.0
     } else {
-        ((mean - spread) / (mean + spread)).max(0.0)
+        (small / large).max(0.0)
     }
 }
 

@@ -239,12 +239,18 @@ impl Tracker {
         };
         self.last_odometry = odometry;
         let points = ScanPoints::from_scan(scan, c.beam_step, c.min_range, c.max_range);
-        let prior = match odometry_prior {
-            Some(p) => p,
-            None if c.kind == TrackerKind::OgMbicp && c.scan_to_scan_prior => self
-                .scan_to_scan(&points, mount)
+        // OG-MBICP keeps the previous scan only for its prior, and a prior needs no more than a
+        // degree's resolution (MBICP's cost grows with the points): thinned once, kept as the
+        // next scan's reference.
+        let prior_points = (c.kind == TrackerKind::OgMbicp && c.scan_to_scan_prior)
+            .then(|| points.thinned(PRIOR_POINTS));
+        let prior = match (odometry_prior, &prior_points) {
+            (Some(p), _) => p,
+            (None, Some(thinned)) => self
+                .match_previous(thinned, self.pose.compose(&self.last_increment), mount)
+                .map(|(pose, _)| self.pose.inverse().compose(&pose))
                 .unwrap_or(self.last_increment),
-            None => self.last_increment,
+            (None, None) => self.last_increment,
         };
         let guess = self.pose.compose(&prior);
         if let Some((roll, pitch)) = attitude
@@ -255,7 +261,7 @@ impl Tracker {
         if !self.started {
             self.started = true;
             self.insert(&points, self.pose.compose(&mount));
-            self.reference = Some((points, self.pose));
+            self.reference = Some((prior_points.unwrap_or(points), self.pose));
             return TrackUpdate {
                 pose: self.pose,
                 increment: Pose2::default(),
@@ -294,15 +300,7 @@ impl Tracker {
                 };
                 best.map(|(laser, q)| (laser.compose(&mount.inverse()), q))
             }
-            TrackerKind::Mbicp => {
-                let (reference, at) = self.reference.as_ref().expect("started");
-                // The new laser frame in the reference laser frame.
-                let reference_laser = at.compose(&mount);
-                let laser_guess = reference_laser.inverse().compose(&guess.compose(&mount));
-                match_scans(reference, &points, laser_guess, &c.mbicp).map(|(laser, q)| {
-                    (reference_laser.compose(&laser).compose(&mount.inverse()), q)
-                })
-            }
+            TrackerKind::Mbicp => self.match_previous(&points, guess, mount),
         };
         let checked = result.and_then(|(pose, quality)| {
             let off = guess.inverse().compose(&pose);
@@ -323,7 +321,7 @@ impl Tracker {
                 self.last_increment = increment;
                 self.failures = 0;
                 self.insert(&points, pose.compose(&mount));
-                self.reference = Some((points, pose));
+                self.reference = Some((prior_points.unwrap_or(points), pose));
                 TrackUpdate {
                     pose,
                     increment,
@@ -345,22 +343,21 @@ impl Tracker {
         }
     }
 
-    /// The robot's motion since the previous scan by matching the scan to it (from the
-    /// constant-velocity guess), or None if that match fails.
-    fn scan_to_scan(&self, points: &ScanPoints, mount: Pose2) -> Option<Pose2> {
-        let (reference, at) = self.reference.as_ref()?;
-        // A prior needs no more than a degree's resolution; MBICP's cost grows with the points.
-        let (reference, points) = (
-            reference.thinned(PRIOR_POINTS),
-            points.thinned(PRIOR_POINTS),
-        );
-        let (reference, points) = (&reference, &points);
+    /// The robot's pose found by matching `points` (laser at `mount`) to the previous scan
+    /// (MBICP) from the robot pose `guess`.
+    fn match_previous(
+        &self,
+        points: &ScanPoints,
+        guess: Pose2,
+        mount: Pose2,
+    ) -> Result<(Pose2, MatchQuality), MatchError> {
+        // There is no previous scan only before the first one.
+        let (reference, at) = self.reference.as_ref().ok_or(MatchError::TooFewPoints(0))?;
+        // The new laser frame in the reference laser frame.
         let reference_laser = at.compose(&mount);
-        let guess = self.pose.compose(&self.last_increment);
         let laser_guess = reference_laser.inverse().compose(&guess.compose(&mount));
-        let (laser, _) = match_scans(reference, points, laser_guess, &self.config.mbicp).ok()?;
-        let pose = reference_laser.compose(&laser).compose(&mount.inverse());
-        Some(self.pose.inverse().compose(&pose))
+        match_scans(reference, points, laser_guess, &self.config.mbicp)
+            .map(|(laser, q)| (reference_laser.compose(&laser).compose(&mount.inverse()), q))
     }
 
     /// A failed match: follow the prior, leave the local map alone (a bad match baked into it

@@ -91,11 +91,6 @@ impl LikelihoodField {
         })
     }
 
-    /// Bytes held.
-    pub fn memory_bytes(&self) -> usize {
-        self.levels.iter().map(Vec::len).sum()
-    }
-
     #[inline]
     fn at(&self, level: usize, x: i32, y: i32) -> u8 {
         if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
@@ -361,7 +356,8 @@ fn refine(field: &LikelihoodField, start: Pose2, points: &[DVec2]) -> (Pose2, DM
             g += j * (1.0 - value);
         }
         curvature = h * (1.0 / points.len() as f64);
-        let damped = h + DMat3::from_diagonal(DVec3::splat(1e-6 + 1e-3 * h.diagonal_max()));
+        let largest = h.x_axis.x.max(h.y_axis.y).max(h.z_axis.z);
+        let damped = h + DMat3::from_diagonal(DVec3::splat(1e-6 + 1e-3 * largest));
         if damped.determinant().abs() < 1e-18 {
             break;
         }
@@ -382,16 +378,6 @@ fn refine(field: &LikelihoodField, start: Pose2, points: &[DVec2]) -> (Pose2, DM
         pose = start;
     }
     (pose, curvature)
-}
-
-trait DiagonalMax {
-    fn diagonal_max(&self) -> f64;
-}
-
-impl DiagonalMax for DMat3 {
-    fn diagonal_max(&self) -> f64 {
-        self.x_axis.x.max(self.y_axis.y).max(self.z_axis.z)
-    }
 }
 
 #[cfg(test)]
@@ -420,16 +406,20 @@ mod tests {
         (grid, points)
     }
 
+    /// `world` points as seen from `pose`.
+    fn seen_from(world: &[DVec2], pose: Pose2) -> Vec<DVec2> {
+        world
+            .iter()
+            .map(|p| pose.inverse().transform_point(*p))
+            .collect()
+    }
+
     #[test]
     fn finds_a_large_offset_and_refines_it_below_a_cell() {
         let (grid, world) = room();
         let field = LikelihoodField::from_grid(&grid, 0.05).expect("a field");
         let truth = Pose2::new(0.3, -0.2, 0.1);
-        // The points as seen from `truth`.
-        let seen: Vec<DVec2> = world
-            .iter()
-            .map(|p| truth.inverse().transform_point(*p))
-            .collect();
+        let seen = seen_from(&world, truth);
         let guess = Pose2::new(1.4, 0.6, -0.15);
         let window = SearchWindow {
             linear: 1.5,
@@ -451,10 +441,7 @@ mod tests {
         let mut rng = crate::rng::Rng::new(3, "bnb");
         for _ in 0..5 {
             let truth = Pose2::new(rng.normal(0.3), rng.normal(0.3), rng.normal(0.1));
-            let seen: Vec<DVec2> = world
-                .iter()
-                .map(|p| truth.inverse().transform_point(*p))
-                .collect();
+            let seen = seen_from(&world, truth);
             let guess = Pose2::new(truth.x + 0.4, truth.y - 0.3, truth.theta + 0.05);
             let window = SearchWindow {
                 linear: 0.6,
@@ -475,10 +462,7 @@ mod tests {
         let (grid, world) = room();
         let field = LikelihoodField::from_grid(&grid, 0.05).expect("a field");
         let truth = Pose2::new(0.3, -0.2, 0.1);
-        let seen: Vec<DVec2> = world
-            .iter()
-            .map(|p| truth.inverse().transform_point(*p))
-            .collect();
+        let seen = seen_from(&world, truth);
         let far = Pose2::new(4.0, 4.0, 0.1);
         let small = SearchWindow {
             linear: 0.5,

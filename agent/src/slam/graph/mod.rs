@@ -14,6 +14,7 @@ pub mod pose_graph;
 use crate::geom::{Pose2, normalize_angle};
 use crate::sense::LaserScan;
 use crate::slam::grid::{LogOdds, OccupancyGrid};
+use crate::track::points::ScanPoints;
 use correlative::{LikelihoodField, SearchWindow};
 use glam::{DMat3, DVec2, DVec3};
 use pose_graph::{Edge, PoseGraph};
@@ -355,10 +356,8 @@ impl LoopClosing {
     fn closure_information(&self, curvature: &DMat3) -> DMat3 {
         let c = &self.config;
         let (a, b, d) = (curvature.x_axis.x, curvature.y_axis.x, curvature.y_axis.y);
-        // Eigenvalues of the 2×2 translation block.
-        let mean = 0.5 * (a + d);
-        let spread = (0.25 * (a - d) * (a - d) + b * b).sqrt();
-        let largest = (mean + spread).max(1e-12);
+        // The larger eigenvalue of the 2×2 translation block.
+        let largest = crate::geom::symmetric_eigenvalues(a, b, d).1.max(1e-12);
         let scale = 1.0 / (c.closure_sigma * c.closure_sigma * largest);
         let t = DMat3::from_cols(
             DVec3::new(a * scale, b * scale, 0.0),
@@ -406,7 +405,7 @@ impl LoopClosing {
     /// from the nodes before and after it by the tracker's relative motion, blended by position
     /// in between so the corrections change smoothly.
     pub fn trajectory(&mut self, tracker: &[Pose2]) -> Vec<Pose2> {
-        if self.stats.closures > 0 || self.closures_since_optimize > 0 {
+        if self.stats.closures > 0 {
             self.optimize(20, true);
         }
         let mut out = Vec::with_capacity(tracker.len());
@@ -443,23 +442,15 @@ impl LoopClosing {
         let relative = self.nodes[node].tracker.inverse().compose(tracker);
         self.graph.poses[node].compose(&relative)
     }
-
-    /// Bytes held by the submaps' fields.
-    pub fn memory_bytes(&self) -> usize {
-        self.submaps.iter().map(|s| s.field.memory_bytes()).sum()
-    }
 }
 
-/// Valid returns shorter than `max_range`, in the robot frame, thinned to at most about 360.
+/// Valid returns shorter than `max_range`, in the robot frame, every k-th beam so that at
+/// most about 360 remain.
 fn robot_points(scan: &LaserScan, mount: Pose2, max_range: f64) -> Vec<DVec2> {
     let step = scan.ranges.len().div_ceil(360).max(1);
-    (0..scan.ranges.len())
-        .step_by(step)
-        .filter(|&i| scan.is_valid(i) && f64::from(scan.ranges[i]) < max_range)
-        .map(|i| {
-            let r = f64::from(scan.ranges[i]);
-            let a = scan.bearing(i);
-            mount.transform_point(DVec2::new(r * a.cos(), r * a.sin()))
-        })
+    ScanPoints::from_scan(scan, step, 0.0, max_range)
+        .points
+        .into_iter()
+        .map(|p| mount.transform_point(p))
         .collect()
 }

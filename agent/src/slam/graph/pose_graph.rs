@@ -365,7 +365,7 @@ mod tests {
         );
     }
 
-    /// The analytic Jacobians agree with the change of the error under small steps.
+    /// With the analytic Jacobians, Gauss–Newton drives a lone edge's error to zero.
     #[test]
     fn a_gauss_newton_step_solves_a_single_edge_exactly() {
         let mut graph = PoseGraph::default();
