@@ -79,8 +79,8 @@ fn filter_update(c: &mut Criterion) {
 /// One loop-closure search of a scan in a submap of the scans before it, from a guess 0.64 m
 /// and 6° off: branch and bound against the exhaustive search of the same window.
 fn closure_search(c: &mut Criterion) {
-    use agent::slam::graph::correlative::{LikelihoodField, SearchWindow, Strategy, search_with};
     use agent::slam::grid::{LogOdds, OccupancyGrid};
+    use agent::track::correlative::{LikelihoodField, SearchWindow, Strategy, search_with};
     let scans = intel_scans(SCANS + 1);
     let mut tracker = Tracker::new(TrackerConfig::default());
     let mut grid = OccupancyGrid::new(0.05);
@@ -90,8 +90,10 @@ fn closure_search(c: &mut Criterion) {
     }
     let last = &scans[SCANS];
     let truth = tracker.track(last, Pose2::default(), None, None).pose;
-    let field = LikelihoodField::from_grid(&grid, 0.05).expect("the submap has walls");
-    let points = agent::track::points::ScanPoints::from_scan(last, 1, 0.0, 15.0).points;
+    let field = LikelihoodField::from_cells(&grid.occupied_cells(), grid.resolution(), 0.05)
+        .expect("the submap has walls");
+    let points =
+        agent::track::points::ScanPoints::from_scan(last, 1, 0.0, 15.0, &Default::default()).points;
     let guess = truth.compose(&Pose2::new(0.5, -0.4, 0.1));
     let window = SearchWindow {
         linear: 1.5,

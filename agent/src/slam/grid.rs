@@ -220,6 +220,20 @@ impl OccupancyGrid {
         })
     }
 
+    /// The cells more likely occupied than not.
+    pub fn occupied_cells(&self) -> Vec<Cell> {
+        let t = TILE as i32;
+        let mut cells = Vec::new();
+        for ((tx, ty), tile) in self.tiles() {
+            for (k, &l) in tile.log_odds.iter().enumerate() {
+                if l > 0.0 {
+                    cells.push((tx * t + k as i32 % t, ty * t + k as i32 / t));
+                }
+            }
+        }
+        cells
+    }
+
     /// Bounds of the known area in cells: (min, max) inclusive, or None if empty.
     pub fn cell_bounds(&self) -> Option<(Cell, Cell)> {
         let t = TILE as i32;

@@ -1,5 +1,5 @@
 //! MBICP, scan to scan: associate every new point with the nearest point of the reference scan's
-//! polyline under the MBICP metric (within an angular window), trim the worst, solve the 3×3
+//! surfaces under the MBICP metric (within an angular window), trim the worst, solve the 3×3
 //! least-squares step in closed form, repeat until the step vanishes.
 
 use super::metric::{
@@ -22,8 +22,6 @@ pub struct MbicpConfig {
     pub angular_window: f64,
     /// Largest metric distance of an accepted association (m).
     pub radial_window: f64,
-    /// Longest reference segment interpolated (m).
-    pub max_interpolation: f64,
     /// Fraction of associations kept, best first.
     pub keep_fraction: f64,
     /// Fewest associations, as a fraction of the new points.
@@ -42,7 +40,6 @@ impl Default for MbicpConfig {
             l: 3.0,
             angular_window: std::f64::consts::FRAC_PI_6,
             radial_window: 0.3,
-            max_interpolation: 0.5,
             keep_fraction: 0.95,
             min_associated: 0.1,
             max_iterations: 200,
@@ -88,14 +85,15 @@ pub fn match_scans(
             let last = bearings
                 .partition_point(|&b| b <= bearing + window)
                 .min(reference.len() - 1);
-            for j in first..last {
-                let c = nearest_on_segment(
-                    moved,
-                    reference.points[j],
-                    reference.points[j + 1],
-                    config.l,
-                    config.max_interpolation,
-                );
+            // Each return, and the surface between it and its neighbour where they join: never
+            // across a depth jump, where a point between would be empty space.
+            for j in first..=last {
+                let a = reference.points[j];
+                let c = if j < last && reference.joined[j] {
+                    nearest_on_segment(moved, a, reference.points[j + 1], config.l)
+                } else {
+                    a
+                };
                 let d = distance_squared(moved, c, config.l);
                 if d < best.0 {
                     best = (d, c);

@@ -15,18 +15,12 @@ pub fn distance_squared(p: DVec2, q: DVec2, l: f64) -> f64 {
     d.length_squared() - cross * cross / k
 }
 
-/// The point of segment a–b nearest to `p` under the metric. Segments longer than
-/// `max_interpolation` are not interpolated: the nearer end is taken.
+/// The point of segment a–b nearest to `p` under the metric.
 #[inline]
-pub fn nearest_on_segment(p: DVec2, a: DVec2, b: DVec2, l: f64, max_interpolation: f64) -> DVec2 {
+pub fn nearest_on_segment(p: DVec2, a: DVec2, b: DVec2, l: f64) -> DVec2 {
     let u = a - b;
-    let length_sq = u.length_squared();
-    if length_sq > max_interpolation * max_interpolation || length_sq < 1e-18 {
-        return if distance_squared(p, a, l) <= distance_squared(p, b, l) {
-            a
-        } else {
-            b
-        };
+    if u.length_squared() < 1e-18 {
+        return a;
     }
     // Minimise (a − λu − p)ᵀ M (a − λu − p) with M = I − w wᵀ / K, w = (p.y, −p.x).
     let k = p.length_squared() + l * l;
@@ -155,11 +149,14 @@ mod tests {
     fn nearest_point_on_a_segment_under_the_metric() {
         let p = DVec2::new(2.0, 0.0);
         let (a, b) = (DVec2::new(2.5, -0.2), DVec2::new(2.5, 0.2));
-        let c = nearest_on_segment(p, a, b, 1e6, 1.0);
+        let c = nearest_on_segment(p, a, b, 1e6);
         assert!((c - DVec2::new(2.5, 0.0)).length() < 1e-9, "{c:?}");
-        // Segments longer than the interpolation limit snap to the nearer end.
-        let far = nearest_on_segment(p, DVec2::new(2.5, -0.1), DVec2::new(2.5, 5.0), 1e6, 0.5);
-        assert_eq!(far, DVec2::new(2.5, -0.1));
+        // Past its end, a segment's nearest point is that end.
+        let beyond = nearest_on_segment(p, DVec2::new(2.5, 0.1), DVec2::new(2.5, 5.0), 1e6);
+        assert!(
+            (beyond - DVec2::new(2.5, 0.1)).length() < 1e-9,
+            "{beyond:?}"
+        );
     }
 
     #[test]

@@ -4,6 +4,7 @@
 //! `mbicp` matches a scan to the previous scan; `ogmbicp` (the default) matches it to a local
 //! grid of many earlier scans. Both use the MBICP metric and closed-form step of `metric`.
 
+pub mod correlative;
 pub mod mbicp;
 pub mod metric;
 pub mod ogmbicp;
@@ -11,9 +12,11 @@ pub mod points;
 
 use crate::geom::Pose2;
 use crate::sense::LaserScan;
+use correlative::{LikelihoodField, SearchWindow};
+use glam::DVec2;
 use mbicp::{MbicpConfig, match_scans};
 use ogmbicp::{LocalMap, OgMbicpConfig};
-use points::ScanPoints;
+use points::{ScanPoints, SurfaceBreaks};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -116,6 +119,50 @@ pub enum TrackerKind {
     Mbicp,
 }
 
+/// How the tracker finds itself again when a match fails (after a gap in the data, a bump, a
+/// fast turn): a correlative search of the scan against what it matches to, over every motion
+/// the robot could have made since the previous scan, then the usual match from there.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecoveryConfig {
+    /// Search at all.
+    pub enabled: bool,
+    /// Fastest the robot drives (m/s).
+    pub max_speed: f64,
+    /// Fastest it turns (rad/s).
+    pub max_turn_rate: f64,
+    /// Smallest half-width of the translation window (m), however short the time step.
+    pub min_linear: f64,
+    /// Largest half-width of the translation window (m).
+    pub max_linear: f64,
+    /// Smallest half-width of the rotation window (rad).
+    pub min_angular: f64,
+    /// Mean field value, in [0, 1], the found pose must reach. Low: after a gap the scan may
+    /// overlap what the tracker knows by half or less, and the match from the found pose must
+    /// pass the usual checks anyway.
+    pub min_score: f64,
+    /// Blur of the field (m).
+    pub field_sigma: f64,
+    /// Most scan points searched with.
+    pub max_points: usize,
+}
+
+impl Default for RecoveryConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            max_speed: 1.5,
+            max_turn_rate: 1.5,
+            min_linear: 0.3,
+            max_linear: 2.0,
+            min_angular: 0.35,
+            min_score: 0.2,
+            field_sigma: 0.05,
+            max_points: 180,
+        }
+    }
+}
+
 /// Tracker parameters.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -132,6 +179,8 @@ pub struct TrackerConfig {
     pub min_range: f64,
     /// Returns farther than this are ignored (m).
     pub max_range: f64,
+    /// Which neighbouring returns lie on one surface.
+    pub surfaces: SurfaceBreaks,
     /// Largest departure of a match from the motion prior (m).
     pub max_correction: f64,
     /// Largest departure of a match from the motion prior (rad).
@@ -146,6 +195,11 @@ pub struct TrackerConfig {
     /// where it clearly explains more of the scan. Off by default: the scan-to-scan prior
     /// already sees a stop (measured on Intel: 0.036 m without, 0.038 m with, and faster).
     pub try_standing_still: bool,
+    /// A match that associates less than this fraction of the points it could reach is
+    /// refused: it has locked onto something else.
+    pub min_matched_fraction: f64,
+    /// Finding the pose again after a failed match.
+    pub recovery: RecoveryConfig,
     /// Scan-to-scan matcher settings.
     pub mbicp: MbicpConfig,
     /// Scan-to-grid matcher settings.
@@ -161,11 +215,14 @@ impl Default for TrackerConfig {
             beam_step: 1,
             min_range: 0.1,
             max_range: 20.0,
+            surfaces: SurfaceBreaks::default(),
             max_correction: 0.3,
             max_correction_angle: 0.5,
             max_failures: 5,
             scan_to_scan_prior: true,
             try_standing_still: false,
+            min_matched_fraction: 0.5,
+            recovery: RecoveryConfig::default(),
             mbicp: MbicpConfig::default(),
             ogmbicp: OgMbicpConfig::default(),
         }
@@ -192,6 +249,7 @@ pub struct Tracker {
     pose: Pose2,
     last_increment: Pose2,
     last_odometry: Option<Pose2>,
+    last_time: Option<f64>,
     reference: Option<(ScanPoints, Pose2)>,
     local: LocalMap,
     failures: usize,
@@ -207,6 +265,7 @@ impl Tracker {
             pose: Pose2::default(),
             last_increment: Pose2::default(),
             last_odometry: None,
+            last_time: None,
             reference: None,
             failures: 0,
             started: false,
@@ -238,12 +297,16 @@ impl Tracker {
             _ => None,
         };
         self.last_odometry = odometry;
-        let points = ScanPoints::from_scan(scan, c.beam_step, c.min_range, c.max_range);
+        // Timestamps of real logs go backwards now and then: a step is never negative.
+        let dt = self.last_time.map_or(0.0, |t| (scan.time - t).max(0.0));
+        self.last_time = Some(scan.time);
+        let points =
+            ScanPoints::from_scan(scan, c.beam_step, c.min_range, c.max_range, &c.surfaces);
         // OG-MBICP keeps the previous scan only for its prior, and a prior needs no more than a
         // degree's resolution (MBICP's cost grows with the points): thinned once, kept as the
         // next scan's reference.
         let prior_points = (c.kind == TrackerKind::OgMbicp && c.scan_to_scan_prior)
-            .then(|| points.thinned(PRIOR_POINTS));
+            .then(|| points.thinned(PRIOR_POINTS, &c.surfaces));
         let prior = match (odometry_prior, &prior_points) {
             (Some(p), _) => p,
             (None, Some(thinned)) => self
@@ -302,18 +365,27 @@ impl Tracker {
             }
             TrackerKind::Mbicp => self.match_previous(&points, guess, mount),
         };
-        let checked = result.and_then(|(pose, quality)| {
-            let off = guess.inverse().compose(&pose);
-            let distance = off.position().length();
-            if distance > c.max_correction || off.theta.abs() > c.max_correction_angle {
-                Err(MatchError::Implausible {
-                    distance,
-                    angle: off.theta,
-                })
-            } else {
-                Ok((pose, quality))
-            }
-        });
+        let checked = result
+            .and_then(|(pose, quality)| {
+                let off = guess.inverse().compose(&pose);
+                let distance = off.position().length();
+                if distance > c.max_correction || off.theta.abs() > c.max_correction_angle {
+                    Err(MatchError::Implausible {
+                        distance,
+                        angle: off.theta,
+                    })
+                } else {
+                    Ok((pose, quality))
+                }
+            })
+            .and_then(|m| self.enough_matched(m))
+            .or_else(|e| {
+                if self.config.recovery.enabled {
+                    self.recover(&points, mount, dt).ok_or(e)
+                } else {
+                    Err(e)
+                }
+            });
         match checked {
             Ok((pose, quality)) => {
                 let increment = self.pose.inverse().compose(&pose);
@@ -332,6 +404,82 @@ impl Tracker {
         }
     }
 
+    /// Refuses a match that explains too little of the scan.
+    fn enough_matched(
+        &self,
+        (pose, quality): (Pose2, MatchQuality),
+    ) -> Result<(Pose2, MatchQuality), MatchError> {
+        if (quality.associations as f64) < self.config.min_matched_fraction * quality.points as f64
+        {
+            Err(MatchError::Association {
+                associated: quality.associations,
+                points: quality.points,
+            })
+        } else {
+            Ok((pose, quality))
+        }
+    }
+
+    /// Searches every motion possible in `dt` for where `points` (laser at `mount`) fit what
+    /// the tracker matches to, then matches from there; None if nothing fits well.
+    fn recover(&self, points: &ScanPoints, mount: Pose2, dt: f64) -> Option<(Pose2, MatchQuality)> {
+        let c = &self.config;
+        let r = &c.recovery;
+        let (cells, resolution, reach) = match c.kind {
+            TrackerKind::OgMbicp => (
+                self.local.established_cells(),
+                c.ogmbicp.cell_size,
+                c.ogmbicp.map_size / 2.0,
+            ),
+            TrackerKind::Mbicp => {
+                let (reference, at) = self.reference.as_ref()?;
+                let laser = at.compose(&mount);
+                let resolution = 0.05;
+                let cells = reference
+                    .points
+                    .iter()
+                    .map(|p| {
+                        let w = laser.transform_point(*p) / resolution;
+                        (w.x.floor() as i32, w.y.floor() as i32)
+                    })
+                    .collect();
+                (cells, resolution, c.max_range)
+            }
+        };
+        let field = LikelihoodField::from_cells(&cells, resolution, r.field_sigma)?;
+        let near: Vec<DVec2> = points
+            .points
+            .iter()
+            .zip(&points.ranges)
+            .filter(|(_, range)| **range < reach)
+            .map(|(p, _)| *p)
+            .collect();
+        let step = near.len().div_ceil(r.max_points.max(1)).max(1);
+        let near: Vec<DVec2> = near.into_iter().step_by(step).collect();
+        let window = SearchWindow {
+            linear: (r.max_speed * dt).clamp(r.min_linear, r.max_linear.max(r.min_linear)),
+            angular: (r.max_turn_rate * dt).clamp(r.min_angular, std::f64::consts::PI),
+        };
+        let laser_guess = self.pose.compose(&mount);
+        let found = correlative::search(&field, &near, laser_guess, window, r.min_score)?;
+        let robot = found.pose.compose(&mount.inverse());
+        let matched = match c.kind {
+            TrackerKind::OgMbicp => self
+                .local
+                .match_scan(points, found.pose)
+                .map(|(laser, q)| (laser.compose(&mount.inverse()), q)),
+            TrackerKind::Mbicp => self.match_previous(points, robot, mount),
+        };
+        matched
+            .ok()
+            .and_then(|m| self.enough_matched(m).ok())
+            .filter(|(pose, _)| {
+                let off = robot.inverse().compose(pose);
+                off.position().length() <= c.max_correction
+                    && off.theta.abs() <= c.max_correction_angle
+            })
+    }
+
     fn insert(&mut self, points: &ScanPoints, laser: Pose2) {
         if self.config.kind == TrackerKind::OgMbicp {
             let world: Vec<_> = points
@@ -339,7 +487,7 @@ impl Tracker {
                 .iter()
                 .map(|p| laser.transform_point(*p))
                 .collect();
-            self.local.insert(&world, laser.position());
+            self.local.insert(&world, &points.joined, laser.position());
         }
     }
 
@@ -389,12 +537,18 @@ mod tests {
     use crate::sense::sim::scene::Scene;
     use crate::sense::sim::world::load_world;
 
-    fn scan_at(scene: &Scene, laser: &Laser, pose: Pose2, rng: &mut Rng) -> LaserScan {
+    fn scan_at(scene: &Scene, laser: &Laser, time: f64, pose: Pose2, rng: &mut Rng) -> LaserScan {
         let body = Pose3::from_xyz_rpy(pose.x, pose.y, 0.0, 0.0, 0.0, pose.theta);
-        laser.scan(0.0, &body, scene, rng)
+        laser.scan(time, &body, scene, rng)
     }
 
-    fn recover(kind: TrackerKind, motion: Pose2, noise: bool) -> Pose2 {
+    /// Tracks two scans of the maze `gap` seconds apart, the robot moved by `motion`.
+    fn track_pair(
+        tracker_config: TrackerConfig,
+        motion: Pose2,
+        noise: bool,
+        gap: f64,
+    ) -> TrackUpdate {
         let world = load_world("maze", &RobotConfig::default()).unwrap();
         let scene = Scene::new(&world);
         let mut config = LaserConfig {
@@ -409,14 +563,19 @@ mod tests {
         let laser = Laser::new(config);
         let mut rng = Rng::new(1, "test");
         let start = world.start;
-        let first = scan_at(&scene, &laser, start, &mut rng);
-        let second = scan_at(&scene, &laser, start.compose(&motion), &mut rng);
-        let mut tracker = Tracker::new(TrackerConfig {
+        let first = scan_at(&scene, &laser, 0.0, start, &mut rng);
+        let second = scan_at(&scene, &laser, gap, start.compose(&motion), &mut rng);
+        let mut tracker = Tracker::new(tracker_config);
+        tracker.track(&first, Pose2::default(), None, None);
+        tracker.track(&second, Pose2::default(), None, None)
+    }
+
+    fn recover(kind: TrackerKind, motion: Pose2, noise: bool) -> Pose2 {
+        let config = TrackerConfig {
             kind,
             ..TrackerConfig::default()
-        });
-        tracker.track(&first, Pose2::default(), None, None);
-        let update = tracker.track(&second, Pose2::default(), None, None);
+        };
+        let update = track_pair(config, motion, noise, 0.1);
         if let Err(e) = update.outcome {
             panic!("{kind:?} noise {noise}: {e}");
         }
@@ -436,6 +595,38 @@ mod tests {
                     "{kind:?} noise {noise}: {got:?} for {motion:?}"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn after_a_gap_in_the_data_the_search_finds_a_turn_no_iterative_match_reaches() {
+        // Two seconds without scans, in which the robot turned 90° and drove 0.45 m. (Turns
+        // nearer 180° are ambiguous here: the robot stands in a corridor, which looks the same
+        // both ways.)
+        let motion = Pose2::new(0.4, -0.2, 90f64.to_radians());
+        for kind in [TrackerKind::Mbicp, TrackerKind::OgMbicp] {
+            let with = |enabled| TrackerConfig {
+                kind,
+                recovery: RecoveryConfig {
+                    enabled,
+                    ..RecoveryConfig::default()
+                },
+                ..TrackerConfig::default()
+            };
+            let off = |update: &TrackUpdate| {
+                let error = motion.inverse().compose(&update.increment);
+                (error.position().length(), error.theta.abs())
+            };
+            let found = track_pair(with(true), motion, true, 2.0);
+            assert!(found.outcome.is_ok(), "{kind:?}: {:?}", found.outcome);
+            let (distance, angle) = off(&found);
+            assert!(distance < 0.02 && angle < 0.01, "{kind:?}: {found:?}");
+            // Without the search the matcher, starting from standing still, cannot get there.
+            let (distance, angle) = off(&track_pair(with(false), motion, true, 2.0));
+            assert!(
+                distance > 0.1 || angle > 0.1,
+                "{kind:?}: {distance} m {angle} rad"
+            );
         }
     }
 }

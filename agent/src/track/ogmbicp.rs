@@ -22,8 +22,6 @@ pub struct OgMbicpConfig {
     pub map_size: f64,
     /// Cell size (m).
     pub cell_size: f64,
-    /// Consecutive points closer than this form a stored segment (m).
-    pub max_segment: f64,
     /// Points kept per cell (the oldest give way).
     pub max_points_per_cell: usize,
     /// Rotation weight L of the metric at the sensor (m); it shrinks linearly to 0 at
@@ -65,7 +63,6 @@ impl Default for OgMbicpConfig {
         Self {
             map_size: 14.0,
             cell_size: 0.05,
-            max_segment: 0.1,
             max_points_per_cell: 12,
             l: 2.0,
             alignment_fix_distance: 7.0,
@@ -151,11 +148,11 @@ impl LocalMap {
         (cell.tag == tag && cell.life > 0.0).then_some(cell)
     }
 
-    /// Adds a scan (points in beam order, in the map frame) seen from `origin`, and ages every
-    /// other cell. Only points within the window round the robot are kept: farther ones would
-    /// alias onto near cells of the toroidal grid.
-    pub fn insert(&mut self, points: &[DVec2], origin: DVec2) {
-        let max_segment_sq = self.config.max_segment * self.config.max_segment;
+    /// Adds a scan (points in beam order, in the map frame, `joined[k]` where points k and k + 1
+    /// lie on one surface) seen from `origin`, and ages every other cell. Only points within the
+    /// window round the robot are kept: farther ones would alias onto near cells of the
+    /// toroidal grid.
+    pub fn insert(&mut self, points: &[DVec2], joined: &[bool], origin: DVec2) {
         let reach_sq = (self.config.map_size / 2.0).powi(2);
         for (k, &p) in points.iter().enumerate() {
             if p.distance_squared(origin) >= reach_sq {
@@ -163,7 +160,7 @@ impl LocalMap {
             }
             let next = points
                 .get(k + 1)
-                .filter(|q| q.distance_squared(p) < max_segment_sq)
+                .filter(|_| joined.get(k).copied().unwrap_or(false))
                 .copied();
             let tag = self.index_of(p);
             let slot = self.slot(tag);
@@ -202,6 +199,17 @@ impl LocalMap {
         self.scans += 1;
     }
 
+    /// The cells (world indices at `cell_size`) seen often enough to be matched against.
+    pub fn established_cells(&self) -> Vec<(i32, i32)> {
+        let min_count = self.config.min_cell_count.min(self.scans.max(1));
+        self.active
+            .iter()
+            .map(|&i| &self.cells[i])
+            .filter(|cell| cell.life > 0.0 && cell.observations >= min_count)
+            .map(|cell| cell.tag)
+            .collect()
+    }
+
     /// Estimates the laser's pose in the map frame from `guess`, matching `scan` (laser frame).
     pub fn match_scan(
         &self,
@@ -214,6 +222,9 @@ impl LocalMap {
         }
         let min_count = c.min_cell_count.min(self.scans.max(1));
         let gate_sq = c.max_align_distance * c.max_align_distance;
+        // Points beyond the window can have nothing to match: the quality counts the others.
+        let reach = c.map_size / 2.0;
+        let reachable = scan.ranges.iter().filter(|&&r| r < reach).count();
         let mut estimate = guess;
         let mut previous = None;
         let mut scored: Vec<(f64, Pair)> = Vec::with_capacity(scan.len());
@@ -256,7 +267,7 @@ impl LocalMap {
                     let cell = self.cell(tag).expect("ranked cells exist");
                     for &(a, next) in &cell.points {
                         let candidate = match next {
-                            Some(b) => nearest_on_segment(rel, a - origin, b - origin, l, 1.0),
+                            Some(b) => nearest_on_segment(rel, a - origin, b - origin, l),
                             None => a - origin,
                         };
                         if candidate.distance_squared(rel) > gate_sq {
@@ -309,7 +320,7 @@ impl LocalMap {
                 && y.abs() < c.converged_step
                 && th.abs() < c.converged_step
             {
-                return Ok((estimate, MatchQuality::of(&pairs, iteration, scan.len())));
+                return Ok((estimate, MatchQuality::of(&pairs, iteration, reachable)));
             }
         }
         Err(MatchError::NotConverged(c.max_iterations))

@@ -8,14 +8,13 @@
 //! between them drawn into a small grid in the frame of its first node (its anchor). A node is
 //! searched for in the finished submaps near it; a match becomes an edge anchor → node.
 
-pub mod correlative;
 pub mod pose_graph;
 
 use crate::geom::{Pose2, normalize_angle};
 use crate::sense::LaserScan;
 use crate::slam::grid::{LogOdds, OccupancyGrid};
-use crate::track::points::ScanPoints;
-use correlative::{LikelihoodField, SearchWindow};
+use crate::track::correlative::{self, LikelihoodField, SearchWindow};
+use crate::track::points::{ScanPoints, SurfaceBreaks};
 use glam::{DMat3, DVec2, DVec3};
 use pose_graph::{Edge, PoseGraph};
 use serde::{Deserialize, Serialize};
@@ -287,7 +286,11 @@ impl LoopClosing {
             .iter()
             .map(|p| p.distance(centre))
             .fold(0.0, f64::max);
-        if let Some(field) = LikelihoodField::from_grid(&grid, self.config.field_sigma) {
+        if let Some(field) = LikelihoodField::from_cells(
+            &grid.occupied_cells(),
+            grid.resolution(),
+            self.config.field_sigma,
+        ) {
             self.submaps.push(Submap {
                 anchor,
                 last,
@@ -448,7 +451,7 @@ impl LoopClosing {
 /// most about 360 remain.
 fn robot_points(scan: &LaserScan, mount: Pose2, max_range: f64) -> Vec<DVec2> {
     let step = scan.ranges.len().div_ceil(360).max(1);
-    ScanPoints::from_scan(scan, step, 0.0, max_range)
+    ScanPoints::from_scan(scan, step, 0.0, max_range, &SurfaceBreaks::default())
         .points
         .into_iter()
         .map(|p| mount.transform_point(p))

@@ -2,11 +2,10 @@
 //! search of a translation × rotation window for the pose that puts most scan points on walls,
 //! made fast by precomputed coarse grids whose cells hold the best value below them, so whole
 //! blocks of translations are ruled out at once. The result is then refined sub-cell by
-//! Gauss–Newton on the interpolated field. Used to find loop closures that the incremental
-//! filter cannot reach.
+//! Gauss–Newton on the interpolated field. Used where an iterative matcher has no good first
+//! guess: loop closures, and the tracker's recovery after a gap in the data.
 
 use crate::geom::Pose2;
-use crate::slam::grid::OccupancyGrid;
 use glam::{DMat3, DVec2, DVec3};
 
 /// Coarsest level: blocks of 2^6 = 64 cells (3.2 m at 0.05 m).
@@ -25,11 +24,19 @@ pub struct LikelihoodField {
 }
 
 impl LikelihoodField {
-    /// The field of the occupied cells of `grid` (log-odds above zero), each spread as a
-    /// Gaussian of `sigma` metres (the laser's and the map's blur).
-    pub fn from_grid(grid: &OccupancyGrid, sigma: f64) -> Option<Self> {
-        let (lo, hi) = grid.cell_bounds()?;
-        let res = grid.resolution();
+    /// The field of occupied cells (indices at `resolution` metres, cell (0, 0) with its corner
+    /// at the origin; repeats are harmless), each spread as a Gaussian of `sigma` metres (the
+    /// laser's and the map's blur). None without cells.
+    pub fn from_cells(cells: &[(i32, i32)], resolution: f64, sigma: f64) -> Option<Self> {
+        let lo = cells
+            .iter()
+            .copied()
+            .reduce(|a, b| (a.0.min(b.0), a.1.min(b.1)))?;
+        let hi = cells
+            .iter()
+            .copied()
+            .reduce(|a, b| (a.0.max(b.0), a.1.max(b.1)))?;
+        let res = resolution;
         let spread = (2.5 * sigma / res).ceil().max(1.0) as i32;
         let pad = (1usize << (LEVELS - 1)) as i32 + spread;
         let width = (hi.0 - lo.0 + 1 + 2 * pad) as usize;
@@ -46,18 +53,11 @@ impl LikelihoodField {
                 }
             }
         }
-        for ((tx, ty), tile) in grid.tiles() {
-            let t = crate::slam::grid::TILE as i32;
-            for (k, &l) in tile.log_odds.iter().enumerate() {
-                if l <= 0.0 {
-                    continue;
-                }
-                let cx = tx * t + (k as i32 % t) - base.0;
-                let cy = ty * t + (k as i32 / t) - base.1;
-                for &(dx, dy, v) in &kernel {
-                    let i = (cy + dy) as usize * width + (cx + dx) as usize;
-                    field[i] = field[i].max(v);
-                }
+        for &(x, y) in cells {
+            let (cx, cy) = (x - base.0, y - base.1);
+            for &(dx, dy, v) in &kernel {
+                let i = (cy + dy) as usize * width + (cx + dx) as usize;
+                field[i] = field[i].max(v);
             }
         }
         let mut levels = vec![field];
@@ -383,7 +383,7 @@ fn refine(field: &LikelihoodField, start: Pose2, points: &[DVec2]) -> (Pose2, DM
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::slam::grid::LogOdds;
+    use crate::slam::grid::{LogOdds, OccupancyGrid};
 
     /// An L-shaped room corner plus a pillar, as points and as a grid.
     fn room() -> (OccupancyGrid, Vec<DVec2>) {
@@ -417,7 +417,8 @@ mod tests {
     #[test]
     fn finds_a_large_offset_and_refines_it_below_a_cell() {
         let (grid, world) = room();
-        let field = LikelihoodField::from_grid(&grid, 0.05).expect("a field");
+        let field = LikelihoodField::from_cells(&grid.occupied_cells(), grid.resolution(), 0.05)
+            .expect("a field");
         let truth = Pose2::new(0.3, -0.2, 0.1);
         let seen = seen_from(&world, truth);
         let guess = Pose2::new(1.4, 0.6, -0.15);
@@ -437,7 +438,8 @@ mod tests {
     #[test]
     fn branch_and_bound_finds_the_exhaustive_optimum() {
         let (grid, world) = room();
-        let field = LikelihoodField::from_grid(&grid, 0.05).expect("a field");
+        let field = LikelihoodField::from_cells(&grid.occupied_cells(), grid.resolution(), 0.05)
+            .expect("a field");
         let mut rng = crate::rng::Rng::new(3, "bnb");
         for _ in 0..5 {
             let truth = Pose2::new(rng.normal(0.3), rng.normal(0.3), rng.normal(0.1));
@@ -460,7 +462,8 @@ mod tests {
     #[test]
     fn reports_nothing_outside_the_window_or_below_the_score() {
         let (grid, world) = room();
-        let field = LikelihoodField::from_grid(&grid, 0.05).expect("a field");
+        let field = LikelihoodField::from_cells(&grid.occupied_cells(), grid.resolution(), 0.05)
+            .expect("a field");
         let truth = Pose2::new(0.3, -0.2, 0.1);
         let seen = seen_from(&world, truth);
         let far = Pose2::new(4.0, 4.0, 0.1);
@@ -482,7 +485,8 @@ mod tests {
         for p in &wall {
             grid.integrate_beam(DVec2::ZERO, *p, true, &model);
         }
-        let field = LikelihoodField::from_grid(&grid, 0.05).expect("a field");
+        let field = LikelihoodField::from_cells(&grid.occupied_cells(), grid.resolution(), 0.05)
+            .expect("a field");
         let seen: Vec<DVec2> = wall[50..150].to_vec();
         let window = SearchWindow {
             linear: 0.3,
