@@ -214,7 +214,13 @@ fn loop_closure_on_a_slice_of_the_intel_log_corrects_the_trackers_drift() {
             continue;
         }
         let update = tracker.track(&laser.scan, laser.mount, None, None);
-        graph.process(tracked.len(), &laser.scan, laser.mount, update.pose);
+        graph.process(
+            tracked.len(),
+            &laser.scan,
+            laser.mount,
+            update.pose,
+            update.outcome.is_ok(),
+        );
         stamps.push(laser.scan.time);
         tracked.push(update.pose);
         if tracked.len() == 4000 {

@@ -253,7 +253,13 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
             pool.install(|| filter.process(index, &laser.scan, laser.mount, update.increment));
         }
         if let Some(graph) = loop_closing.as_mut() {
-            graph.process(index, &laser.scan, laser.mount, update.pose);
+            graph.process(
+                index,
+                &laser.scan,
+                laser.mount,
+                update.pose,
+                update.outcome.is_ok(),
+            );
         }
         if options.map.is_some() && (filter.is_none() || loop_closing.is_some()) {
             scans_for_map.push((laser.scan.clone(), laser.mount));

@@ -156,7 +156,7 @@ impl Default for RecoveryConfig {
             min_linear: 0.3,
             max_linear: 2.0,
             min_angular: 0.35,
-            min_score: 0.2,
+            min_score: 0.3,
             field_sigma: 0.05,
             max_points: 180,
         }
@@ -249,7 +249,8 @@ pub struct Tracker {
     pose: Pose2,
     last_increment: Pose2,
     last_odometry: Option<Pose2>,
-    last_time: Option<f64>,
+    /// The pose and time of the last matched scan: where a recovery search starts.
+    last_matched: Option<(Pose2, f64)>,
     reference: Option<(ScanPoints, Pose2)>,
     local: LocalMap,
     failures: usize,
@@ -265,7 +266,7 @@ impl Tracker {
             pose: Pose2::default(),
             last_increment: Pose2::default(),
             last_odometry: None,
-            last_time: None,
+            last_matched: None,
             reference: None,
             failures: 0,
             started: false,
@@ -297,9 +298,6 @@ impl Tracker {
             _ => None,
         };
         self.last_odometry = odometry;
-        // Timestamps of real logs go backwards now and then: a step is never negative.
-        let dt = self.last_time.map_or(0.0, |t| (scan.time - t).max(0.0));
-        self.last_time = Some(scan.time);
         let points =
             ScanPoints::from_scan(scan, c.beam_step, c.min_range, c.max_range, &c.surfaces);
         // OG-MBICP keeps the previous scan only for its prior, and a prior needs no more than a
@@ -323,6 +321,7 @@ impl Tracker {
         }
         if !self.started {
             self.started = true;
+            self.last_matched = Some((self.pose, scan.time));
             self.insert(&points, self.pose.compose(&mount));
             self.reference = Some((prior_points.unwrap_or(points), self.pose));
             return TrackUpdate {
@@ -381,7 +380,7 @@ impl Tracker {
             .and_then(|m| self.enough_matched(m))
             .or_else(|e| {
                 if self.config.recovery.enabled {
-                    self.recover(&points, mount, dt).ok_or(e)
+                    self.recover(&points, mount, scan.time).ok_or(e)
                 } else {
                     Err(e)
                 }
@@ -392,6 +391,7 @@ impl Tracker {
                 self.pose = pose;
                 self.last_increment = increment;
                 self.failures = 0;
+                self.last_matched = Some((pose, scan.time));
                 self.insert(&points, pose.compose(&mount));
                 self.reference = Some((prior_points.unwrap_or(points), pose));
                 TrackUpdate {
@@ -420,14 +420,24 @@ impl Tracker {
         }
     }
 
-    /// Searches every motion possible in `dt` for where `points` (laser at `mount`) fit what
-    /// the tracker matches to, then matches from there; None if nothing fits well.
-    fn recover(&self, points: &ScanPoints, mount: Pose2, dt: f64) -> Option<(Pose2, MatchQuality)> {
+    /// Searches every motion possible since the last matched scan for where `points` (laser at
+    /// `mount`, taken at `time`) fit what the tracker matches to, then matches from there; None
+    /// if nothing fits well. Counting from the last match, not the last scan, lets the window
+    /// grow over a run of failures, while the robot may come to see more of the known area.
+    fn recover(
+        &self,
+        points: &ScanPoints,
+        mount: Pose2,
+        time: f64,
+    ) -> Option<(Pose2, MatchQuality)> {
+        let (last_pose, last_time) = self.last_matched?;
+        // Timestamps of real logs go backwards now and then: a time step is never negative.
+        let dt = (time - last_time).max(0.0);
         let c = &self.config;
         let r = &c.recovery;
         let (cells, resolution, reach) = match c.kind {
             TrackerKind::OgMbicp => (
-                self.local.established_cells(),
+                self.local.occupied_cells(),
                 c.ogmbicp.cell_size,
                 c.ogmbicp.map_size / 2.0,
             ),
@@ -460,7 +470,7 @@ impl Tracker {
             linear: (r.max_speed * dt).clamp(r.min_linear, r.max_linear.max(r.min_linear)),
             angular: (r.max_turn_rate * dt).clamp(r.min_angular, std::f64::consts::PI),
         };
-        let laser_guess = self.pose.compose(&mount);
+        let laser_guess = last_pose.compose(&mount);
         let found = correlative::search(&field, &near, laser_guess, window, r.min_score)?;
         let robot = found.pose.compose(&mount.inverse());
         let matched = match c.kind {
@@ -470,14 +480,12 @@ impl Tracker {
                 .map(|(laser, q)| (laser.compose(&mount.inverse()), q)),
             TrackerKind::Mbicp => self.match_previous(points, robot, mount),
         };
-        matched
-            .ok()
-            .and_then(|m| self.enough_matched(m).ok())
-            .filter(|(pose, _)| {
-                let off = robot.inverse().compose(pose);
-                off.position().length() <= c.max_correction
-                    && off.theta.abs() <= c.max_correction_angle
-            })
+        // No share of the scan is asked of the refined match: after a gap the overlap with the
+        // known area may be a third, and the search has already placed the scan as a whole.
+        matched.ok().filter(|(pose, _)| {
+            let off = robot.inverse().compose(pose);
+            off.position().length() <= c.max_correction && off.theta.abs() <= c.max_correction_angle
+        })
     }
 
     fn insert(&mut self, points: &ScanPoints, laser: Pose2) {
@@ -516,6 +524,7 @@ impl Tracker {
         if self.failures >= self.config.max_failures {
             self.local.clear();
             self.started = false;
+            self.last_matched = None;
             self.last_increment = Pose2::default();
             self.failures = 0;
         }

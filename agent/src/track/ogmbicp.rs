@@ -50,8 +50,17 @@ pub struct OgMbicpConfig {
     pub laser_max_distance: f64,
     /// Fewest associations for a match.
     pub min_good: usize,
-    /// Fraction of associations kept, best first.
+    /// Fraction of associations kept, best first (trimmed ICP). Every scan sees some of what
+    /// the grid does not hold yet: the leading edge of a turn, the far end of a corridor, a
+    /// doorway. Those points still find a cell within the gate, always on the side already
+    /// seen, so keeping them pulls each match back towards the previous pose: measured on
+    /// ACES, 0.95 under-turned fast spins by 4–8 % (drift 75° over the log, tracker alone
+    /// 1.02 m) where 0.7 drifts 25° (0.30 m).
     pub keep_fraction: f64,
+    /// Associations farther than this multiple of the median distance are dropped too…
+    pub trim_median_multiple: f64,
+    /// …but never more than leaves this fraction.
+    pub min_keep_fraction: f64,
     /// Iteration limit.
     pub max_iterations: usize,
     /// Step below which the match has converged (m, and rad for the angle).
@@ -77,6 +86,8 @@ impl Default for OgMbicpConfig {
             laser_max_distance: 10.0,
             min_good: 10,
             keep_fraction: 0.95,
+            trim_median_multiple: 3.0,
+            min_keep_fraction: 0.5,
             max_iterations: 50,
             converged_step: 1e-4,
         }
@@ -199,13 +210,13 @@ impl LocalMap {
         self.scans += 1;
     }
 
-    /// The cells (world indices at `cell_size`) seen often enough to be matched against.
-    pub fn established_cells(&self) -> Vec<(i32, i32)> {
-        let min_count = self.config.min_cell_count.min(self.scans.max(1));
+    /// Every cell holding points (world indices at `cell_size`): after a gap, what the robot
+    /// saw only briefly (the last moments of a fast turn) may be all that overlaps.
+    pub fn occupied_cells(&self) -> Vec<(i32, i32)> {
         self.active
             .iter()
             .map(|&i| &self.cells[i])
-            .filter(|cell| cell.life > 0.0 && cell.observations >= min_count)
+            .filter(|cell| cell.life > 0.0 && !cell.points.is_empty())
             .map(|cell| cell.tag)
             .collect()
     }
@@ -301,7 +312,12 @@ impl LocalMap {
                 });
             }
             scored.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let keep = ((scored.len() as f64 * c.keep_fraction).ceil() as usize).max(c.min_good);
+            let median = scored[scored.len() / 2].0;
+            let within =
+                scored.partition_point(|(d, _)| *d <= c.trim_median_multiple.powi(2) * median);
+            let keep = ((scored.len() as f64 * c.keep_fraction).ceil() as usize)
+                .min(within.max((scored.len() as f64 * c.min_keep_fraction).ceil() as usize))
+                .max(c.min_good);
             let pairs: Vec<Pair> = scored.iter().take(keep).map(|(_, p)| *p).collect();
             let raw = least_squares_step(&pairs).ok_or(MatchError::Degenerate)?;
             let (x, y, th) = raw;

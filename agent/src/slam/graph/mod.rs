@@ -64,6 +64,13 @@ pub struct GraphConfig {
     pub odometry_sigma_angle_per_metre: f64,
     /// …and per node (rad).
     pub odometry_sigma_angle_floor: f64,
+    /// Extra position uncertainty of the chain for each scan the tracker failed to match (m):
+    /// it then only guessed the motion…
+    pub lost_sigma: f64,
+    /// …and heading uncertainty (rad). Both widen the closure search as 3σ.
+    pub lost_sigma_angle: f64,
+    /// Largest rotation search half-width after such failures (rad).
+    pub lost_search_angular_max: f64,
     /// Standard deviation of a closure's position in its best-constrained direction (m).
     pub closure_sigma: f64,
     /// Standard deviation of a closure's heading (rad).
@@ -101,6 +108,9 @@ impl Default for GraphConfig {
             odometry_sigma_per_radian: 0.03,
             odometry_sigma_angle_per_metre: 0.05,
             odometry_sigma_angle_floor: 0.002,
+            lost_sigma: 0.1,
+            lost_sigma_angle: 0.05,
+            lost_search_angular_max: 90f64.to_radians(),
             closure_sigma: 0.03,
             closure_sigma_angle: 0.01,
             huber: 3.0,
@@ -161,6 +171,10 @@ pub struct LoopClosing {
     last_optimized: usize,
     /// Path length since the last closure (m).
     since_closure: f64,
+    /// Scans the tracker failed to match since the last node.
+    lost_since_node: usize,
+    /// Search widening (3σ, m and rad) from such failures since the last closure.
+    lost_window: (f64, f64),
     stats: GraphStats,
     log_odds: LogOdds,
 }
@@ -178,6 +192,8 @@ impl LoopClosing {
             closures_since_optimize: 0,
             last_optimized: 0,
             since_closure: 0.0,
+            lost_since_node: 0,
+            lost_window: (0.0, 0.0),
             stats: GraphStats::default(),
             log_odds: LogOdds::default(),
         }
@@ -192,8 +208,21 @@ impl LoopClosing {
         }
     }
 
-    /// Takes scan number `index` (laser at `mount`) with the tracker's pose for it.
-    pub fn process(&mut self, index: usize, scan: &LaserScan, mount: Pose2, tracker: Pose2) {
+    /// Takes scan number `index` (laser at `mount`) with the tracker's pose for it, and whether
+    /// the tracker matched it (else its pose is only the motion prior's guess).
+    pub fn process(
+        &mut self,
+        index: usize,
+        scan: &LaserScan,
+        mount: Pose2,
+        tracker: Pose2,
+        matched: bool,
+    ) {
+        if !matched {
+            self.lost_since_node += 1;
+            self.lost_window.0 += 3.0 * self.config.lost_sigma;
+            self.lost_window.1 += 3.0 * self.config.lost_sigma_angle;
+        }
         self.pending.push((scan.clone(), tracker, mount));
         let due = match self.nodes.last() {
             None => true,
@@ -215,11 +244,13 @@ impl LoopClosing {
                 self.since_closure += step.position().length();
                 let initial = self.graph.poses[previous].compose(&step);
                 let node = self.graph.add_node(initial);
+                let information = self.odometry_information(step, self.lost_since_node);
+                self.lost_since_node = 0;
                 self.graph.add_edge(Edge {
                     from: previous,
                     to: node,
                     measurement: step,
-                    information: self.odometry_information(step),
+                    information,
                     robust: false,
                 });
                 node
@@ -243,13 +274,16 @@ impl LoopClosing {
         }
     }
 
-    fn odometry_information(&self, step: Pose2) -> DMat3 {
+    /// The information of a chain step, over which the tracker failed `lost` scans.
+    fn odometry_information(&self, step: Pose2, lost: usize) -> DMat3 {
         let c = &self.config;
         let d = step.position().length();
-        let sxy = c.odometry_sigma_floor + c.odometry_sigma_per_metre * d;
+        let lost = lost as f64;
+        let sxy = c.odometry_sigma_floor + c.odometry_sigma_per_metre * d + c.lost_sigma * lost;
         let sth = c.odometry_sigma_angle_floor
             + c.odometry_sigma_per_radian * step.theta.abs()
-            + c.odometry_sigma_angle_per_metre * d;
+            + c.odometry_sigma_angle_per_metre * d
+            + c.lost_sigma_angle * lost;
         DMat3::from_diagonal(DVec3::new(
             1.0 / (sxy * sxy),
             1.0 / (sxy * sxy),
@@ -310,11 +344,16 @@ impl LoopClosing {
         let started = std::time::Instant::now();
         let pose = self.graph.poses[node];
         let c = &self.config;
-        let window = SearchWindow {
+        let drift = SearchWindow {
             linear: (c.search_linear + c.search_linear_per_metre * self.since_closure)
                 .min(c.search_linear_max),
             angular: (c.search_angular + c.search_angular_per_metre * self.since_closure)
                 .min(c.search_angular_max),
+        };
+        let window = SearchWindow {
+            linear: (drift.linear + self.lost_window.0).min(c.search_linear_max),
+            angular: (drift.angular + self.lost_window.1)
+                .min(c.search_angular_max.max(c.lost_search_angular_max)),
         };
         let mut found = Vec::new();
         for (k, submap) in self.submaps.iter().enumerate() {
@@ -338,6 +377,7 @@ impl LoopClosing {
         }
         if !found.is_empty() {
             self.since_closure = 0.0;
+            self.lost_window = (0.0, 0.0);
         }
         for (k, m) in found {
             let information = self.closure_information(&m.curvature);
