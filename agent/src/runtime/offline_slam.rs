@@ -240,9 +240,7 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
         let update = tracker.track(&laser.scan, laser.mount, odometry, None);
         if let Err(e) = &update.outcome {
             failed += 1;
-            let reason = e.to_string();
-            let key = reason.split(':').next().unwrap_or(&reason).to_string();
-            *reasons.entry(key).or_insert(0usize) += 1;
+            *reasons.entry(e.kind().to_string()).or_insert(0usize) += 1;
         }
         first_time.get_or_insert(laser.scan.time);
         last_time = laser.scan.time;

@@ -82,6 +82,20 @@ pub enum MatchError {
     },
 }
 
+impl MatchError {
+    /// The kind of failure in a few words, for counting failures by reason.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            MatchError::TooFewPoints(_) => "too few valid points",
+            MatchError::Association { .. } => "too few points associated",
+            MatchError::Degenerate => "degenerate geometry",
+            MatchError::NotConverged(_) => "no convergence",
+            MatchError::Implausible { .. } => "implausible motion",
+            MatchError::Tilted { .. } => "tilted",
+        }
+    }
+}
+
 impl fmt::Display for MatchError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
