@@ -39,16 +39,16 @@ pub struct GraphConfig {
     pub field_sigma: f64,
     /// Search for a closure at every n-th node.
     pub search_every: usize,
-    /// Translation search half-width right after a closure (m)…
+    /// Translation search half-width against a submap the trajectory is tied to (m)…
     pub search_linear: f64,
-    /// …growing with the path travelled since the last closure (m/m), as the tracker's drift
-    /// does…
+    /// …growing with the path travelled since it was last tied to it (its end, or a closure to
+    /// it or a neighbour) (m/m), as the tracker's drift does…
     pub search_linear_per_metre: f64,
     /// …up to this (m).
     pub search_linear_max: f64,
-    /// Rotation search half-width right after a closure (rad)…
+    /// Rotation search half-width against a submap the trajectory is tied to (rad)…
     pub search_angular: f64,
-    /// …growing with the path since the last closure (rad/m)…
+    /// …growing with the path since it was last tied to it (rad/m)…
     pub search_angular_per_metre: f64,
     /// …up to this (rad).
     pub search_angular_max: f64,
@@ -124,6 +124,8 @@ impl Default for GraphConfig {
 struct Node {
     scan: usize,
     tracker: Pose2,
+    /// Path length of the chain up to this node (m).
+    travelled: f64,
     /// Scan points in the robot frame, for matching.
     points: Vec<DVec2>,
 }
@@ -131,6 +133,10 @@ struct Node {
 struct Submap {
     anchor: usize,
     last: usize,
+    /// Path length of the chain when this submap was last tied to the current trajectory: its
+    /// end, or a later closure to it or to a neighbour (m). The drift relative to it grows from
+    /// there, whatever closures to other places came since.
+    tied_at: f64,
     field: LikelihoodField,
     /// Centre of the nodes in the anchor frame, and the farthest node from it (m).
     centre: DVec2,
@@ -169,8 +175,8 @@ pub struct LoopClosing {
     current_anchor: usize,
     closures_since_optimize: usize,
     last_optimized: usize,
-    /// Path length since the last closure (m).
-    since_closure: f64,
+    /// Path length of the chain so far (m).
+    travelled: f64,
     /// Scans the tracker failed to match since the last node.
     lost_since_node: usize,
     /// Search widening (3σ, m and rad) from such failures since the last closure.
@@ -191,7 +197,7 @@ impl LoopClosing {
             current_anchor: 0,
             closures_since_optimize: 0,
             last_optimized: 0,
-            since_closure: 0.0,
+            travelled: 0.0,
             lost_since_node: 0,
             lost_window: (0.0, 0.0),
             stats: GraphStats::default(),
@@ -241,7 +247,7 @@ impl LoopClosing {
             Some(last) => {
                 let previous = self.nodes.len() - 1;
                 let step = last.tracker.inverse().compose(&tracker);
-                self.since_closure += step.position().length();
+                self.travelled += step.position().length();
                 let initial = self.graph.poses[previous].compose(&step);
                 let node = self.graph.add_node(initial);
                 let information = self.odometry_information(step, self.lost_since_node);
@@ -259,6 +265,7 @@ impl LoopClosing {
         self.nodes.push(Node {
             scan: index,
             tracker,
+            travelled: self.travelled,
             points,
         });
         if node - self.current_anchor >= self.config.submap_nodes {
@@ -328,6 +335,7 @@ impl LoopClosing {
             self.submaps.push(Submap {
                 anchor,
                 last,
+                tied_at: self.nodes[last].travelled,
                 field,
                 centre,
                 radius,
@@ -344,16 +352,18 @@ impl LoopClosing {
         let started = std::time::Instant::now();
         let pose = self.graph.poses[node];
         let c = &self.config;
-        let drift = SearchWindow {
-            linear: (c.search_linear + c.search_linear_per_metre * self.since_closure)
-                .min(c.search_linear_max),
-            angular: (c.search_angular + c.search_angular_per_metre * self.since_closure)
-                .min(c.search_angular_max),
-        };
-        let window = SearchWindow {
-            linear: (drift.linear + self.lost_window.0).min(c.search_linear_max),
-            angular: (drift.angular + self.lost_window.1)
-                .min(c.search_angular_max.max(c.lost_search_angular_max)),
+        // The drift relative to a submap grows with the path since the trajectory was last
+        // tied to it; failed tracking since the last closure widens every window.
+        let window_for = |submap: &Submap| {
+            let path = (self.travelled - submap.tied_at).max(0.0);
+            SearchWindow {
+                linear: (c.search_linear + c.search_linear_per_metre * path + self.lost_window.0)
+                    .min(c.search_linear_max),
+                angular: (c.search_angular
+                    + c.search_angular_per_metre * path
+                    + self.lost_window.1)
+                    .min(c.search_angular_max.max(c.lost_search_angular_max)),
+            }
         };
         let mut found = Vec::new();
         for (k, submap) in self.submaps.iter().enumerate() {
@@ -361,6 +371,7 @@ impl LoopClosing {
             if submap.last + self.config.submap_nodes >= node {
                 continue;
             }
+            let window = window_for(submap);
             let anchor = self.graph.poses[submap.anchor];
             let centre = anchor.transform_point(submap.centre);
             if centre.distance(pose.position()) > submap.radius + window.linear {
@@ -376,8 +387,14 @@ impl LoopClosing {
             }
         }
         if !found.is_empty() {
-            self.since_closure = 0.0;
             self.lost_window = (0.0, 0.0);
+        }
+        let travelled = self.travelled;
+        for &(k, _) in &found {
+            // A closure ties the submap and its neighbours in time to the trajectory again.
+            for n in k.saturating_sub(1)..=(k + 1).min(self.submaps.len() - 1) {
+                self.submaps[n].tied_at = travelled;
+            }
         }
         for (k, m) in found {
             let information = self.closure_information(&m.curvature);
