@@ -93,6 +93,10 @@ enum Command {
         /// Localise on the prior map and never change it.
         #[arg(long, requires = "prior_map")]
         localize: bool,
+        /// IMU log (`timestamp roll pitch yaw_rate`, the simulator's `imu.txt`): scans taken
+        /// tilted beyond `[tracker] tilt_limit` are dropped.
+        #[arg(long)]
+        imu: Option<PathBuf>,
     },
     /// Score a trajectory: against benchmark relations, or a simulator's true trajectory.
     Eval {
@@ -129,6 +133,7 @@ fn main() -> ExitCode {
             max_scans,
             prior_map,
             localize,
+            imu,
         } => {
             let mut config = match config {
                 Some(path) => match agent::runtime::offline_slam::SlamConfig::load(&path) {
@@ -148,6 +153,7 @@ fn main() -> ExitCode {
                 max_scans,
                 prior_map,
                 localize,
+                imu,
                 log,
                 tracker_only,
                 odometry,

@@ -123,7 +123,61 @@ fn slam_options(log: PathBuf, dir: &Path, tracker_only: bool) -> SlamOptions {
         max_scans: None,
         prior_map: None,
         localize: false,
+        imu: None,
     }
+}
+
+#[test]
+fn scans_taken_tilted_by_the_imu_are_dropped_and_the_rest_tracked() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = sim_log(dir.path(), 20.0);
+    // The simulator's IMU log, with the robot pitched 0.3 rad (beyond the 0.1 rad limit)
+    // from 8 s to 10 s, as when it climbs a ramp.
+    let imu: String = std::fs::read_to_string(dir.path().join("imu.txt"))
+        .unwrap()
+        .lines()
+        .map(|line| {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            match f[0].parse::<f64>() {
+                Ok(t) if (8.0..=10.0).contains(&t) => format!("{} {} 0.3 {}\n", f[0], f[1], f[3]),
+                _ => format!("{line}\n"),
+            }
+        })
+        .collect();
+    let tilted = dir.path().join("tilted.txt");
+    std::fs::write(&tilted, imu).unwrap();
+    let scans_in_window = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .filter(|l| l.starts_with("FLASER"))
+        .filter(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            let t: f64 = f[f.len() - 3].parse().unwrap();
+            (8.0..=10.0).contains(&t)
+        })
+        .count();
+    assert!(
+        scans_in_window > 10,
+        "{scans_in_window} scans in the window"
+    );
+    let mut options = slam_options(log, dir.path(), true);
+    options.imu = Some(tilted);
+    let summary = run(&options).unwrap();
+    let dropped = summary
+        .failure_reasons
+        .iter()
+        .find(|(reason, _)| reason == "tilted")
+        .map_or(0, |(_, n)| *n);
+    // Scans on the edges of the window may be interpolated to just under the limit.
+    assert!(
+        dropped + 2 >= scans_in_window && dropped <= scans_in_window,
+        "{dropped} dropped of {scans_in_window}"
+    );
+    // Dropped scans follow the motion prior; the track stays close to the truth.
+    let truth = read_trajectory(&dir.path().join("truth.txt")).unwrap();
+    let estimate = read_trajectory(&options.trajectory).unwrap();
+    let (error, _) = absolute_error(&estimate, &truth).unwrap();
+    assert!(error.mean < 0.2, "{error:?}");
 }
 
 #[test]

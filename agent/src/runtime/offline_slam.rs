@@ -3,6 +3,7 @@
 
 use crate::geom::Pose2;
 use crate::sense::carmen::{CarmenReader, CarmenRecord, LaserKind};
+use crate::sense::imu_log::ImuLog;
 use crate::slam::fastslam::{FastSlam, FastSlamConfig};
 use crate::slam::graph::{GraphConfig, GraphStats, LoopClosing};
 use crate::slam::grid::{LogOdds, OccupancyGrid};
@@ -70,6 +71,8 @@ pub struct SlamOptions {
     pub prior_map: Option<PathBuf>,
     /// Localise on the prior map without changing it.
     pub localize: bool,
+    /// IMU log giving each scan's roll and pitch, for dropping tilted scans.
+    pub imu: Option<PathBuf>,
 }
 
 /// Figures of a run.
@@ -219,6 +222,7 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     let mut reasons = std::collections::BTreeMap::new();
     let (mut first_time, mut last_time) = (None, 0.0);
     let mut last_odometry: Option<Pose2> = None;
+    let mut imu = options.imu.as_deref().map(ImuLog::open).transpose()?;
     for record in reader.by_ref() {
         if options.max_scans.is_some_and(|n| stamps.len() >= n) {
             break;
@@ -237,7 +241,11 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
         } else {
             last_odometry
         };
-        let update = tracker.track(&laser.scan, laser.mount, odometry, None);
+        let attitude = match imu.as_mut() {
+            Some(imu) => imu.attitude_at(laser.scan.time)?,
+            None => None,
+        };
+        let update = tracker.track(&laser.scan, laser.mount, odometry, attitude);
         if let Err(e) = &update.outcome {
             failed += 1;
             *reasons.entry(e.kind().to_string()).or_insert(0usize) += 1;

@@ -5,6 +5,7 @@
 //! in radians.
 
 pub mod carmen;
+pub mod imu_log;
 pub mod sim;
 pub mod tum;
 
