@@ -58,9 +58,12 @@ pub struct GraphConfig {
     pub odometry_sigma_per_metre: f64,
     /// …and per node (m).
     pub odometry_sigma_floor: f64,
-    /// Tracker heading noise per radian turned (rad/rad)…
+    /// Tracker heading noise per radian turned (rad/rad; the tracker's turns in fast spins were
+    /// measured 4–8 % short before trimming)…
     pub odometry_sigma_per_radian: f64,
-    /// …per metre travelled (rad/m)…
+    /// …per metre travelled (rad/m). The chain must be stiff in heading where the tracker is:
+    /// 0.05 rad/m let a single ill-fitting closure bend a corridor by 45° (ACES), where the
+    /// tracker alone drifts some 25° over 500 m…
     pub odometry_sigma_angle_per_metre: f64,
     /// …and per node (rad).
     pub odometry_sigma_angle_floor: f64,
@@ -105,8 +108,8 @@ impl Default for GraphConfig {
             min_score: 0.62,
             odometry_sigma_per_metre: 0.03,
             odometry_sigma_floor: 0.005,
-            odometry_sigma_per_radian: 0.03,
-            odometry_sigma_angle_per_metre: 0.05,
+            odometry_sigma_per_radian: 0.05,
+            odometry_sigma_angle_per_metre: 0.01,
             odometry_sigma_angle_floor: 0.002,
             lost_sigma: 0.1,
             lost_sigma_angle: 0.05,
