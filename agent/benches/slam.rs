@@ -80,7 +80,7 @@ fn filter_update(c: &mut Criterion) {
 /// and 6° off: branch and bound against the exhaustive search of the same window.
 fn closure_search(c: &mut Criterion) {
     use agent::slam::grid::{LogOdds, OccupancyGrid};
-    use agent::track::correlative::{LikelihoodField, SearchWindow, Strategy, search_with};
+    use agent::track::correlative::{SearchWindow, Strategy, search_with};
     let scans = intel_scans(SCANS + 1);
     let mut tracker = Tracker::new(TrackerConfig::default());
     let mut grid = OccupancyGrid::new(0.05);
@@ -90,8 +90,7 @@ fn closure_search(c: &mut Criterion) {
     }
     let last = &scans[SCANS];
     let truth = tracker.track(last, Pose2::default(), None, None).pose;
-    let field = LikelihoodField::from_cells(&grid.occupied_cells(), grid.resolution(), 0.05)
-        .expect("the submap has walls");
+    let field = grid.likelihood_field(0.05).expect("the submap has walls");
     let points =
         agent::track::points::ScanPoints::from_scan(last, 1, 0.0, 15.0, &Default::default()).points;
     let guess = truth.compose(&Pose2::new(0.5, -0.4, 0.1));

@@ -105,7 +105,7 @@ impl ImuLog {
                 ))
             }
             (_, Some(a)) if a.time == time => Some((a.roll, a.pitch)),
-            (Some(b), Some(a)) if time < b.time && a.time > time => Some((b.roll, b.pitch)),
+            (Some(b), Some(_)) if time < b.time => Some((b.roll, b.pitch)),
             _ => None,
         })
     }

@@ -220,6 +220,19 @@ impl OccupancyGrid {
         })
     }
 
+    /// The matching field of the occupied cells, walls blurred by `sigma` (m); None when
+    /// nothing is occupied.
+    pub fn likelihood_field(
+        &self,
+        sigma: f64,
+    ) -> Option<crate::track::correlative::LikelihoodField> {
+        crate::track::correlative::LikelihoodField::from_cells(
+            &self.occupied_cells(),
+            self.resolution,
+            sigma,
+        )
+    }
+
     /// The cells more likely occupied than not.
     pub fn occupied_cells(&self) -> Vec<Cell> {
         let t = TILE as i32;

@@ -417,8 +417,7 @@ mod tests {
     #[test]
     fn finds_a_large_offset_and_refines_it_below_a_cell() {
         let (grid, world) = room();
-        let field = LikelihoodField::from_cells(&grid.occupied_cells(), grid.resolution(), 0.05)
-            .expect("a field");
+        let field = grid.likelihood_field(0.05).expect("a field");
         let truth = Pose2::new(0.3, -0.2, 0.1);
         let seen = seen_from(&world, truth);
         let guess = Pose2::new(1.4, 0.6, -0.15);
@@ -438,8 +437,7 @@ mod tests {
     #[test]
     fn branch_and_bound_finds_the_exhaustive_optimum() {
         let (grid, world) = room();
-        let field = LikelihoodField::from_cells(&grid.occupied_cells(), grid.resolution(), 0.05)
-            .expect("a field");
+        let field = grid.likelihood_field(0.05).expect("a field");
         let mut rng = crate::rng::Rng::new(3, "bnb");
         for _ in 0..5 {
             let truth = Pose2::new(rng.normal(0.3), rng.normal(0.3), rng.normal(0.1));
@@ -462,8 +460,7 @@ mod tests {
     #[test]
     fn reports_nothing_outside_the_window_or_below_the_score() {
         let (grid, world) = room();
-        let field = LikelihoodField::from_cells(&grid.occupied_cells(), grid.resolution(), 0.05)
-            .expect("a field");
+        let field = grid.likelihood_field(0.05).expect("a field");
         let truth = Pose2::new(0.3, -0.2, 0.1);
         let seen = seen_from(&world, truth);
         let far = Pose2::new(4.0, 4.0, 0.1);
@@ -485,8 +482,7 @@ mod tests {
         for p in &wall {
             grid.integrate_beam(DVec2::ZERO, *p, true, &model);
         }
-        let field = LikelihoodField::from_cells(&grid.occupied_cells(), grid.resolution(), 0.05)
-            .expect("a field");
+        let field = grid.likelihood_field(0.05).expect("a field");
         let seen: Vec<DVec2> = wall[50..150].to_vec();
         let window = SearchWindow {
             linear: 0.3,

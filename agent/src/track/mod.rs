@@ -135,7 +135,7 @@ pub enum TrackerKind {
 
 /// How the tracker finds itself again when a match fails (after a gap in the data, a bump, a
 /// fast turn): a correlative search of the scan against what it matches to, over every motion
-/// the robot could have made since the previous scan, then the usual match from there.
+/// the robot could have made since the last matched scan, then the usual match from there.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct RecoveryConfig {
@@ -379,18 +379,7 @@ impl Tracker {
             TrackerKind::Mbicp => self.match_previous(&points, guess, mount),
         };
         let checked = result
-            .and_then(|(pose, quality)| {
-                let off = guess.inverse().compose(&pose);
-                let distance = off.position().length();
-                if distance > c.max_correction || off.theta.abs() > c.max_correction_angle {
-                    Err(MatchError::Implausible {
-                        distance,
-                        angle: off.theta,
-                    })
-                } else {
-                    Ok((pose, quality))
-                }
-            })
+            .and_then(|m| self.plausible(guess, m))
             .and_then(|m| self.enough_matched(m))
             .or_else(|e| {
                 if self.config.recovery.enabled {
@@ -415,6 +404,26 @@ impl Tracker {
                 }
             }
             Err(e) => self.fail(guess, prior, e),
+        }
+    }
+
+    /// Refuses a match farther from where it started (`from`) than the matcher may move.
+    fn plausible(
+        &self,
+        from: Pose2,
+        (pose, quality): (Pose2, MatchQuality),
+    ) -> Result<(Pose2, MatchQuality), MatchError> {
+        let off = from.inverse().compose(&pose);
+        let distance = off.position().length();
+        if distance > self.config.max_correction
+            || off.theta.abs() > self.config.max_correction_angle
+        {
+            Err(MatchError::Implausible {
+                distance,
+                angle: off.theta,
+            })
+        } else {
+            Ok((pose, quality))
         }
     }
 
@@ -458,7 +467,7 @@ impl Tracker {
             TrackerKind::Mbicp => {
                 let (reference, at) = self.reference.as_ref()?;
                 let laser = at.compose(&mount);
-                let resolution = 0.05;
+                let resolution = c.ogmbicp.cell_size;
                 let cells = reference
                     .points
                     .iter()
@@ -496,10 +505,7 @@ impl Tracker {
         };
         // No share of the scan is asked of the refined match: after a gap the overlap with the
         // known area may be a third, and the search has already placed the scan as a whole.
-        matched.ok().filter(|(pose, _)| {
-            let off = robot.inverse().compose(pose);
-            off.position().length() <= c.max_correction && off.theta.abs() <= c.max_correction_angle
-        })
+        matched.and_then(|m| self.plausible(robot, m)).ok()
     }
 
     fn insert(&mut self, points: &ScanPoints, laser: Pose2) {

@@ -50,14 +50,15 @@ pub struct OgMbicpConfig {
     pub laser_max_distance: f64,
     /// Fewest associations for a match.
     pub min_good: usize,
-    /// Fraction of associations kept, best first (trimmed ICP). Every scan sees some of what
-    /// the grid does not hold yet: the leading edge of a turn, the far end of a corridor, a
-    /// doorway. Those points still find a cell within the gate, always on the side already
-    /// seen, so keeping them pulls each match back towards the previous pose: measured on
-    /// ACES, 0.95 under-turned fast spins by 4–8 % (drift 75° over the log, tracker alone
-    /// 1.02 m) where 0.7 drifts 25° (0.30 m).
+    /// Fraction of associations kept, best first.
     pub keep_fraction: f64,
-    /// Associations farther than this multiple of the median distance are dropped too…
+    /// Associations farther than this multiple of the median distance are dropped too
+    /// (trimmed ICP). Every scan sees some of what the grid does not hold yet: the leading
+    /// edge of a turn, the far end of a corridor, a doorway. Those points still find a cell
+    /// within the gate, always on the side already seen, so keeping them pulls each match back
+    /// towards the previous pose: measured on ACES, keeping 95 % under-turned fast spins by
+    /// 4–8 % (heading drift 75° over the log, tracker alone 1.02 m); 3× the median drifts
+    /// about 25° (0.28 m)…
     pub trim_median_multiple: f64,
     /// …but never more than leaves this fraction.
     pub min_keep_fraction: f64,

@@ -330,11 +330,7 @@ impl LoopClosing {
             .iter()
             .map(|p| p.distance(centre))
             .fold(0.0, f64::max);
-        if let Some(field) = LikelihoodField::from_cells(
-            &grid.occupied_cells(),
-            grid.resolution(),
-            self.config.field_sigma,
-        ) {
+        if let Some(field) = grid.likelihood_field(self.config.field_sigma) {
             self.submaps.push(Submap {
                 anchor,
                 last,
