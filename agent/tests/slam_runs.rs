@@ -259,6 +259,11 @@ fn loop_closure_on_a_slice_of_the_intel_log_corrects_the_trackers_drift() {
     let reader = CarmenReader::new(std::io::BufReader::new(file), "intel.clf");
     let mut tracker = Tracker::new(TrackerConfig::default());
     let mut graph = LoopClosing::new(GraphConfig::default());
+    // The same run without the final pass, to show what it adds.
+    let mut online_only = LoopClosing::new(GraphConfig {
+        final_search_every: 0,
+        ..GraphConfig::default()
+    });
     let (mut stamps, mut tracked) = (Vec::new(), Vec::new());
     for record in reader {
         let CarmenRecord::Laser(laser) = record.unwrap() else {
@@ -268,13 +273,15 @@ fn loop_closure_on_a_slice_of_the_intel_log_corrects_the_trackers_drift() {
             continue;
         }
         let update = tracker.track(&laser.scan, laser.mount, None, None);
-        graph.process(
-            tracked.len(),
-            &laser.scan,
-            laser.mount,
-            update.pose,
-            update.outcome.is_ok(),
-        );
+        for g in [&mut graph, &mut online_only] {
+            g.process(
+                tracked.len(),
+                &laser.scan,
+                laser.mount,
+                update.pose,
+                update.outcome.is_ok(),
+            );
+        }
         stamps.push(laser.scan.time);
         tracked.push(update.pose);
         if tracked.len() == 4000 {
@@ -284,6 +291,9 @@ fn loop_closure_on_a_slice_of_the_intel_log_corrects_the_trackers_drift() {
     let corrected = graph.trajectory(&tracked);
     let stats = graph.stats();
     assert!(stats.closures > 50, "{stats:?}");
+    assert!(stats.final_closures > 0, "{stats:?}");
+    let online = online_only.trajectory(&tracked);
+    assert_eq!(online_only.stats().final_searches, 0);
     let as_trajectory = |poses: &[Pose2]| agent::eval::Trajectory {
         poses: stamps.iter().copied().zip(poses.iter().copied()).collect(),
     };
@@ -307,4 +317,15 @@ fn loop_closure_on_a_slice_of_the_intel_log_corrects_the_trackers_drift() {
         after.translation
     );
     assert!(after.translation.mean < 0.25, "{:?}", after.translation);
+    let without_final = relation_error(&as_trajectory(&online), &relations);
+    eprintln!(
+        "long relations: tracker {:.3} m, online closures {:.3} m, with the final pass {:.3} m",
+        before.translation.mean, without_final.translation.mean, after.translation.mean
+    );
+    assert!(
+        after.translation.mean <= without_final.translation.mean,
+        "final pass {:?}, online closures only {:?}",
+        after.translation,
+        without_final.translation
+    );
 }

@@ -135,6 +135,11 @@ impl fmt::Display for SlamSummary {
             )?;
             writeln!(
                 f,
+                "                   final pass: {} closures from {} searches",
+                g.final_closures, g.final_searches
+            )?;
+            writeln!(
+                f,
                 "                   {:.1} s searching, {:.1} s in {} optimisations",
                 g.search_seconds, g.optimize_seconds, g.optimizations
             )?;

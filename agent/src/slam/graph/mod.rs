@@ -82,6 +82,13 @@ pub struct GraphConfig {
     pub huber: f64,
     /// A closure still this many standard deviations off after optimisation is dropped.
     pub reject_chi: f64,
+    /// Once the log has been read, search again from every n-th node against every submap near
+    /// it, earlier or later, with the optimised poses and the base windows (0: no final pass).
+    /// The search while driving only looks back and must guess through the drift; once
+    /// optimised the poses are close, so a small window finds what it missed: a place seen
+    /// again before its submap was finished, a revisit its capped window could not reach
+    /// before another closure pulled the trajectory in.
+    pub final_search_every: usize,
     /// Optimise after this many new closures…
     pub optimize_after: usize,
     /// …once this many nodes have come since the last optimisation.
@@ -118,6 +125,7 @@ impl Default for GraphConfig {
             closure_sigma_angle: 0.01,
             huber: 3.0,
             reject_chi: 10.0,
+            final_search_every: 2,
             optimize_after: 5,
             optimize_every_nodes: 40,
         }
@@ -157,6 +165,10 @@ pub struct GraphStats {
     pub searches: usize,
     /// Closures kept.
     pub closures: usize,
+    /// Searches of the final pass (among `searches`).
+    pub final_searches: usize,
+    /// Closures found by the final pass (among `closures`, before any is dropped).
+    pub final_closures: usize,
     /// Closures dropped after optimisation as inconsistent.
     pub rejected: usize,
     /// Optimisations run.
@@ -184,6 +196,8 @@ pub struct LoopClosing {
     lost_since_node: usize,
     /// Search widening (3σ, m and rad) from such failures since the last closure.
     lost_window: (f64, f64),
+    /// Whether the final pass has run (it runs once).
+    final_searched: bool,
     stats: GraphStats,
     log_odds: LogOdds,
 }
@@ -203,6 +217,7 @@ impl LoopClosing {
             travelled: 0.0,
             lost_since_node: 0,
             lost_window: (0.0, 0.0),
+            final_searched: false,
             stats: GraphStats::default(),
             log_odds: LogOdds::default(),
         }
@@ -467,6 +482,13 @@ impl LoopClosing {
         if self.stats.closures > 0 {
             self.optimize(20, true);
         }
+        if self.config.final_search_every > 0 && !self.final_searched {
+            self.final_searched = true;
+            self.final_search();
+            if self.stats.closures > 0 {
+                self.optimize(20, true);
+            }
+        }
         let mut out = Vec::with_capacity(tracker.len());
         let mut next = 0;
         for (k, t) in tracker.iter().enumerate() {
@@ -494,6 +516,64 @@ impl LoopClosing {
             ));
         }
         out
+    }
+
+    /// The final pass (see [`GraphConfig::final_search_every`]): closures from every n-th node
+    /// to each submap near its optimised pose that it is not tied to yet, and not its own or
+    /// its neighbours in time.
+    fn final_search(&mut self) {
+        let started = std::time::Instant::now();
+        let c = &self.config;
+        let window = SearchWindow {
+            linear: c.search_linear,
+            angular: c.search_angular,
+        };
+        let tied: std::collections::HashSet<(usize, usize)> = self
+            .graph
+            .edges
+            .iter()
+            .filter(|e| e.robust)
+            .map(|e| (e.from, e.to))
+            .collect();
+        let mut found = Vec::new();
+        for node in (0..self.nodes.len()).step_by(c.final_search_every) {
+            let pose = self.graph.poses[node];
+            for submap in &self.submaps {
+                // A submap the node helped build, or its neighbour in time, is tied by the chain.
+                let near_in_time =
+                    node + c.submap_nodes >= submap.anchor && node <= submap.last + c.submap_nodes;
+                if near_in_time || tied.contains(&(submap.anchor, node)) {
+                    continue;
+                }
+                let anchor = self.graph.poses[submap.anchor];
+                let centre = anchor.transform_point(submap.centre);
+                if centre.distance(pose.position()) > submap.radius + window.linear {
+                    continue;
+                }
+                self.stats.searches += 1;
+                self.stats.final_searches += 1;
+                let guess = anchor.inverse().compose(&pose);
+                let points = &self.nodes[node].points;
+                if let Some(m) =
+                    correlative::search(&submap.field, points, guess, window, c.min_score)
+                {
+                    found.push((submap.anchor, node, m));
+                }
+            }
+        }
+        for (anchor, node, m) in found {
+            let information = self.closure_information(&m.curvature);
+            self.graph.add_edge(Edge {
+                from: anchor,
+                to: node,
+                measurement: m.pose,
+                information,
+                robust: true,
+            });
+            self.stats.closures += 1;
+            self.stats.final_closures += 1;
+        }
+        self.stats.search_seconds += started.elapsed().as_secs_f64();
     }
 
     /// Scan pose `tracker` placed relative to node `node`.
