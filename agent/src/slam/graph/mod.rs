@@ -87,7 +87,8 @@ pub struct GraphConfig {
     /// The search while driving only looks back and must guess through the drift; once
     /// optimised the poses are close, so a small window finds what it missed: a place seen
     /// again before its submap was finished, a revisit its capped window could not reach
-    /// before another closure pulled the trajectory in.
+    /// before another closure pulled the trajectory in. Every node (1) rather than every 2nd:
+    /// ACES 0.0665 -> 0.059 m, arena 0.151 -> 0.123 m, Intel unchanged, for 12 s more on Intel.
     pub final_search_every: usize,
     /// Optimise after this many new closures…
     pub optimize_after: usize,
@@ -125,7 +126,7 @@ impl Default for GraphConfig {
             closure_sigma_angle: 0.01,
             huber: 3.0,
             reject_chi: 10.0,
-            final_search_every: 2,
+            final_search_every: 1,
             optimize_after: 5,
             optimize_every_nodes: 40,
         }
