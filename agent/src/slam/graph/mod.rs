@@ -90,6 +90,14 @@ pub struct GraphConfig {
     /// before another closure pulled the trajectory in. Every node (1) rather than every 2nd:
     /// ACES 0.0665 -> 0.059 m, arena 0.151 -> 0.123 m, Intel unchanged, for 12 s more on Intel.
     pub final_search_every: usize,
+    /// The final pass skips submaps that end fewer than this many nodes before the node or
+    /// start fewer after it. A whole submap's length (30 nodes) left out the corridor where the
+    /// tracker stalled or ran on past a stop, which only a closure to the submap just before
+    /// can undo. Skipping none (0) ties nodes to the submap they are still beside, against a
+    /// chain that is right there (arena 0.30 m), and 10 did so on a 30 s maze run (0.094 ->
+    /// 0.108 m). 15 nodes (about 4 m), against 30: ACES 0.0594 -> 0.0589 m, arena 0.123 ->
+    /// 0.094 m, lab 0.210 -> 0.201 m, maze 0.066 -> 0.069 m, Intel 0.0258 -> 0.0256 m.
+    pub final_skip_nodes: usize,
     /// Optimise after this many new closures…
     pub optimize_after: usize,
     /// …once this many nodes have come since the last optimisation.
@@ -127,6 +135,7 @@ impl Default for GraphConfig {
             huber: 3.0,
             reject_chi: 10.0,
             final_search_every: 1,
+            final_skip_nodes: 15,
             optimize_after: 5,
             optimize_every_nodes: 40,
         }
@@ -521,7 +530,7 @@ impl LoopClosing {
 
     /// The final pass (see [`GraphConfig::final_search_every`]): closures from every n-th node
     /// to each submap near its optimised pose that it is not tied to yet, and not its own or
-    /// its neighbours in time.
+    /// one next to it in time (see [`GraphConfig::final_skip_nodes`]).
     fn final_search(&mut self) {
         let started = std::time::Instant::now();
         let c = &self.config;
@@ -540,9 +549,10 @@ impl LoopClosing {
         for node in (0..self.nodes.len()).step_by(c.final_search_every) {
             let pose = self.graph.poses[node];
             for submap in &self.submaps {
-                // A submap the node helped build, or its neighbour in time, is tied by the chain.
-                let near_in_time =
-                    node + c.submap_nodes >= submap.anchor && node <= submap.last + c.submap_nodes;
+                // A submap the node helped build, or one ending just before or after it, is
+                // tied by the chain.
+                let near_in_time = node + c.final_skip_nodes >= submap.anchor
+                    && node <= submap.last + c.final_skip_nodes;
                 if near_in_time || tied.contains(&(submap.anchor, node)) {
                     continue;
                 }
