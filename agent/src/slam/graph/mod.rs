@@ -13,7 +13,7 @@ pub mod pose_graph;
 use crate::geom::{Pose2, normalize_angle};
 use crate::sense::LaserScan;
 use crate::slam::grid::{LogOdds, OccupancyGrid};
-use crate::track::correlative::{self, LikelihoodField, SearchWindow};
+use crate::track::correlative::{self, LikelihoodField, Match, SearchWindow};
 use crate::track::points::{ScanPoints, SurfaceBreaks};
 use glam::{DMat3, DVec2, DVec3};
 use pose_graph::{Edge, PoseGraph};
@@ -374,7 +374,6 @@ impl LoopClosing {
 
     fn search_closures(&mut self, node: usize) {
         let started = std::time::Instant::now();
-        let pose = self.graph.poses[node];
         let c = &self.config;
         // The drift relative to a submap grows with the path since the trajectory was last
         // tied to it; failed tracking since the last closure widens every window.
@@ -390,26 +389,17 @@ impl LoopClosing {
             }
         };
         let mut found = Vec::new();
+        let mut searches = 0;
         for (k, submap) in self.submaps.iter().enumerate() {
             // The submap just before the node's own is already tied to it by the chain.
             if submap.last + self.config.submap_nodes >= node {
                 continue;
             }
-            let window = window_for(submap);
-            let anchor = self.graph.poses[submap.anchor];
-            let centre = anchor.transform_point(submap.centre);
-            if centre.distance(pose.position()) > submap.radius + window.linear {
-                continue;
-            }
-            self.stats.searches += 1;
-            let guess = anchor.inverse().compose(&pose);
-            let points = &self.nodes[node].points;
-            if let Some(m) =
-                correlative::search(&submap.field, points, guess, window, self.config.min_score)
-            {
+            if let Some(m) = self.match_submap(submap, node, window_for(submap), &mut searches) {
                 found.push((k, m));
             }
         }
+        self.stats.searches += searches;
         if !found.is_empty() {
             self.lost_window = (0.0, 0.0);
         }
@@ -421,18 +411,45 @@ impl LoopClosing {
             }
         }
         for (k, m) in found {
-            let information = self.closure_information(&m.curvature);
-            self.graph.add_edge(Edge {
-                from: self.submaps[k].anchor,
-                to: node,
-                measurement: m.pose,
-                information,
-                robust: true,
-            });
-            self.stats.closures += 1;
-            self.closures_since_optimize += 1;
+            self.add_closure(self.submaps[k].anchor, node, &m);
         }
         self.stats.search_seconds += started.elapsed().as_secs_f64();
+    }
+
+    /// Node `node`'s scan matched against `submap` within `window` of where the graph puts it,
+    /// if the node is within the window of the submap's area at all (each search run is
+    /// counted in `searches`).
+    fn match_submap(
+        &self,
+        submap: &Submap,
+        node: usize,
+        window: SearchWindow,
+        searches: &mut usize,
+    ) -> Option<Match> {
+        let pose = self.graph.poses[node];
+        let anchor = self.graph.poses[submap.anchor];
+        let centre = anchor.transform_point(submap.centre);
+        if centre.distance(pose.position()) > submap.radius + window.linear {
+            return None;
+        }
+        *searches += 1;
+        let guess = anchor.inverse().compose(&pose);
+        let points = &self.nodes[node].points;
+        correlative::search(&submap.field, points, guess, window, self.config.min_score)
+    }
+
+    /// Adds the closure `m` from submap anchor `anchor` to `node`.
+    fn add_closure(&mut self, anchor: usize, node: usize, m: &Match) {
+        let information = self.closure_information(&m.curvature);
+        self.graph.add_edge(Edge {
+            from: anchor,
+            to: node,
+            measurement: m.pose,
+            information,
+            robust: true,
+        });
+        self.stats.closures += 1;
+        self.closures_since_optimize += 1;
     }
 
     /// A closure's information: `closure_sigma` in the best-constrained direction, weaker where
@@ -546,8 +563,8 @@ impl LoopClosing {
             .map(|e| (e.from, e.to))
             .collect();
         let mut found = Vec::new();
+        let mut searches = 0;
         for node in (0..self.nodes.len()).step_by(c.final_search_every) {
-            let pose = self.graph.poses[node];
             for submap in &self.submaps {
                 // A submap the node helped build, or one ending just before or after it, is
                 // tied by the chain.
@@ -556,33 +573,16 @@ impl LoopClosing {
                 if near_in_time || tied.contains(&(submap.anchor, node)) {
                     continue;
                 }
-                let anchor = self.graph.poses[submap.anchor];
-                let centre = anchor.transform_point(submap.centre);
-                if centre.distance(pose.position()) > submap.radius + window.linear {
-                    continue;
-                }
-                self.stats.searches += 1;
-                self.stats.final_searches += 1;
-                let guess = anchor.inverse().compose(&pose);
-                let points = &self.nodes[node].points;
-                if let Some(m) =
-                    correlative::search(&submap.field, points, guess, window, c.min_score)
-                {
+                if let Some(m) = self.match_submap(submap, node, window, &mut searches) {
                     found.push((submap.anchor, node, m));
                 }
             }
         }
+        self.stats.searches += searches;
+        self.stats.final_searches += searches;
+        self.stats.final_closures += found.len();
         for (anchor, node, m) in found {
-            let information = self.closure_information(&m.curvature);
-            self.graph.add_edge(Edge {
-                from: anchor,
-                to: node,
-                measurement: m.pose,
-                information,
-                robust: true,
-            });
-            self.stats.closures += 1;
-            self.stats.final_closures += 1;
+            self.add_closure(anchor, node, &m);
         }
         self.stats.search_seconds += started.elapsed().as_secs_f64();
     }
