@@ -1,6 +1,7 @@
 //! The rescue robot's agent: sensing (and the simulator), and the stages that will follow it.
 //! `main.rs` holds only the command line.
 
+pub mod control;
 pub mod eval;
 pub mod geom;
 pub mod rng;

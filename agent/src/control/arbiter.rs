@@ -1,0 +1,396 @@
+//! The command arbiter: which station controls the robot, which mode it is in, and so which
+//! velocity reaches the safety layer. Every rule errs towards standing still: a teleop command
+//! lives only for the deadman time, the e-stop is latched until the controlling station releases
+//! it (and the robot then waits, stopped), and losing the controller's link stops teleop.
+
+use super::{Hold, Velocity};
+use proto::messages::{AckResult, Command, CommandBody, Mode};
+use serde::{Deserialize, Serialize};
+
+/// Identifies one station connection.
+pub type StationId = u64;
+
+/// Arbiter settings (`[arbiter]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ArbiterConfig {
+    /// A teleop command drives the robot for this long (s) unless renewed.
+    pub deadman: f64,
+    /// Fastest forward or backward speed a command may ask (m/s).
+    pub max_linear: f64,
+    /// Fastest turn a command may ask (rad/s).
+    pub max_angular: f64,
+    /// Keep exploring when the controlling station's link is lost (the robot may have driven out
+    /// of radio range and come back into it); false stops it.
+    pub autonomy_without_link: bool,
+}
+
+impl Default for ArbiterConfig {
+    fn default() -> Self {
+        Self {
+            deadman: 0.3,
+            max_linear: 0.5,
+            max_angular: 1.5,
+            autonomy_without_link: true,
+        }
+    }
+}
+
+/// The latest teleop command: its sequence number, when it arrived (s) and what it asked.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct TeleopCommand {
+    seq: u64,
+    time: f64,
+    velocity: Velocity,
+}
+
+/// Decides whose command moves the robot.
+#[derive(Clone, Debug)]
+pub struct Arbiter {
+    config: ArbiterConfig,
+    mode: Mode,
+    controller: Option<(StationId, String)>,
+    estop: bool,
+    teleop: Option<TeleopCommand>,
+    /// Highest teleop sequence number seen from the controller.
+    last_teleop_seq: Option<u64>,
+}
+
+impl Arbiter {
+    /// Stopped, no station in control, e-stop released.
+    pub fn new(config: ArbiterConfig) -> Self {
+        Self {
+            config,
+            mode: Mode::Stopped,
+            controller: None,
+            estop: false,
+            teleop: None,
+            last_teleop_seq: None,
+        }
+    }
+
+    /// The mode in force.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The station in control, with its name.
+    pub fn controller(&self) -> Option<(StationId, &str)> {
+        self.controller
+            .as_ref()
+            .map(|(id, name)| (*id, name.as_str()))
+    }
+
+    /// Whether the e-stop is latched.
+    pub fn estop_latched(&self) -> bool {
+        self.estop
+    }
+
+    fn is_controller(&self, station: StationId) -> bool {
+        self.controller
+            .as_ref()
+            .is_some_and(|(id, _)| *id == station)
+    }
+
+    fn forget_teleop(&mut self) {
+        self.teleop = None;
+    }
+
+    /// Handles a command from `station` (named `name`) arriving at `now` (s, robot clock).
+    /// Returns the answer for the station, or `None` for commands that are not the arbiter's
+    /// (landmarks); `ScanHere` is answered only as to whether the station may ask it.
+    pub fn handle(
+        &mut self,
+        station: StationId,
+        name: &str,
+        now: f64,
+        command: &Command,
+    ) -> Option<AckResult> {
+        let refuse = |why: &str| Some(AckResult::Refused(why.to_string()));
+        let controls = self.is_controller(station);
+        let not_controller = || {
+            refuse(match &self.controller {
+                Some((_, holder)) => {
+                    return Some(AckResult::Refused(format!(
+                        "station \"{holder}\" holds control: take control first"
+                    )));
+                }
+                None => "no station holds control: take control first",
+            })
+        };
+        match &command.body {
+            CommandBody::TakeControl => {
+                // Taking over is explicit: the new controller starts from standing still.
+                self.controller = Some((station, name.to_string()));
+                self.forget_teleop();
+                self.last_teleop_seq = None;
+                Some(AckResult::Done)
+            }
+            CommandBody::ReleaseControl => {
+                if !controls {
+                    return not_controller();
+                }
+                self.release_controller();
+                Some(AckResult::Done)
+            }
+            CommandBody::EStop => {
+                // Anyone watching may stop the robot.
+                self.estop = true;
+                self.forget_teleop();
+                Some(AckResult::Done)
+            }
+            CommandBody::ReleaseEStop => {
+                if !controls {
+                    return not_controller();
+                }
+                // Released, the robot waits, stopped, for the operator to choose a mode again.
+                self.estop = false;
+                self.mode = Mode::Stopped;
+                self.forget_teleop();
+                Some(AckResult::Done)
+            }
+            CommandBody::SetMode(mode) => {
+                if !controls {
+                    return not_controller();
+                }
+                self.mode = *mode;
+                self.forget_teleop();
+                Some(AckResult::Done)
+            }
+            CommandBody::Teleop(t) => {
+                if !controls {
+                    return not_controller();
+                }
+                if self.estop {
+                    return refuse("the e-stop is latched: release it first");
+                }
+                if self.mode != Mode::Teleop {
+                    return refuse("the robot is not in teleop mode");
+                }
+                if !(t.linear.is_finite() && t.angular.is_finite()) {
+                    return refuse("teleop velocity is not a finite number");
+                }
+                if self.last_teleop_seq.is_some_and(|last| command.seq <= last) {
+                    return refuse("stale teleop command: a newer one has arrived");
+                }
+                self.last_teleop_seq = Some(command.seq);
+                let c = &self.config;
+                self.teleop = Some(TeleopCommand {
+                    seq: command.seq,
+                    time: now,
+                    velocity: Velocity {
+                        linear: t.linear.clamp(-c.max_linear, c.max_linear),
+                        angular: t.angular.clamp(-c.max_angular, c.max_angular),
+                    },
+                });
+                Some(AckResult::Done)
+            }
+            CommandBody::ScanHere => {
+                if !controls {
+                    return not_controller();
+                }
+                Some(AckResult::Done)
+            }
+            CommandBody::MarkLandmark(_) | CommandBody::EditLandmark(_) => None,
+        }
+    }
+
+    fn release_controller(&mut self) {
+        self.controller = None;
+        self.forget_teleop();
+        self.last_teleop_seq = None;
+        if self.mode == Mode::Teleop {
+            self.mode = Mode::Stopped;
+        }
+    }
+
+    /// The link to `station` is gone. If it held control: teleop stops at once; autonomy goes on
+    /// or stops as configured.
+    pub fn disconnected(&mut self, station: StationId) {
+        if !self.is_controller(station) {
+            return;
+        }
+        self.release_controller();
+        if matches!(self.mode, Mode::Autonomy(_)) && !self.config.autonomy_without_link {
+            self.mode = Mode::Stopped;
+        }
+    }
+
+    /// The velocity to hand the safety layer at `now`, given what autonomy asks (if it runs),
+    /// and why it is less than asked, if it is.
+    pub fn velocity(&self, now: f64, autonomy: Option<Velocity>) -> (Velocity, Option<Hold>) {
+        if self.estop {
+            return (Velocity::ZERO, Some(Hold::EStop));
+        }
+        let c = &self.config;
+        let clamp = |v: Velocity| Velocity {
+            linear: v.linear.clamp(-c.max_linear, c.max_linear),
+            angular: v.angular.clamp(-c.max_angular, c.max_angular),
+        };
+        match self.mode {
+            Mode::Stopped => (Velocity::ZERO, Some(Hold::Stopped)),
+            Mode::Teleop => match self.teleop {
+                // A command from the future (clock trouble) is as untrustworthy as a stale one.
+                Some(t) if now >= t.time && now - t.time <= c.deadman => (t.velocity, None),
+                _ if self.controller.is_none() => (Velocity::ZERO, Some(Hold::LinkLost)),
+                _ => (Velocity::ZERO, Some(Hold::Deadman)),
+            },
+            Mode::Autonomy(_) => match autonomy {
+                Some(v) if v.linear.is_finite() && v.angular.is_finite() => (clamp(v), None),
+                _ => (Velocity::ZERO, Some(Hold::NoAutonomy)),
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proto::messages::{Strategy, Teleop};
+
+    fn cmd(seq: u64, body: CommandBody) -> Command {
+        Command { seq, body }
+    }
+
+    fn drive(seq: u64, linear: f64) -> Command {
+        cmd(
+            seq,
+            CommandBody::Teleop(Teleop {
+                linear,
+                angular: 0.0,
+            }),
+        )
+    }
+
+    fn teleop_by(station: StationId) -> Arbiter {
+        let mut a = Arbiter::new(ArbiterConfig::default());
+        assert_eq!(
+            a.handle(station, "op", 0.0, &cmd(1, CommandBody::TakeControl)),
+            Some(AckResult::Done)
+        );
+        assert_eq!(
+            a.handle(
+                station,
+                "op",
+                0.0,
+                &cmd(2, CommandBody::SetMode(Mode::Teleop))
+            ),
+            Some(AckResult::Done)
+        );
+        a
+    }
+
+    #[test]
+    fn teleop_lives_only_for_the_deadman_time() {
+        let mut a = teleop_by(1);
+        assert_eq!(a.velocity(0.0, None), (Velocity::ZERO, Some(Hold::Deadman)));
+        assert_eq!(
+            a.handle(1, "op", 1.0, &drive(3, 0.3)),
+            Some(AckResult::Done)
+        );
+        assert_eq!(a.velocity(1.2, None).0.linear, 0.3);
+        assert_eq!(a.velocity(1.29, None).0.linear, 0.3);
+        assert_eq!(
+            a.velocity(1.31, None),
+            (Velocity::ZERO, Some(Hold::Deadman))
+        );
+        // Too fast is clamped; an old sequence number is refused and changes nothing.
+        a.handle(1, "op", 2.0, &drive(4, 9.0));
+        assert_eq!(a.velocity(2.0, None).0.linear, 0.5);
+        assert!(matches!(
+            a.handle(1, "op", 2.1, &drive(4, 0.1)),
+            Some(AckResult::Refused(_))
+        ));
+        assert!(matches!(
+            a.handle(1, "op", 2.1, &drive(5, f64::NAN)),
+            Some(AckResult::Refused(_))
+        ));
+        assert_eq!(a.velocity(2.1, None).0.linear, 0.5);
+    }
+
+    #[test]
+    fn observers_cannot_drive_but_can_stop_and_only_the_controller_releases() {
+        let mut a = teleop_by(1);
+        let refused = a.handle(2, "observer", 0.0, &drive(1, 0.3));
+        assert!(
+            matches!(&refused, Some(AckResult::Refused(why)) if why.contains("\"op\" holds control")),
+            "{refused:?}"
+        );
+        a.handle(1, "op", 0.0, &drive(3, 0.3));
+        assert_eq!(
+            a.handle(2, "observer", 0.1, &cmd(2, CommandBody::EStop)),
+            Some(AckResult::Done)
+        );
+        assert_eq!(a.velocity(0.1, None), (Velocity::ZERO, Some(Hold::EStop)));
+        assert!(matches!(
+            a.handle(2, "observer", 0.2, &cmd(3, CommandBody::ReleaseEStop)),
+            Some(AckResult::Refused(_))
+        ));
+        assert!(matches!(
+            a.handle(1, "op", 0.2, &drive(4, 0.3)),
+            Some(AckResult::Refused(_))
+        ));
+        assert_eq!(
+            a.handle(1, "op", 0.3, &cmd(5, CommandBody::ReleaseEStop)),
+            Some(AckResult::Done)
+        );
+        // Released, it waits stopped: the operator chooses a mode again.
+        assert_eq!(a.mode(), Mode::Stopped);
+        assert_eq!(a.velocity(0.3, None), (Velocity::ZERO, Some(Hold::Stopped)));
+    }
+
+    #[test]
+    fn taking_over_is_explicit_and_starts_from_standing_still() {
+        let mut a = teleop_by(1);
+        a.handle(1, "op", 0.0, &drive(3, 0.3));
+        assert_eq!(
+            a.handle(2, "second", 0.1, &cmd(1, CommandBody::TakeControl)),
+            Some(AckResult::Done)
+        );
+        assert_eq!(a.controller(), Some((2, "second")));
+        assert_eq!(a.velocity(0.1, None).0, Velocity::ZERO);
+        assert!(matches!(
+            a.handle(1, "op", 0.1, &drive(4, 0.3)),
+            Some(AckResult::Refused(_))
+        ));
+        assert_eq!(
+            a.handle(2, "second", 0.2, &drive(2, 0.2)),
+            Some(AckResult::Done)
+        );
+        assert_eq!(a.velocity(0.25, None).0.linear, 0.2);
+    }
+
+    #[test]
+    fn losing_the_link_stops_teleop_and_autonomy_goes_on_only_if_configured() {
+        let mut a = teleop_by(1);
+        a.handle(1, "op", 0.0, &drive(3, 0.3));
+        a.disconnected(2);
+        assert_eq!(
+            a.velocity(0.1, None).0.linear,
+            0.3,
+            "an observer leaving changes nothing"
+        );
+        a.disconnected(1);
+        assert_eq!(a.velocity(0.1, None), (Velocity::ZERO, Some(Hold::Stopped)));
+        assert_eq!(a.controller(), None);
+
+        let explore = Mode::Autonomy(Strategy::Frontier);
+        let ahead = Some(Velocity {
+            linear: 0.4,
+            angular: 0.1,
+        });
+        for keep in [true, false] {
+            let mut a = Arbiter::new(ArbiterConfig {
+                autonomy_without_link: keep,
+                ..ArbiterConfig::default()
+            });
+            a.handle(1, "op", 0.0, &cmd(1, CommandBody::TakeControl));
+            a.handle(1, "op", 0.0, &cmd(2, CommandBody::SetMode(explore)));
+            assert_eq!(a.velocity(0.5, ahead).0.linear, 0.4);
+            assert_eq!(a.velocity(0.5, None).1, Some(Hold::NoAutonomy));
+            a.disconnected(1);
+            let moving = a.velocity(1.0, ahead).0.linear > 0.0;
+            assert_eq!(moving, keep);
+        }
+    }
+}

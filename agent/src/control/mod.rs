@@ -1,0 +1,51 @@
+//! What the robot is allowed to do with its motors: the command arbiter decides whose velocity
+//! counts (teleop, autonomy, stopped, e-stop), and the safety layer then limits it by what the
+//! laser sees. Data flows one way: commands → arbiter → safety → motors.
+
+pub mod arbiter;
+pub mod safety;
+
+use serde::{Deserialize, Serialize};
+
+/// A velocity command in the robot frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Velocity {
+    /// Forward speed (m/s; negative backs up).
+    pub linear: f64,
+    /// Turn rate (rad/s, counter-clockwise).
+    pub angular: f64,
+}
+
+impl Velocity {
+    /// Standing still.
+    pub const ZERO: Velocity = Velocity {
+        linear: 0.0,
+        angular: 0.0,
+    };
+
+    /// Whether this is standing still.
+    pub fn is_zero(&self) -> bool {
+        self.linear == 0.0 && self.angular == 0.0
+    }
+}
+
+/// Why the motors get less than was asked, or nothing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Hold {
+    /// The emergency stop is latched.
+    EStop,
+    /// The robot is in the stopped mode.
+    Stopped,
+    /// No fresh teleop command within the deadman time.
+    Deadman,
+    /// The controlling station's link is gone.
+    LinkLost,
+    /// Autonomy gave no command (or failed).
+    NoAutonomy,
+    /// No laser scan recent enough to drive by.
+    NoScan,
+    /// An obstacle this far (m) along the way limits the speed.
+    Obstacle(f64),
+    /// The way ahead lies outside the laser's view: crawling.
+    Blind,
+}
