@@ -188,6 +188,8 @@ pub struct PoseUpdate {
     pub pose: Pose2,
     /// Its covariance, row-major over (x, y, θ).
     pub covariance: [f64; 9],
+    /// The sender's wall clock when it was sent (s since the UNIX epoch): the link's latency.
+    pub sent_wall_time: f64,
 }
 
 /// Health and motion of the robot.

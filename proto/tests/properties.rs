@@ -137,14 +137,17 @@ fn keyframe() -> impl Strategy<Value = Keyframe> {
 fn agent_message() -> impl Strategy<Value = AgentMessage> {
     let covariance = prop::array::uniform9(real());
     prop_oneof![
-        (any::<u64>(), real(), pose2(), covariance).prop_map(|(seq, stamp, pose, covariance)| {
-            AgentMessage::Pose(PoseUpdate {
-                seq,
-                stamp,
-                pose,
-                covariance,
-            })
-        }),
+        (any::<u64>(), real(), pose2(), covariance, real()).prop_map(
+            |(seq, stamp, pose, covariance, sent_wall_time)| {
+                AgentMessage::Pose(PoseUpdate {
+                    seq,
+                    stamp,
+                    pose,
+                    covariance,
+                    sent_wall_time,
+                })
+            }
+        ),
         (
             any::<u64>(),
             real(),
