@@ -22,6 +22,38 @@ enum TrackerChoice {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Make this robot's identity (key pair and certificate) in DIR; prints its fingerprint last.
+    Keygen {
+        /// The identity folder.
+        dir: PathBuf,
+        /// The name in the certificate.
+        #[arg(long, default_value = "agent")]
+        name: String,
+    },
+    /// Run the robot live on a simulated world and serve it to authorised stations over QUIC.
+    Serve {
+        /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
+        #[arg(long, default_value = "arena")]
+        world: String,
+        /// Address to listen on.
+        #[arg(long, default_value = "127.0.0.1:7447")]
+        listen: std::net::SocketAddr,
+        /// The robot's identity folder (`agent keygen DIR`).
+        #[arg(long)]
+        identity: PathBuf,
+        /// Authorised stations: one certificate fingerprint per line.
+        #[arg(long)]
+        authorized: PathBuf,
+        /// Stop after this many seconds (default: run until interrupted).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Seed of the simulator's noise.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        /// Robot and sensor configuration (TOML, as for `agent sim`).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Simulate the robot in a world and write its sensor logs with ground truth.
     Sim {
         /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
@@ -196,6 +228,42 @@ fn main() -> ExitCode {
             truth.as_deref(),
             plot.as_deref(),
         ) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
+        Command::Keygen { dir, name } => match proto::identity::Identity::generate(&name)
+            .and_then(|id| id.save(&dir).map(|()| id))
+        {
+            Ok(id) => {
+                println!("identity written to {}", dir.display());
+                println!("{}", id.fingerprint());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        },
+        Command::Serve {
+            world,
+            listen,
+            identity,
+            authorized,
+            duration,
+            seed,
+            config,
+        } => match agent::runtime::serve::serve(&agent::runtime::serve::ServeOptions {
+            world,
+            listen,
+            identity,
+            authorized,
+            duration,
+            seed,
+            config,
+        }) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e:#}");

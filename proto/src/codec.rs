@@ -233,6 +233,87 @@ impl FrameReader {
     }
 }
 
+/// Reads one frame's bytes from an async byte stream (a QUIC stream): `None` if the stream ended
+/// cleanly between frames. `offset` is the stream position, advanced past the frame.
+pub async fn read_frame_bytes<R>(
+    reader: &mut R,
+    offset: &mut u64,
+) -> Result<Option<Vec<u8>>, StreamError>
+where
+    R: tokio::io::AsyncRead + Unpin,
+{
+    use tokio::io::AsyncReadExt;
+    let mut prefix = [0u8; PREFIX];
+    let mut have = 0;
+    while have < PREFIX {
+        let n = reader.read(&mut prefix[have..]).await?;
+        if n == 0 {
+            if have == 0 {
+                return Ok(None);
+            }
+            return Err(CodecError::Truncated {
+                offset: *offset,
+                have,
+                need: PREFIX,
+            }
+            .into());
+        }
+        have += n;
+    }
+    let length = frame_length(prefix, *offset, MAX_FRAME)?;
+    let mut body = vec![0u8; length];
+    reader.read_exact(&mut body).await.map_err(|e| {
+        if e.kind() == std::io::ErrorKind::UnexpectedEof {
+            StreamError::Codec(CodecError::Truncated {
+                offset: *offset,
+                have: PREFIX,
+                need: PREFIX + length,
+            })
+        } else {
+            StreamError::Io(e)
+        }
+    })?;
+    *offset += (PREFIX + length) as u64;
+    Ok(Some(body))
+}
+
+/// Reads one frame's message from an async byte stream; `None` if the stream ended cleanly
+/// between frames.
+pub async fn read_frame<T, R>(reader: &mut R, offset: &mut u64) -> Result<Option<T>, StreamError>
+where
+    T: DeserializeOwned,
+    R: tokio::io::AsyncRead + Unpin,
+{
+    let start = *offset;
+    match read_frame_bytes(reader, offset).await? {
+        Some(body) => Ok(Some(decode_at(&body, start + PREFIX as u64)?)),
+        None => Ok(None),
+    }
+}
+
+/// Writes one message as a frame to an async byte stream.
+pub async fn write_frame<T, W>(writer: &mut W, message: &T) -> Result<(), StreamError>
+where
+    T: Serialize,
+    W: tokio::io::AsyncWrite + Unpin,
+{
+    use tokio::io::AsyncWriteExt;
+    let frame = encode_frame(message)?;
+    writer.write_all(&frame).await?;
+    Ok(())
+}
+
+/// What can go wrong reading or writing frames on a stream.
+#[derive(Debug, thiserror::Error)]
+pub enum StreamError {
+    /// The bytes are wrong.
+    #[error(transparent)]
+    Codec(#[from] CodecError),
+    /// The stream failed.
+    #[error("stream: {0}")]
+    Io(#[from] std::io::Error),
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,7 +3,7 @@
 //! lives only for the deadman time, the e-stop is latched until the controlling station releases
 //! it (and the robot then waits, stopped), and losing the controller's link stops teleop.
 
-use super::{Hold, Velocity};
+use super::{Hold, Twist};
 use proto::messages::{AckResult, Command, CommandBody, Mode};
 use serde::{Deserialize, Serialize};
 
@@ -41,7 +41,7 @@ impl Default for ArbiterConfig {
 struct TeleopCommand {
     seq: u64,
     time: f64,
-    velocity: Velocity,
+    velocity: Twist,
 }
 
 /// Decides whose command moves the robot.
@@ -178,7 +178,7 @@ impl Arbiter {
                 self.teleop = Some(TeleopCommand {
                     seq: command.seq,
                     time: now,
-                    velocity: Velocity {
+                    velocity: Twist {
                         linear: t.linear.clamp(-c.max_linear, c.max_linear),
                         angular: t.angular.clamp(-c.max_angular, c.max_angular),
                     },
@@ -218,26 +218,26 @@ impl Arbiter {
 
     /// The velocity to hand the safety layer at `now`, given what autonomy asks (if it runs),
     /// and why it is less than asked, if it is.
-    pub fn velocity(&self, now: f64, autonomy: Option<Velocity>) -> (Velocity, Option<Hold>) {
+    pub fn velocity(&self, now: f64, autonomy: Option<Twist>) -> (Twist, Option<Hold>) {
         if self.estop {
-            return (Velocity::ZERO, Some(Hold::EStop));
+            return (Twist::ZERO, Some(Hold::EStop));
         }
         let c = &self.config;
-        let clamp = |v: Velocity| Velocity {
+        let clamp = |v: Twist| Twist {
             linear: v.linear.clamp(-c.max_linear, c.max_linear),
             angular: v.angular.clamp(-c.max_angular, c.max_angular),
         };
         match self.mode {
-            Mode::Stopped => (Velocity::ZERO, Some(Hold::Stopped)),
+            Mode::Stopped => (Twist::ZERO, Some(Hold::Stopped)),
             Mode::Teleop => match self.teleop {
                 // A command from the future (clock trouble) is as untrustworthy as a stale one.
                 Some(t) if now >= t.time && now - t.time <= c.deadman => (t.velocity, None),
-                _ if self.controller.is_none() => (Velocity::ZERO, Some(Hold::LinkLost)),
-                _ => (Velocity::ZERO, Some(Hold::Deadman)),
+                _ if self.controller.is_none() => (Twist::ZERO, Some(Hold::LinkLost)),
+                _ => (Twist::ZERO, Some(Hold::Deadman)),
             },
             Mode::Autonomy(_) => match autonomy {
                 Some(v) if v.linear.is_finite() && v.angular.is_finite() => (clamp(v), None),
-                _ => (Velocity::ZERO, Some(Hold::NoAutonomy)),
+                _ => (Twist::ZERO, Some(Hold::NoAutonomy)),
             },
         }
     }
@@ -283,17 +283,14 @@ mod tests {
     #[test]
     fn teleop_lives_only_for_the_deadman_time() {
         let mut a = teleop_by(1);
-        assert_eq!(a.velocity(0.0, None), (Velocity::ZERO, Some(Hold::Deadman)));
+        assert_eq!(a.velocity(0.0, None), (Twist::ZERO, Some(Hold::Deadman)));
         assert_eq!(
             a.handle(1, "op", 1.0, &drive(3, 0.3)),
             Some(AckResult::Done)
         );
         assert_eq!(a.velocity(1.2, None).0.linear, 0.3);
         assert_eq!(a.velocity(1.29, None).0.linear, 0.3);
-        assert_eq!(
-            a.velocity(1.31, None),
-            (Velocity::ZERO, Some(Hold::Deadman))
-        );
+        assert_eq!(a.velocity(1.31, None), (Twist::ZERO, Some(Hold::Deadman)));
         // Too fast is clamped; an old sequence number is refused and changes nothing.
         a.handle(1, "op", 2.0, &drive(4, 9.0));
         assert_eq!(a.velocity(2.0, None).0.linear, 0.5);
@@ -321,7 +318,7 @@ mod tests {
             a.handle(2, "observer", 0.1, &cmd(2, CommandBody::EStop)),
             Some(AckResult::Done)
         );
-        assert_eq!(a.velocity(0.1, None), (Velocity::ZERO, Some(Hold::EStop)));
+        assert_eq!(a.velocity(0.1, None), (Twist::ZERO, Some(Hold::EStop)));
         assert!(matches!(
             a.handle(2, "observer", 0.2, &cmd(3, CommandBody::ReleaseEStop)),
             Some(AckResult::Refused(_))
@@ -336,7 +333,7 @@ mod tests {
         );
         // Released, it waits stopped: the operator chooses a mode again.
         assert_eq!(a.mode(), Mode::Stopped);
-        assert_eq!(a.velocity(0.3, None), (Velocity::ZERO, Some(Hold::Stopped)));
+        assert_eq!(a.velocity(0.3, None), (Twist::ZERO, Some(Hold::Stopped)));
     }
 
     #[test]
@@ -348,7 +345,7 @@ mod tests {
             Some(AckResult::Done)
         );
         assert_eq!(a.controller(), Some((2, "second")));
-        assert_eq!(a.velocity(0.1, None).0, Velocity::ZERO);
+        assert_eq!(a.velocity(0.1, None).0, Twist::ZERO);
         assert!(matches!(
             a.handle(1, "op", 0.1, &drive(4, 0.3)),
             Some(AckResult::Refused(_))
@@ -371,11 +368,11 @@ mod tests {
             "an observer leaving changes nothing"
         );
         a.disconnected(1);
-        assert_eq!(a.velocity(0.1, None), (Velocity::ZERO, Some(Hold::Stopped)));
+        assert_eq!(a.velocity(0.1, None), (Twist::ZERO, Some(Hold::Stopped)));
         assert_eq!(a.controller(), None);
 
         let explore = Mode::Autonomy(Strategy::Frontier);
-        let ahead = Some(Velocity {
+        let ahead = Some(Twist {
             linear: 0.4,
             angular: 0.1,
         });

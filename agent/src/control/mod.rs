@@ -5,29 +5,7 @@
 pub mod arbiter;
 pub mod safety;
 
-use serde::{Deserialize, Serialize};
-
-/// A velocity command in the robot frame.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Velocity {
-    /// Forward speed (m/s; negative backs up).
-    pub linear: f64,
-    /// Turn rate (rad/s, counter-clockwise).
-    pub angular: f64,
-}
-
-impl Velocity {
-    /// Standing still.
-    pub const ZERO: Velocity = Velocity {
-        linear: 0.0,
-        angular: 0.0,
-    };
-
-    /// Whether this is standing still.
-    pub fn is_zero(&self) -> bool {
-        self.linear == 0.0 && self.angular == 0.0
-    }
-}
+pub use crate::sense::Twist;
 
 /// Why the motors get less than was asked, or nothing.
 #[derive(Clone, Copy, Debug, PartialEq)]

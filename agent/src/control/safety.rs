@@ -6,7 +6,7 @@
 //! braking deceleration after its reaction time, a margin short of the first return in the way.
 //! A way outside the laser's field of view is crawled, and without a recent scan the robot stops.
 
-use super::{Hold, Velocity};
+use super::{Hold, Twist};
 use crate::geom::Pose2;
 use crate::sense::LaserScan;
 use glam::DVec2;
@@ -96,7 +96,7 @@ impl Surroundings {
 /// the direction the command moves) before touching a return, up to `horizon`.
 pub fn free_distance(
     points: &[DVec2],
-    command: Velocity,
+    command: Twist,
     radius: f64,
     horizon: f64,
     step: f64,
@@ -140,15 +140,15 @@ fn arc_point(s: f64, curvature: f64) -> DVec2 {
 pub fn limit(
     config: &SafetyConfig,
     surroundings: &Surroundings,
-    command: Velocity,
+    command: Twist,
     now: f64,
-) -> (Velocity, Option<Hold>) {
+) -> (Twist, Option<Hold>) {
     if command.is_zero() {
         return (command, None);
     }
     match surroundings.time {
         Some(t) if now - t <= config.max_scan_age => {}
-        _ => return (Velocity::ZERO, Some(Hold::NoScan)),
+        _ => return (Twist::ZERO, Some(Hold::NoScan)),
     }
     if command.linear == 0.0 {
         // A circle turning in place sweeps nothing new.
@@ -163,7 +163,7 @@ pub fn limit(
     let scale_to = |allowed: f64, hold: Hold| {
         let k = allowed / speed;
         (
-            Velocity {
+            Twist {
                 linear: command.linear * k,
                 angular: command.angular * k,
             },
@@ -191,7 +191,7 @@ pub fn limit(
         return (command, None);
     }
     if room <= 0.0 {
-        return (Velocity::ZERO, Some(Hold::Obstacle(free)));
+        return (Twist::ZERO, Some(Hold::Obstacle(free)));
     }
     // The fastest speed v that stops within the room: v·t + v²/(2a) = room.
     let (a, t) = (config.braking, config.reaction_time);
@@ -230,7 +230,7 @@ mod tests {
     #[test]
     fn the_robot_slows_towards_a_wall_and_stops_short_of_it() {
         let c = SafetyConfig::default();
-        let ahead = Velocity {
+        let ahead = Twist {
             linear: 0.5,
             angular: 0.0,
         };
@@ -249,14 +249,14 @@ mod tests {
         assert!(stop <= free - c.stop_margin + 1e-9, "{stop}");
         // At the margin: stopped, but free to back away and to turn.
         let close = wall_ahead(c.footprint_radius + c.stop_margin, 0.0);
-        assert_eq!(limit(&c, &close, ahead, 0.0).0, Velocity::ZERO);
-        let turn = Velocity {
+        assert_eq!(limit(&c, &close, ahead, 0.0).0, Twist::ZERO);
+        let turn = Twist {
             linear: 0.0,
             angular: 1.0,
         };
         assert_eq!(limit(&c, &close, turn, 0.0), (turn, None));
         // Backing up: the laser does not see behind, so the robot crawls.
-        let back = Velocity {
+        let back = Twist {
             linear: -0.4,
             angular: 0.0,
         };
@@ -271,7 +271,7 @@ mod tests {
         // A post 0.5 m ahead, slightly left.
         let mut s = wall_ahead(50.0, 0.0);
         s.points = vec![DVec2::new(0.5, 0.05)];
-        let straight = Velocity {
+        let straight = Twist {
             linear: 0.5,
             angular: 0.0,
         };
@@ -280,7 +280,7 @@ mod tests {
             Some(Hold::Obstacle(_))
         ));
         // A hard right turn swings the body clear of it.
-        let right = Velocity {
+        let right = Twist {
             linear: 0.3,
             angular: -1.5,
         };
@@ -288,7 +288,7 @@ mod tests {
         // The same scan 0.5 s later is too old to drive by.
         assert_eq!(
             limit(&c, &s, straight, 0.5),
-            (Velocity::ZERO, Some(Hold::NoScan))
+            (Twist::ZERO, Some(Hold::NoScan))
         );
         assert_eq!(
             limit(&c, &Surroundings::default(), straight, 0.0).1,

@@ -1,4 +1,6 @@
 //! Wires the stages together and owns the clock. For now: recording a simulated run to disk.
 
+pub mod live;
 pub mod offline_slam;
+pub mod serve;
 pub mod sim_recording;

@@ -175,3 +175,16 @@ pub struct Twist {
     /// Turn rate (rad/s, counter-clockwise).
     pub angular: f64,
 }
+
+impl Twist {
+    /// Standing still.
+    pub const ZERO: Twist = Twist {
+        linear: 0.0,
+        angular: 0.0,
+    };
+
+    /// Whether this is standing still.
+    pub fn is_zero(&self) -> bool {
+        self.linear == 0.0 && self.angular == 0.0
+    }
+}

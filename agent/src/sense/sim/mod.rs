@@ -332,8 +332,10 @@ pub struct Simulator {
     body_yaw_rate: f64,
 }
 
+/// Physics ticks between readings at `rate` (Hz); 0 = never. A period of 0 s (rate ∞) means
+/// off, not "every tick".
 fn period_ticks(physics_rate: f64, rate: f64, enabled: bool) -> u64 {
-    if enabled && rate > 0.0 {
+    if enabled && rate > 0.0 && rate.is_finite() {
         ((physics_rate / rate).round() as u64).max(1)
     } else {
         0

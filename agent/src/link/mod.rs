@@ -1,0 +1,37 @@
+//! The agent's side of the link: a QUIC server (its own tokio runtime on its own thread) that
+//! lets in authorised stations, shakes hands, turns their commands into [`LinkEvent`]s for the
+//! runtime, and sends what the runtime publishes: control traffic on each station's control
+//! stream, pose and telemetry as datagrams (latest wins).
+
+mod server;
+
+pub use server::{Link, LinkConfig, LinkError};
+
+use crate::control::arbiter::StationId;
+use proto::messages::Command;
+
+/// What happened on the link, for the runtime.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LinkEvent {
+    /// A station shook hands.
+    Connected {
+        /// Its connection.
+        station: StationId,
+        /// Its name.
+        name: String,
+    },
+    /// A station sent a command.
+    Command {
+        /// Its connection.
+        station: StationId,
+        /// Its name.
+        name: String,
+        /// The command.
+        command: Command,
+    },
+    /// A station's link is gone (closed, timed out or failed).
+    Disconnected {
+        /// Its connection.
+        station: StationId,
+    },
+}

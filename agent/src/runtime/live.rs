@@ -1,0 +1,270 @@
+//! `agent serve`: the robot live. The simulator runs at the pace of the wall clock; every sensor
+//! event advances the tracker, the link's events reach the arbiter, and the velocity that
+//! reaches the motors is the arbiter's, limited by the safety layer, recomputed at every event.
+//! All times are the simulated clock's, so a test can measure how fast the robot stops.
+
+use crate::control::arbiter::{Arbiter, ArbiterConfig, StationId};
+use crate::control::safety::{self, SafetyConfig, Surroundings};
+use crate::control::{Hold, Twist};
+use crate::geom::Pose2;
+use crate::link::{Link, LinkEvent};
+use crate::sense::SensorEvent;
+use crate::sense::sim::Simulator;
+use crate::track::{Tracker, TrackerConfig};
+use proto::geometry;
+use proto::messages::{
+    Ack, AckResult, AgentMessage, CommandBody, ControlState, Event, PoseUpdate, Severity,
+    Telemetry, Teleop,
+};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// How the live robot runs.
+#[derive(Clone, Debug)]
+pub struct LiveOptions {
+    /// Stop after this many simulated seconds (`None`: until told to stop).
+    pub duration: Option<f64>,
+    /// Keep pace with the wall clock (false: as fast as the CPU allows, for tests of logic).
+    pub real_time: bool,
+    /// The command arbiter.
+    pub arbiter: ArbiterConfig,
+    /// The safety layer.
+    pub safety: SafetyConfig,
+    /// The tracker.
+    pub tracker: TrackerConfig,
+    /// Telemetry messages per second.
+    pub telemetry_rate: f64,
+}
+
+impl Default for LiveOptions {
+    fn default() -> Self {
+        Self {
+            duration: None,
+            real_time: true,
+            arbiter: ArbiterConfig::default(),
+            safety: SafetyConfig::default(),
+            tracker: TrackerConfig::default(),
+            telemetry_rate: 5.0,
+        }
+    }
+}
+
+/// One step of the control loop, for whoever watches (tests, the recorder).
+#[derive(Clone, Copy, Debug)]
+pub struct ControlStep {
+    /// Simulated time (s).
+    pub time: f64,
+    /// What the arbiter asked.
+    pub asked: Twist,
+    /// What reached the motors.
+    pub commanded: Twist,
+    /// Why less than asked, if so.
+    pub hold: Option<Hold>,
+    /// The robot's true pose (simulator).
+    pub truth: Pose2,
+    /// The tracker's pose.
+    pub estimate: Pose2,
+    /// When the latest command from a station was handled (s, simulated), if any was.
+    pub last_command: Option<f64>,
+}
+
+/// What a live run did.
+#[derive(Clone, Debug, Default)]
+pub struct LiveReport {
+    /// Simulated seconds run.
+    pub seconds: f64,
+    /// Laser scans tracked.
+    pub scans: u64,
+    /// Commands handled.
+    pub commands: u64,
+    /// Poses published.
+    pub poses: u64,
+    /// When the latest command was handled (s, simulated).
+    pub last_command: Option<f64>,
+}
+
+fn wall_time() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+fn wire_pose(p: Pose2) -> geometry::Pose2 {
+    geometry::Pose2 {
+        x: p.x,
+        y: p.y,
+        theta: p.theta,
+    }
+}
+
+/// The control state as one station should see it.
+fn control_state(arbiter: &Arbiter, station: StationId) -> AgentMessage {
+    AgentMessage::Control(ControlState {
+        controller: arbiter.controller().map(|(_, name)| name.to_string()),
+        you_control: arbiter.controller().is_some_and(|(id, _)| id == station),
+        estop_latched: arbiter.estop_latched(),
+        mode: arbiter.mode(),
+    })
+}
+
+fn publish_control(link: &Link, arbiter: &Arbiter) {
+    for (station, _) in link.stations() {
+        link.send(station, &control_state(arbiter, station));
+    }
+}
+
+/// Runs the robot until the duration is reached or `stop` is set, calling `watch` at every
+/// control step.
+pub fn run(
+    mut sim: Simulator,
+    link: &Link,
+    options: &LiveOptions,
+    stop: &AtomicBool,
+    mut watch: impl FnMut(&ControlStep),
+) -> LiveReport {
+    let mut arbiter = Arbiter::new(options.arbiter.clone());
+    let mut tracker = Tracker::new(options.tracker.clone());
+    let laser_position = sim.laser().config().position;
+    let mount = Pose2::new(laser_position[0], laser_position[1], 0.0);
+    let mut surroundings = Surroundings::default();
+    let mut report = LiveReport::default();
+    let mut last_hold = None;
+    let mut telemetry_due = 0.0;
+    let mut telemetry_seq = 0;
+    let mut commanded = Twist::ZERO;
+    // The loop runs at every sensor event; the IMU's are the most frequent, so a velocity set now
+    // holds until about one IMU period later. It must still be valid then: a teleop command
+    // that would outlive the deadman before the next step is dropped now.
+    let control_period = 1.0 / sim.config().imu.rate_hz.max(1.0);
+    let start = Instant::now();
+    let start_time = sim.time();
+    loop {
+        let event = sim.next_event();
+        let now = event.sensor.time();
+        if stop.load(Ordering::Relaxed) || options.duration.is_some_and(|d| now - start_time >= d) {
+            break;
+        }
+        if options.real_time {
+            let due = Duration::from_secs_f64((now - start_time).max(0.0));
+            if let Some(wait) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        for link_event in link.poll() {
+            handle_link_event(link, &mut arbiter, link_event, now, &mut report);
+        }
+        match &event.sensor {
+            SensorEvent::Laser(scan) => {
+                surroundings = Surroundings::from_scan(scan, mount, options.safety.min_range);
+                let update = tracker.track(scan, mount, None, None);
+                report.scans += 1;
+                report.poses += 1;
+                link.broadcast(&AgentMessage::Pose(PoseUpdate {
+                    seq: report.poses,
+                    stamp: now,
+                    pose: wire_pose(update.pose),
+                    covariance: [0.0; 9],
+                    sent_wall_time: wall_time(),
+                }));
+            }
+            SensorEvent::Odometry(_)
+            | SensorEvent::Imu(_)
+            | SensorEvent::Rgbd(_)
+            | SensorEvent::Thermal(_) => {}
+        }
+        let (asked, arbiter_hold) = arbiter.velocity(now + control_period, None);
+        let (safe, safety_hold) = safety::limit(&options.safety, &surroundings, asked, now);
+        let hold = arbiter_hold.or(safety_hold);
+        if safe != commanded {
+            sim.set_command(safe);
+            commanded = safe;
+        }
+        if safety_hold.is_some() && safety_hold != last_hold {
+            link.broadcast(&AgentMessage::Event(Event {
+                stamp: now,
+                severity: Severity::Warning,
+                text: format!("safety layer: {safety_hold:?}"),
+            }));
+        }
+        last_hold = safety_hold;
+        if now >= telemetry_due {
+            telemetry_due = now + 1.0 / options.telemetry_rate.max(0.1);
+            telemetry_seq += 1;
+            link.broadcast(&AgentMessage::Telemetry(Telemetry {
+                seq: telemetry_seq,
+                stamp: now,
+                commanded: Teleop {
+                    linear: safe.linear,
+                    angular: safe.angular,
+                },
+                nearest_obstacle: None,
+                safety_stop: safety_hold.is_some() && safe.is_zero() && !asked.is_zero(),
+                battery: None,
+                slam_real_time_factor: 1.0,
+                roll_pitch: [0.0, 0.0],
+            }));
+        }
+        watch(&ControlStep {
+            time: now,
+            asked,
+            commanded: safe,
+            hold,
+            truth: event.truth.robot.to_pose2(),
+            estimate: tracker.pose(),
+            last_command: report.last_command,
+        });
+        report.seconds = now - start_time;
+    }
+    // Whatever ended the run, the robot is left standing.
+    sim.set_command(Twist::ZERO);
+    report
+}
+
+fn handle_link_event(
+    link: &Link,
+    arbiter: &mut Arbiter,
+    event: LinkEvent,
+    now: f64,
+    report: &mut LiveReport,
+) {
+    match event {
+        LinkEvent::Connected { station, .. } => {
+            link.send(station, &control_state(arbiter, station));
+        }
+        LinkEvent::Disconnected { station } => {
+            let controlled = arbiter.controller().is_some_and(|(id, _)| id == station);
+            arbiter.disconnected(station);
+            if controlled {
+                publish_control(link, arbiter);
+            }
+        }
+        LinkEvent::Command {
+            station,
+            name,
+            command,
+        } => {
+            report.commands += 1;
+            report.last_command = Some(now);
+            let result = match &command.body {
+                CommandBody::ScanHere => Some(AckResult::Refused(
+                    "scan-here needs the reconstruction stage, which this agent does not run yet"
+                        .into(),
+                )),
+                _ => arbiter.handle(station, &name, now, &command),
+            }
+            .unwrap_or_else(|| {
+                AckResult::Refused("landmarks are not kept by this agent yet".into())
+            });
+            link.send(
+                station,
+                &AgentMessage::Ack(Ack {
+                    seq: command.seq,
+                    result,
+                }),
+            );
+            if !matches!(command.body, CommandBody::Teleop(_)) {
+                publish_control(link, arbiter);
+            }
+        }
+    }
+}

@@ -1,0 +1,79 @@
+//! `agent serve`: the live robot on a simulated world, served over QUIC.
+
+use super::live::{self, LiveOptions};
+use crate::link::{Link, LinkConfig};
+use crate::sense::sim::world::load_world;
+use crate::sense::sim::{SimConfig, Simulator};
+use anyhow::{Context, Result};
+use proto::identity::Identity;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+
+/// What `agent serve` was asked.
+#[derive(Clone, Debug)]
+pub struct ServeOptions {
+    /// World: built-in name, TOML file or map_server YAML.
+    pub world: String,
+    /// Listening address.
+    pub listen: SocketAddr,
+    /// Identity folder.
+    pub identity: PathBuf,
+    /// Authorised-stations file.
+    pub authorized: PathBuf,
+    /// Simulated seconds to run (`None`: until interrupted).
+    pub duration: Option<f64>,
+    /// Simulator seed.
+    pub seed: u64,
+    /// Simulator configuration.
+    pub config: Option<PathBuf>,
+}
+
+/// Runs the robot and its server.
+pub fn serve(options: &ServeOptions) -> Result<()> {
+    let mut config = match &options.config {
+        Some(path) => SimConfig::load(path)?,
+        None => SimConfig::default(),
+    };
+    // The live loop does not reconstruct or look for victims yet: no camera frames to render.
+    config.rgbd.enabled = false;
+    config.thermal.enabled = false;
+    let world = load_world(&options.world, &config.robot)?;
+    let identity = Identity::load(&options.identity).with_context(|| {
+        format!(
+            "no identity in {}: make one with `agent keygen {}`",
+            options.identity.display(),
+            options.identity.display()
+        )
+    })?;
+    let fingerprint = identity.fingerprint();
+    let link = Link::start(LinkConfig {
+        listen: options.listen,
+        identity,
+        authorized: options.authorized.clone(),
+        robot_name: "agent".into(),
+        idle_timeout: 3.0,
+    })?;
+    println!(
+        "serving {} on {} (agent certificate {fingerprint})",
+        options.world,
+        link.local_addr()
+    );
+    let sim = Simulator::new(world, config, options.seed);
+    let stop = AtomicBool::new(false);
+    let report = live::run(
+        sim,
+        &link,
+        &LiveOptions {
+            duration: options.duration,
+            ..LiveOptions::default()
+        },
+        &stop,
+        |_| {},
+    );
+    println!(
+        "ran {:.1} s: {} scans tracked, {} commands, {} poses sent",
+        report.seconds, report.scans, report.commands, report.poses
+    );
+    Ok(())
+}

@@ -1,0 +1,169 @@
+//! The station's mirror of the robot: fed by the link (or, later, a recording), read by the UI
+//! and by the headless figures.
+
+use proto::messages::{Ack, AgentMessage, ControlState, Event, Lane, PoseUpdate, Telemetry};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// What the station knows of the robot.
+#[derive(Debug, Default)]
+pub struct Mirror {
+    /// The newest pose.
+    pub pose: Option<PoseUpdate>,
+    /// The newest telemetry.
+    pub telemetry: Option<Telemetry>,
+    /// Who controls, e-stop, mode.
+    pub control: Option<ControlState>,
+    /// Answers to this station's commands, oldest first.
+    pub acks: Vec<Ack>,
+    /// Events, oldest first.
+    pub events: Vec<Event>,
+    /// Figures of the link.
+    pub stats: LinkStats,
+}
+
+/// Figures of the link, as it ran.
+#[derive(Debug, Default)]
+pub struct LinkStats {
+    /// Wall time of the first and last message (s since the UNIX epoch).
+    first: Option<f64>,
+    last: Option<f64>,
+    /// Poses received.
+    pub poses: u64,
+    /// Pose latencies (ms): arrival minus the agent's sending time.
+    pub pose_latencies_ms: Vec<f64>,
+    /// Bytes received per lane.
+    pub bytes: BTreeMap<&'static str, u64>,
+    /// Map tiles received.
+    pub tiles: u64,
+    /// Keyframes received.
+    pub keyframes: u64,
+}
+
+fn lane_name(lane: Lane) -> &'static str {
+    match lane {
+        Lane::Control => "control",
+        Lane::Datagram => "datagram",
+        Lane::Landmarks => "landmarks",
+        Lane::Map => "map",
+        Lane::Keyframes => "keyframes",
+    }
+}
+
+impl Mirror {
+    /// Takes in one message that arrived at `wall_time` (s since the UNIX epoch) as `bytes`
+    /// bytes on the wire.
+    pub fn apply(&mut self, message: AgentMessage, bytes: usize, wall_time: f64) {
+        let s = &mut self.stats;
+        s.first.get_or_insert(wall_time);
+        s.last = Some(wall_time);
+        *s.bytes.entry(lane_name(message.lane())).or_default() += bytes as u64;
+        match message {
+            // Datagrams may arrive out of order: an older pose never replaces a newer one.
+            AgentMessage::Pose(p) if self.pose.is_none_or(|old| p.seq > old.seq) => {
+                s.poses += 1;
+                s.pose_latencies_ms
+                    .push((wall_time - p.sent_wall_time) * 1000.0);
+                self.pose = Some(p);
+            }
+            AgentMessage::Telemetry(t) if self.telemetry.is_none_or(|old| t.seq > old.seq) => {
+                self.telemetry = Some(t);
+            }
+            AgentMessage::Control(c) => self.control = Some(c),
+            AgentMessage::Ack(a) => self.acks.push(a),
+            AgentMessage::Event(e) => self.events.push(e),
+            AgentMessage::MapTile(_) => s.tiles += 1,
+            AgentMessage::Keyframe(_) => s.keyframes += 1,
+            _ => {}
+        }
+    }
+}
+
+/// The headless station's figures, as written to `--stats`.
+#[derive(Debug, Serialize)]
+pub struct StatsReport {
+    /// Seconds the station was connected.
+    pub duration_s: f64,
+    /// Poses per second.
+    pub pose_rate_hz: f64,
+    /// Median pose latency (ms).
+    pub pose_latency_p50_ms: Option<f64>,
+    /// 99th-percentile pose latency (ms).
+    pub pose_latency_p99_ms: Option<f64>,
+    /// Bytes per second per lane.
+    pub bytes_per_s: BTreeMap<&'static str, f64>,
+    /// Map tiles received.
+    pub tiles_received: u64,
+    /// Keyframes received.
+    pub keyframes_received: u64,
+    /// Whether the mirror's map equals the agent's: `null` until the agent streams its map.
+    pub map_hash_equal: Option<bool>,
+    /// Commands refused by the agent.
+    pub commands_refused: usize,
+}
+
+/// The `p`-quantile (0 to 1) of `values` by the nearest-rank method.
+pub fn quantile(values: &[f64], p: f64) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let rank = ((p * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
+    Some(sorted[rank - 1])
+}
+
+impl Mirror {
+    /// The figures over `duration_s` seconds of connection.
+    pub fn report(&self, duration_s: f64) -> StatsReport {
+        let s = &self.stats;
+        let d = duration_s.max(1e-9);
+        StatsReport {
+            duration_s,
+            pose_rate_hz: s.poses as f64 / d,
+            pose_latency_p50_ms: quantile(&s.pose_latencies_ms, 0.5),
+            pose_latency_p99_ms: quantile(&s.pose_latencies_ms, 0.99),
+            bytes_per_s: s.bytes.iter().map(|(k, v)| (*k, *v as f64 / d)).collect(),
+            tiles_received: s.tiles,
+            keyframes_received: s.keyframes,
+            map_hash_equal: None,
+            commands_refused: self
+                .acks
+                .iter()
+                .filter(|a| matches!(a.result, proto::messages::AckResult::Refused(_)))
+                .count(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_rank_quantiles() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(quantile(&v, 0.5), Some(50.0));
+        assert_eq!(quantile(&v, 0.99), Some(99.0));
+        assert_eq!(quantile(&[], 0.5), None);
+    }
+
+    #[test]
+    fn an_older_pose_never_replaces_a_newer_one() {
+        let pose = |seq| {
+            AgentMessage::Pose(PoseUpdate {
+                seq,
+                stamp: seq as f64,
+                pose: Default::default(),
+                covariance: [0.0; 9],
+                sent_wall_time: 0.0,
+            })
+        };
+        let mut m = Mirror::default();
+        m.apply(pose(2), 50, 0.001);
+        m.apply(pose(1), 50, 0.002);
+        assert_eq!(m.pose.unwrap().seq, 2);
+        assert_eq!(m.stats.poses, 1);
+        assert_eq!(m.stats.bytes["datagram"], 100);
+    }
+}

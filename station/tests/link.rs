@@ -1,0 +1,295 @@
+//! The agent and stations over loopback QUIC: real endpoints in this process, the simulated
+//! robot running in real time. Timing figures are read off the simulated clock.
+
+use agent::control::Hold;
+use agent::link::{Link, LinkConfig};
+use agent::runtime::live::{self, ControlStep, LiveOptions};
+use agent::sense::sim::world::load_world_from_str;
+use agent::sense::sim::{SimConfig, Simulator};
+use proto::identity::Identity;
+use proto::messages::{AckResult, CommandBody, Mode, Teleop};
+use station::link::{ConnectConfig, ConnectError, StationLink};
+use station::state::Mirror;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// A live agent in a closed 10 m room, robot at the centre facing +x.
+struct Agent {
+    link: Arc<Link>,
+    stop: Arc<AtomicBool>,
+    steps: Arc<Mutex<Vec<ControlStep>>>,
+    thread: Option<JoinHandle<()>>,
+    _dir: tempfile::TempDir,
+}
+
+impl Agent {
+    fn start(authorized: &[&Identity]) -> Agent {
+        let dir = tempfile::tempdir().unwrap();
+        let list: String = authorized
+            .iter()
+            .map(|id| format!("{}\n", id.fingerprint()))
+            .collect();
+        let file = dir.path().join("authorized");
+        std::fs::write(&file, list).unwrap();
+        let link = Arc::new(
+            Link::start(LinkConfig {
+                listen: "127.0.0.1:0".parse().unwrap(),
+                identity: Identity::generate("agent").unwrap(),
+                authorized: file,
+                robot_name: "test robot".into(),
+                idle_timeout: 2.0,
+            })
+            .unwrap(),
+        );
+        let mut config = SimConfig::default();
+        config.rgbd.enabled = false;
+        config.thermal.enabled = false;
+        let world = load_world_from_str(
+            "[start]\nx = 0.0\ny = 0.0\ntheta = 0.0\n\n[[walls]]\npoints = [[-5, -5], [5, -5], [5, 5], [-5, 5], [-5, -5]]\nthickness = 0.1\nheight = 1.2\n",
+            "room.toml",
+            None,
+            &config.robot,
+        )
+        .unwrap();
+        let sim = Simulator::new(world, config, 3);
+        let options = LiveOptions::default();
+        let stop = Arc::new(AtomicBool::new(false));
+        let steps = Arc::new(Mutex::new(Vec::new()));
+        let thread = {
+            let (link, stop, steps) = (link.clone(), stop.clone(), steps.clone());
+            std::thread::spawn(move || {
+                live::run(sim, &link, &options, &stop, |s| {
+                    steps.lock().unwrap().push(*s)
+                });
+            })
+        };
+        Agent {
+            link,
+            stop,
+            steps,
+            thread: Some(thread),
+            _dir: dir,
+        }
+    }
+
+    fn connect(&self, identity: &Identity, name: &str) -> Result<StationLink, ConnectError> {
+        StationLink::connect(ConnectConfig {
+            agent: self.link.local_addr(),
+            identity: identity.clone(),
+            name: name.into(),
+            agent_pin: None,
+            idle_timeout: 2.0,
+            connect_timeout: 5.0,
+            protocol_version: proto::PROTOCOL_VERSION,
+        })
+    }
+
+    fn steps(&self) -> Vec<ControlStep> {
+        self.steps.lock().unwrap().clone()
+    }
+}
+
+impl Drop for Agent {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            t.join().unwrap();
+        }
+    }
+}
+
+/// Drives `speed` forward for `seconds`, renewing the command every 100 ms, and gathers what
+/// arrives.
+fn drive(link: &mut StationLink, mirror: &mut Mirror, speed: f64, seconds: f64) {
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < seconds {
+        link.send(CommandBody::Teleop(Teleop {
+            linear: speed,
+            angular: 0.0,
+        }));
+        gather(link, mirror, Duration::from_millis(100));
+    }
+}
+
+fn gather(link: &StationLink, mirror: &mut Mirror, time: Duration) {
+    let start = Instant::now();
+    while start.elapsed() < time {
+        if let Some(m) = link.receive_timeout(Duration::from_millis(5)) {
+            mirror.apply(m.message, m.bytes, m.wall_time);
+        }
+    }
+}
+
+fn take_teleop(link: &mut StationLink, mirror: &mut Mirror) {
+    link.send(CommandBody::TakeControl);
+    link.send(CommandBody::SetMode(Mode::Teleop));
+    gather(link, mirror, Duration::from_millis(300));
+    assert!(
+        mirror
+            .control
+            .as_ref()
+            .is_some_and(|c| c.you_control && c.mode == Mode::Teleop),
+        "{:?}",
+        mirror.control
+    );
+}
+
+/// The first step at or after `from` (sim time) where the motors get nothing.
+fn stopped_after(steps: &[ControlStep], from: f64) -> Option<&ControlStep> {
+    steps
+        .iter()
+        .find(|s| s.time >= from && s.commanded.linear == 0.0 && s.commanded.angular == 0.0)
+}
+
+#[test]
+fn teleop_drives_the_robot_and_a_silent_link_stops_it_within_the_deadman() {
+    let station_id = Identity::generate("station").unwrap();
+    let agent = Agent::start(&[&station_id]);
+    let mut link = agent.connect(&station_id, "operator").unwrap();
+    assert_eq!(link.robot_name, "test robot");
+    let mut mirror = Mirror::default();
+    take_teleop(&mut link, &mut mirror);
+    drive(&mut link, &mut mirror, 0.3, 2.0);
+    // The link goes silent mid-teleop (no close: a radio out of range).
+    gather(&link, &mut mirror, Duration::from_millis(800));
+    let steps = agent.steps();
+    if std::env::var("DEBUG_STEPS").is_ok() {
+        for s in steps.iter().step_by(20) {
+            println!(
+                "{:.3} asked {:.2} cmd {:.2} hold {:?} truth {:.2} {:.2} last {:?}",
+                s.time,
+                s.asked.linear,
+                s.commanded.linear,
+                s.hold,
+                s.truth.x,
+                s.truth.y,
+                s.last_command
+            );
+        }
+    }
+    let moving: Vec<&ControlStep> = steps.iter().filter(|s| s.commanded.linear > 0.0).collect();
+    assert!(!moving.is_empty(), "the robot never moved");
+    let first = moving[0].truth;
+    let last = steps.last().unwrap();
+    let travelled = last.truth.position().distance(first.position());
+    assert!(travelled > 0.3, "travelled only {travelled:.2} m");
+    // The last command arrived at `t`; the motors must get nothing 0.3 s later at the latest.
+    let t = moving.last().unwrap().last_command.unwrap();
+    let stop = stopped_after(&steps, t).expect("the robot never stopped");
+    let delay = stop.time - t;
+    println!(
+        "stopped {:.0} ms after the last teleop command (simulated clock)",
+        delay * 1e3
+    );
+    assert!(
+        delay <= 0.3 + 1e-9,
+        "stopped {delay:.3} s after the last command"
+    );
+    assert_eq!(stop.hold, Some(Hold::Deadman));
+    // Poses streamed all along.
+    assert!(mirror.stats.poses > 20, "{} poses", mirror.stats.poses);
+    let report = mirror.report(3.0);
+    println!(
+        "pose latency p50 {:?} ms, p99 {:?} ms",
+        report.pose_latency_p50_ms, report.pose_latency_p99_ms
+    );
+}
+
+#[test]
+fn a_closed_link_stops_the_robot_at_once() {
+    let station_id = Identity::generate("station").unwrap();
+    let agent = Agent::start(&[&station_id]);
+    let mut link = agent.connect(&station_id, "operator").unwrap();
+    let mut mirror = Mirror::default();
+    take_teleop(&mut link, &mut mirror);
+    drive(&mut link, &mut mirror, 0.3, 1.0);
+    drop(link);
+    std::thread::sleep(Duration::from_millis(600));
+    let steps = agent.steps();
+    let t = steps
+        .iter()
+        .rev()
+        .find(|s| s.commanded.linear > 0.0)
+        .expect("the robot moved")
+        .time;
+    let stop = stopped_after(&steps, t).expect("stopped");
+    assert!(
+        matches!(stop.hold, Some(Hold::Stopped | Hold::LinkLost)),
+        "{:?}",
+        stop.hold
+    );
+    assert!(stop.time - t <= 0.3, "{}", stop.time - t);
+}
+
+#[test]
+fn an_unauthorised_station_is_refused_and_told_so() {
+    let known = Identity::generate("station").unwrap();
+    let stranger = Identity::generate("stranger").unwrap();
+    let agent = Agent::start(&[&known]);
+    match agent.connect(&stranger, "stranger") {
+        Err(ConnectError::Refused(fingerprint)) => {
+            assert_eq!(fingerprint, stranger.fingerprint());
+            let text = ConnectError::Refused(fingerprint).to_string();
+            assert!(text.contains("refused"), "{text}");
+        }
+        Err(other) => panic!("refused for the wrong reason: {other}"),
+        Ok(_) => panic!("an unauthorised station got in"),
+    }
+    // The known station still gets in.
+    assert!(agent.connect(&known, "known").is_ok());
+}
+
+#[test]
+fn another_protocol_version_is_refused_with_a_message() {
+    let station_id = Identity::generate("station").unwrap();
+    let agent = Agent::start(&[&station_id]);
+    let result = StationLink::connect(ConnectConfig {
+        agent: agent.link.local_addr(),
+        identity: station_id,
+        name: "old".into(),
+        agent_pin: None,
+        idle_timeout: 2.0,
+        connect_timeout: 5.0,
+        protocol_version: proto::PROTOCOL_VERSION + 1,
+    });
+    match result {
+        Err(ConnectError::Incompatible(reason)) => {
+            assert!(reason.contains("version"), "{reason}");
+        }
+        Err(other) => panic!("refused for the wrong reason: {other}"),
+        Ok(_) => panic!("another version got in"),
+    }
+}
+
+#[test]
+fn two_stations_one_controls_the_other_observes() {
+    let a = Identity::generate("a").unwrap();
+    let b = Identity::generate("b").unwrap();
+    let agent = Agent::start(&[&a, &b]);
+    let mut op = agent.connect(&a, "operator").unwrap();
+    let mut obs = agent.connect(&b, "observer").unwrap();
+    let (mut m_op, mut m_obs) = (Mirror::default(), Mirror::default());
+    take_teleop(&mut op, &mut m_op);
+    let seq = obs.send(CommandBody::Teleop(Teleop {
+        linear: 0.3,
+        angular: 0.0,
+    }));
+    gather(&obs, &mut m_obs, Duration::from_millis(400));
+    let ack = m_obs.acks.iter().find(|a| a.seq == seq).expect("an answer");
+    assert!(
+        matches!(&ack.result, AckResult::Refused(why) if why.contains("\"operator\" holds control")),
+        "{ack:?}"
+    );
+    let control = m_obs.control.clone().expect("control state");
+    assert!(!control.you_control);
+    assert_eq!(control.controller.as_deref(), Some("operator"));
+    // Both see the robot.
+    gather(&op, &mut m_op, Duration::from_millis(300));
+    assert!(m_op.stats.poses > 0 && m_obs.stats.poses > 0);
+    // The observer may still stop it: the e-stop is anyone's.
+    obs.send(CommandBody::EStop);
+    gather(&obs, &mut m_obs, Duration::from_millis(300));
+    assert!(m_obs.control.as_ref().unwrap().estop_latched);
+}
