@@ -213,13 +213,18 @@ pub struct Telemetry {
     pub roll_pitch: [f64; 2],
 }
 
-/// The geometry of the map's tiles.
+/// The map's geometry and what it holds, sent after each round of tiles on the map stream:
+/// a station that has applied every tile before it holds exactly this map.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MapInfo {
     /// Cell side (m).
     pub resolution: f64,
     /// Cells per tile side.
     pub tile_side: u32,
+    /// Tiles in the map.
+    pub tiles: u32,
+    /// [`crate::tiles::map_hash`] of the agent's map.
+    pub map_hash: u64,
 }
 
 /// The robot's path.

@@ -96,6 +96,27 @@ pub fn content_hash(cells: &[i8]) -> u64 {
     hash
 }
 
+/// Hash of a whole map from its tiles' hashes: what an agent and a station compare to know they
+/// hold the same map (order-independent: the tiles are sorted by key first).
+pub fn map_hash(tiles: impl IntoIterator<Item = (TileKey, u64)>) -> u64 {
+    let mut sorted: Vec<(TileKey, u64)> = tiles.into_iter().collect();
+    sorted.sort_unstable();
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    for (key, h) in sorted {
+        for byte in key
+            .x
+            .to_le_bytes()
+            .into_iter()
+            .chain(key.y.to_le_bytes())
+            .chain(h.to_le_bytes())
+        {
+            hash ^= u64::from(byte);
+            hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    hash
+}
+
 impl MapTile {
     /// Packs a tile's quantised cells.
     pub fn pack(key: TileKey, revision: u64, cells: &[i8]) -> Result<Self, TileError> {

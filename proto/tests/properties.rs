@@ -170,10 +170,14 @@ fn agent_message() -> impl Strategy<Value = AgentMessage> {
                     roll_pitch: rp,
                 })
             }),
-        (real(), any::<u32>()).prop_map(|(resolution, tile_side)| AgentMessage::MapInfo(MapInfo {
-            resolution,
-            tile_side
-        })),
+        (real(), any::<u32>(), any::<u32>(), any::<u64>()).prop_map(
+            |(resolution, tile_side, tiles, map_hash)| AgentMessage::MapInfo(MapInfo {
+                resolution,
+                tile_side,
+                tiles,
+                map_hash
+            })
+        ),
         tile().prop_map(AgentMessage::MapTile),
         (real(), prop::collection::vec((real(), pose2()), 0..30))
             .prop_map(|(stamp, poses)| AgentMessage::Path(PathUpdate { stamp, poses })),

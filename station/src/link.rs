@@ -26,6 +26,8 @@ pub struct ConnectConfig {
     pub idle_timeout: f64,
     /// Give up connecting after this long (s).
     pub connect_timeout: f64,
+    /// What the station already holds (from an earlier connection): the agent sends the rest.
+    pub holdings: Holdings,
     /// The protocol version to announce: [`proto::PROTOCOL_VERSION`], unless testing how an
     /// agent refuses another.
     pub protocol_version: u32,
@@ -162,7 +164,7 @@ impl StationLink {
             // the handshake is done: a refusal shows as the connection closing from here on.
             let handshake = async {
                 let (mut send, mut recv) = connection.open_bi().await?;
-                let mut hello = Hello::new(config.name.clone(), Holdings::default());
+                let mut hello = Hello::new(config.name.clone(), config.holdings.clone());
                 hello.version = config.protocol_version;
                 codec::write_frame(&mut send, &hello)
                     .await
@@ -196,7 +198,8 @@ impl StationLink {
                 }
             };
             tokio::spawn(read_control(recv, offset, tx.clone(), closed.clone()));
-            tokio::spawn(read_datagrams(connection.clone(), tx));
+            tokio::spawn(read_datagrams(connection.clone(), tx.clone()));
+            tokio::spawn(accept_bulk_streams(connection.clone(), tx));
             tokio::spawn(async move {
                 let mut send = send;
                 while let Some(message) = commands_rx.recv().await {
@@ -308,6 +311,33 @@ async fn read_control(
                 return;
             }
         }
+    }
+}
+
+/// Every unidirectional stream the agent opens (map tiles, later keyframes and landmarks) is read
+/// to its end.
+async fn accept_bulk_streams(connection: quinn::Connection, tx: mpsc::Sender<Incoming>) {
+    while let Ok(mut stream) = connection.accept_uni().await {
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            let mut offset = 0;
+            loop {
+                let start = offset;
+                match codec::read_frame::<AgentMessage, _>(&mut stream, &mut offset).await {
+                    Ok(Some(message)) => {
+                        let incoming = Incoming {
+                            message,
+                            bytes: (offset - start) as usize,
+                            wall_time: wall_time(),
+                        };
+                        if tx.send(incoming).is_err() {
+                            return;
+                        }
+                    }
+                    _ => return,
+                }
+            }
+        });
     }
 }
 

@@ -144,6 +144,7 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
         agent_pin: pinned,
         idle_timeout: 3.0,
         connect_timeout: 5.0,
+        holdings: proto::messages::Holdings::default(),
         protocol_version: proto::PROTOCOL_VERSION,
     }) {
         Ok(link) => link,

@@ -1,9 +1,12 @@
 //! The station's mirror of the robot: fed by the link (or, later, a recording), read by the UI
 //! and by the headless figures.
 
-use proto::messages::{Ack, AgentMessage, ControlState, Event, Lane, PoseUpdate, Telemetry};
+use proto::messages::{
+    Ack, AgentMessage, ControlState, Event, Holdings, Lane, MapInfo, PoseUpdate, Telemetry,
+};
+use proto::tiles::{TileKey, map_hash};
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// What the station knows of the robot.
 #[derive(Debug, Default)]
@@ -18,6 +21,12 @@ pub struct Mirror {
     pub acks: Vec<Ack>,
     /// Events, oldest first.
     pub events: Vec<Event>,
+    /// Map tiles: content hash and quantised log-odds cells.
+    pub tiles: HashMap<TileKey, (u64, Vec<i8>)>,
+    /// The agent's latest word on its map.
+    pub map_info: Option<MapInfo>,
+    /// Tiles that failed their checks (corrupt, wrong hash), dropped.
+    pub bad_tiles: u64,
     /// Figures of the link.
     pub stats: LinkStats,
 }
@@ -72,9 +81,38 @@ impl Mirror {
             AgentMessage::Control(c) => self.control = Some(c),
             AgentMessage::Ack(a) => self.acks.push(a),
             AgentMessage::Event(e) => self.events.push(e),
-            AgentMessage::MapTile(_) => s.tiles += 1,
+            AgentMessage::MapTile(tile) => {
+                s.tiles += 1;
+                match tile.unpack() {
+                    Ok(cells) => {
+                        self.tiles.insert(tile.key, (tile.hash, cells));
+                    }
+                    Err(_) => self.bad_tiles += 1,
+                }
+            }
+            AgentMessage::MapInfo(info) => self.map_info = Some(info),
             AgentMessage::Keyframe(_) => s.keyframes += 1,
             _ => {}
+        }
+    }
+}
+
+impl Mirror {
+    /// Hash of the map held, comparable with the agent's [`MapInfo::map_hash`].
+    pub fn map_hash(&self) -> u64 {
+        map_hash(self.tiles.iter().map(|(k, (h, _))| (*k, *h)))
+    }
+
+    /// Whether the map held is the agent's, as of its latest word; `None` before any.
+    pub fn map_equal(&self) -> Option<bool> {
+        self.map_info.map(|info| info.map_hash == self.map_hash())
+    }
+
+    /// What this station holds, for a reconnection.
+    pub fn holdings(&self) -> Holdings {
+        Holdings {
+            tiles: self.tiles.iter().map(|(k, (h, _))| (*k, *h)).collect(),
+            ..Holdings::default()
         }
     }
 }
@@ -96,7 +134,7 @@ pub struct StatsReport {
     pub tiles_received: u64,
     /// Keyframes received.
     pub keyframes_received: u64,
-    /// Whether the mirror's map equals the agent's: `null` until the agent streams its map.
+    /// Whether the mirror's map equals the agent's as of its latest map round (`null` before).
     pub map_hash_equal: Option<bool>,
     /// Commands refused by the agent.
     pub commands_refused: usize,
@@ -126,7 +164,7 @@ impl Mirror {
             bytes_per_s: s.bytes.iter().map(|(k, v)| (*k, *v as f64 / d)).collect(),
             tiles_received: s.tiles,
             keyframes_received: s.keyframes,
-            map_hash_equal: None,
+            map_hash_equal: self.map_equal(),
             commands_refused: self
                 .acks
                 .iter()

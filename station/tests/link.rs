@@ -7,7 +7,7 @@ use agent::runtime::live::{self, ControlStep, LiveOptions};
 use agent::sense::sim::world::load_world_from_str;
 use agent::sense::sim::{SimConfig, Simulator};
 use proto::identity::Identity;
-use proto::messages::{AckResult, CommandBody, Mode, Teleop};
+use proto::messages::{AckResult, CommandBody, Holdings, Mode, Teleop};
 use station::link::{ConnectConfig, ConnectError, StationLink};
 use station::state::Mirror;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -82,6 +82,7 @@ impl Agent {
             agent_pin: None,
             idle_timeout: 2.0,
             connect_timeout: 5.0,
+            holdings: Holdings::default(),
             protocol_version: proto::PROTOCOL_VERSION,
         })
     }
@@ -252,6 +253,7 @@ fn another_protocol_version_is_refused_with_a_message() {
         agent_pin: None,
         idle_timeout: 2.0,
         connect_timeout: 5.0,
+        holdings: Holdings::default(),
         protocol_version: proto::PROTOCOL_VERSION + 1,
     });
     match result {
@@ -292,4 +294,57 @@ fn two_stations_one_controls_the_other_observes() {
     obs.send(CommandBody::EStop);
     gather(&obs, &mut m_obs, Duration::from_millis(300));
     assert!(m_obs.control.as_ref().unwrap().estop_latched);
+}
+
+#[test]
+fn a_station_that_reconnects_gets_only_what_changed_and_ends_with_the_agents_map() {
+    let station_id = Identity::generate("station").unwrap();
+    let agent = Agent::start(&[&station_id]);
+    let mut link = agent.connect(&station_id, "operator").unwrap();
+    let mut mirror = Mirror::default();
+    take_teleop(&mut link, &mut mirror);
+    drive(&mut link, &mut mirror, 0.3, 1.5);
+    gather(&link, &mut mirror, Duration::from_millis(1200));
+    assert_eq!(
+        mirror.map_equal(),
+        Some(true),
+        "{} tiles",
+        mirror.tiles.len()
+    );
+    assert!(mirror.tiles.len() >= 4, "{} tiles", mirror.tiles.len());
+    assert_eq!(mirror.bad_tiles, 0);
+    let first_round = mirror.stats.tiles;
+    // The link is cut; the robot goes on being driven by nobody, the map may change (the
+    // tracker still maps). The station comes back holding what it had.
+    drop(link);
+    std::thread::sleep(Duration::from_millis(500));
+    let again = StationLink::connect(ConnectConfig {
+        agent: agent.link.local_addr(),
+        identity: station_id.clone(),
+        name: "operator".into(),
+        agent_pin: None,
+        idle_timeout: 2.0,
+        connect_timeout: 5.0,
+        holdings: mirror.holdings(),
+        protocol_version: proto::PROTOCOL_VERSION,
+    })
+    .unwrap();
+    let reconnected = Instant::now();
+    mirror.map_info = None;
+    let before = mirror.stats.tiles;
+    while mirror.map_equal() != Some(true) && reconnected.elapsed() < Duration::from_secs(3) {
+        if let Some(m) = again.receive_timeout(Duration::from_millis(5)) {
+            mirror.apply(m.message, m.bytes, m.wall_time);
+        }
+    }
+    let took = reconnected.elapsed();
+    println!(
+        "map equal {:.0} ms after reconnecting; {} tiles resent of {} held (first round {first_round})",
+        took.as_secs_f64() * 1e3,
+        mirror.stats.tiles - before,
+        mirror.tiles.len()
+    );
+    assert_eq!(mirror.map_equal(), Some(true));
+    assert!(took <= Duration::from_secs(1), "{took:?}");
+    assert!(mirror.stats.tiles - before < mirror.tiles.len() as u64);
 }

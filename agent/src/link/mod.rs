@@ -3,12 +3,13 @@
 //! runtime, and sends what the runtime publishes: control traffic on each station's control
 //! stream, pose and telemetry as datagrams (latest wins).
 
+pub mod map_sync;
 mod server;
 
 pub use server::{Link, LinkConfig, LinkError};
 
 use crate::control::arbiter::StationId;
-use proto::messages::Command;
+use proto::messages::{Command, Holdings};
 
 /// What happened on the link, for the runtime.
 #[derive(Clone, Debug, PartialEq)]
@@ -19,6 +20,15 @@ pub enum LinkEvent {
         station: StationId,
         /// Its name.
         name: String,
+        /// What it already holds.
+        holdings: Holdings,
+    },
+    /// A station told again what it holds.
+    Resync {
+        /// Its connection.
+        station: StationId,
+        /// What it holds.
+        holdings: Holdings,
     },
     /// A station sent a command.
     Command {

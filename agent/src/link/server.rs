@@ -18,6 +18,10 @@ use std::time::Duration;
 /// Messages queued for one station's control stream before it counts as too slow to keep.
 const CONTROL_QUEUE: usize = 4096;
 
+/// Map messages queued for one station. When full, tiles wait in the map sync (they are sent in
+/// a later round, newest version only): nothing is lost, memory stays bounded.
+const MAP_QUEUE: usize = 256;
+
 /// How the server listens and whom it lets in.
 #[derive(Clone, Debug)]
 pub struct LinkConfig {
@@ -59,6 +63,7 @@ struct StationLink {
     name: String,
     connection: quinn::Connection,
     control: tokio::sync::mpsc::Sender<AgentMessage>,
+    map: tokio::sync::mpsc::Sender<AgentMessage>,
 }
 
 type Stations = Arc<Mutex<HashMap<StationId, StationLink>>>;
@@ -167,6 +172,14 @@ impl Link {
         for (id, link) in lock(&self.stations).iter() {
             deliver(*id, link, message);
         }
+    }
+
+    /// Queues a map-lane message (tile, map info) for one station's map stream; false if the
+    /// queue is full or the station gone (send it again later).
+    pub fn send_map(&self, station: StationId, message: &AgentMessage) -> bool {
+        lock(&self.stations)
+            .get(&station)
+            .is_some_and(|link| link.map.try_send(message.clone()).is_ok())
     }
 
     /// Cuts one station's link at once (tests of link loss, and stations that misbehave).
@@ -298,17 +311,34 @@ async fn serve_station(
     .await?;
     let name = hello.station_name.clone();
     let (control_tx, mut control_rx) = tokio::sync::mpsc::channel::<AgentMessage>(CONTROL_QUEUE);
+    let (map_tx, mut map_rx) = tokio::sync::mpsc::channel::<AgentMessage>(MAP_QUEUE);
     lock(stations).insert(
         id,
         StationLink {
             name: name.clone(),
             connection: connection.clone(),
             control: control_tx,
+            map: map_tx,
         },
     );
     let _ = events.send(LinkEvent::Connected {
         station: id,
         name: name.clone(),
+        holdings: hello.holdings,
+    });
+    // Bulk data on its own stream, below control in priority, so a burst of tiles never delays
+    // an ack.
+    let map_connection = connection.clone();
+    let map_writer = tokio::spawn(async move {
+        let Ok(mut stream) = map_connection.open_uni().await else {
+            return;
+        };
+        let _ = stream.set_priority(-1);
+        while let Some(message) = map_rx.recv().await {
+            if codec::write_frame(&mut stream, &message).await.is_err() {
+                break;
+            }
+        }
     });
     let writer = tokio::spawn(async move {
         while let Some(message) = control_rx.recv().await {
@@ -326,8 +356,12 @@ async fn serve_station(
                     command,
                 });
             }
-            // What the station holds matters once map tiles and keyframes are streamed.
-            Ok(Some(StationMessage::Resync(_))) => {}
+            Ok(Some(StationMessage::Resync(holdings))) => {
+                let _ = events.send(LinkEvent::Resync {
+                    station: id,
+                    holdings,
+                });
+            }
             Ok(None) => break Ok(()),
             Err(e) if closed_by_peer(&e) => break Ok(()),
             Err(e) => {
@@ -338,5 +372,6 @@ async fn serve_station(
         }
     };
     writer.abort();
+    map_writer.abort();
     result
 }

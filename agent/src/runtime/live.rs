@@ -7,13 +7,16 @@ use crate::control::arbiter::{Arbiter, ArbiterConfig, StationId};
 use crate::control::safety::{self, SafetyConfig, Surroundings};
 use crate::control::{Hold, Twist};
 use crate::geom::Pose2;
+use crate::link::map_sync::MapSync;
 use crate::link::{Link, LinkEvent};
 use crate::sense::SensorEvent;
 use crate::sense::sim::Simulator;
+use crate::slam::fastslam::integrate_scan;
+use crate::slam::grid::{LogOdds, OccupancyGrid, TILE};
 use crate::track::{Tracker, TrackerConfig};
 use proto::geometry;
 use proto::messages::{
-    Ack, AckResult, AgentMessage, CommandBody, ControlState, Event, PoseUpdate, Severity,
+    Ack, AckResult, AgentMessage, CommandBody, ControlState, Event, MapInfo, PoseUpdate, Severity,
     Telemetry, Teleop,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -34,6 +37,10 @@ pub struct LiveOptions {
     pub tracker: TrackerConfig,
     /// Telemetry messages per second.
     pub telemetry_rate: f64,
+    /// Seconds between rounds of map tiles to the stations.
+    pub map_period: f64,
+    /// Cell side of the map (m).
+    pub map_resolution: f64,
 }
 
 impl Default for LiveOptions {
@@ -45,6 +52,8 @@ impl Default for LiveOptions {
             safety: SafetyConfig::default(),
             tracker: TrackerConfig::default(),
             telemetry_rate: 5.0,
+            map_period: 1.0,
+            map_resolution: 0.05,
         }
     }
 }
@@ -81,6 +90,10 @@ pub struct LiveReport {
     pub poses: u64,
     /// When the latest command was handled (s, simulated).
     pub last_command: Option<f64>,
+    /// Map tiles sent, over all stations.
+    pub tiles_sent: u64,
+    /// Distance the robot truly drove (m).
+    pub distance: f64,
 }
 
 fn wall_time() -> f64 {
@@ -127,6 +140,11 @@ pub fn run(
     let laser_position = sim.laser().config().position;
     let mount = Pose2::new(laser_position[0], laser_position[1], 0.0);
     let mut surroundings = Surroundings::default();
+    let mut grid = OccupancyGrid::new(options.map_resolution);
+    let log_odds = LogOdds::default();
+    let mut map_sync = MapSync::default();
+    let mut map_due = 0.0;
+    let mut last_truth: Option<Pose2> = None;
     let mut report = LiveReport::default();
     let mut last_hold = None;
     let mut telemetry_due = 0.0;
@@ -151,12 +169,36 @@ pub fn run(
             }
         }
         for link_event in link.poll() {
-            handle_link_event(link, &mut arbiter, link_event, now, &mut report);
+            // A station that just joined or resynced gets its tiles now, not a round later.
+            if matches!(
+                link_event,
+                LinkEvent::Connected { .. } | LinkEvent::Resync { .. }
+            ) {
+                map_due = now;
+            }
+            handle_link_event(
+                link,
+                &mut arbiter,
+                &mut map_sync,
+                link_event,
+                now,
+                &mut report,
+            );
         }
         match &event.sensor {
             SensorEvent::Laser(scan) => {
                 surroundings = Surroundings::from_scan(scan, mount, options.safety.min_range);
                 let update = tracker.track(scan, mount, None, None);
+                if update.outcome.is_ok() {
+                    // The map follows the tracker until FastSLAM runs live.
+                    integrate_scan(
+                        &mut grid,
+                        scan,
+                        update.pose.compose(&mount),
+                        options.tracker.max_range,
+                        &log_odds,
+                    );
+                }
                 report.scans += 1;
                 report.poses += 1;
                 link.broadcast(&AgentMessage::Pose(PoseUpdate {
@@ -204,12 +246,22 @@ pub fn run(
                 roll_pitch: [0.0, 0.0],
             }));
         }
+        if now >= map_due {
+            map_due = now + options.map_period;
+            map_sync.refresh(&grid);
+            report.tiles_sent += publish_map(link, &mut map_sync, options.map_resolution);
+        }
+        let truth = event.truth.robot.to_pose2();
+        if let Some(before) = last_truth {
+            report.distance += truth.position().distance(before.position());
+        }
+        last_truth = Some(truth);
         watch(&ControlStep {
             time: now,
             asked,
             commanded: safe,
             hold,
-            truth: event.truth.robot.to_pose2(),
+            truth,
             estimate: tracker.pose(),
             last_command: report.last_command,
         });
@@ -220,18 +272,53 @@ pub fn run(
     report
 }
 
+/// Sends each station the tiles it lacks, then the map's hash; returns the tiles sent.
+fn publish_map(link: &Link, sync: &mut MapSync, resolution: f64) -> u64 {
+    let mut sent = 0;
+    let info = AgentMessage::MapInfo(MapInfo {
+        resolution,
+        tile_side: TILE as u32,
+        tiles: sync.tiles() as u32,
+        map_hash: sync.map_hash(),
+    });
+    for (station, _) in link.stations() {
+        let due: Vec<_> = sync.due(station).into_iter().cloned().collect();
+        let mut complete = true;
+        for tile in due {
+            if link.send_map(station, &AgentMessage::MapTile(tile.clone())) {
+                sync.sent(station, &tile);
+                sent += 1;
+            } else {
+                // Queue full: the rest go next round.
+                complete = false;
+                break;
+            }
+        }
+        if complete {
+            link.send_map(station, &info);
+        }
+    }
+    sent
+}
+
 fn handle_link_event(
     link: &Link,
     arbiter: &mut Arbiter,
+    map_sync: &mut MapSync,
     event: LinkEvent,
     now: f64,
     report: &mut LiveReport,
 ) {
     match event {
-        LinkEvent::Connected { station, .. } => {
+        LinkEvent::Connected {
+            station, holdings, ..
+        } => {
+            map_sync.joined(station, &holdings);
             link.send(station, &control_state(arbiter, station));
         }
+        LinkEvent::Resync { station, holdings } => map_sync.joined(station, &holdings),
         LinkEvent::Disconnected { station } => {
+            map_sync.left(station);
             let controlled = arbiter.controller().is_some_and(|(id, _)| id == station);
             arbiter.disconnected(station);
             if controlled {

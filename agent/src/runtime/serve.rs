@@ -72,8 +72,13 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
         |_| {},
     );
     println!(
-        "ran {:.1} s: {} scans tracked, {} commands, {} poses sent",
-        report.seconds, report.scans, report.commands, report.poses
+        "ran {:.1} s: drove {:.1} m, {} scans tracked, {} commands, {} poses and {} map tiles sent",
+        report.seconds,
+        report.distance,
+        report.scans,
+        report.commands,
+        report.poses,
+        report.tiles_sent
     );
     Ok(())
 }

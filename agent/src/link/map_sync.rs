@@ -1,0 +1,137 @@
+//! Which map tiles each station still needs. The agent's grid is packed tile by tile when a
+//! tile's revision changes; a station is sent the tiles whose content hash differs from what it
+//! holds (told at connection, or learnt as tiles are sent), so a reconnecting station gets only
+//! what changed while it was away, and a tile that changes often is sent once per round, not once
+//! per change.
+
+use crate::control::arbiter::StationId;
+use crate::slam::grid::{OccupancyGrid, TILE};
+use proto::messages::Holdings;
+use proto::tiles::{MapTile, TILE_CELLS, TileKey, map_hash, quantise};
+use std::collections::HashMap;
+
+/// The packed tiles and what each station holds.
+#[derive(Debug, Default)]
+pub struct MapSync {
+    /// Packed tiles with the grid revision they were packed at.
+    packed: HashMap<TileKey, (u64, MapTile)>,
+    holdings: HashMap<StationId, HashMap<TileKey, u64>>,
+}
+
+impl MapSync {
+    /// Packs the tiles of `grid` that changed since the last call.
+    pub fn refresh(&mut self, grid: &OccupancyGrid) {
+        for ((x, y), tile) in grid.tiles() {
+            let key = TileKey { x, y };
+            if self
+                .packed
+                .get(&key)
+                .is_some_and(|(revision, _)| *revision == tile.revision)
+            {
+                continue;
+            }
+            debug_assert_eq!(tile.log_odds.len(), TILE * TILE);
+            let cells: Vec<i8> = tile.log_odds.iter().map(|&l| quantise(l)).collect();
+            if cells.len() != TILE_CELLS {
+                continue;
+            }
+            let mut next = self
+                .packed
+                .get(&key)
+                .map_or(0, |(_, packed)| packed.revision);
+            next += 1;
+            if let Ok(packed) = MapTile::pack(key, next, &cells) {
+                self.packed.insert(key, (tile.revision, packed));
+            }
+        }
+    }
+
+    /// Hash of the whole map as packed.
+    pub fn map_hash(&self) -> u64 {
+        map_hash(self.packed.iter().map(|(k, (_, t))| (*k, t.hash)))
+    }
+
+    /// Tiles packed.
+    pub fn tiles(&self) -> usize {
+        self.packed.len()
+    }
+
+    /// A station joined holding `holdings` (empty on its first connection).
+    pub fn joined(&mut self, station: StationId, holdings: &Holdings) {
+        self.holdings
+            .insert(station, holdings.tiles.iter().copied().collect());
+    }
+
+    /// A station left.
+    pub fn left(&mut self, station: StationId) {
+        self.holdings.remove(&station);
+    }
+
+    /// The tiles `station` lacks or holds in another version, in key order.
+    pub fn due(&self, station: StationId) -> Vec<&MapTile> {
+        let Some(held) = self.holdings.get(&station) else {
+            return Vec::new();
+        };
+        let mut due: Vec<&MapTile> = self
+            .packed
+            .values()
+            .map(|(_, t)| t)
+            .filter(|t| held.get(&t.key) != Some(&t.hash))
+            .collect();
+        due.sort_by_key(|t| t.key);
+        due
+    }
+
+    /// `tile` is on its way to `station`.
+    pub fn sent(&mut self, station: StationId, tile: &MapTile) {
+        if let Some(held) = self.holdings.get_mut(&station) {
+            held.insert(tile.key, tile.hash);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::slam::grid::LogOdds;
+    use glam::DVec2;
+
+    #[test]
+    fn a_station_gets_only_the_tiles_it_lacks_or_holds_in_another_version() {
+        let model = LogOdds::default();
+        let mut grid = OccupancyGrid::new(0.05);
+        grid.integrate_beam(DVec2::ZERO, DVec2::new(6.0, 0.5), true, &model);
+        let mut sync = MapSync::default();
+        sync.refresh(&grid);
+        let all = sync.tiles();
+        assert!(all >= 2, "{all}");
+        sync.joined(1, &Holdings::default());
+        let due: Vec<MapTile> = sync.due(1).into_iter().cloned().collect();
+        assert_eq!(due.len(), all);
+        for t in &due {
+            sync.sent(1, t);
+        }
+        assert!(sync.due(1).is_empty());
+        // One more beam near the origin changes one tile: only it is due.
+        grid.integrate_beam(DVec2::ZERO, DVec2::new(0.5, 1.0), true, &model);
+        sync.refresh(&grid);
+        let again = sync.due(1);
+        assert_eq!(
+            again.len(),
+            1,
+            "{:?}",
+            again.iter().map(|t| t.key).collect::<Vec<_>>()
+        );
+        // A station that reconnects saying what it holds gets just the difference too.
+        let holdings = Holdings {
+            tiles: due.iter().map(|t| (t.key, t.hash)).collect(),
+            ..Holdings::default()
+        };
+        sync.joined(2, &holdings);
+        assert_eq!(sync.due(2).len(), 1);
+        let before = sync.map_hash();
+        grid.integrate_beam(DVec2::ZERO, DVec2::new(0.5, 1.0), true, &model);
+        sync.refresh(&grid);
+        assert_ne!(sync.map_hash(), before);
+    }
+}
