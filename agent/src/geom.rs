@@ -20,7 +20,7 @@ pub fn symmetric_eigenvalues(a: f64, b: f64, d: f64) -> (f64, f64) {
 }
 
 /// A pose in the plane: position in metres, heading in radians.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Pose2 {
     /// Forward position (m).
     pub x: f64,

@@ -5,6 +5,7 @@ pub mod control;
 pub mod eval;
 pub mod geom;
 pub mod link;
+pub mod record;
 pub mod rng;
 pub mod runtime;
 pub mod sense;

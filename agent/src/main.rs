@@ -53,6 +53,22 @@ enum Command {
         /// Robot and sensor configuration (TOML, as for `agent sim`).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Arbiter, safety, tracker and publishing settings (TOML, sections `[arbiter]`,
+        /// `[safety]`, `[tracker]`, `[live]`).
+        #[arg(long)]
+        settings: Option<PathBuf>,
+        /// Record every sensor input, link event and output into this MCAP file.
+        #[arg(long)]
+        record: Option<PathBuf>,
+    },
+    /// Rerun the pipeline on a recording's sensors and commands and check it gives the recorded
+    /// outputs; says how much of a damaged recording could be recovered.
+    Replay {
+        /// The recording (`agent serve --record`).
+        recording: PathBuf,
+        /// The settings it was recorded with (`agent serve --settings`).
+        #[arg(long)]
+        settings: Option<PathBuf>,
     },
     /// Simulate the robot in a world and write its sensor logs with ground truth.
     Sim {
@@ -255,6 +271,8 @@ fn main() -> ExitCode {
             duration,
             seed,
             config,
+            settings,
+            record,
         } => match agent::runtime::serve::serve(&agent::runtime::serve::ServeOptions {
             world,
             listen,
@@ -263,6 +281,8 @@ fn main() -> ExitCode {
             duration,
             seed,
             config,
+            settings,
+            record,
         }) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
@@ -270,6 +290,42 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Command::Replay {
+            recording,
+            settings,
+        } => {
+            let run = || -> anyhow::Result<agent::runtime::replay::ReplayReport> {
+                let settings = match &settings {
+                    Some(path) => agent::runtime::live::LiveSettings::load(path)?,
+                    None => agent::runtime::live::LiveSettings::default(),
+                };
+                agent::runtime::replay::replay(&recording, &settings)
+            };
+            match run() {
+                Ok(r) => {
+                    println!("recording          {}", r.recording);
+                    println!(
+                        "poses              {} recorded, {} replayed, {} differ",
+                        r.poses.0, r.poses.1, r.pose_differences
+                    );
+                    println!(
+                        "motor commands     {} recorded, {} replayed, {} differ",
+                        r.motors.0, r.motors.1, r.motor_differences
+                    );
+                    if r.identical() {
+                        println!("replay             identical to the recording");
+                        ExitCode::SUCCESS
+                    } else {
+                        println!("replay             DIFFERS from the recording");
+                        ExitCode::FAILURE
+                    }
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::SimConfig => {
             print!("{}", agent::sense::sim::SimConfig::default().to_toml());
             ExitCode::SUCCESS

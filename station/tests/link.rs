@@ -3,7 +3,8 @@
 
 use agent::control::Hold;
 use agent::link::{Link, LinkConfig};
-use agent::runtime::live::{self, ControlStep, LiveOptions};
+use agent::record::Recorder;
+use agent::runtime::live::{self, ControlStep, LiveOptions, LiveSettings};
 use agent::sense::sim::world::load_world_from_str;
 use agent::sense::sim::{SimConfig, Simulator};
 use proto::identity::Identity;
@@ -18,6 +19,7 @@ use std::time::{Duration, Instant};
 /// A live agent in a closed 10 m room, robot at the centre facing +x.
 struct Agent {
     link: Arc<Link>,
+    recording: std::path::PathBuf,
     stop: Arc<AtomicBool>,
     steps: Arc<Mutex<Vec<ControlStep>>>,
     thread: Option<JoinHandle<()>>,
@@ -57,16 +59,21 @@ impl Agent {
         let options = LiveOptions::default();
         let stop = Arc::new(AtomicBool::new(false));
         let steps = Arc::new(Mutex::new(Vec::new()));
+        let recording = dir.path().join("run.mcap");
         let thread = {
             let (link, stop, steps) = (link.clone(), stop.clone(), steps.clone());
+            let recording = recording.clone();
             std::thread::spawn(move || {
-                live::run(sim, &link, &options, &stop, |s| {
+                let recorder = Recorder::create(&recording).unwrap();
+                live::run(sim, &link, &options, &stop, Some(&recorder), |s| {
                     steps.lock().unwrap().push(*s)
                 });
+                recorder.finish().unwrap();
             })
         };
         Agent {
             link,
+            recording,
             stop,
             steps,
             thread: Some(thread),
@@ -92,12 +99,19 @@ impl Agent {
     }
 }
 
-impl Drop for Agent {
-    fn drop(&mut self) {
+impl Agent {
+    /// Stops the robot, closing its recording.
+    fn stop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
             t.join().unwrap();
         }
+    }
+}
+
+impl Drop for Agent {
+    fn drop(&mut self) {
+        self.stop();
     }
 }
 
@@ -147,7 +161,7 @@ fn stopped_after(steps: &[ControlStep], from: f64) -> Option<&ControlStep> {
 #[test]
 fn teleop_drives_the_robot_and_a_silent_link_stops_it_within_the_deadman() {
     let station_id = Identity::generate("station").unwrap();
-    let agent = Agent::start(&[&station_id]);
+    let mut agent = Agent::start(&[&station_id]);
     let mut link = agent.connect(&station_id, "operator").unwrap();
     assert_eq!(link.robot_name, "test robot");
     let mut mirror = Mirror::default();
@@ -196,6 +210,14 @@ fn teleop_drives_the_robot_and_a_silent_link_stops_it_within_the_deadman() {
         "pose latency p50 {:?} ms, p99 {:?} ms",
         report.pose_latency_p50_ms, report.pose_latency_p99_ms
     );
+    // The recording replays to the same poses and motor commands, commands included.
+    drop(link);
+    agent.stop();
+    let replay =
+        agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
+    println!("{replay:?}");
+    assert!(replay.identical(), "{replay:?}");
+    assert!(replay.motors.0 >= 2 && replay.poses.0 > 50, "{replay:?}");
 }
 
 #[test]

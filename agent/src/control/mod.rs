@@ -27,3 +27,18 @@ pub enum Hold {
     /// The way ahead lies outside the laser's view: crawling.
     Blind,
 }
+
+impl std::fmt::Display for Hold {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Hold::EStop => write!(f, "the e-stop is latched"),
+            Hold::Stopped => write!(f, "the robot is in the stopped mode"),
+            Hold::Deadman => write!(f, "no fresh teleop command: stopped"),
+            Hold::LinkLost => write!(f, "the controlling station's link is gone: stopped"),
+            Hold::NoAutonomy => write!(f, "autonomy gave no command: stopped"),
+            Hold::NoScan => write!(f, "no recent laser scan to drive by: stopped"),
+            Hold::Obstacle(d) => write!(f, "an obstacle {d:.2} m along the way limits the speed"),
+            Hold::Blind => write!(f, "the way is outside the laser's view: crawling"),
+        }
+    }
+}

@@ -79,6 +79,14 @@ impl Surroundings {
         }
     }
 
+    /// Distance from the robot's centre to the nearest return (m), if any.
+    pub fn nearest(&self) -> Option<f64> {
+        self.points
+            .iter()
+            .map(|p| p.length())
+            .min_by(f64::total_cmp)
+    }
+
     /// Whether a direction (bearing in the robot frame, rad) lies inside the laser's view.
     fn sees(&self, bearing: f64) -> bool {
         let Some((first, last)) = self.view else {

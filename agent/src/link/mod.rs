@@ -11,8 +11,8 @@ pub use server::{Link, LinkConfig, LinkError};
 use crate::control::arbiter::StationId;
 use proto::messages::{Command, Holdings};
 
-/// What happened on the link, for the runtime.
-#[derive(Clone, Debug, PartialEq)]
+/// What happened on the link, for the runtime (and the recording).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum LinkEvent {
     /// A station shook hands.
     Connected {

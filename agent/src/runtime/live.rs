@@ -9,6 +9,7 @@ use crate::control::{Hold, Twist};
 use crate::geom::Pose2;
 use crate::link::map_sync::MapSync;
 use crate::link::{Link, LinkEvent};
+use crate::record::{Record, Recorder};
 use crate::sense::SensorEvent;
 use crate::sense::sim::Simulator;
 use crate::slam::fastslam::integrate_scan;
@@ -21,6 +22,78 @@ use proto::messages::{
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// How the robot runs live; `[arbiter]`, `[safety]`, `[tracker]` and `[live]` of a settings file.
+#[derive(Clone, Debug, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LiveSettings {
+    /// The command arbiter.
+    pub arbiter: ArbiterConfig,
+    /// The safety layer.
+    pub safety: SafetyConfig,
+    /// The tracker.
+    pub tracker: TrackerConfig,
+    /// Rates of what is published.
+    pub live: PublishConfig,
+}
+
+impl Default for LiveSettings {
+    fn default() -> Self {
+        let o = LiveOptions::default();
+        Self {
+            arbiter: o.arbiter,
+            safety: o.safety,
+            tracker: o.tracker,
+            live: PublishConfig::default(),
+        }
+    }
+}
+
+/// Rates of what the live robot publishes (`[live]`).
+#[derive(Clone, Debug, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PublishConfig {
+    /// Telemetry messages per second.
+    pub telemetry_rate: f64,
+    /// Seconds between rounds of map tiles.
+    pub map_period: f64,
+    /// Cell side of the map (m).
+    pub map_resolution: f64,
+}
+
+impl Default for PublishConfig {
+    fn default() -> Self {
+        let o = LiveOptions::default();
+        Self {
+            telemetry_rate: o.telemetry_rate,
+            map_period: o.map_period,
+            map_resolution: o.map_resolution,
+        }
+    }
+}
+
+impl LiveSettings {
+    /// Reads a settings file; errors name the file, line and key.
+    pub fn load(path: &std::path::Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+        toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    }
+
+    /// The options of a run of `duration` seconds.
+    pub fn options(&self, duration: Option<f64>) -> LiveOptions {
+        LiveOptions {
+            duration,
+            real_time: true,
+            arbiter: self.arbiter.clone(),
+            safety: self.safety.clone(),
+            tracker: self.tracker.clone(),
+            telemetry_rate: self.live.telemetry_rate,
+            map_period: self.live.map_period,
+            map_resolution: self.live.map_resolution,
+        }
+    }
+}
 
 /// How the live robot runs.
 #[derive(Clone, Debug)]
@@ -133,8 +206,14 @@ pub fn run(
     link: &Link,
     options: &LiveOptions,
     stop: &AtomicBool,
+    recorder: Option<&Recorder>,
     mut watch: impl FnMut(&ControlStep),
 ) -> LiveReport {
+    let record = |time: f64, r: Record| {
+        if let Some(recorder) = recorder {
+            recorder.record(time, &r);
+        }
+    };
     let mut arbiter = Arbiter::new(options.arbiter.clone());
     let mut tracker = Tracker::new(options.tracker.clone());
     let laser_position = sim.laser().config().position;
@@ -154,6 +233,7 @@ pub fn run(
     // holds until about one IMU period later. It must still be valid then: a teleop command
     // that would outlive the deadman before the next step is dropped now.
     let control_period = 1.0 / sim.config().imu.rate_hz.max(1.0);
+    record(sim.time(), Record::Session { control_period });
     let start = Instant::now();
     let start_time = sim.time();
     loop {
@@ -176,6 +256,13 @@ pub fn run(
             ) {
                 map_due = now;
             }
+            record(
+                now,
+                Record::Link {
+                    time: now,
+                    event: link_event.clone(),
+                },
+            );
             handle_link_event(
                 link,
                 &mut arbiter,
@@ -187,6 +274,13 @@ pub fn run(
         }
         match &event.sensor {
             SensorEvent::Laser(scan) => {
+                record(
+                    now,
+                    Record::Laser {
+                        scan: scan.clone(),
+                        mount,
+                    },
+                );
                 surroundings = Surroundings::from_scan(scan, mount, options.safety.min_range);
                 let update = tracker.track(scan, mount, None, None);
                 if update.outcome.is_ok() {
@@ -199,6 +293,7 @@ pub fn run(
                         &log_odds,
                     );
                 }
+                record(now, Record::Pose(update.pose));
                 report.scans += 1;
                 report.poses += 1;
                 link.broadcast(&AgentMessage::Pose(PoseUpdate {
@@ -209,26 +304,36 @@ pub fn run(
                     sent_wall_time: wall_time(),
                 }));
             }
-            SensorEvent::Odometry(_)
-            | SensorEvent::Imu(_)
-            | SensorEvent::Rgbd(_)
-            | SensorEvent::Thermal(_) => {}
+            SensorEvent::Odometry(o) => record(now, Record::Odometry(*o)),
+            SensorEvent::Imu(i) => record(now, Record::Imu(*i)),
+            SensorEvent::Rgbd(_) | SensorEvent::Thermal(_) => {}
         }
-        let (asked, arbiter_hold) = arbiter.velocity(now + control_period, None);
-        let (safe, safety_hold) = safety::limit(&options.safety, &surroundings, asked, now);
+        let (asked, safe, arbiter_hold, safety_hold) = motor_command(
+            &arbiter,
+            &options.safety,
+            &surroundings,
+            now,
+            control_period,
+        );
         let hold = arbiter_hold.or(safety_hold);
         if safe != commanded {
             sim.set_command(safe);
             commanded = safe;
+            record(now, Record::Motors(safe));
         }
-        if safety_hold.is_some() && safety_hold != last_hold {
+        // Said once when the safety layer starts holding the robot for a new reason, not at
+        // every step while it approaches a wall.
+        let kind = safety_hold.map(|h| std::mem::discriminant(&h));
+        if let Some(h) = safety_hold
+            && kind != last_hold
+        {
             link.broadcast(&AgentMessage::Event(Event {
                 stamp: now,
                 severity: Severity::Warning,
-                text: format!("safety layer: {safety_hold:?}"),
+                text: format!("safety layer: {h}"),
             }));
         }
-        last_hold = safety_hold;
+        last_hold = kind;
         if now >= telemetry_due {
             telemetry_due = now + 1.0 / options.telemetry_rate.max(0.1);
             telemetry_seq += 1;
@@ -239,7 +344,7 @@ pub fn run(
                     linear: safe.linear,
                     angular: safe.angular,
                 },
-                nearest_obstacle: None,
+                nearest_obstacle: surroundings.nearest(),
                 safety_stop: safety_hold.is_some() && safe.is_zero() && !asked.is_zero(),
                 battery: None,
                 slam_real_time_factor: 1.0,
@@ -301,6 +406,38 @@ fn publish_map(link: &Link, sync: &mut MapSync, resolution: f64) -> u64 {
     sent
 }
 
+/// What the robot answers a command from `station` at `now`, the arbiter updated (shared by the
+/// live loop and replay).
+pub fn decide(
+    arbiter: &mut Arbiter,
+    station: StationId,
+    name: &str,
+    now: f64,
+    command: &proto::messages::Command,
+) -> AckResult {
+    match &command.body {
+        CommandBody::ScanHere => Some(AckResult::Refused(
+            "scan-here needs the reconstruction stage, which this agent does not run yet".into(),
+        )),
+        _ => arbiter.handle(station, name, now, command),
+    }
+    .unwrap_or_else(|| AckResult::Refused("landmarks are not kept by this agent yet".into()))
+}
+
+/// The velocity for the motors at `now` (shared by the live loop and replay): the arbiter's,
+/// valid until the next control step, limited by the safety layer.
+pub fn motor_command(
+    arbiter: &Arbiter,
+    safety: &SafetyConfig,
+    surroundings: &Surroundings,
+    now: f64,
+    control_period: f64,
+) -> (Twist, Twist, Option<Hold>, Option<Hold>) {
+    let (asked, arbiter_hold) = arbiter.velocity(now + control_period, None);
+    let (safe, safety_hold) = safety::limit(safety, surroundings, asked, now);
+    (asked, safe, arbiter_hold, safety_hold)
+}
+
 fn handle_link_event(
     link: &Link,
     arbiter: &mut Arbiter,
@@ -332,16 +469,7 @@ fn handle_link_event(
         } => {
             report.commands += 1;
             report.last_command = Some(now);
-            let result = match &command.body {
-                CommandBody::ScanHere => Some(AckResult::Refused(
-                    "scan-here needs the reconstruction stage, which this agent does not run yet"
-                        .into(),
-                )),
-                _ => arbiter.handle(station, &name, now, &command),
-            }
-            .unwrap_or_else(|| {
-                AckResult::Refused("landmarks are not kept by this agent yet".into())
-            });
+            let result = decide(arbiter, station, &name, now, &command);
             link.send(
                 station,
                 &AgentMessage::Ack(Ack {
@@ -353,5 +481,33 @@ fn handle_link_event(
                 publish_control(link, arbiter);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_take_partial_sections_and_name_a_wrong_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("live.toml");
+        std::fs::write(
+            &path,
+            "[arbiter]\nautonomy_without_link = false\n\n[live]\nmap_period = 2.0\n",
+        )
+        .unwrap();
+        let s = LiveSettings::load(&path).unwrap();
+        assert!(!s.arbiter.autonomy_without_link);
+        assert_eq!(s.arbiter.deadman, 0.3);
+        assert_eq!(s.live.map_period, 2.0);
+        assert_eq!(s.live.telemetry_rate, 5.0);
+        std::fs::write(&path, "[safety]\nstop_distance = 0.2\n").unwrap();
+        let err = LiveSettings::load(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("live.toml") && err.contains("stop_distance"),
+            "{err}"
+        );
+        assert!(err.contains("line 2"), "{err}");
     }
 }

@@ -2,5 +2,6 @@
 
 pub mod live;
 pub mod offline_slam;
+pub mod replay;
 pub mod serve;
 pub mod sim_recording;

@@ -1,7 +1,8 @@
 //! `agent serve`: the live robot on a simulated world, served over QUIC.
 
-use super::live::{self, LiveOptions};
+use super::live::{self, LiveSettings};
 use crate::link::{Link, LinkConfig};
+use crate::record::Recorder;
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
 use anyhow::{Context, Result};
@@ -27,6 +28,10 @@ pub struct ServeOptions {
     pub seed: u64,
     /// Simulator configuration.
     pub config: Option<PathBuf>,
+    /// Arbiter, safety, tracker and publishing settings.
+    pub settings: Option<PathBuf>,
+    /// Record everything into this MCAP file.
+    pub record: Option<PathBuf>,
 }
 
 /// Runs the robot and its server.
@@ -38,6 +43,10 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
     // The live loop does not reconstruct or look for victims yet: no camera frames to render.
     config.rgbd.enabled = false;
     config.thermal.enabled = false;
+    let settings = match &options.settings {
+        Some(path) => LiveSettings::load(path)?,
+        None => LiveSettings::default(),
+    };
     let world = load_world(&options.world, &config.robot)?;
     let identity = Identity::load(&options.identity).with_context(|| {
         format!(
@@ -61,16 +70,21 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
     );
     let sim = Simulator::new(world, config, options.seed);
     let stop = AtomicBool::new(false);
+    let recorder = match &options.record {
+        Some(path) => Some(Recorder::create(path)?),
+        None => None,
+    };
     let report = live::run(
         sim,
         &link,
-        &LiveOptions {
-            duration: options.duration,
-            ..LiveOptions::default()
-        },
+        &settings.options(options.duration),
         &stop,
+        recorder.as_ref(),
         |_| {},
     );
+    if let Some(recorder) = recorder {
+        recorder.finish()?;
+    }
     println!(
         "ran {:.1} s: drove {:.1} m, {} scans tracked, {} commands, {} poses and {} map tiles sent",
         report.seconds,

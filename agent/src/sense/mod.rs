@@ -12,7 +12,7 @@ pub mod tum;
 use crate::geom::Pose2;
 
 /// A planar laser scan, beams ordered counter-clockwise (right to left).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LaserScan {
     /// Time of the scan (s).
     pub time: f64,
@@ -42,7 +42,7 @@ impl LaserScan {
 }
 
 /// Wheel odometry: the pose integrated from the encoders since start, and the measured speeds.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Odometry {
     /// Time (s).
     pub time: f64,
@@ -55,7 +55,7 @@ pub struct Odometry {
 }
 
 /// Inertial measurement: attitude from the accelerometers and the gyro's yaw rate.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Imu {
     /// Time (s).
     pub time: f64,
@@ -168,7 +168,7 @@ impl SensorEvent {
 }
 
 /// A velocity command for the base: forward speed and turn rate.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Twist {
     /// Forward speed (m/s).
     pub linear: f64,

@@ -1,0 +1,270 @@
+//! Recordings of the live robot, in MCAP: every sensor input, every link event (commands
+//! included) and every output that matters for replay (poses, motor commands), chunked and
+//! zstd-compressed. A chunk is closed every second of robot time, so a crash (even `kill -9`)
+//! loses at most the last second; [`read`] recovers everything before it and says so.
+
+use crate::geom::Pose2;
+use crate::link::LinkEvent;
+use crate::sense::{Imu, LaserScan, Odometry, Twist};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+
+/// One recorded item.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Record {
+    /// How the loop that wrote the recording ran: the first record.
+    Session {
+        /// The control step's look-ahead (s): see the live loop.
+        control_period: f64,
+    },
+    /// A laser scan, with the laser's mount on the robot.
+    Laser {
+        /// The scan.
+        scan: LaserScan,
+        /// The laser's pose on the robot.
+        mount: Pose2,
+    },
+    /// Wheel odometry.
+    Odometry(Odometry),
+    /// IMU.
+    Imu(Imu),
+    /// Something on the link (a station came or went, or sent a command), handled at `time`.
+    Link {
+        /// Robot time it was handled at (s).
+        time: f64,
+        /// What happened.
+        event: LinkEvent,
+    },
+    /// The tracker's pose after a scan.
+    Pose(Pose2),
+    /// What reached the motors.
+    Motors(Twist),
+}
+
+impl Record {
+    fn topic(&self) -> &'static str {
+        match self {
+            Record::Session { .. }
+            | Record::Laser { .. }
+            | Record::Odometry(_)
+            | Record::Imu(_) => "/sensors",
+            Record::Link { .. } => "/link",
+            Record::Pose(_) | Record::Motors(_) => "/outputs",
+        }
+    }
+}
+
+const TOPICS: [&str; 3] = ["/sensors", "/link", "/outputs"];
+
+/// What went wrong with a recording.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    /// The file cannot be made, written or read.
+    #[error("{path}: {reason}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// A message in the recording is not a record.
+    #[error("{path}: message {sequence} on {topic} is malformed: {reason}")]
+    Malformed {
+        /// The file.
+        path: PathBuf,
+        /// Its sequence number.
+        sequence: u32,
+        /// Its topic.
+        topic: String,
+        /// What the decoder said.
+        reason: String,
+    },
+}
+
+enum Item {
+    Record(f64, Vec<u8>, &'static str),
+    Finish,
+}
+
+/// Writes a recording on its own thread.
+pub struct Recorder {
+    tx: mpsc::SyncSender<Item>,
+    thread: Option<JoinHandle<Result<(), RecordingError>>>,
+    path: PathBuf,
+}
+
+impl Recorder {
+    /// Starts recording into `path` (replacing it).
+    pub fn create(path: &Path) -> Result<Self, RecordingError> {
+        let file_error = |reason: String| RecordingError::File {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let file = std::fs::File::create(path).map_err(|e| file_error(e.to_string()))?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("usar-robot")
+            .create(BufWriter::new(file))
+            .map_err(|e| file_error(e.to_string()))?;
+        let mut channels = BTreeMap::new();
+        for topic in TOPICS {
+            let id = writer
+                .add_channel(0, topic, "bincode", &BTreeMap::new())
+                .map_err(|e| file_error(e.to_string()))?;
+            channels.insert(topic, id);
+        }
+        // Bounded: a recorder that falls behind slows the robot's loop rather than losing data.
+        let (tx, rx) = mpsc::sync_channel::<Item>(4096);
+        let owned = path.to_path_buf();
+        let thread = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn(move || {
+                let error = |e: mcap::McapError| RecordingError::File {
+                    path: owned.clone(),
+                    reason: e.to_string(),
+                };
+                let mut sequence = 0u32;
+                let mut chunk_start = f64::NEG_INFINITY;
+                while let Ok(item) = rx.recv() {
+                    let (time, bytes, topic) = match item {
+                        Item::Record(time, bytes, topic) => (time, bytes, topic),
+                        Item::Finish => break,
+                    };
+                    if time - chunk_start >= 1.0 {
+                        // Close the chunk: what is written survives a crash from here on.
+                        writer.flush().map_err(error)?;
+                        chunk_start = time;
+                    }
+                    sequence += 1;
+                    let nanos = (time.max(0.0) * 1e9) as u64;
+                    writer
+                        .write_to_known_channel(
+                            &mcap::records::MessageHeader {
+                                channel_id: channels[topic],
+                                sequence,
+                                log_time: nanos,
+                                publish_time: nanos,
+                            },
+                            &bytes,
+                        )
+                        .map_err(error)?;
+                }
+                writer.finish().map_err(error)?;
+                Ok(())
+            })
+            .map_err(|e| file_error(e.to_string()))?;
+        Ok(Self {
+            tx,
+            thread: Some(thread),
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Records one item at robot time `time` (s).
+    pub fn record(&self, time: f64, record: &Record) {
+        if let Ok(bytes) = proto::codec::encode(record) {
+            // A recorder thread that died has reported why; the robot goes on.
+            let _ = self.tx.send(Item::Record(time, bytes, record.topic()));
+        }
+    }
+
+    /// Closes the recording, writing its index.
+    pub fn finish(mut self) -> Result<(), RecordingError> {
+        self.close()
+    }
+
+    fn close(&mut self) -> Result<(), RecordingError> {
+        let _ = self.tx.send(Item::Finish);
+        match self.thread.take() {
+            Some(t) => t.join().unwrap_or_else(|_| {
+                Err(RecordingError::File {
+                    path: self.path.clone(),
+                    reason: "the recorder thread panicked".into(),
+                })
+            }),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Err(e) = self.close() {
+            eprintln!("recording: {e}");
+        }
+    }
+}
+
+/// A recording as read back.
+#[derive(Debug)]
+pub struct Recovered {
+    /// Records with their robot time (s), in order.
+    pub records: Vec<(f64, Record)>,
+    /// `None` if the file is whole; else what was wrong where reading stopped.
+    pub damage: Option<String>,
+}
+
+impl Recovered {
+    /// A line for the operator: what was read and whether it is all.
+    pub fn summary(&self) -> String {
+        let span = match (self.records.first(), self.records.last()) {
+            (Some(a), Some(b)) => format!("{:.1}–{:.1} s", a.0, b.0),
+            _ => "nothing".into(),
+        };
+        match &self.damage {
+            None => format!("{} records, {span}, complete", self.records.len()),
+            Some(why) => format!(
+                "{} records recovered, {span}; the recording was cut short ({why}): what followed \
+                 the last closed chunk is lost",
+                self.records.len()
+            ),
+        }
+    }
+}
+
+/// Reads a recording, recovering what a crash left: every message before the first damaged
+/// record. A message that decodes wrongly inside an intact chunk is an error.
+pub fn read(path: &Path) -> Result<Recovered, RecordingError> {
+    let bytes = std::fs::read(path).map_err(|e| RecordingError::File {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(RecordingError::File {
+            path: path.to_path_buf(),
+            reason: "not an MCAP recording (it does not start with the MCAP magic)".into(),
+        });
+    }
+    // A crashed recorder leaves no end magic; a chunk whose CRC fails is where damage starts.
+    let options = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
+    let stream = mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| {
+        RecordingError::File {
+            path: path.to_path_buf(),
+            reason: format!("not an MCAP recording: {e}"),
+        }
+    })?;
+    let mut records = Vec::new();
+    let mut damage = None;
+    for message in stream {
+        let message = match message {
+            Ok(m) => m,
+            Err(e) => {
+                damage = Some(e.to_string());
+                break;
+            }
+        };
+        let record: Record =
+            proto::codec::decode(&message.data).map_err(|e| RecordingError::Malformed {
+                path: path.to_path_buf(),
+                sequence: message.sequence,
+                topic: message.channel.topic.clone(),
+                reason: e.to_string(),
+            })?;
+        records.push((message.log_time as f64 * 1e-9, record));
+    }
+    Ok(Recovered { records, damage })
+}
