@@ -2,7 +2,8 @@
 //! and by the headless figures.
 
 use proto::messages::{
-    Ack, AgentMessage, ControlState, Event, Holdings, Lane, MapInfo, PoseUpdate, Telemetry,
+    Ack, AgentMessage, ControlState, Event, Holdings, Landmark, Lane, MapInfo, PoseUpdate,
+    Telemetry,
 };
 use proto::tiles::{TileKey, map_hash};
 use serde::Serialize;
@@ -27,6 +28,8 @@ pub struct Mirror {
     pub map_info: Option<MapInfo>,
     /// Tiles that failed their checks (corrupt, wrong hash), dropped.
     pub bad_tiles: u64,
+    /// Landmarks by id.
+    pub landmarks: BTreeMap<u64, Landmark>,
     /// Figures of the link.
     pub stats: LinkStats,
 }
@@ -91,6 +94,18 @@ impl Mirror {
                 }
             }
             AgentMessage::MapInfo(info) => self.map_info = Some(info),
+            // An older revision never replaces a newer one.
+            AgentMessage::Landmark(l)
+                if self
+                    .landmarks
+                    .get(&l.id)
+                    .is_none_or(|old| l.revision > old.revision) =>
+            {
+                self.landmarks.insert(l.id, l);
+            }
+            AgentMessage::LandmarkRemoved { id, .. } => {
+                self.landmarks.remove(&id);
+            }
             AgentMessage::Keyframe(_) => s.keyframes += 1,
             _ => {}
         }
@@ -112,6 +127,11 @@ impl Mirror {
     pub fn holdings(&self) -> Holdings {
         Holdings {
             tiles: self.tiles.iter().map(|(k, (h, _))| (*k, *h)).collect(),
+            landmarks: self
+                .landmarks
+                .values()
+                .map(|l| (l.id, l.revision))
+                .collect(),
             ..Holdings::default()
         }
     }

@@ -7,8 +7,12 @@ use agent::record::Recorder;
 use agent::runtime::live::{self, ControlStep, LiveOptions, LiveSettings};
 use agent::sense::sim::world::load_world_from_str;
 use agent::sense::sim::{SimConfig, Simulator};
+use proto::geometry::Point3;
 use proto::identity::Identity;
-use proto::messages::{AckResult, CommandBody, Holdings, Mode, Teleop};
+use proto::messages::{
+    AckResult, CommandBody, Holdings, LandmarkChange, LandmarkEdit, LandmarkKind, LandmarkMark,
+    Mode, Teleop, VictimState,
+};
 use station::link::{ConnectConfig, ConnectError, StationLink};
 use station::state::Mirror;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -369,4 +373,78 @@ fn a_station_that_reconnects_gets_only_what_changed_and_ends_with_the_agents_map
     assert_eq!(mirror.map_equal(), Some(true));
     assert!(took <= Duration::from_secs(1), "{took:?}");
     assert!(mirror.stats.tiles - before < mirror.tiles.len() as u64);
+}
+
+#[test]
+fn landmarks_reach_every_station_and_an_edit_of_a_stale_revision_is_refused() {
+    let a = Identity::generate("a").unwrap();
+    let b = Identity::generate("b").unwrap();
+    let agent = Agent::start(&[&a, &b]);
+    let mut op = agent.connect(&a, "operator").unwrap();
+    let mut obs = agent.connect(&b, "observer").unwrap();
+    let (mut m_op, mut m_obs) = (Mirror::default(), Mirror::default());
+    op.send(CommandBody::MarkLandmark(LandmarkMark {
+        kind: LandmarkKind::Victim,
+        position: Point3 {
+            x: 1.5,
+            y: 0.5,
+            z: 0.2,
+        },
+        victim_state: VictimState::Unknown,
+        note: "behind the door".into(),
+    }));
+    gather(&op, &mut m_op, Duration::from_millis(300));
+    gather(&obs, &mut m_obs, Duration::from_millis(100));
+    let seen = m_obs
+        .landmarks
+        .values()
+        .next()
+        .expect("the observer sees it")
+        .clone();
+    assert_eq!(seen.author, "operator");
+    assert_eq!(m_op.landmarks.len(), 1);
+    let edit = |base, change| {
+        CommandBody::EditLandmark(LandmarkEdit {
+            id: seen.id,
+            base_revision: base,
+            change,
+        })
+    };
+    obs.send(edit(
+        seen.revision,
+        LandmarkChange::VictimState(VictimState::Conscious),
+    ));
+    gather(&obs, &mut m_obs, Duration::from_millis(300));
+    // The operator edits what it saw before the observer's change: refused.
+    let seq = op.send(edit(seen.revision, LandmarkChange::Note("moved".into())));
+    gather(&op, &mut m_op, Duration::from_millis(300));
+    let ack = m_op.acks.iter().find(|x| x.seq == seq).expect("answered");
+    assert!(
+        matches!(&ack.result, AckResult::Refused(why) if why.contains("changed since")),
+        "{ack:?}"
+    );
+    assert_eq!(
+        m_op.landmarks[&seen.id].victim_state,
+        VictimState::Conscious
+    );
+    // The observer leaves, the landmark is deleted, the observer comes back and learns of it.
+    let holdings = m_obs.holdings();
+    drop(obs);
+    let current = m_op.landmarks[&seen.id].revision;
+    op.send(edit(current, LandmarkChange::Remove));
+    gather(&op, &mut m_op, Duration::from_millis(300));
+    assert!(m_op.landmarks.is_empty());
+    let back = StationLink::connect(ConnectConfig {
+        agent: agent.link.local_addr(),
+        identity: b.clone(),
+        name: "observer".into(),
+        agent_pin: None,
+        idle_timeout: 2.0,
+        connect_timeout: 5.0,
+        holdings,
+        protocol_version: proto::PROTOCOL_VERSION,
+    })
+    .unwrap();
+    gather(&back, &mut m_obs, Duration::from_millis(300));
+    assert!(m_obs.landmarks.is_empty(), "{:?}", m_obs.landmarks);
 }

@@ -64,6 +64,7 @@ struct StationLink {
     connection: quinn::Connection,
     control: tokio::sync::mpsc::Sender<AgentMessage>,
     map: tokio::sync::mpsc::Sender<AgentMessage>,
+    landmarks: tokio::sync::mpsc::Sender<AgentMessage>,
 }
 
 type Stations = Arc<Mutex<HashMap<StationId, StationLink>>>;
@@ -197,8 +198,14 @@ fn deliver(station: StationId, link: &StationLink, message: &AgentMessage) {
                 let _ = link.connection.send_datagram(bytes::Bytes::from(bytes));
             }
         }
-        _ => {
-            if link.control.try_send(message.clone()).is_err() {
+        // Landmarks are never dropped: a station that cannot take them is too far behind.
+        lane => {
+            let queue = if lane == Lane::Landmarks {
+                &link.landmarks
+            } else {
+                &link.control
+            };
+            if queue.try_send(message.clone()).is_err() {
                 eprintln!(
                     "station {station} (\"{}\") is too far behind: disconnecting it",
                     link.name
@@ -219,6 +226,23 @@ impl Drop for Link {
                     tokio::time::timeout(Duration::from_millis(250), endpoint.wait_idle()).await;
             });
             runtime.shutdown_timeout(Duration::from_millis(200));
+        }
+    }
+}
+
+/// Writes every message of `queue` as a frame on a new unidirectional stream of `priority`.
+async fn write_stream(
+    connection: quinn::Connection,
+    mut queue: tokio::sync::mpsc::Receiver<AgentMessage>,
+    priority: i32,
+) {
+    let Ok(mut stream) = connection.open_uni().await else {
+        return;
+    };
+    let _ = stream.set_priority(priority);
+    while let Some(message) = queue.recv().await {
+        if codec::write_frame(&mut stream, &message).await.is_err() {
+            break;
         }
     }
 }
@@ -311,7 +335,8 @@ async fn serve_station(
     .await?;
     let name = hello.station_name.clone();
     let (control_tx, mut control_rx) = tokio::sync::mpsc::channel::<AgentMessage>(CONTROL_QUEUE);
-    let (map_tx, mut map_rx) = tokio::sync::mpsc::channel::<AgentMessage>(MAP_QUEUE);
+    let (map_tx, map_rx) = tokio::sync::mpsc::channel::<AgentMessage>(MAP_QUEUE);
+    let (landmarks_tx, landmarks_rx) = tokio::sync::mpsc::channel::<AgentMessage>(CONTROL_QUEUE);
     lock(stations).insert(
         id,
         StationLink {
@@ -319,6 +344,7 @@ async fn serve_station(
             connection: connection.clone(),
             control: control_tx,
             map: map_tx,
+            landmarks: landmarks_tx,
         },
     );
     let _ = events.send(LinkEvent::Connected {
@@ -326,20 +352,10 @@ async fn serve_station(
         name: name.clone(),
         holdings: hello.holdings,
     });
-    // Bulk data on its own stream, below control in priority, so a burst of tiles never delays
-    // an ack.
-    let map_connection = connection.clone();
-    let map_writer = tokio::spawn(async move {
-        let Ok(mut stream) = map_connection.open_uni().await else {
-            return;
-        };
-        let _ = stream.set_priority(-1);
-        while let Some(message) = map_rx.recv().await {
-            if codec::write_frame(&mut stream, &message).await.is_err() {
-                break;
-            }
-        }
-    });
+    // Bulk data on streams of their own, below control in priority, so a burst of tiles never
+    // delays an ack.
+    let map_writer = tokio::spawn(write_stream(connection.clone(), map_rx, -2));
+    let landmarks_writer = tokio::spawn(write_stream(connection.clone(), landmarks_rx, -1));
     let writer = tokio::spawn(async move {
         while let Some(message) = control_rx.recv().await {
             if codec::write_frame(&mut send, &message).await.is_err() {
@@ -373,5 +389,6 @@ async fn serve_station(
     };
     writer.abort();
     map_writer.abort();
+    landmarks_writer.abort();
     result
 }

@@ -10,6 +10,7 @@ use crate::geom::Pose2;
 use crate::link::map_sync::MapSync;
 use crate::link::{Link, LinkEvent};
 use crate::record::{Record, Recorder};
+use crate::runtime::landmarks::LandmarkStore;
 use crate::sense::SensorEvent;
 use crate::sense::sim::Simulator;
 use crate::slam::fastslam::integrate_scan;
@@ -222,6 +223,7 @@ pub fn run(
     let mut grid = OccupancyGrid::new(options.map_resolution);
     let log_odds = LogOdds::default();
     let mut map_sync = MapSync::default();
+    let mut landmarks = LandmarkStore::default();
     let mut map_due = 0.0;
     let mut last_truth: Option<Pose2> = None;
     let mut report = LiveReport::default();
@@ -266,6 +268,7 @@ pub fn run(
             handle_link_event(
                 link,
                 &mut arbiter,
+                &mut landmarks,
                 &mut map_sync,
                 link_event,
                 now,
@@ -406,22 +409,36 @@ fn publish_map(link: &Link, sync: &mut MapSync, resolution: f64) -> u64 {
     sent
 }
 
-/// What the robot answers a command from `station` at `now`, the arbiter updated (shared by the
-/// live loop and replay).
+/// What the robot answers a command from `station` (named `name`) at `now`, with the arbiter
+/// and the landmarks updated, and what to tell every station of it (shared by the live loop and
+/// replay).
 pub fn decide(
     arbiter: &mut Arbiter,
+    landmarks: &mut LandmarkStore,
     station: StationId,
     name: &str,
     now: f64,
     command: &proto::messages::Command,
-) -> AckResult {
-    match &command.body {
-        CommandBody::ScanHere => Some(AckResult::Refused(
+) -> (AckResult, Option<AgentMessage>) {
+    let outcome = match &command.body {
+        CommandBody::ScanHere => Err(
             "scan-here needs the reconstruction stage, which this agent does not run yet".into(),
-        )),
-        _ => arbiter.handle(station, name, now, command),
+        ),
+        CommandBody::MarkLandmark(mark) => landmarks.mark(mark, name, now).map(Some),
+        CommandBody::EditLandmark(edit) => landmarks.edit(edit, name).map(Some),
+        _ => {
+            return (
+                arbiter
+                    .handle(station, name, now, command)
+                    .unwrap_or(AckResult::Done),
+                None,
+            );
+        }
+    };
+    match outcome {
+        Ok(news) => (AckResult::Done, news),
+        Err(why) => (AckResult::Refused(why), None),
     }
-    .unwrap_or_else(|| AckResult::Refused("landmarks are not kept by this agent yet".into()))
 }
 
 /// The velocity for the motors at `now` (shared by the live loop and replay): the arbiter's,
@@ -441,6 +458,7 @@ pub fn motor_command(
 fn handle_link_event(
     link: &Link,
     arbiter: &mut Arbiter,
+    landmarks: &mut LandmarkStore,
     map_sync: &mut MapSync,
     event: LinkEvent,
     now: f64,
@@ -452,8 +470,16 @@ fn handle_link_event(
         } => {
             map_sync.joined(station, &holdings);
             link.send(station, &control_state(arbiter, station));
+            for news in landmarks.due(&holdings.landmarks) {
+                link.send(station, &news);
+            }
         }
-        LinkEvent::Resync { station, holdings } => map_sync.joined(station, &holdings),
+        LinkEvent::Resync { station, holdings } => {
+            map_sync.joined(station, &holdings);
+            for news in landmarks.due(&holdings.landmarks) {
+                link.send(station, &news);
+            }
+        }
         LinkEvent::Disconnected { station } => {
             map_sync.left(station);
             let controlled = arbiter.controller().is_some_and(|(id, _)| id == station);
@@ -469,7 +495,10 @@ fn handle_link_event(
         } => {
             report.commands += 1;
             report.last_command = Some(now);
-            let result = decide(arbiter, station, &name, now, &command);
+            let (result, news) = decide(arbiter, landmarks, station, &name, now, &command);
+            if let Some(news) = news {
+                link.broadcast(&news);
+            }
             link.send(
                 station,
                 &AgentMessage::Ack(Ack {

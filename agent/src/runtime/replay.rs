@@ -8,6 +8,7 @@ use crate::control::safety::Surroundings;
 use crate::geom::Pose2;
 use crate::link::LinkEvent;
 use crate::record::{self, Record};
+use crate::runtime::landmarks::LandmarkStore;
 use crate::track::Tracker;
 use anyhow::Result;
 use std::path::Path;
@@ -42,6 +43,7 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
     let recovered = record::read(path)?;
     let mut tracker = Tracker::new(settings.tracker.clone());
     let mut arbiter = Arbiter::new(settings.arbiter.clone());
+    let mut landmarks = LandmarkStore::default();
     let mut surroundings = Surroundings::default();
     let mut control_period = 0.0;
     let mut commanded = Twist::ZERO;
@@ -60,7 +62,7 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                         name,
                         command,
                     } => {
-                        decide(&mut arbiter, *station, name, *time, command);
+                        decide(&mut arbiter, &mut landmarks, *station, name, *time, command);
                     }
                     LinkEvent::Disconnected { station } => arbiter.disconnected(*station),
                     LinkEvent::Connected { .. } | LinkEvent::Resync { .. } => {}

@@ -1,0 +1,208 @@
+//! The robot's landmarks (victims, hazards, points of interest) as the operators marked and
+//! edited them. Every change gets a new revision; an edit must name the revision it was made
+//! against, so two operators never overwrite each other unknowingly. Deleted landmarks leave a
+//! tombstone, so a station that reconnects learns of the deletion too.
+
+use proto::geometry::Point3;
+use proto::messages::{AgentMessage, Landmark, LandmarkChange, LandmarkEdit, LandmarkMark};
+use std::collections::{BTreeMap, HashMap};
+
+/// Longest note kept (bytes).
+pub const MAX_NOTE: usize = 4096;
+
+/// The landmarks, with tombstones of deleted ones.
+#[derive(Debug, Default)]
+pub struct LandmarkStore {
+    live: BTreeMap<u64, Landmark>,
+    /// Deleted landmark id → the revision that deleted it.
+    removed: BTreeMap<u64, u64>,
+    next_id: u64,
+    revision: u64,
+}
+
+fn valid_point(p: &Point3) -> bool {
+    p.x.is_finite() && p.y.is_finite() && p.z.is_finite()
+}
+
+impl LandmarkStore {
+    fn next_revision(&mut self) -> u64 {
+        self.revision += 1;
+        self.revision
+    }
+
+    /// Marks a new landmark by `author` at `now`; the message to send everyone.
+    pub fn mark(
+        &mut self,
+        mark: &LandmarkMark,
+        author: &str,
+        now: f64,
+    ) -> Result<AgentMessage, String> {
+        if !valid_point(&mark.position) {
+            return Err("the landmark's position is not a finite point".into());
+        }
+        if mark.note.len() > MAX_NOTE {
+            return Err(format!("the note is longer than {MAX_NOTE} bytes"));
+        }
+        self.next_id += 1;
+        let landmark = Landmark {
+            id: self.next_id,
+            revision: self.next_revision(),
+            kind: mark.kind,
+            position: mark.position,
+            victim_state: mark.victim_state,
+            note: mark.note.clone(),
+            author: author.to_string(),
+            created: now,
+        };
+        self.live.insert(landmark.id, landmark.clone());
+        Ok(AgentMessage::Landmark(landmark))
+    }
+
+    /// Applies an edit by `author`; the message to send everyone.
+    pub fn edit(&mut self, edit: &LandmarkEdit, author: &str) -> Result<AgentMessage, String> {
+        if self.removed.contains_key(&edit.id) {
+            return Err(format!("landmark {} was deleted", edit.id));
+        }
+        let current = self
+            .live
+            .get(&edit.id)
+            .map(|l| l.revision)
+            .ok_or_else(|| format!("there is no landmark {}", edit.id))?;
+        if current != edit.base_revision {
+            return Err(format!(
+                "landmark {} changed since you saw it (revision {current}, yours {}): look again",
+                edit.id, edit.base_revision
+            ));
+        }
+        match &edit.change {
+            LandmarkChange::Move(p) if !valid_point(p) => {
+                return Err("the new position is not a finite point".into());
+            }
+            LandmarkChange::Note(n) if n.len() > MAX_NOTE => {
+                return Err(format!("the note is longer than {MAX_NOTE} bytes"));
+            }
+            _ => {}
+        }
+        let revision = self.next_revision();
+        if edit.change == LandmarkChange::Remove {
+            self.live.remove(&edit.id);
+            self.removed.insert(edit.id, revision);
+            return Ok(AgentMessage::LandmarkRemoved {
+                id: edit.id,
+                revision,
+            });
+        }
+        let landmark = self.live.get_mut(&edit.id).expect("checked above");
+        match &edit.change {
+            LandmarkChange::Move(p) => landmark.position = *p,
+            LandmarkChange::VictimState(v) => landmark.victim_state = *v,
+            LandmarkChange::Note(n) => landmark.note = n.clone(),
+            LandmarkChange::Kind(k) => landmark.kind = *k,
+            LandmarkChange::Remove => unreachable!("handled above"),
+        }
+        landmark.revision = revision;
+        landmark.author = author.to_string();
+        Ok(AgentMessage::Landmark(landmark.clone()))
+    }
+
+    /// What a station holding `held` (id, revision) lacks: landmarks it does not hold in their
+    /// latest revision, and deletions of ones it holds.
+    pub fn due(&self, held: &[(u64, u64)]) -> Vec<AgentMessage> {
+        let held: HashMap<u64, u64> = held.iter().copied().collect();
+        let mut out: Vec<AgentMessage> = self
+            .live
+            .values()
+            .filter(|l| held.get(&l.id) != Some(&l.revision))
+            .map(|l| AgentMessage::Landmark(l.clone()))
+            .collect();
+        out.extend(
+            self.removed
+                .iter()
+                .filter(|(id, _)| held.contains_key(id))
+                .map(|(&id, &revision)| AgentMessage::LandmarkRemoved { id, revision }),
+        );
+        out
+    }
+
+    /// The landmarks now.
+    pub fn landmarks(&self) -> impl Iterator<Item = &Landmark> {
+        self.live.values()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proto::messages::{LandmarkKind, VictimState};
+
+    fn victim(note: &str) -> LandmarkMark {
+        LandmarkMark {
+            kind: LandmarkKind::Victim,
+            position: Point3 {
+                x: 2.0,
+                y: -1.0,
+                z: 0.3,
+            },
+            victim_state: VictimState::Unknown,
+            note: note.into(),
+        }
+    }
+
+    #[test]
+    fn edits_of_a_stale_revision_are_refused_and_deletions_reach_late_stations() {
+        let mut store = LandmarkStore::default();
+        let AgentMessage::Landmark(first) =
+            store.mark(&victim("under the table"), "a", 1.0).unwrap()
+        else {
+            panic!()
+        };
+        let edit = |base, change| LandmarkEdit {
+            id: first.id,
+            base_revision: base,
+            change,
+        };
+        store
+            .edit(
+                &edit(
+                    first.revision,
+                    LandmarkChange::VictimState(VictimState::Conscious),
+                ),
+                "b",
+            )
+            .unwrap();
+        // "a" edits what it saw before "b"'s change: refused, with both revisions.
+        let err = store
+            .edit(
+                &edit(first.revision, LandmarkChange::Note("moved".into())),
+                "a",
+            )
+            .unwrap_err();
+        assert!(err.contains("changed since you saw it"), "{err}");
+        let now = store.landmarks().next().unwrap().clone();
+        assert_eq!(now.victim_state, VictimState::Conscious);
+        assert_eq!(now.author, "b");
+        // A station holding the old revision is due the new one; one holding it, nothing.
+        assert_eq!(store.due(&[(first.id, first.revision)]).len(), 1);
+        assert!(store.due(&[(now.id, now.revision)]).is_empty());
+        store
+            .edit(&edit(now.revision, LandmarkChange::Remove), "b")
+            .unwrap();
+        assert!(matches!(
+            store.due(&[(now.id, now.revision)])[..],
+            [AgentMessage::LandmarkRemoved { .. }]
+        ));
+        assert!(
+            store.due(&[]).is_empty(),
+            "a new station needs no tombstones"
+        );
+        let bad = LandmarkMark {
+            position: Point3 {
+                x: f64::NAN,
+                y: 0.0,
+                z: 0.0,
+            },
+            ..victim("")
+        };
+        assert!(store.mark(&bad, "a", 2.0).is_err());
+    }
+}
