@@ -448,3 +448,43 @@ fn landmarks_reach_every_station_and_an_edit_of_a_stale_revision_is_refused() {
     gather(&back, &mut m_obs, Duration::from_millis(300));
     assert!(m_obs.landmarks.is_empty(), "{:?}", m_obs.landmarks);
 }
+
+#[test]
+fn scan_here_stops_the_robot_and_sends_a_keyframe_placed_by_its_pose() {
+    let station_id = Identity::generate("station").unwrap();
+    let mut agent = Agent::start(&[&station_id]);
+    let mut link = agent.connect(&station_id, "operator").unwrap();
+    let mut mirror = Mirror::default();
+    take_teleop(&mut link, &mut mirror);
+    drive(&mut link, &mut mirror, 0.3, 1.0);
+    let seq = link.send(CommandBody::ScanHere);
+    // Teleop goes on being sent: the scan must hold the robot anyway.
+    drive(&mut link, &mut mirror, 0.3, 1.5);
+    gather(&link, &mut mirror, Duration::from_millis(500));
+    let ack = mirror.acks.iter().find(|a| a.seq == seq).expect("answered");
+    assert_eq!(ack.result, AckResult::Done);
+    assert_eq!(mirror.stats.keyframes, 1);
+    let steps = agent.steps();
+    let held: Vec<&ControlStep> = steps
+        .iter()
+        .filter(|s| s.hold == Some(Hold::Scanning))
+        .collect();
+    assert!(!held.is_empty(), "never held for the scan");
+    assert!(
+        held.iter()
+            .all(|s| s.commanded == agent::control::Twist::ZERO)
+    );
+    // After the keyframe, teleop drives again.
+    let end = held.last().unwrap().time;
+    assert!(
+        steps
+            .iter()
+            .any(|s| s.time > end && s.commanded.linear > 0.0),
+        "the robot did not go on after the scan"
+    );
+    drop(link);
+    agent.stop();
+    let replay =
+        agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
+    assert!(replay.identical(), "{replay:?}");
+}

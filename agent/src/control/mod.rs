@@ -26,6 +26,8 @@ pub enum Hold {
     Obstacle(f64),
     /// The way ahead lies outside the laser's view: crawling.
     Blind,
+    /// Standing still to take a keyframe ("scan here").
+    Scanning,
 }
 
 impl std::fmt::Display for Hold {
@@ -39,6 +41,7 @@ impl std::fmt::Display for Hold {
             Hold::NoScan => write!(f, "no recent laser scan to drive by: stopped"),
             Hold::Obstacle(d) => write!(f, "an obstacle {d:.2} m along the way limits the speed"),
             Hold::Blind => write!(f, "the way is outside the laser's view: crawling"),
+            Hold::Scanning => write!(f, "standing still to take a keyframe"),
         }
     }
 }

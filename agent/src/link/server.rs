@@ -65,6 +65,7 @@ struct StationLink {
     control: tokio::sync::mpsc::Sender<AgentMessage>,
     map: tokio::sync::mpsc::Sender<AgentMessage>,
     landmarks: tokio::sync::mpsc::Sender<AgentMessage>,
+    keyframes: tokio::sync::mpsc::Sender<AgentMessage>,
 }
 
 type Stations = Arc<Mutex<HashMap<StationId, StationLink>>>;
@@ -200,10 +201,10 @@ fn deliver(station: StationId, link: &StationLink, message: &AgentMessage) {
         }
         // Landmarks are never dropped: a station that cannot take them is too far behind.
         lane => {
-            let queue = if lane == Lane::Landmarks {
-                &link.landmarks
-            } else {
-                &link.control
+            let queue = match lane {
+                Lane::Landmarks => &link.landmarks,
+                Lane::Keyframes => &link.keyframes,
+                _ => &link.control,
             };
             if queue.try_send(message.clone()).is_err() {
                 eprintln!(
@@ -337,6 +338,8 @@ async fn serve_station(
     let (control_tx, mut control_rx) = tokio::sync::mpsc::channel::<AgentMessage>(CONTROL_QUEUE);
     let (map_tx, map_rx) = tokio::sync::mpsc::channel::<AgentMessage>(MAP_QUEUE);
     let (landmarks_tx, landmarks_rx) = tokio::sync::mpsc::channel::<AgentMessage>(CONTROL_QUEUE);
+    // A keyframe is about 0.3 MB: a few queued is plenty.
+    let (keyframes_tx, keyframes_rx) = tokio::sync::mpsc::channel::<AgentMessage>(32);
     lock(stations).insert(
         id,
         StationLink {
@@ -345,6 +348,7 @@ async fn serve_station(
             control: control_tx,
             map: map_tx,
             landmarks: landmarks_tx,
+            keyframes: keyframes_tx,
         },
     );
     let _ = events.send(LinkEvent::Connected {
@@ -356,6 +360,7 @@ async fn serve_station(
     // delays an ack.
     let map_writer = tokio::spawn(write_stream(connection.clone(), map_rx, -2));
     let landmarks_writer = tokio::spawn(write_stream(connection.clone(), landmarks_rx, -1));
+    let keyframes_writer = tokio::spawn(write_stream(connection.clone(), keyframes_rx, -3));
     let writer = tokio::spawn(async move {
         while let Some(message) = control_rx.recv().await {
             if codec::write_frame(&mut send, &message).await.is_err() {
@@ -390,5 +395,6 @@ async fn serve_station(
     writer.abort();
     map_writer.abort();
     landmarks_writer.abort();
+    keyframes_writer.abort();
     result
 }

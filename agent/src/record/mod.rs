@@ -43,6 +43,13 @@ pub enum Record {
     Pose(Pose2),
     /// What reached the motors.
     Motors(Twist),
+    /// A keyframe was taken ("scan here" done): the robot may move again.
+    Keyframe {
+        /// Its id.
+        id: u64,
+        /// When the frame arrived (s).
+        time: f64,
+    },
 }
 
 impl Record {
@@ -53,7 +60,7 @@ impl Record {
             | Record::Odometry(_)
             | Record::Imu(_) => "/sensors",
             Record::Link { .. } => "/link",
-            Record::Pose(_) | Record::Motors(_) => "/outputs",
+            Record::Pose(_) | Record::Motors(_) | Record::Keyframe { .. } => "/outputs",
         }
     }
 }

@@ -224,6 +224,8 @@ pub fn run(
     let log_odds = LogOdds::default();
     let mut map_sync = MapSync::default();
     let mut landmarks = LandmarkStore::default();
+    let mut scan = ScanHere::default();
+    let mut keyframes = 0u64;
     let mut map_due = 0.0;
     let mut last_truth: Option<Pose2> = None;
     let mut report = LiveReport::default();
@@ -265,7 +267,7 @@ pub fn run(
                     event: link_event.clone(),
                 },
             );
-            handle_link_event(
+            if let Some(at) = handle_link_event(
                 link,
                 &mut arbiter,
                 &mut landmarks,
@@ -273,7 +275,9 @@ pub fn run(
                 link_event,
                 now,
                 &mut report,
-            );
+            ) {
+                scan.asked(at, &options.safety, &options.arbiter);
+            }
         }
         match &event.sensor {
             SensorEvent::Laser(scan) => {
@@ -309,6 +313,26 @@ pub fn run(
             }
             SensorEvent::Odometry(o) => record(now, Record::Odometry(*o)),
             SensorEvent::Imu(i) => record(now, Record::Imu(*i)),
+            SensorEvent::Rgbd(frame) if scan.waiting_for_frame() => {
+                keyframes += 1;
+                let camera_in_base = sim.config().arm.camera_in_base(frame.arm.joints);
+                match pack_keyframe(keyframes, frame, tracker.pose(), camera_in_base) {
+                    Ok(k) => link.broadcast(&AgentMessage::Keyframe(Box::new(k))),
+                    Err(e) => link.broadcast(&AgentMessage::Event(Event {
+                        stamp: now,
+                        severity: Severity::Error,
+                        text: format!("scan here: {e}"),
+                    })),
+                }
+                record(
+                    now,
+                    Record::Keyframe {
+                        id: keyframes,
+                        time: now,
+                    },
+                );
+                scan.done();
+            }
             SensorEvent::Rgbd(_) | SensorEvent::Thermal(_) => {}
         }
         let (asked, safe, arbiter_hold, safety_hold) = motor_command(
@@ -318,6 +342,10 @@ pub fn run(
             now,
             control_period,
         );
+        let (safe, safety_hold) = scan.hold(safe, safety_hold);
+        if scan.frame_due(now) {
+            sim.request_rgbd();
+        }
         let hold = arbiter_hold.or(safety_hold);
         if safe != commanded {
             sim.set_command(safe);
@@ -421,9 +449,6 @@ pub fn decide(
     command: &proto::messages::Command,
 ) -> (AckResult, Option<AgentMessage>) {
     let outcome = match &command.body {
-        CommandBody::ScanHere => Err(
-            "scan-here needs the reconstruction stage, which this agent does not run yet".into(),
-        ),
         CommandBody::MarkLandmark(mark) => landmarks.mark(mark, name, now).map(Some),
         CommandBody::EditLandmark(edit) => landmarks.edit(edit, name).map(Some),
         _ => {
@@ -455,6 +480,102 @@ pub fn motor_command(
     (asked, safe, arbiter_hold, safety_hold)
 }
 
+/// "Scan here": the robot stands still from the command until its keyframe is taken, which is
+/// asked once it has had time to brake to a stop.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ScanHere {
+    /// When to take the frame (s), while a scan is under way.
+    frame_at: Option<f64>,
+    requested: bool,
+}
+
+impl ScanHere {
+    /// A scan was asked at `now`.
+    pub fn asked(&mut self, now: f64, safety: &SafetyConfig, arbiter: &ArbiterConfig) {
+        if self.frame_at.is_none() {
+            let braking = arbiter.max_linear / safety.braking.max(1e-3) + safety.reaction_time;
+            self.frame_at = Some(now + braking);
+            self.requested = false;
+        }
+    }
+
+    /// The motors' command while a scan is under way: nothing.
+    pub fn hold(&self, command: Twist, hold: Option<Hold>) -> (Twist, Option<Hold>) {
+        if self.frame_at.is_some() {
+            (Twist::ZERO, Some(Hold::Scanning))
+        } else {
+            (command, hold)
+        }
+    }
+
+    /// Whether to ask the camera for the frame now (once per scan).
+    pub fn frame_due(&mut self, now: f64) -> bool {
+        if self.frame_at.is_some_and(|t| now >= t) && !self.requested {
+            self.requested = true;
+            return true;
+        }
+        false
+    }
+
+    /// Whether the next RGB-D frame is the scan's.
+    pub fn waiting_for_frame(&self) -> bool {
+        self.requested
+    }
+
+    /// The keyframe is taken: the robot may move again.
+    pub fn done(&mut self) {
+        *self = Self::default();
+    }
+}
+
+/// Packs an RGB-D frame as a keyframe placed by the robot's pose and the arm's kinematics.
+pub fn pack_keyframe(
+    id: u64,
+    frame: &crate::sense::RgbdFrame,
+    robot: Pose2,
+    camera_in_base: crate::geom::Pose3,
+) -> Result<proto::keyframe::Keyframe, proto::keyframe::KeyframeError> {
+    let base = crate::geom::Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, 0.0, 0.0, robot.theta);
+    let camera = base.compose(&camera_in_base);
+    let q = camera.rotation;
+    let depth: Vec<u16> = frame
+        .depth
+        .iter()
+        .map(|&d| {
+            if d.is_finite() && d > 0.0 {
+                (f64::from(d) * 1000.0).round().clamp(1.0, 65535.0) as u16
+            } else {
+                0
+            }
+        })
+        .collect();
+    let rgb: Vec<u8> = frame.rgb.iter().flatten().copied().collect();
+    let i = &frame.intrinsics;
+    proto::keyframe::Keyframe::pack(
+        proto::keyframe::KeyframeHeader {
+            id,
+            stamp: frame.time,
+            camera_pose: geometry::Pose3 {
+                translation: camera.translation.to_array(),
+                rotation: [q.x, q.y, q.z, q.w],
+            },
+            intrinsics: proto::keyframe::Intrinsics {
+                fx: i.fx,
+                fy: i.fy,
+                cx: i.cx,
+                cy: i.cy,
+                width: i.width,
+                height: i.height,
+            },
+            depth_scale: 0.001,
+        },
+        &depth,
+        &rgb,
+        90,
+    )
+}
+
+/// Handles one link event; returns the time of an accepted "scan here".
 fn handle_link_event(
     link: &Link,
     arbiter: &mut Arbiter,
@@ -463,7 +584,8 @@ fn handle_link_event(
     event: LinkEvent,
     now: f64,
     report: &mut LiveReport,
-) {
+) -> Option<f64> {
+    let mut scan = None;
     match event {
         LinkEvent::Connected {
             station, holdings, ..
@@ -496,6 +618,9 @@ fn handle_link_event(
             report.commands += 1;
             report.last_command = Some(now);
             let (result, news) = decide(arbiter, landmarks, station, &name, now, &command);
+            if command.body == CommandBody::ScanHere && result == AckResult::Done {
+                scan = Some(now);
+            }
             if let Some(news) = news {
                 link.broadcast(&news);
             }
@@ -511,6 +636,7 @@ fn handle_link_event(
             }
         }
     }
+    scan
 }
 
 #[cfg(test)]

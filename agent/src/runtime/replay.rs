@@ -1,7 +1,7 @@
 //! `agent replay`: reruns the robot's pipeline on a recording's sensors and link events and
 //! checks it gives the recorded outputs (tracker poses, motor commands) exactly.
 
-use super::live::{LiveSettings, decide, motor_command};
+use super::live::{LiveSettings, ScanHere, decide, motor_command};
 use crate::control::Twist;
 use crate::control::arbiter::Arbiter;
 use crate::control::safety::Surroundings;
@@ -11,6 +11,7 @@ use crate::record::{self, Record};
 use crate::runtime::landmarks::LandmarkStore;
 use crate::track::Tracker;
 use anyhow::Result;
+use proto::messages::{AckResult, CommandBody};
 use std::path::Path;
 
 /// What a replay found.
@@ -44,6 +45,7 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
     let mut tracker = Tracker::new(settings.tracker.clone());
     let mut arbiter = Arbiter::new(settings.arbiter.clone());
     let mut landmarks = LandmarkStore::default();
+    let mut scan = ScanHere::default();
     let mut surroundings = Surroundings::default();
     let mut control_period = 0.0;
     let mut commanded = Twist::ZERO;
@@ -62,7 +64,11 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                         name,
                         command,
                     } => {
-                        decide(&mut arbiter, &mut landmarks, *station, name, *time, command);
+                        let (result, _) =
+                            decide(&mut arbiter, &mut landmarks, *station, name, *time, command);
+                        if command.body == CommandBody::ScanHere && result == AckResult::Done {
+                            scan.asked(*time, &settings.safety, &settings.arbiter);
+                        }
                     }
                     LinkEvent::Disconnected { station } => arbiter.disconnected(*station),
                     LinkEvent::Connected { .. } | LinkEvent::Resync { .. } => {}
@@ -77,6 +83,11 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                 recorded_motors.push(*t);
                 continue;
             }
+            Record::Keyframe { time, .. } => {
+                // The frame arrived here in the run (it is not recorded itself).
+                scan.done();
+                *time
+            }
             Record::Laser { scan, mount } => {
                 surroundings = Surroundings::from_scan(scan, *mount, settings.safety.min_range);
                 let update = tracker.track(scan, *mount, None, None);
@@ -86,13 +97,15 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
             Record::Odometry(o) => o.time,
             Record::Imu(i) => i.time,
         };
-        let (_, safe, _, _) = motor_command(
+        let (_, safe, _, hold) = motor_command(
             &arbiter,
             &settings.safety,
             &surroundings,
             now,
             control_period,
         );
+        let (safe, _) = scan.hold(safe, hold);
+        scan.frame_due(now);
         if safe != commanded {
             commanded = safe;
             replayed_motors.push(safe);

@@ -330,6 +330,8 @@ pub struct Simulator {
     streams: Streams,
     pending: VecDeque<SimEvent>,
     body_yaw_rate: f64,
+    /// One RGB-D frame asked for outside the camera's period ("scan here").
+    rgbd_requested: bool,
 }
 
 /// Physics ticks between readings at `rate` (Hz); 0 = never. A period of 0 s (rate ∞) means
@@ -395,6 +397,7 @@ impl Simulator {
             periods,
             pending: VecDeque::new(),
             body_yaw_rate: 0.0,
+            rgbd_requested: false,
         };
         sim.emit_due();
         sim
@@ -454,6 +457,12 @@ impl Simulator {
     /// Replaces what drives the robot.
     pub fn set_driver(&mut self, driver: Driver) {
         self.driver = driver;
+    }
+
+    /// Takes one RGB-D frame at the next physics step, whatever the camera's period (even with
+    /// periodic frames off).
+    pub fn request_rgbd(&mut self) {
+        self.rgbd_requested = true;
     }
 
     /// Drives the robot with `twist` from now on (teleop, autonomy).
@@ -549,7 +558,7 @@ impl Simulator {
             });
         }
         let thermal_due = self.due(self.periods.thermal);
-        let rgbd_due = self.due(self.periods.rgbd);
+        let rgbd_due = self.due(self.periods.rgbd) || std::mem::take(&mut self.rgbd_requested);
         if thermal_due || rgbd_due {
             let camera = self.camera_pose();
             let people = self.people_faces();
