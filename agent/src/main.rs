@@ -250,9 +250,7 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
-        Command::Keygen { dir, name } => match proto::identity::Identity::generate(&name)
-            .and_then(|id| id.save(&dir).map(|()| id))
-        {
+        Command::Keygen { dir, name } => match proto::identity::Identity::create(&dir, &name) {
             Ok(id) => {
                 println!("identity written to {}", dir.display());
                 println!("{}", id.fingerprint());

@@ -303,6 +303,21 @@ where
     Ok(())
 }
 
+/// Writes every message `queue` yields as a frame, until the queue closes or the stream fails.
+pub async fn write_frames<T, W>(
+    queue: &mut tokio::sync::mpsc::Receiver<T>,
+    writer: &mut W,
+) -> Result<(), StreamError>
+where
+    T: Serialize,
+    W: tokio::io::AsyncWrite + Unpin,
+{
+    while let Some(message) = queue.recv().await {
+        write_frame(writer, &message).await?;
+    }
+    Ok(())
+}
+
 /// What can go wrong reading or writing frames on a stream.
 #[derive(Debug, thiserror::Error)]
 pub enum StreamError {

@@ -139,6 +139,13 @@ impl Identity {
         PrivateKeyDer::Pkcs8(self.key.clone_key())
     }
 
+    /// Makes a new identity named `name` and writes it into `dir` (what `keygen` does).
+    pub fn create(dir: &Path, name: &str) -> Result<Self, IdentityError> {
+        let identity = Self::generate(name)?;
+        identity.save(dir)?;
+        Ok(identity)
+    }
+
     /// Writes the identity into `dir` (made if missing), refusing to replace one already there.
     pub fn save(&self, dir: &Path) -> Result<(), IdentityError> {
         let cert_path = dir.join(CERT_FILE);

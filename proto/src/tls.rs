@@ -28,6 +28,25 @@ fn algorithms() -> WebPkiSupportedAlgorithms {
     provider().signature_verification_algorithms
 }
 
+enum Tls {
+    V12,
+    V13,
+}
+
+/// Both verifiers check the peer's handshake signature the same way: holding a certificate is
+/// not enough, the peer must hold its key.
+fn signature_check(
+    message: &[u8],
+    cert: &CertificateDer<'_>,
+    dss: &DigitallySignedStruct,
+    version: Tls,
+) -> Result<HandshakeSignatureValid, rustls::Error> {
+    match version {
+        Tls::V12 => rustls::crypto::verify_tls12_signature(message, cert, dss, &algorithms()),
+        Tls::V13 => rustls::crypto::verify_tls13_signature(message, cert, dss, &algorithms()),
+    }
+}
+
 /// A station refused by the agent, with its fingerprint, for the operator to add if wanted.
 pub type RefusalReport = Arc<dyn Fn(Fingerprint) + Send + Sync>;
 
@@ -83,7 +102,7 @@ impl ClientCertVerifier for AuthorizedStations {
         cert: &CertificateDer<'_>,
         dss: &DigitallySignedStruct,
     ) -> Result<HandshakeSignatureValid, rustls::Error> {
-        rustls::crypto::verify_tls12_signature(message, cert, dss, &algorithms())
+        signature_check(message, cert, dss, Tls::V12)
     }
 
     fn verify_tls13_signature(
@@ -92,7 +111,7 @@ impl ClientCertVerifier for AuthorizedStations {
         cert: &CertificateDer<'_>,
         dss: &DigitallySignedStruct,
     ) -> Result<HandshakeSignatureValid, rustls::Error> {
-        rustls::crypto::verify_tls13_signature(message, cert, dss, &algorithms())
+        signature_check(message, cert, dss, Tls::V13)
     }
 
     fn supported_verify_schemes(&self) -> Vec<SignatureScheme> {
@@ -148,7 +167,7 @@ impl ServerCertVerifier for AgentPin {
         cert: &CertificateDer<'_>,
         dss: &DigitallySignedStruct,
     ) -> Result<HandshakeSignatureValid, rustls::Error> {
-        rustls::crypto::verify_tls12_signature(message, cert, dss, &algorithms())
+        signature_check(message, cert, dss, Tls::V12)
     }
 
     fn verify_tls13_signature(
@@ -157,7 +176,7 @@ impl ServerCertVerifier for AgentPin {
         cert: &CertificateDer<'_>,
         dss: &DigitallySignedStruct,
     ) -> Result<HandshakeSignatureValid, rustls::Error> {
-        rustls::crypto::verify_tls13_signature(message, cert, dss, &algorithms())
+        signature_check(message, cert, dss, Tls::V13)
     }
 
     fn supported_verify_schemes(&self) -> Vec<SignatureScheme> {

@@ -89,7 +89,7 @@ pub struct StationLink {
     runtime: Option<tokio::runtime::Runtime>,
     endpoint: quinn::Endpoint,
     connection: quinn::Connection,
-    commands: tokio::sync::mpsc::UnboundedSender<StationMessage>,
+    commands: tokio::sync::mpsc::Sender<StationMessage>,
     incoming: mpsc::Receiver<Incoming>,
     closed: Arc<Mutex<Option<String>>>,
     next_seq: u64,
@@ -149,7 +149,8 @@ impl StationLink {
         let timeout = Duration::from_secs_f64(config.connect_timeout.max(0.1));
         let (tx, incoming) = mpsc::channel();
         let closed: Arc<Mutex<Option<String>>> = Arc::default();
-        let (commands, mut commands_rx) = tokio::sync::mpsc::unbounded_channel::<StationMessage>();
+        // Bounded: a link that cannot take commands slows the sender rather than piling them up.
+        let (commands, mut commands_rx) = tokio::sync::mpsc::channel::<StationMessage>(1024);
         let (endpoint, connection, robot_name) = runtime.block_on(async {
             let endpoint = quinn::Endpoint::client(bind).map_err(|e| unreachable(e.to_string()))?;
             let connecting = endpoint
@@ -202,11 +203,7 @@ impl StationLink {
             tokio::spawn(accept_bulk_streams(connection.clone(), tx));
             tokio::spawn(async move {
                 let mut send = send;
-                while let Some(message) = commands_rx.recv().await {
-                    if codec::write_frame(&mut send, &message).await.is_err() {
-                        break;
-                    }
-                }
+                codec::write_frames(&mut commands_rx, &mut send).await
             });
             Ok((endpoint, connection, robot_name))
         })?;
@@ -229,9 +226,10 @@ impl StationLink {
     pub fn send(&mut self, body: CommandBody) -> u64 {
         let seq = self.next_seq;
         self.next_seq += 1;
+        // Fails only once the link is gone, which `closed` reports.
         let _ = self
             .commands
-            .send(StationMessage::Command(Command { seq, body }));
+            .blocking_send(StationMessage::Command(Command { seq, body }));
         seq
     }
 
@@ -282,15 +280,16 @@ fn stream_to_connection(e: StreamError) -> quinn::ConnectionError {
     }
 }
 
-async fn read_control(
-    mut recv: quinn::RecvStream,
+/// Hands every message of a stream to `tx` until the stream ends (`Ok`), fails (`Err`) or
+/// nobody listens any more (`Ok`).
+async fn forward_frames(
+    stream: &mut quinn::RecvStream,
     mut offset: u64,
-    tx: mpsc::Sender<Incoming>,
-    closed: Arc<Mutex<Option<String>>>,
-) {
+    tx: &mpsc::Sender<Incoming>,
+) -> Result<(), String> {
     loop {
         let start = offset;
-        match codec::read_frame::<AgentMessage, _>(&mut recv, &mut offset).await {
+        match codec::read_frame::<AgentMessage, _>(stream, &mut offset).await {
             Ok(Some(message)) => {
                 let incoming = Incoming {
                     message,
@@ -298,45 +297,35 @@ async fn read_control(
                     wall_time: wall_time(),
                 };
                 if tx.send(incoming).is_err() {
-                    return;
+                    return Ok(());
                 }
             }
-            Ok(None) => {
-                *closed.lock().unwrap_or_else(|e| e.into_inner()) =
-                    Some("the agent closed the control stream".into());
-                return;
-            }
-            Err(e) => {
-                *closed.lock().unwrap_or_else(|e| e.into_inner()) = Some(e.to_string());
-                return;
-            }
+            Ok(None) => return Ok(()),
+            Err(e) => return Err(e.to_string()),
         }
     }
 }
 
-/// Every unidirectional stream the agent opens (map tiles, later keyframes and landmarks) is read
-/// to its end.
+async fn read_control(
+    mut recv: quinn::RecvStream,
+    offset: u64,
+    tx: mpsc::Sender<Incoming>,
+    closed: Arc<Mutex<Option<String>>>,
+) {
+    let why = match forward_frames(&mut recv, offset, &tx).await {
+        Ok(()) => "the agent closed the control stream".to_string(),
+        Err(e) => e,
+    };
+    *closed.lock().unwrap_or_else(|e| e.into_inner()) = Some(why);
+}
+
+/// Every unidirectional stream the agent opens (map tiles, landmarks, keyframes) is read to its
+/// end.
 async fn accept_bulk_streams(connection: quinn::Connection, tx: mpsc::Sender<Incoming>) {
     while let Ok(mut stream) = connection.accept_uni().await {
         let tx = tx.clone();
         tokio::spawn(async move {
-            let mut offset = 0;
-            loop {
-                let start = offset;
-                match codec::read_frame::<AgentMessage, _>(&mut stream, &mut offset).await {
-                    Ok(Some(message)) => {
-                        let incoming = Incoming {
-                            message,
-                            bytes: (offset - start) as usize,
-                            wall_time: wall_time(),
-                        };
-                        if tx.send(incoming).is_err() {
-                            return;
-                        }
-                    }
-                    _ => return,
-                }
-            }
+            let _ = forward_frames(&mut stream, 0, &tx).await;
         });
     }
 }

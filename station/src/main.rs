@@ -64,7 +64,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     if let Some(Command::Keygen { dir, name }) = &cli.command {
-        return match Identity::generate(name).and_then(|id| id.save(dir).map(|()| id)) {
+        return match Identity::create(dir, name) {
             Ok(id) => {
                 println!("identity written to {}", dir.display());
                 println!("{}", id.fingerprint());

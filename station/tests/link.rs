@@ -86,6 +86,16 @@ impl Agent {
     }
 
     fn connect(&self, identity: &Identity, name: &str) -> Result<StationLink, ConnectError> {
+        self.connect_holding(identity, name, Holdings::default())
+    }
+
+    /// Connects as a station that already holds `holdings`.
+    fn connect_holding(
+        &self,
+        identity: &Identity,
+        name: &str,
+        holdings: Holdings,
+    ) -> Result<StationLink, ConnectError> {
         StationLink::connect(ConnectConfig {
             agent: self.link.local_addr(),
             identity: identity.clone(),
@@ -93,7 +103,7 @@ impl Agent {
             agent_pin: None,
             idle_timeout: 2.0,
             connect_timeout: 5.0,
-            holdings: Holdings::default(),
+            holdings,
             protocol_version: proto::PROTOCOL_VERSION,
         })
     }
@@ -344,17 +354,9 @@ fn a_station_that_reconnects_gets_only_what_changed_and_ends_with_the_agents_map
     // tracker still maps). The station comes back holding what it had.
     drop(link);
     std::thread::sleep(Duration::from_millis(500));
-    let again = StationLink::connect(ConnectConfig {
-        agent: agent.link.local_addr(),
-        identity: station_id.clone(),
-        name: "operator".into(),
-        agent_pin: None,
-        idle_timeout: 2.0,
-        connect_timeout: 5.0,
-        holdings: mirror.holdings(),
-        protocol_version: proto::PROTOCOL_VERSION,
-    })
-    .unwrap();
+    let again = agent
+        .connect_holding(&station_id, "operator", mirror.holdings())
+        .unwrap();
     let reconnected = Instant::now();
     mirror.map_info = None;
     let before = mirror.stats.tiles;
@@ -434,17 +436,7 @@ fn landmarks_reach_every_station_and_an_edit_of_a_stale_revision_is_refused() {
     op.send(edit(current, LandmarkChange::Remove));
     gather(&op, &mut m_op, Duration::from_millis(300));
     assert!(m_op.landmarks.is_empty());
-    let back = StationLink::connect(ConnectConfig {
-        agent: agent.link.local_addr(),
-        identity: b.clone(),
-        name: "observer".into(),
-        agent_pin: None,
-        idle_timeout: 2.0,
-        connect_timeout: 5.0,
-        holdings,
-        protocol_version: proto::PROTOCOL_VERSION,
-    })
-    .unwrap();
+    let back = agent.connect_holding(&b, "observer", holdings).unwrap();
     gather(&back, &mut m_obs, Duration::from_millis(300));
     assert!(m_obs.landmarks.is_empty(), "{:?}", m_obs.landmarks);
 }

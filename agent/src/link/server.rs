@@ -241,11 +241,7 @@ async fn write_stream(
         return;
     };
     let _ = stream.set_priority(priority);
-    while let Some(message) = queue.recv().await {
-        if codec::write_frame(&mut stream, &message).await.is_err() {
-            break;
-        }
-    }
+    let _ = codec::write_frames(&mut queue, &mut stream).await;
 }
 
 /// Whether a stream error is just the station leaving (it closed the connection).
@@ -361,13 +357,7 @@ async fn serve_station(
     let map_writer = tokio::spawn(write_stream(connection.clone(), map_rx, -2));
     let landmarks_writer = tokio::spawn(write_stream(connection.clone(), landmarks_rx, -1));
     let keyframes_writer = tokio::spawn(write_stream(connection.clone(), keyframes_rx, -3));
-    let writer = tokio::spawn(async move {
-        while let Some(message) = control_rx.recv().await {
-            if codec::write_frame(&mut send, &message).await.is_err() {
-                break;
-            }
-        }
-    });
+    let writer = tokio::spawn(async move { codec::write_frames(&mut control_rx, &mut send).await });
     let result = loop {
         match codec::read_frame::<StationMessage, _>(&mut recv, &mut offset).await {
             Ok(Some(StationMessage::Command(command))) => {
