@@ -195,9 +195,4 @@ impl Keyframe {
             .into_rgb8()
             .into_raw())
     }
-
-    /// Bytes this keyframe takes on the wire, without framing.
-    pub fn wire_bytes(&self) -> usize {
-        self.depth_png.len() + self.colour_jpeg.len() + 128
-    }
 }

@@ -37,9 +37,6 @@ pub struct Mirror {
 /// Figures of the link, as it ran.
 #[derive(Debug, Default)]
 pub struct LinkStats {
-    /// Wall time of the first and last message (s since the UNIX epoch).
-    first: Option<f64>,
-    last: Option<f64>,
     /// Poses received.
     pub poses: u64,
     /// Pose latencies (ms): arrival minus the agent's sending time.
@@ -67,8 +64,6 @@ impl Mirror {
     /// bytes on the wire.
     pub fn apply(&mut self, message: AgentMessage, bytes: usize, wall_time: f64) {
         let s = &mut self.stats;
-        s.first.get_or_insert(wall_time);
-        s.last = Some(wall_time);
         *s.bytes.entry(lane_name(message.lane())).or_default() += bytes as u64;
         match message {
             // Datagrams may arrive out of order: an older pose never replaces a newer one.

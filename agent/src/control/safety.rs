@@ -117,16 +117,14 @@ pub fn free_distance(
     let curvature = command.angular / command.linear;
     // Only returns ahead of the robot along its way can be run into; one beside or behind it
     // (already within the radius, say after a bump) must not pin it in place.
-    let ahead: Vec<DVec2> = points
-        .iter()
-        .copied()
-        .filter(|p| p.x * direction > 0.0)
-        .collect();
     let r2 = radius * radius;
     let mut travelled = 0.0;
     while travelled <= horizon {
         let centre = arc_point(direction * travelled, curvature);
-        if ahead.iter().any(|p| p.distance_squared(centre) < r2) {
+        if points
+            .iter()
+            .any(|p| p.x * direction > 0.0 && p.distance_squared(centre) < r2)
+        {
             return (travelled - step).max(0.0);
         }
         travelled += step;

@@ -5,9 +5,9 @@
 //! per change.
 
 use crate::control::arbiter::StationId;
-use crate::slam::grid::{OccupancyGrid, TILE};
+use crate::slam::grid::OccupancyGrid;
 use proto::messages::Holdings;
-use proto::tiles::{MapTile, TILE_CELLS, TileKey, map_hash, quantise};
+use proto::tiles::{MapTile, TileKey, map_hash, quantise};
 use std::collections::HashMap;
 
 /// The packed tiles and what each station holds.
@@ -30,11 +30,7 @@ impl MapSync {
             {
                 continue;
             }
-            debug_assert_eq!(tile.log_odds.len(), TILE * TILE);
             let cells: Vec<i8> = tile.log_odds.iter().map(|&l| quantise(l)).collect();
-            if cells.len() != TILE_CELLS {
-                continue;
-            }
             let mut next = self
                 .packed
                 .get(&key)
@@ -82,10 +78,10 @@ impl MapSync {
         due
     }
 
-    /// `tile` is on its way to `station`.
-    pub fn sent(&mut self, station: StationId, tile: &MapTile) {
+    /// The tile `key` with content `hash` is on its way to `station`.
+    pub fn sent(&mut self, station: StationId, key: TileKey, hash: u64) {
         if let Some(held) = self.holdings.get_mut(&station) {
-            held.insert(tile.key, tile.hash);
+            held.insert(key, hash);
         }
     }
 }
@@ -109,7 +105,7 @@ mod tests {
         let due: Vec<MapTile> = sync.due(1).into_iter().cloned().collect();
         assert_eq!(due.len(), all);
         for t in &due {
-            sync.sent(1, t);
+            sync.sent(1, t.key, t.hash);
         }
         assert!(sync.due(1).is_empty());
         // One more beam near the origin changes one tile: only it is due.

@@ -183,13 +183,6 @@ impl Link {
             .get(&station)
             .is_some_and(|link| link.map.try_send(message.clone()).is_ok())
     }
-
-    /// Cuts one station's link at once (tests of link loss, and stations that misbehave).
-    pub fn cut(&self, station: StationId) {
-        if let Some(link) = lock(&self.stations).get(&station) {
-            link.connection.close(0u32.into(), b"cut by the agent");
-        }
-    }
 }
 
 fn deliver(station: StationId, link: &StationLink, message: &AgentMessage) {

@@ -25,7 +25,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// How the robot runs live; `[arbiter]`, `[safety]`, `[tracker]` and `[live]` of a settings file.
-#[derive(Clone, Debug, serde::Deserialize)]
+#[derive(Clone, Debug, Default, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LiveSettings {
     /// The command arbiter.
@@ -38,25 +38,13 @@ pub struct LiveSettings {
     pub live: PublishConfig,
 }
 
-impl Default for LiveSettings {
-    fn default() -> Self {
-        let o = LiveOptions::default();
-        Self {
-            arbiter: o.arbiter,
-            safety: o.safety,
-            tracker: o.tracker,
-            live: PublishConfig::default(),
-        }
-    }
-}
-
 /// Rates of what the live robot publishes (`[live]`).
 #[derive(Clone, Debug, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PublishConfig {
     /// Telemetry messages per second.
     pub telemetry_rate: f64,
-    /// Seconds between rounds of map tiles.
+    /// Seconds between rounds of map tiles to the stations.
     pub map_period: f64,
     /// Cell side of the map (m).
     pub map_resolution: f64,
@@ -64,11 +52,10 @@ pub struct PublishConfig {
 
 impl Default for PublishConfig {
     fn default() -> Self {
-        let o = LiveOptions::default();
         Self {
-            telemetry_rate: o.telemetry_rate,
-            map_period: o.map_period,
-            map_resolution: o.map_resolution,
+            telemetry_rate: 5.0,
+            map_period: 1.0,
+            map_resolution: 0.05,
         }
     }
 }
@@ -80,41 +67,17 @@ impl LiveSettings {
             .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
         toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
     }
-
-    /// The options of a run of `duration` seconds.
-    pub fn options(&self, duration: Option<f64>) -> LiveOptions {
-        LiveOptions {
-            duration,
-            real_time: true,
-            arbiter: self.arbiter.clone(),
-            safety: self.safety.clone(),
-            tracker: self.tracker.clone(),
-            telemetry_rate: self.live.telemetry_rate,
-            map_period: self.live.map_period,
-            map_resolution: self.live.map_resolution,
-        }
-    }
 }
 
-/// How the live robot runs.
+/// How the live robot runs: the settings, and for how long.
 #[derive(Clone, Debug)]
 pub struct LiveOptions {
     /// Stop after this many simulated seconds (`None`: until told to stop).
     pub duration: Option<f64>,
     /// Keep pace with the wall clock (false: as fast as the CPU allows, for tests of logic).
     pub real_time: bool,
-    /// The command arbiter.
-    pub arbiter: ArbiterConfig,
-    /// The safety layer.
-    pub safety: SafetyConfig,
-    /// The tracker.
-    pub tracker: TrackerConfig,
-    /// Telemetry messages per second.
-    pub telemetry_rate: f64,
-    /// Seconds between rounds of map tiles to the stations.
-    pub map_period: f64,
-    /// Cell side of the map (m).
-    pub map_resolution: f64,
+    /// Arbiter, safety layer, tracker, publishing.
+    pub settings: LiveSettings,
 }
 
 impl Default for LiveOptions {
@@ -122,12 +85,7 @@ impl Default for LiveOptions {
         Self {
             duration: None,
             real_time: true,
-            arbiter: ArbiterConfig::default(),
-            safety: SafetyConfig::default(),
-            tracker: TrackerConfig::default(),
-            telemetry_rate: 5.0,
-            map_period: 1.0,
-            map_resolution: 0.05,
+            settings: LiveSettings::default(),
         }
     }
 }
@@ -160,8 +118,6 @@ pub struct LiveReport {
     pub scans: u64,
     /// Commands handled.
     pub commands: u64,
-    /// Poses published.
-    pub poses: u64,
     /// When the latest command was handled (s, simulated).
     pub last_command: Option<f64>,
     /// Map tiles sent, over all stations.
@@ -215,12 +171,12 @@ pub fn run(
             recorder.record(time, &r);
         }
     };
-    let mut arbiter = Arbiter::new(options.arbiter.clone());
-    let mut tracker = Tracker::new(options.tracker.clone());
+    let mut arbiter = Arbiter::new(options.settings.arbiter.clone());
+    let mut tracker = Tracker::new(options.settings.tracker.clone());
     let laser_position = sim.laser().config().position;
     let mount = Pose2::new(laser_position[0], laser_position[1], 0.0);
     let mut surroundings = Surroundings::default();
-    let mut grid = OccupancyGrid::new(options.map_resolution);
+    let mut grid = OccupancyGrid::new(options.settings.live.map_resolution);
     let log_odds = LogOdds::default();
     let mut map_sync = MapSync::default();
     let mut landmarks = LandmarkStore::default();
@@ -276,7 +232,7 @@ pub fn run(
                 now,
                 &mut report,
             ) {
-                scan.asked(at, &options.safety, &options.arbiter);
+                scan.asked(at, &options.settings.safety, &options.settings.arbiter);
             }
         }
         match &event.sensor {
@@ -288,7 +244,8 @@ pub fn run(
                         mount,
                     },
                 );
-                surroundings = Surroundings::from_scan(scan, mount, options.safety.min_range);
+                surroundings =
+                    Surroundings::from_scan(scan, mount, options.settings.safety.min_range);
                 let update = tracker.track(scan, mount, None, None);
                 if update.outcome.is_ok() {
                     // The map follows the tracker until FastSLAM runs live.
@@ -296,15 +253,15 @@ pub fn run(
                         &mut grid,
                         scan,
                         update.pose.compose(&mount),
-                        options.tracker.max_range,
+                        options.settings.tracker.max_range,
                         &log_odds,
                     );
                 }
                 record(now, Record::Pose(update.pose));
                 report.scans += 1;
-                report.poses += 1;
+                // One pose per scan tracked.
                 link.broadcast(&AgentMessage::Pose(PoseUpdate {
-                    seq: report.poses,
+                    seq: report.scans,
                     stamp: now,
                     pose: wire_pose(update.pose),
                     covariance: [0.0; 9],
@@ -337,7 +294,7 @@ pub fn run(
         }
         let (asked, safe, arbiter_hold, safety_hold) = motor_command(
             &arbiter,
-            &options.safety,
+            &options.settings.safety,
             &surroundings,
             now,
             control_period,
@@ -366,7 +323,7 @@ pub fn run(
         }
         last_hold = kind;
         if now >= telemetry_due {
-            telemetry_due = now + 1.0 / options.telemetry_rate.max(0.1);
+            telemetry_due = now + 1.0 / options.settings.live.telemetry_rate.max(0.1);
             telemetry_seq += 1;
             link.broadcast(&AgentMessage::Telemetry(Telemetry {
                 seq: telemetry_seq,
@@ -383,9 +340,10 @@ pub fn run(
             }));
         }
         if now >= map_due {
-            map_due = now + options.map_period;
+            map_due = now + options.settings.live.map_period;
             map_sync.refresh(&grid);
-            report.tiles_sent += publish_map(link, &mut map_sync, options.map_resolution);
+            report.tiles_sent +=
+                publish_map(link, &mut map_sync, options.settings.live.map_resolution);
         }
         let truth = event.truth.robot.to_pose2();
         if let Some(before) = last_truth {
@@ -421,8 +379,9 @@ fn publish_map(link: &Link, sync: &mut MapSync, resolution: f64) -> u64 {
         let due: Vec<_> = sync.due(station).into_iter().cloned().collect();
         let mut complete = true;
         for tile in due {
-            if link.send_map(station, &AgentMessage::MapTile(tile.clone())) {
-                sync.sent(station, &tile);
+            let (key, hash) = (tile.key, tile.hash);
+            if link.send_map(station, &AgentMessage::MapTile(tile)) {
+                sync.sent(station, key, hash);
                 sent += 1;
             } else {
                 // Queue full: the rest go next round.

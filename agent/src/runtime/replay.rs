@@ -116,14 +116,13 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
         replayed_poses.truncate(recorded_poses.len());
         replayed_motors.truncate(recorded_motors.len());
     }
-    let differ = |a: &Pose2, b: &Pose2| a != b;
     Ok(ReplayReport {
         recording: recovered.summary(),
         poses: (recorded_poses.len(), replayed_poses.len()),
         pose_differences: recorded_poses
             .iter()
             .zip(&replayed_poses)
-            .filter(|(a, b)| differ(a, b))
+            .filter(|(a, b)| a != b)
             .count(),
         motors: (recorded_motors.len(), replayed_motors.len()),
         motor_differences: recorded_motors

@@ -1,6 +1,6 @@
 //! `agent serve`: the live robot on a simulated world, served over QUIC.
 
-use super::live::{self, LiveSettings};
+use super::live::{self, LiveOptions, LiveSettings};
 use crate::link::{Link, LinkConfig};
 use crate::record::Recorder;
 use crate::sense::sim::world::load_world;
@@ -77,7 +77,11 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
     let report = live::run(
         sim,
         &link,
-        &settings.options(options.duration),
+        &LiveOptions {
+            duration: options.duration,
+            real_time: true,
+            settings,
+        },
         &stop,
         recorder.as_ref(),
         |_| {},
@@ -86,13 +90,8 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
         recorder.finish()?;
     }
     println!(
-        "ran {:.1} s: drove {:.1} m, {} scans tracked, {} commands, {} poses and {} map tiles sent",
-        report.seconds,
-        report.distance,
-        report.scans,
-        report.commands,
-        report.poses,
-        report.tiles_sent
+        "ran {:.1} s: drove {:.1} m, {} scans tracked (a pose sent for each), {} commands, {} map tiles sent",
+        report.seconds, report.distance, report.scans, report.commands, report.tiles_sent
     );
     Ok(())
 }
