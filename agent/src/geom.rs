@@ -68,6 +68,37 @@ impl Pose2 {
     }
 }
 
+impl From<Pose2> for proto::geometry::Pose2 {
+    fn from(p: Pose2) -> Self {
+        Self {
+            x: p.x,
+            y: p.y,
+            theta: p.theta,
+        }
+    }
+}
+
+impl From<Pose3> for proto::geometry::Pose3 {
+    fn from(p: Pose3) -> Self {
+        let q = p.rotation;
+        Self {
+            translation: p.translation.to_array(),
+            rotation: [q.x, q.y, q.z, q.w],
+        }
+    }
+}
+
+impl From<proto::geometry::Pose3> for Pose3 {
+    /// The wire's quaternion is normalised: a frame from elsewhere need not carry a unit one.
+    fn from(p: proto::geometry::Pose3) -> Self {
+        let [x, y, z, w] = p.rotation;
+        Self {
+            translation: DVec3::from_array(p.translation),
+            rotation: DQuat::from_xyzw(x, y, z, w).normalize(),
+        }
+    }
+}
+
 /// A rigid transform in space: rotation then translation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pose3 {

@@ -301,20 +301,12 @@ fn main() -> ExitCode {
             };
             match run() {
                 Ok(r) => {
-                    println!("recording          {}", r.recording);
-                    println!(
-                        "poses              {} recorded, {} replayed, {} differ",
-                        r.poses.0, r.poses.1, r.pose_differences
-                    );
-                    println!(
-                        "motor commands     {} recorded, {} replayed, {} differ",
-                        r.motors.0, r.motors.1, r.motor_differences
-                    );
+                    println!("{r}");
                     if r.identical() {
-                        println!("replay             identical to the recording");
+                        println!("replay           identical to the recording");
                         ExitCode::SUCCESS
                     } else {
-                        println!("replay             DIFFERS from the recording");
+                        println!("replay           DIFFERS from the recording");
                         ExitCode::FAILURE
                     }
                 }

@@ -1,6 +1,7 @@
 //! The station's mirror of the robot: fed by the link (or, later, a recording), read by the UI
 //! and by the headless figures.
 
+use proto::keyframe::Keyframe;
 use proto::messages::{
     Ack, AgentMessage, ControlState, Event, Holdings, Landmark, Lane, MapInfo, PoseUpdate,
     Telemetry,
@@ -30,6 +31,8 @@ pub struct Mirror {
     pub bad_tiles: u64,
     /// Landmarks by id.
     pub landmarks: BTreeMap<u64, Landmark>,
+    /// Keyframes by id, each with its newest camera pose.
+    pub keyframes: BTreeMap<u64, Keyframe>,
     /// Figures of the link.
     pub stats: LinkStats,
 }
@@ -101,7 +104,18 @@ impl Mirror {
             AgentMessage::LandmarkRemoved { id, .. } => {
                 self.landmarks.remove(&id);
             }
-            AgentMessage::Keyframe(_) => s.keyframes += 1,
+            AgentMessage::Keyframe(k) => {
+                s.keyframes += 1;
+                self.keyframes.insert(k.header.id, *k);
+            }
+            // The pixels stay; only where the camera was changes.
+            AgentMessage::KeyframePoses(moved) => {
+                for (id, pose) in moved.poses {
+                    if let Some(k) = self.keyframes.get_mut(&id) {
+                        k.header.camera_pose = pose;
+                    }
+                }
+            }
             _ => {}
         }
     }
@@ -127,7 +141,7 @@ impl Mirror {
                 .values()
                 .map(|l| (l.id, l.revision))
                 .collect(),
-            ..Holdings::default()
+            keyframes: self.keyframes.keys().copied().collect(),
         }
     }
 }

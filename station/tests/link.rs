@@ -231,7 +231,10 @@ fn teleop_drives_the_robot_and_a_silent_link_stops_it_within_the_deadman() {
         agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
     println!("{replay:?}");
     assert!(replay.identical(), "{replay:?}");
-    assert!(replay.motors.0 >= 2 && replay.poses.0 > 50, "{replay:?}");
+    assert!(
+        replay.motors.recorded >= 2 && replay.poses.recorded > 50 && replay.slam.recorded > 2,
+        "{replay:?}"
+    );
 }
 
 #[test]
@@ -474,9 +477,46 @@ fn scan_here_stops_the_robot_and_sends_a_keyframe_placed_by_its_pose() {
             .any(|s| s.time > end && s.commanded.linear > 0.0),
         "the robot did not go on after the scan"
     );
+    // The keyframe is held, with its camera where the arm puts it on the robot as it stood.
+    let kf = mirror
+        .keyframes
+        .values()
+        .next()
+        .expect("the keyframe is kept");
+    let scan_step = held[held.len() / 2];
+    let arm = SimConfig::default().arm;
+    let nominal = arm.camera_in_base(arm.pose).translation;
+    let [x, y, z] = kf.header.camera_pose.translation;
+    let reach = ((x - scan_step.estimate.x).powi(2) + (y - scan_step.estimate.y).powi(2)).sqrt();
+    assert!(
+        (reach - nominal.truncate().length()).abs() < 0.15 && (z - nominal.z).abs() < 0.1,
+        "camera at {x} {y} {z}, robot at {:?}, arm reach {nominal:?}",
+        scan_step.estimate
+    );
+    // A station that comes back holding it is not sent it again; one holding nothing is.
+    let holdings = mirror.holdings();
+    assert_eq!(holdings.keyframes, vec![kf.header.id]);
     drop(link);
+    let back = agent
+        .connect_holding(&station_id, "operator", holdings)
+        .unwrap();
+    let mut again = Mirror::default();
+    gather(&back, &mut again, Duration::from_millis(500));
+    assert_eq!(again.stats.keyframes, 0);
+    drop(back);
+    let fresh = agent.connect(&station_id, "operator").unwrap();
+    let mut anew = Mirror::default();
+    gather(&fresh, &mut anew, Duration::from_millis(500));
+    assert_eq!(anew.stats.keyframes, 1);
+    assert_eq!(anew.keyframes.len(), 1);
+    drop(fresh);
     agent.stop();
     let replay =
         agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
-    assert!(replay.identical(), "{replay:?}");
+    assert!(replay.identical(), "{replay}");
+    assert_eq!(replay.keyframes.recorded, 1, "{replay}");
+    assert!(
+        replay.slam.recorded > 3 && replay.maps.recorded > 1,
+        "{replay}"
+    );
 }

@@ -28,6 +28,8 @@ pub enum Hold {
     Blind,
     /// Standing still to take a keyframe ("scan here").
     Scanning,
+    /// A stage of the robot's pipeline (named) has failed.
+    Fault(&'static str),
 }
 
 impl std::fmt::Display for Hold {
@@ -42,6 +44,7 @@ impl std::fmt::Display for Hold {
             Hold::Obstacle(d) => write!(f, "an obstacle {d:.2} m along the way limits the speed"),
             Hold::Blind => write!(f, "the way is outside the laser's view: crawling"),
             Hold::Scanning => write!(f, "standing still to take a keyframe"),
+            Hold::Fault(stage) => write!(f, "the {stage} stage has failed: stopped"),
         }
     }
 }

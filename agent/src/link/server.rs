@@ -176,14 +176,30 @@ impl Link {
         }
     }
 
-    /// Queues a map-lane message (tile, map info) for one station's map stream; false if the
-    /// queue is full or the station gone (send it again later).
-    pub fn send_map(&self, station: StationId, message: &AgentMessage) -> bool {
-        lock(&self.stations)
-            .get(&station)
-            .is_some_and(|link| link.map.try_send(message.clone()).is_ok())
+    /// Queues a bulk message (a map tile or map info, a keyframe) for one station's stream of
+    /// its lane; false if the queue is full or the station gone (offer it again later). Bulk
+    /// messages leave room in the keyframe queue for the small ones (new keyframe poses) that
+    /// must never be dropped.
+    pub fn offer(&self, station: StationId, message: &AgentMessage) -> bool {
+        let stations = lock(&self.stations);
+        let Some(link) = stations.get(&station) else {
+            return false;
+        };
+        let (queue, reserve) = match message.lane() {
+            Lane::Map => (&link.map, 0),
+            Lane::Keyframes => (&link.keyframes, KEYFRAME_QUEUE / 2),
+            _ => {
+                deliver(station, link, message);
+                return true;
+            }
+        };
+        queue.capacity() > reserve && queue.try_send(message.clone()).is_ok()
     }
 }
+
+/// Messages queued per station on the keyframe stream. A keyframe is about 0.3 MB: a few
+/// queued is plenty.
+const KEYFRAME_QUEUE: usize = 32;
 
 fn deliver(station: StationId, link: &StationLink, message: &AgentMessage) {
     match message.lane() {
@@ -327,8 +343,7 @@ async fn serve_station(
     let (control_tx, mut control_rx) = tokio::sync::mpsc::channel::<AgentMessage>(CONTROL_QUEUE);
     let (map_tx, map_rx) = tokio::sync::mpsc::channel::<AgentMessage>(MAP_QUEUE);
     let (landmarks_tx, landmarks_rx) = tokio::sync::mpsc::channel::<AgentMessage>(CONTROL_QUEUE);
-    // A keyframe is about 0.3 MB: a few queued is plenty.
-    let (keyframes_tx, keyframes_rx) = tokio::sync::mpsc::channel::<AgentMessage>(32);
+    let (keyframes_tx, keyframes_rx) = tokio::sync::mpsc::channel::<AgentMessage>(KEYFRAME_QUEUE);
     lock(stations).insert(
         id,
         StationLink {

@@ -5,7 +5,7 @@
 
 use crate::geom::Pose2;
 use crate::link::LinkEvent;
-use crate::sense::{Imu, LaserScan, Odometry, Twist};
+use crate::sense::{Imu, LaserScan, Odometry, RgbdFrame, Twist};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::BufWriter;
@@ -27,6 +27,9 @@ pub enum Record {
         scan: LaserScan,
         /// The laser's pose on the robot.
         mount: Pose2,
+        /// Whether the SLAM stage took it (false: it was behind, and the scan's motion went
+        /// with the next one it took).
+        mapped: bool,
     },
     /// Wheel odometry.
     Odometry(Odometry),
@@ -43,12 +46,39 @@ pub enum Record {
     Pose(Pose2),
     /// What reached the motors.
     Motors(Twist),
-    /// A keyframe was taken ("scan here" done): the robot may move again.
+    /// The RGB-D frame of a "scan here", and where the arm's kinematics put the camera on the
+    /// robot: the robot may move again.
     Keyframe {
-        /// Its id.
+        /// The keyframe's id.
         id: u64,
-        /// When the frame arrived (s).
-        time: f64,
+        /// The frame as the camera gave it.
+        frame: Box<RgbdFrame>,
+        /// The camera's pose on the robot (from the arm's joints in the frame).
+        camera_in_base: proto::geometry::Pose3,
+    },
+    /// Where a keyframe was first placed: by the SLAM estimate after scan `placed_by` (none yet:
+    /// by the tracker), carried to the tracker's pose then.
+    KeyframePlaced {
+        /// The keyframe's id.
+        id: u64,
+        /// Index of the scan of the SLAM estimate used.
+        placed_by: Option<usize>,
+        /// The camera's pose in the map.
+        camera_pose: proto::geometry::Pose3,
+    },
+    /// The SLAM stage's pose after its update with scan `index`.
+    Slam {
+        /// Index of the scan (0: the first tracked).
+        index: usize,
+        /// The robot's pose in the map then.
+        pose: Pose2,
+    },
+    /// The map as sent to the stations: that of the SLAM estimate after scan `index`.
+    Map {
+        /// Index of the scan of the estimate.
+        index: usize,
+        /// Its hash ([`proto::tiles::map_hash`]).
+        hash: u64,
     },
 }
 
@@ -60,7 +90,12 @@ impl Record {
             | Record::Odometry(_)
             | Record::Imu(_) => "/sensors",
             Record::Link { .. } => "/link",
-            Record::Pose(_) | Record::Motors(_) | Record::Keyframe { .. } => "/outputs",
+            Record::Keyframe { .. } => "/sensors",
+            Record::Pose(_)
+            | Record::Motors(_)
+            | Record::KeyframePlaced { .. }
+            | Record::Slam { .. }
+            | Record::Map { .. } => "/outputs",
         }
     }
 }

@@ -10,13 +10,14 @@ use crate::geom::Pose2;
 use crate::link::map_sync::MapSync;
 use crate::link::{Link, LinkEvent};
 use crate::record::{Record, Recorder};
+use crate::runtime::keyframes::{self as keyframe, KeyframeStore};
 use crate::runtime::landmarks::LandmarkStore;
+use crate::runtime::mapping::{Estimate, MappingThread, TrackedScan};
 use crate::sense::SensorEvent;
 use crate::sense::sim::Simulator;
-use crate::slam::fastslam::integrate_scan;
-use crate::slam::grid::{LogOdds, OccupancyGrid, TILE};
+use crate::slam::fastslam::FastSlamConfig;
+use crate::slam::grid::TILE;
 use crate::track::{Tracker, TrackerConfig};
-use proto::geometry;
 use proto::messages::{
     Ack, AckResult, AgentMessage, CommandBody, ControlState, Event, MapInfo, PoseUpdate, Severity,
     Telemetry, Teleop,
@@ -24,7 +25,8 @@ use proto::messages::{
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-/// How the robot runs live; `[arbiter]`, `[safety]`, `[tracker]` and `[live]` of a settings file.
+/// How the robot runs live; `[arbiter]`, `[safety]`, `[tracker]`, `[fastslam]` and `[live]` of a
+/// settings file.
 #[derive(Clone, Debug, Default, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LiveSettings {
@@ -34,6 +36,8 @@ pub struct LiveSettings {
     pub safety: SafetyConfig,
     /// The tracker.
     pub tracker: TrackerConfig,
+    /// The SLAM stage (its `resolution` is the map's the stations get).
+    pub fastslam: FastSlamConfig,
     /// Rates of what is published.
     pub live: PublishConfig,
 }
@@ -46,8 +50,6 @@ pub struct PublishConfig {
     pub telemetry_rate: f64,
     /// Seconds between rounds of map tiles to the stations.
     pub map_period: f64,
-    /// Cell side of the map (m).
-    pub map_resolution: f64,
 }
 
 impl Default for PublishConfig {
@@ -55,7 +57,6 @@ impl Default for PublishConfig {
         Self {
             telemetry_rate: 5.0,
             map_period: 1.0,
-            map_resolution: 0.05,
         }
     }
 }
@@ -132,14 +133,6 @@ fn wall_time() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-fn wire_pose(p: Pose2) -> geometry::Pose2 {
-    geometry::Pose2 {
-        x: p.x,
-        y: p.y,
-        theta: p.theta,
-    }
-}
-
 /// The control state as one station should see it.
 fn control_state(arbiter: &Arbiter, station: StationId) -> AgentMessage {
     AgentMessage::Control(ControlState {
@@ -153,6 +146,22 @@ fn control_state(arbiter: &Arbiter, station: StationId) -> AgentMessage {
 fn publish_control(link: &Link, arbiter: &Arbiter) {
     for (station, _) in link.stations() {
         link.send(station, &control_state(arbiter, station));
+    }
+}
+
+/// What the robot knows of where it is: the tracker's pose, corrected by the SLAM stage's latest
+/// estimate once there is one.
+struct Whereabouts {
+    tracker: Pose2,
+    estimate: Option<Estimate>,
+}
+
+impl Whereabouts {
+    /// The robot's pose in the map now.
+    fn map_pose(&self) -> Pose2 {
+        self.estimate
+            .as_ref()
+            .map_or(self.tracker, |e| e.pose_now(self.tracker))
     }
 }
 
@@ -171,15 +180,19 @@ pub fn run(
             recorder.record(time, &r);
         }
     };
-    let mut arbiter = Arbiter::new(options.settings.arbiter.clone());
-    let mut tracker = Tracker::new(options.settings.tracker.clone());
+    let settings = &options.settings;
+    let mut arbiter = Arbiter::new(settings.arbiter.clone());
+    let mut tracker = Tracker::new(settings.tracker.clone());
+    let mut mapping = MappingThread::start(settings.fastslam.clone());
     let laser_position = sim.laser().config().position;
     let mount = Pose2::new(laser_position[0], laser_position[1], 0.0);
     let mut surroundings = Surroundings::default();
-    let mut grid = OccupancyGrid::new(options.settings.live.map_resolution);
-    let log_odds = LogOdds::default();
-    let mut map_sync = MapSync::default();
-    let mut landmarks = LandmarkStore::default();
+    let mut here = Whereabouts {
+        tracker: Pose2::default(),
+        estimate: None,
+    };
+    let mut fault: Option<&'static str> = None;
+    let mut stores = Stores::default();
     let mut scan = ScanHere::default();
     let mut keyframes = 0u64;
     let mut map_due = 0.0;
@@ -196,6 +209,16 @@ pub fn run(
     record(sim.time(), Record::Session { control_period });
     let start = Instant::now();
     let start_time = sim.time();
+    let failed = |fault: &mut Option<&'static str>, stage: &'static str, now: f64| {
+        if fault.is_none() {
+            *fault = Some(stage);
+            link.broadcast(&AgentMessage::Event(Event {
+                stamp: now,
+                severity: Severity::Error,
+                text: format!("{}", Hold::Fault(stage)),
+            }));
+        }
+    };
     loop {
         let event = sim.next_event();
         let now = event.sensor.time();
@@ -226,44 +249,66 @@ pub fn run(
             if let Some(at) = handle_link_event(
                 link,
                 &mut arbiter,
-                &mut landmarks,
-                &mut map_sync,
+                &mut stores,
                 link_event,
                 now,
                 &mut report,
             ) {
-                scan.asked(at, &options.settings.safety, &options.settings.arbiter);
+                scan.asked(at, &settings.safety, &settings.arbiter);
             }
         }
+        match mapping.estimates() {
+            Ok(estimates) => {
+                for e in estimates {
+                    record(
+                        now,
+                        Record::Slam {
+                            index: e.index,
+                            pose: e.pose,
+                        },
+                    );
+                    if let Some(moved) = stores.keyframes.replace(&e.keyframes) {
+                        link.broadcast(&moved);
+                    }
+                    here.estimate = Some(e);
+                }
+            }
+            Err(_) => failed(&mut fault, "SLAM", now),
+        }
         match &event.sensor {
-            SensorEvent::Laser(scan) => {
+            SensorEvent::Laser(laser) => {
+                surroundings = Surroundings::from_scan(laser, mount, settings.safety.min_range);
+                let update = tracker.track(laser, mount, None, None);
+                here.tracker = update.pose;
+                let index = report.scans as usize;
+                let mapped = fault.is_none()
+                    && mapping
+                        .scan(TrackedScan {
+                            index,
+                            scan: laser.clone(),
+                            mount,
+                            increment: update.increment,
+                            tracker: update.pose,
+                        })
+                        .unwrap_or_else(|_| {
+                            failed(&mut fault, "SLAM", now);
+                            false
+                        });
                 record(
                     now,
                     Record::Laser {
-                        scan: scan.clone(),
+                        scan: laser.clone(),
                         mount,
+                        mapped,
                     },
                 );
-                surroundings =
-                    Surroundings::from_scan(scan, mount, options.settings.safety.min_range);
-                let update = tracker.track(scan, mount, None, None);
-                if update.outcome.is_ok() {
-                    // The map follows the tracker until FastSLAM runs live.
-                    integrate_scan(
-                        &mut grid,
-                        scan,
-                        update.pose.compose(&mount),
-                        options.settings.tracker.max_range,
-                        &log_odds,
-                    );
-                }
                 record(now, Record::Pose(update.pose));
                 report.scans += 1;
                 // One pose per scan tracked.
                 link.broadcast(&AgentMessage::Pose(PoseUpdate {
                     seq: report.scans,
                     stamp: now,
-                    pose: wire_pose(update.pose),
+                    pose: here.map_pose().into(),
                     covariance: [0.0; 9],
                     sent_wall_time: wall_time(),
                 }));
@@ -273,33 +318,55 @@ pub fn run(
             SensorEvent::Rgbd(frame) if scan.waiting_for_frame() => {
                 keyframes += 1;
                 let camera_in_base = sim.config().arm.camera_in_base(frame.arm.joints);
-                match pack_keyframe(keyframes, frame, tracker.pose(), camera_in_base) {
-                    Ok(k) => link.broadcast(&AgentMessage::Keyframe(Box::new(k))),
+                record(
+                    now,
+                    Record::Keyframe {
+                        id: keyframes,
+                        frame: frame.clone(),
+                        camera_in_base: camera_in_base.into(),
+                    },
+                );
+                let robot = here.map_pose();
+                match keyframe::pack(keyframes, frame, robot, camera_in_base) {
+                    Ok(k) => {
+                        record(
+                            now,
+                            Record::KeyframePlaced {
+                                id: keyframes,
+                                placed_by: here.estimate.as_ref().map(|e| e.index),
+                                camera_pose: k.header.camera_pose,
+                            },
+                        );
+                        stores.keyframes.add(k, camera_in_base, robot);
+                    }
                     Err(e) => link.broadcast(&AgentMessage::Event(Event {
                         stamp: now,
                         severity: Severity::Error,
                         text: format!("scan here: {e}"),
                     })),
                 }
-                record(
-                    now,
-                    Record::Keyframe {
-                        id: keyframes,
-                        time: now,
-                    },
-                );
+                // The filter places it from now on, whether or not it could be packed.
+                let latest = (report.scans as usize).saturating_sub(1);
+                if mapping.keyframe(keyframes, latest, here.tracker).is_err() {
+                    failed(&mut fault, "SLAM", now);
+                }
                 scan.done();
             }
             SensorEvent::Rgbd(_) | SensorEvent::Thermal(_) => {}
         }
+        offer_keyframes(link, &mut stores.keyframes);
         let (asked, safe, arbiter_hold, safety_hold) = motor_command(
             &arbiter,
-            &options.settings.safety,
+            &settings.safety,
             &surroundings,
             now,
             control_period,
         );
         let (safe, safety_hold) = scan.hold(safe, safety_hold);
+        let (safe, safety_hold) = match fault {
+            Some(stage) => (Twist::ZERO, Some(Hold::Fault(stage))),
+            None => (safe, safety_hold),
+        };
         if scan.frame_due(now) {
             sim.request_rgbd();
         }
@@ -323,7 +390,7 @@ pub fn run(
         }
         last_hold = kind;
         if now >= telemetry_due {
-            telemetry_due = now + 1.0 / options.settings.live.telemetry_rate.max(0.1);
+            telemetry_due = now + 1.0 / settings.live.telemetry_rate.max(0.1);
             telemetry_seq += 1;
             link.broadcast(&AgentMessage::Telemetry(Telemetry {
                 seq: telemetry_seq,
@@ -335,15 +402,23 @@ pub fn run(
                 nearest_obstacle: surroundings.nearest(),
                 safety_stop: safety_hold.is_some() && safe.is_zero() && !asked.is_zero(),
                 battery: None,
-                slam_real_time_factor: 1.0,
+                slam_real_time_factor: here.estimate.as_ref().map_or(0.0, |e| e.real_time_factor),
                 roll_pitch: [0.0, 0.0],
             }));
         }
         if now >= map_due {
-            map_due = now + options.settings.live.map_period;
-            map_sync.refresh(&grid);
-            report.tiles_sent +=
-                publish_map(link, &mut map_sync, options.settings.live.map_resolution);
+            map_due = now + settings.live.map_period;
+            if let Some(e) = &here.estimate {
+                stores.map.refresh(&e.map);
+                record(
+                    now,
+                    Record::Map {
+                        index: e.index,
+                        hash: stores.map.map_hash(),
+                    },
+                );
+            }
+            report.tiles_sent += publish_map(link, &mut stores.map, settings.fastslam.resolution);
         }
         let truth = event.truth.robot.to_pose2();
         if let Some(before) = last_truth {
@@ -356,7 +431,7 @@ pub fn run(
             commanded: safe,
             hold,
             truth,
-            estimate: tracker.pose(),
+            estimate: here.map_pose(),
             last_command: report.last_command,
         });
         report.seconds = now - start_time;
@@ -364,6 +439,45 @@ pub fn run(
     // Whatever ended the run, the robot is left standing.
     sim.set_command(Twist::ZERO);
     report
+}
+
+/// What the robot keeps for the stations: map tiles, landmarks, keyframes, and who holds what.
+#[derive(Default)]
+struct Stores {
+    map: MapSync,
+    landmarks: LandmarkStore,
+    keyframes: KeyframeStore,
+}
+
+impl Stores {
+    /// A station joined or resynced holding `holdings`: it is due what it lacks. Landmarks and
+    /// keyframe poses go now; tiles and keyframes as its queues take them.
+    fn joined(&mut self, link: &Link, station: StationId, holdings: &proto::messages::Holdings) {
+        self.map.joined(station, holdings);
+        for news in self.landmarks.due(&holdings.landmarks) {
+            link.send(station, &news);
+        }
+        if let Some(poses) = self.keyframes.joined(station, &holdings.keyframes) {
+            link.send(station, &poses);
+        }
+    }
+}
+
+/// Offers each station the keyframes it lacks, as far as its queue has room.
+fn offer_keyframes(link: &Link, store: &mut KeyframeStore) {
+    if store.is_empty() {
+        return;
+    }
+    for (station, _) in link.stations() {
+        let due: Vec<_> = store.due(station).into_iter().cloned().collect();
+        for k in due {
+            let id = k.header.id;
+            if !link.offer(station, &AgentMessage::Keyframe(Box::new(k))) {
+                break;
+            }
+            store.sent(station, id);
+        }
+    }
 }
 
 /// Sends each station the tiles it lacks, then the map's hash; returns the tiles sent.
@@ -380,7 +494,7 @@ fn publish_map(link: &Link, sync: &mut MapSync, resolution: f64) -> u64 {
         let mut complete = true;
         for tile in due {
             let (key, hash) = (tile.key, tile.hash);
-            if link.send_map(station, &AgentMessage::MapTile(tile)) {
+            if link.offer(station, &AgentMessage::MapTile(tile)) {
                 sync.sent(station, key, hash);
                 sent += 1;
             } else {
@@ -390,7 +504,7 @@ fn publish_map(link: &Link, sync: &mut MapSync, resolution: f64) -> u64 {
             }
         }
         if complete {
-            link.send_map(station, &info);
+            link.offer(station, &info);
         }
     }
     sent
@@ -487,59 +601,11 @@ impl ScanHere {
     }
 }
 
-/// Packs an RGB-D frame as a keyframe placed by the robot's pose and the arm's kinematics.
-pub fn pack_keyframe(
-    id: u64,
-    frame: &crate::sense::RgbdFrame,
-    robot: Pose2,
-    camera_in_base: crate::geom::Pose3,
-) -> Result<proto::keyframe::Keyframe, proto::keyframe::KeyframeError> {
-    let base = crate::geom::Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, 0.0, 0.0, robot.theta);
-    let camera = base.compose(&camera_in_base);
-    let q = camera.rotation;
-    let depth: Vec<u16> = frame
-        .depth
-        .iter()
-        .map(|&d| {
-            if d.is_finite() && d > 0.0 {
-                (f64::from(d) * 1000.0).round().clamp(1.0, 65535.0) as u16
-            } else {
-                0
-            }
-        })
-        .collect();
-    let rgb: Vec<u8> = frame.rgb.iter().flatten().copied().collect();
-    let i = &frame.intrinsics;
-    proto::keyframe::Keyframe::pack(
-        proto::keyframe::KeyframeHeader {
-            id,
-            stamp: frame.time,
-            camera_pose: geometry::Pose3 {
-                translation: camera.translation.to_array(),
-                rotation: [q.x, q.y, q.z, q.w],
-            },
-            intrinsics: proto::keyframe::Intrinsics {
-                fx: i.fx,
-                fy: i.fy,
-                cx: i.cx,
-                cy: i.cy,
-                width: i.width,
-                height: i.height,
-            },
-            depth_scale: 0.001,
-        },
-        &depth,
-        &rgb,
-        90,
-    )
-}
-
 /// Handles one link event; returns the time of an accepted "scan here".
 fn handle_link_event(
     link: &Link,
     arbiter: &mut Arbiter,
-    landmarks: &mut LandmarkStore,
-    map_sync: &mut MapSync,
+    stores: &mut Stores,
     event: LinkEvent,
     now: f64,
     report: &mut LiveReport,
@@ -549,20 +615,13 @@ fn handle_link_event(
         LinkEvent::Connected {
             station, holdings, ..
         } => {
-            map_sync.joined(station, &holdings);
             link.send(station, &control_state(arbiter, station));
-            for news in landmarks.due(&holdings.landmarks) {
-                link.send(station, &news);
-            }
+            stores.joined(link, station, &holdings);
         }
-        LinkEvent::Resync { station, holdings } => {
-            map_sync.joined(station, &holdings);
-            for news in landmarks.due(&holdings.landmarks) {
-                link.send(station, &news);
-            }
-        }
+        LinkEvent::Resync { station, holdings } => stores.joined(link, station, &holdings),
         LinkEvent::Disconnected { station } => {
-            map_sync.left(station);
+            stores.map.left(station);
+            stores.keyframes.left(station);
             let controlled = arbiter.controller().is_some_and(|(id, _)| id == station);
             arbiter.disconnected(station);
             if controlled {
@@ -576,7 +635,14 @@ fn handle_link_event(
         } => {
             report.commands += 1;
             report.last_command = Some(now);
-            let (result, news) = decide(arbiter, landmarks, station, &name, now, &command);
+            let (result, news) = decide(
+                arbiter,
+                &mut stores.landmarks,
+                station,
+                &name,
+                now,
+                &command,
+            );
             if command.body == CommandBody::ScanHere && result == AckResult::Done {
                 scan = Some(now);
             }

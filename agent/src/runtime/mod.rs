@@ -1,7 +1,10 @@
-//! Wires the stages together and owns the clock. For now: recording a simulated run to disk.
+//! Wires the stages together into the programs the robot runs (live, replay, offline SLAM,
+//! simulated recordings) and owns the clock.
 
+pub mod keyframes;
 pub mod landmarks;
 pub mod live;
+pub mod mapping;
 pub mod offline_slam;
 pub mod replay;
 pub mod serve;

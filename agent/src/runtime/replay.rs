@@ -1,56 +1,140 @@
 //! `agent replay`: reruns the robot's pipeline on a recording's sensors and link events and
-//! checks it gives the recorded outputs (tracker poses, motor commands) exactly.
+//! checks it gives the recorded outputs exactly: tracker poses, motor commands, the SLAM stage's
+//! poses and maps, and where keyframes were placed.
 
+use super::keyframes as keyframe;
 use super::live::{LiveSettings, ScanHere, decide, motor_command};
+use super::mapping::{Mapper, ToMapping, TrackedScan};
 use crate::control::Twist;
 use crate::control::arbiter::Arbiter;
 use crate::control::safety::Surroundings;
-use crate::geom::Pose2;
+use crate::geom::{Pose2, Pose3};
 use crate::link::LinkEvent;
+use crate::link::map_sync::MapSync;
 use crate::record::{self, Record};
 use crate::runtime::landmarks::LandmarkStore;
+use crate::sense::RgbdFrame;
 use crate::track::Tracker;
 use anyhow::Result;
 use proto::messages::{AckResult, CommandBody};
+use std::collections::HashMap;
 use std::path::Path;
+
+/// Outputs of one kind as recorded and as replayed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Compared {
+    /// How many were recorded.
+    pub recorded: usize,
+    /// How many the replay gave.
+    pub replayed: usize,
+    /// Of those both have, how many differ.
+    pub differences: usize,
+}
+
+impl Compared {
+    fn of<T: PartialEq>(recorded: &[T], replayed: &[T]) -> Self {
+        Self {
+            recorded: recorded.len(),
+            replayed: replayed.len(),
+            differences: recorded
+                .iter()
+                .zip(replayed)
+                .filter(|(a, b)| a != b)
+                .count(),
+        }
+    }
+
+    fn identical(&self) -> bool {
+        self.recorded == self.replayed && self.differences == 0
+    }
+}
+
+impl std::fmt::Display for Compared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} recorded, {} replayed, {} identical",
+            self.recorded,
+            self.replayed,
+            self.recorded.min(self.replayed) - self.differences
+        )
+    }
+}
 
 /// What a replay found.
 #[derive(Clone, Debug, Default)]
 pub struct ReplayReport {
     /// What was read from the recording.
     pub recording: String,
-    /// Poses recorded and replayed.
-    pub poses: (usize, usize),
-    /// Poses that differ.
-    pub pose_differences: usize,
-    /// Motor commands recorded and replayed.
-    pub motors: (usize, usize),
-    /// Motor commands that differ.
-    pub motor_differences: usize,
+    /// The tracker's poses.
+    pub poses: Compared,
+    /// Motor commands.
+    pub motors: Compared,
+    /// The SLAM stage's poses at its updates.
+    pub slam: Compared,
+    /// Hashes of the maps sent.
+    pub maps: Compared,
+    /// Where keyframes were placed when taken.
+    pub keyframes: Compared,
 }
 
 impl ReplayReport {
     /// Whether the replay gave exactly the recorded outputs.
     pub fn identical(&self) -> bool {
-        self.poses.0 == self.poses.1
-            && self.motors.0 == self.motors.1
-            && self.pose_differences == 0
-            && self.motor_differences == 0
+        [
+            &self.poses,
+            &self.motors,
+            &self.slam,
+            &self.maps,
+            &self.keyframes,
+        ]
+        .iter()
+        .all(|c| c.identical())
     }
+}
+
+impl std::fmt::Display for ReplayReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(f, "{}", self.recording)?;
+        writeln!(f, "tracker poses    {}", self.poses)?;
+        writeln!(f, "motor commands   {}", self.motors)?;
+        writeln!(f, "SLAM poses       {}", self.slam)?;
+        writeln!(f, "maps sent        {}", self.maps)?;
+        write!(f, "keyframes placed {}", self.keyframes)
+    }
+}
+
+/// The recorded outputs, and the replayed ones, in order.
+#[derive(Default)]
+struct Outputs {
+    poses: Vec<Pose2>,
+    motors: Vec<Twist>,
+    slam: Vec<(usize, Pose2)>,
+    maps: Vec<(usize, u64)>,
+    keyframes: Vec<(u64, proto::geometry::Pose3)>,
 }
 
 /// Replays `path` with `settings` (those the recording was made with).
 pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
     let recovered = record::read(path)?;
     let mut tracker = Tracker::new(settings.tracker.clone());
+    let mut mapper = Mapper::new(settings.fastslam.clone());
     let mut arbiter = Arbiter::new(settings.arbiter.clone());
     let mut landmarks = LandmarkStore::default();
     let mut scan = ScanHere::default();
     let mut surroundings = Surroundings::default();
     let mut control_period = 0.0;
     let mut commanded = Twist::ZERO;
-    let (mut recorded_poses, mut replayed_poses) = (Vec::<Pose2>::new(), Vec::<Pose2>::new());
-    let (mut recorded_motors, mut replayed_motors) = (Vec::<Twist>::new(), Vec::<Twist>::new());
+    let (mut recorded, mut replayed) = (Outputs::default(), Outputs::default());
+    // The replayed estimates by scan index (pose, tracker pose), and the hash of each one's map.
+    let mut estimates: HashMap<usize, (Pose2, Pose2)> = HashMap::new();
+    let mut map_hashes: HashMap<usize, u64> = HashMap::new();
+    let mut map_sync = MapSync::default();
+    let mut tracker_pose = Pose2::default();
+    let mut scans = 0usize;
+    let mut carried: Option<Pose2> = None;
+    // The latest keyframe taken: its id, frame and camera on the robot, and the tracker then.
+    let mut taken: Option<(u64, Box<RgbdFrame>, Pose3, Pose2)> = None;
     for (_, r) in &recovered.records {
         let now = match r {
             Record::Session { control_period: p } => {
@@ -76,23 +160,89 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                 continue;
             }
             Record::Pose(p) => {
-                recorded_poses.push(*p);
+                recorded.poses.push(*p);
                 continue;
             }
             Record::Motors(t) => {
-                recorded_motors.push(*t);
+                recorded.motors.push(*t);
                 continue;
             }
-            Record::Keyframe { time, .. } => {
-                // The frame arrived here in the run (it is not recorded itself).
-                scan.done();
-                *time
+            Record::Slam { index, pose } => {
+                recorded.slam.push((*index, *pose));
+                continue;
             }
-            Record::Laser { scan, mount } => {
-                surroundings = Surroundings::from_scan(scan, *mount, settings.safety.min_range);
-                let update = tracker.track(scan, *mount, None, None);
-                replayed_poses.push(update.pose);
-                scan.time
+            Record::Map { index, hash } => {
+                recorded.maps.push((*index, *hash));
+                replayed
+                    .maps
+                    .push((*index, map_hashes.get(index).copied().unwrap_or(0)));
+                continue;
+            }
+            Record::KeyframePlaced {
+                id,
+                placed_by,
+                camera_pose,
+            } => {
+                recorded.keyframes.push((*id, *camera_pose));
+                if let Some((taken_id, frame, camera_in_base, tracker_then)) = taken.take() {
+                    let robot = match placed_by {
+                        Some(i) => estimates.get(i).map_or(tracker_then, |(pose, at)| {
+                            pose.compose(&at.inverse().compose(&tracker_then))
+                        }),
+                        None => tracker_then,
+                    };
+                    if let Ok(k) = keyframe::pack(taken_id, &frame, robot, camera_in_base) {
+                        replayed.keyframes.push((taken_id, k.header.camera_pose));
+                    }
+                }
+                continue;
+            }
+            Record::Keyframe {
+                id,
+                frame,
+                camera_in_base,
+            } => {
+                mapper.take(ToMapping::Keyframe {
+                    id: *id,
+                    scan: scans.saturating_sub(1),
+                    tracker: tracker_pose,
+                });
+                taken = Some((*id, frame.clone(), (*camera_in_base).into(), tracker_pose));
+                scan.done();
+                frame.time
+            }
+            Record::Laser {
+                scan: laser,
+                mount,
+                mapped,
+            } => {
+                surroundings = Surroundings::from_scan(laser, *mount, settings.safety.min_range);
+                let update = tracker.track(laser, *mount, None, None);
+                tracker_pose = update.pose;
+                replayed.poses.push(update.pose);
+                let increment = match carried.take() {
+                    Some(c) => c.compose(&update.increment),
+                    None => update.increment,
+                };
+                if *mapped {
+                    let input = TrackedScan {
+                        index: scans,
+                        scan: laser.clone(),
+                        mount: *mount,
+                        increment,
+                        tracker: update.pose,
+                    };
+                    if let Some(e) = mapper.take(ToMapping::Scan(Box::new(input))) {
+                        replayed.slam.push((e.index, e.pose));
+                        estimates.insert(e.index, (e.pose, e.tracker));
+                        map_sync.refresh(&e.map);
+                        map_hashes.insert(e.index, map_sync.map_hash());
+                    }
+                } else {
+                    carried = Some(increment);
+                }
+                scans += 1;
+                laser.time
             }
             Record::Odometry(o) => o.time,
             Record::Imu(i) => i.time,
@@ -108,27 +258,21 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
         scan.frame_due(now);
         if safe != commanded {
             commanded = safe;
-            replayed_motors.push(safe);
+            replayed.motors.push(safe);
         }
     }
-    // A recording cut short may end between a scan and its pose.
+    // A recording cut short may end between an input and its output.
     if recovered.damage.is_some() {
-        replayed_poses.truncate(recorded_poses.len());
-        replayed_motors.truncate(recorded_motors.len());
+        replayed.poses.truncate(recorded.poses.len());
+        replayed.motors.truncate(recorded.motors.len());
+        replayed.slam.truncate(recorded.slam.len());
     }
     Ok(ReplayReport {
         recording: recovered.summary(),
-        poses: (recorded_poses.len(), replayed_poses.len()),
-        pose_differences: recorded_poses
-            .iter()
-            .zip(&replayed_poses)
-            .filter(|(a, b)| a != b)
-            .count(),
-        motors: (recorded_motors.len(), replayed_motors.len()),
-        motor_differences: recorded_motors
-            .iter()
-            .zip(&replayed_motors)
-            .filter(|(a, b)| a != b)
-            .count(),
+        poses: Compared::of(&recorded.poses, &replayed.poses),
+        motors: Compared::of(&recorded.motors, &replayed.motors),
+        slam: Compared::of(&recorded.slam, &replayed.slam),
+        maps: Compared::of(&recorded.maps, &replayed.maps),
+        keyframes: Compared::of(&recorded.keyframes, &replayed.keyframes),
     })
 }

@@ -68,7 +68,7 @@ pub struct Imu {
 }
 
 /// The arm's joint angles as its encoders report them.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ArmState {
     /// Time (s).
     pub time: f64,
@@ -77,7 +77,7 @@ pub struct ArmState {
 }
 
 /// Pinhole intrinsics of a camera, in pixels (pixel centres at integer coordinates).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CameraIntrinsics {
     /// Image width (px).
     pub width: u32,
@@ -114,7 +114,7 @@ impl CameraIntrinsics {
 }
 
 /// An organised RGB-D frame, depth registered to colour.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RgbdFrame {
     /// Time (s).
     pub time: f64,

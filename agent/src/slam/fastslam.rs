@@ -530,6 +530,33 @@ impl FastSlam {
         self.particles = next;
     }
 
+    /// The best particle's pose at each of `scans` (scan index, the tracker's pose then), carried
+    /// from its pose at the latest filter update at or before that scan by the tracker's motion
+    /// (`tracker_at(k)`: the tracker's pose at update scan `k`). One walk down the path for all
+    /// of them: this is how keyframes placed earlier follow the filter's corrections.
+    pub fn best_poses_at(
+        &self,
+        scans: &[(usize, Pose2)],
+        tracker_at: impl Fn(usize) -> Option<Pose2>,
+    ) -> Vec<Option<Pose2>> {
+        let mut order: Vec<usize> = (0..scans.len()).collect();
+        order.sort_by_key(|&i| std::cmp::Reverse(scans[i].0));
+        let mut out = vec![None; scans.len()];
+        let mut node = self.particles[self.best_index()].path.as_deref();
+        for i in order {
+            let (scan, tracker) = scans[i];
+            while let Some(n) = node
+                && n.scan > scan
+            {
+                node = n.parent.as_deref();
+            }
+            out[i] = node.and_then(|n| {
+                tracker_at(n.scan).map(|at| n.pose.compose(&at.inverse().compose(&tracker)))
+            });
+        }
+        out
+    }
+
     /// The best particle's whole path, one pose per scan: its pose at each filter update, carried
     /// to the scans in between by the tracker's relative motion (`tracker[k]` per scan).
     pub fn best_trajectory(&self, tracker: &[Pose2]) -> Vec<Pose2> {

@@ -1,0 +1,221 @@
+//! The keyframes the robot has taken, as sent: packed once, kept for stations that join later,
+//! and re-placed when SLAM corrects the trajectory (stations get new poses, never new pixels).
+
+use crate::control::arbiter::StationId;
+use crate::geom::{Pose2, Pose3};
+use crate::sense::RgbdFrame;
+use proto::geometry;
+use proto::keyframe::{Intrinsics, Keyframe, KeyframeError, KeyframeHeader};
+use proto::messages::{AgentMessage, KeyframePoses};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+
+/// A keyframe's robot pose must move this far (m) before stations are sent its new pose.
+const MOVED_DISTANCE: f64 = 0.01;
+/// Or turn this far (rad).
+const MOVED_ANGLE: f64 = 0.2 * std::f64::consts::PI / 180.0;
+
+struct Stored {
+    keyframe: Keyframe,
+    camera_in_base: Pose3,
+    /// The robot pose its header's camera pose was made from.
+    robot: Pose2,
+}
+
+/// The keyframes taken and which station holds which.
+#[derive(Default)]
+pub struct KeyframeStore {
+    frames: BTreeMap<u64, Stored>,
+    held: HashMap<StationId, BTreeSet<u64>>,
+}
+
+/// The camera's pose in the map, on the wire: the robot's pose (on the floor) ∘ the arm.
+pub fn camera_pose(robot: Pose2, camera_in_base: Pose3) -> geometry::Pose3 {
+    let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, 0.0, 0.0, robot.theta);
+    base.compose(&camera_in_base).into()
+}
+
+/// Packs an RGB-D frame as keyframe `id`: depth in millimetres (16-bit PNG), colour as JPEG,
+/// placed by the robot's pose and the arm's kinematics.
+pub fn pack(
+    id: u64,
+    frame: &RgbdFrame,
+    robot: Pose2,
+    camera_in_base: Pose3,
+) -> Result<Keyframe, KeyframeError> {
+    let depth: Vec<u16> = frame
+        .depth
+        .iter()
+        .map(|&d| {
+            if d.is_finite() && d > 0.0 {
+                (f64::from(d) * 1000.0).round().clamp(1.0, 65535.0) as u16
+            } else {
+                0
+            }
+        })
+        .collect();
+    let rgb: Vec<u8> = frame.rgb.iter().flatten().copied().collect();
+    let i = &frame.intrinsics;
+    Keyframe::pack(
+        KeyframeHeader {
+            id,
+            stamp: frame.time,
+            camera_pose: camera_pose(robot, camera_in_base),
+            intrinsics: Intrinsics {
+                fx: i.fx,
+                fy: i.fy,
+                cx: i.cx,
+                cy: i.cy,
+                width: i.width,
+                height: i.height,
+            },
+            depth_scale: 0.001,
+        },
+        &depth,
+        &rgb,
+        90,
+    )
+}
+
+impl KeyframeStore {
+    /// Keeps a keyframe taken with the robot at `robot` and the camera at `camera_in_base`.
+    pub fn add(&mut self, keyframe: Keyframe, camera_in_base: Pose3, robot: Pose2) {
+        self.frames.insert(
+            keyframe.header.id,
+            Stored {
+                keyframe,
+                camera_in_base,
+                robot,
+            },
+        );
+    }
+
+    /// Keyframes kept.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Whether none is kept.
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Takes the filter's robot poses for the keyframes; the new camera poses of those that
+    /// moved noticeably, for every station.
+    pub fn replace(&mut self, placed: &[(u64, Pose2)]) -> Option<AgentMessage> {
+        let mut poses = Vec::new();
+        for &(id, robot) in placed {
+            let Some(s) = self.frames.get_mut(&id) else {
+                continue;
+            };
+            let moved = s.robot.position().distance(robot.position()) > MOVED_DISTANCE
+                || crate::geom::normalize_angle(s.robot.theta - robot.theta).abs() > MOVED_ANGLE;
+            if moved {
+                s.robot = robot;
+                s.keyframe.header.camera_pose = camera_pose(robot, s.camera_in_base);
+                poses.push((id, s.keyframe.header.camera_pose));
+            }
+        }
+        (!poses.is_empty()).then_some(AgentMessage::KeyframePoses(KeyframePoses { poses }))
+    }
+
+    /// A station joined holding keyframes `held`; returns the current poses of those it holds
+    /// (they may have moved while it was away).
+    pub fn joined(&mut self, station: StationId, held: &[u64]) -> Option<AgentMessage> {
+        let held: BTreeSet<u64> = held
+            .iter()
+            .copied()
+            .filter(|id| self.frames.contains_key(id))
+            .collect();
+        let poses: Vec<_> = held
+            .iter()
+            .map(|id| (*id, self.frames[id].keyframe.header.camera_pose))
+            .collect();
+        self.held.insert(station, held);
+        (!poses.is_empty()).then_some(AgentMessage::KeyframePoses(KeyframePoses { poses }))
+    }
+
+    /// A station left.
+    pub fn left(&mut self, station: StationId) {
+        self.held.remove(&station);
+    }
+
+    /// The keyframes `station` lacks, oldest first.
+    pub fn due(&self, station: StationId) -> Vec<&Keyframe> {
+        let Some(held) = self.held.get(&station) else {
+            return Vec::new();
+        };
+        self.frames
+            .iter()
+            .filter(|(id, _)| !held.contains(id))
+            .map(|(_, s)| &s.keyframe)
+            .collect()
+    }
+
+    /// Keyframe `id` is on its way to `station`.
+    pub fn sent(&mut self, station: StationId, id: u64) {
+        if let Some(held) = self.held.get_mut(&station) {
+            held.insert(id);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sense::{ArmState, CameraIntrinsics};
+
+    fn frame() -> RgbdFrame {
+        let intrinsics = CameraIntrinsics::kinect(32, 24);
+        RgbdFrame {
+            time: 1.0,
+            intrinsics,
+            depth: vec![1.5; intrinsics.pixel_count()],
+            rgb: vec![[90, 120, 30]; intrinsics.pixel_count()],
+            arm: ArmState {
+                time: 1.0,
+                joints: [0.0; 4],
+            },
+        }
+    }
+
+    #[test]
+    fn a_station_gets_the_keyframes_it_lacks_and_the_new_poses_of_those_it_holds() {
+        let arm = Pose3::from_xyz_rpy(0.1, 0.0, 0.5, 0.0, 0.0, 0.0);
+        let mut store = KeyframeStore::default();
+        for id in 1..=3 {
+            let k = pack(id, &frame(), Pose2::new(id as f64, 0.0, 0.0), arm).unwrap();
+            store.add(k, arm, Pose2::new(id as f64, 0.0, 0.0));
+        }
+        assert!(store.joined(5, &[]).is_none());
+        assert_eq!(store.due(5).len(), 3);
+        store.sent(5, 1);
+        store.sent(5, 2);
+        assert_eq!(store.due(5)[0].header.id, 3);
+        // A correction below the threshold is not sent; one above is, and changes the header.
+        assert!(store.replace(&[(1, Pose2::new(1.005, 0.0, 0.0))]).is_none());
+        let Some(AgentMessage::KeyframePoses(p)) =
+            store.replace(&[(1, Pose2::new(1.2, 0.3, 0.1)), (9, Pose2::default())])
+        else {
+            panic!("a correction of 0.36 m is sent");
+        };
+        assert_eq!(p.poses.len(), 1);
+        assert_eq!(p.poses[0].0, 1);
+        let expected = camera_pose(Pose2::new(1.2, 0.3, 0.1), arm);
+        assert_eq!(p.poses[0].1, expected);
+        // A station coming back with 1 and an unknown id is sent 1's pose, then 2 and 3.
+        let Some(AgentMessage::KeyframePoses(back)) = store.joined(6, &[1, 42]) else {
+            panic!("the held keyframe's pose is sent");
+        };
+        assert_eq!(back.poses, vec![(1, expected)]);
+        let due: Vec<u64> = store.due(6).iter().map(|k| k.header.id).collect();
+        assert_eq!(due, vec![2, 3]);
+    }
+
+    #[test]
+    fn the_camera_sits_on_the_robot_turned_with_it() {
+        let arm = Pose3::from_xyz_rpy(0.2, 0.0, 0.6, 0.0, 0.0, 0.0);
+        let p = camera_pose(Pose2::new(1.0, 2.0, std::f64::consts::FRAC_PI_2), arm);
+        let [x, y, z] = p.translation;
+        assert!((x - 1.0).abs() < 1e-12 && (y - 2.2).abs() < 1e-12 && (z - 0.6).abs() < 1e-12);
+    }
+}

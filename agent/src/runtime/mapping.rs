@@ -1,0 +1,395 @@
+//! The SLAM stage of the live robot: FastSLAM over the scans the control loop has tracked, on its
+//! own thread so that a filter update (tens of milliseconds, particles in parallel) never delays
+//! a motor command. The loop hands every scan over a bounded queue; when the queue is full (the
+//! filter is behind) the scan's motion is carried into the next scan handed over, so the filter
+//! skips scans but never loses motion. After each filter update the thread sends its estimate
+//! back: the best particle's pose and map, and the poses of the keyframes taken so far as that
+//! particle has them (so keyframes follow the filter's corrections).
+//!
+//! [`Mapper`] is the stage itself, run the same way by the thread and by `agent replay`.
+
+use crate::geom::Pose2;
+use crate::sense::LaserScan;
+use crate::slam::fastslam::{FastSlam, FastSlamConfig};
+use crate::slam::grid::OccupancyGrid;
+use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+/// One tracked scan for the filter.
+#[derive(Clone, Debug)]
+pub struct TrackedScan {
+    /// The scan's index among all scans tracked (0 for the first).
+    pub index: usize,
+    /// The scan.
+    pub scan: LaserScan,
+    /// The laser's pose on the robot.
+    pub mount: Pose2,
+    /// The tracker's motion since the previous scan handed to the filter.
+    pub increment: Pose2,
+    /// The tracker's pose at this scan.
+    pub tracker: Pose2,
+}
+
+/// What the control loop hands the SLAM stage.
+#[derive(Clone, Debug)]
+pub enum ToMapping {
+    /// A scan.
+    Scan(Box<TrackedScan>),
+    /// A keyframe was taken at scan `scan`, where the tracker had the robot at `tracker`.
+    Keyframe {
+        /// The keyframe's id.
+        id: u64,
+        /// Index of the latest scan when it was taken.
+        scan: usize,
+        /// The tracker's pose then.
+        tracker: Pose2,
+    },
+}
+
+/// The filter's word after an update.
+#[derive(Clone, Debug)]
+pub struct Estimate {
+    /// The scan it was updated with.
+    pub index: usize,
+    /// That scan's time (s).
+    pub time: f64,
+    /// The robot's pose in the map at that scan (best particle).
+    pub pose: Pose2,
+    /// The tracker's pose at that scan.
+    pub tracker: Pose2,
+    /// The best particle's map (tiles shared, not copied).
+    pub map: OccupancyGrid,
+    /// Each keyframe's robot pose in the map, as the best particle has it now.
+    pub keyframes: Vec<(u64, Pose2)>,
+    /// Filter updates so far.
+    pub updates: usize,
+    /// Seconds of data per second spent updating, over the run so far.
+    pub real_time_factor: f64,
+}
+
+impl Estimate {
+    /// The robot's pose in the map now, where the tracker has it at `tracker_now`: the filter's
+    /// pose carried by the tracker's motion since.
+    pub fn pose_now(&self, tracker_now: Pose2) -> Pose2 {
+        self.pose
+            .compose(&self.tracker.inverse().compose(&tracker_now))
+    }
+}
+
+/// The SLAM stage: the filter, the tracker's poses at its updates and the keyframes to place.
+pub struct Mapper {
+    filter: FastSlam,
+    /// (scan index, tracker pose) of every scan taken, in order.
+    tracker_at: Vec<(usize, Pose2)>,
+    keyframes: Vec<(u64, usize, Pose2)>,
+    updates_seen: Option<usize>,
+    first_time: Option<f64>,
+    busy_seconds: f64,
+}
+
+impl Mapper {
+    /// A filter building its map from nothing.
+    pub fn new(config: FastSlamConfig) -> Self {
+        Self {
+            filter: FastSlam::new(config),
+            tracker_at: Vec::new(),
+            keyframes: Vec::new(),
+            updates_seen: None,
+            first_time: None,
+            busy_seconds: 0.0,
+        }
+    }
+
+    /// Takes one input; after a filter update (or the first scan), the new estimate.
+    pub fn take(&mut self, input: ToMapping) -> Option<Estimate> {
+        let s = match input {
+            ToMapping::Keyframe { id, scan, tracker } => {
+                self.keyframes.push((id, scan, tracker));
+                return None;
+            }
+            ToMapping::Scan(s) => s,
+        };
+        let started = Instant::now();
+        self.filter.process(s.index, &s.scan, s.mount, s.increment);
+        self.tracker_at.push((s.index, s.tracker));
+        self.busy_seconds += started.elapsed().as_secs_f64();
+        let first = *self.first_time.get_or_insert(s.scan.time);
+        let updates = self.filter.updates();
+        if self.updates_seen == Some(updates) {
+            return None;
+        }
+        self.updates_seen = Some(updates);
+        let scans: Vec<(usize, Pose2)> = self.keyframes.iter().map(|k| (k.1, k.2)).collect();
+        let placed = self
+            .filter
+            .best_poses_at(&scans, |k| self.tracker_at_scan(k));
+        Some(Estimate {
+            index: s.index,
+            time: s.scan.time,
+            pose: self.filter.best_pose(),
+            tracker: s.tracker,
+            map: self.filter.best_map().clone(),
+            keyframes: self
+                .keyframes
+                .iter()
+                .zip(placed)
+                .map(|(k, pose)| (k.0, pose.unwrap_or(k.2)))
+                .collect(),
+            updates,
+            real_time_factor: (s.scan.time - first) / self.busy_seconds.max(1e-9),
+        })
+    }
+
+    fn tracker_at_scan(&self, index: usize) -> Option<Pose2> {
+        self.tracker_at
+            .binary_search_by_key(&index, |t| t.0)
+            .ok()
+            .map(|i| self.tracker_at[i].1)
+    }
+}
+
+/// How many scans may wait for the filter (at 40 Hz: two seconds).
+const QUEUE: usize = 80;
+
+/// The SLAM thread, as the control loop sees it.
+pub struct MappingThread {
+    to: Option<SyncSender<ToMapping>>,
+    from: Receiver<Estimate>,
+    thread: Option<JoinHandle<()>>,
+    /// Motion of scans the filter could not take yet.
+    carried: Option<Pose2>,
+}
+
+/// The SLAM thread has stopped (it panicked): the robot must not drive on a dead map.
+#[derive(Debug, thiserror::Error)]
+#[error("the SLAM thread has stopped")]
+pub struct MappingStopped;
+
+impl MappingThread {
+    /// Starts the thread.
+    pub fn start(config: FastSlamConfig) -> Self {
+        let (to, inputs) = mpsc::sync_channel::<ToMapping>(QUEUE);
+        let (out, from) = mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("slam".into())
+            .spawn(move || {
+                let mut mapper = Mapper::new(config);
+                for input in inputs {
+                    if let Some(estimate) = mapper.take(input)
+                        && out.send(estimate).is_err()
+                    {
+                        return;
+                    }
+                }
+            })
+            .expect("the system can start a thread");
+        Self {
+            to: Some(to),
+            from,
+            thread: Some(thread),
+            carried: None,
+        }
+    }
+
+    /// Hands over a tracked scan (its `increment` the motion since the previous scan); returns
+    /// whether the filter took it (false: it is behind, and the motion waits for the next).
+    pub fn scan(&mut self, mut scan: TrackedScan) -> Result<bool, MappingStopped> {
+        if let Some(carried) = self.carried.take() {
+            scan.increment = carried.compose(&scan.increment);
+        }
+        let increment = scan.increment;
+        match self.sender()?.try_send(ToMapping::Scan(Box::new(scan))) {
+            Ok(()) => Ok(true),
+            Err(TrySendError::Full(_)) => {
+                self.carried = Some(increment);
+                Ok(false)
+            }
+            Err(TrySendError::Disconnected(_)) => Err(MappingStopped),
+        }
+    }
+
+    /// Tells the filter a keyframe was taken (waits for room: keyframes are never dropped).
+    pub fn keyframe(&self, id: u64, scan: usize, tracker: Pose2) -> Result<(), MappingStopped> {
+        self.sender()?
+            .send(ToMapping::Keyframe { id, scan, tracker })
+            .map_err(|_| MappingStopped)
+    }
+
+    fn sender(&self) -> Result<&SyncSender<ToMapping>, MappingStopped> {
+        self.to.as_ref().ok_or(MappingStopped)
+    }
+
+    /// The estimates that arrived since the last call, oldest first.
+    pub fn estimates(&self) -> Result<Vec<Estimate>, MappingStopped> {
+        let mut out = Vec::new();
+        loop {
+            match self.from.try_recv() {
+                Ok(e) => out.push(e),
+                Err(TryRecvError::Empty) => return Ok(out),
+                Err(TryRecvError::Disconnected) => {
+                    return if out.is_empty() {
+                        Err(MappingStopped)
+                    } else {
+                        Ok(out)
+                    };
+                }
+            }
+        }
+    }
+}
+
+impl Drop for MappingThread {
+    fn drop(&mut self) {
+        // Closing the queue ends the thread once it has taken what is in it.
+        self.to = None;
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sense::sim::world::load_world;
+    use crate::sense::sim::{SimConfig, Simulator};
+    use crate::sense::{SensorEvent, Twist};
+    use crate::track::{Tracker, TrackerConfig};
+
+    /// Drives the simulator's arena in an arc for `seconds` and hands every scan to `hand`.
+    fn drive(seconds: f64, mut hand: impl FnMut(TrackedScan)) -> Pose2 {
+        let mut config = SimConfig::default();
+        config.rgbd.enabled = false;
+        config.thermal.enabled = false;
+        let world = load_world("arena", &config.robot).unwrap();
+        let mut sim = Simulator::new(world, config, 3);
+        let mut tracker = Tracker::new(TrackerConfig::default());
+        let mount = {
+            let p = sim.laser().config().position;
+            Pose2::new(p[0], p[1], 0.0)
+        };
+        sim.set_command(Twist {
+            linear: 0.3,
+            angular: 0.15,
+        });
+        let mut index = 0;
+        let start = sim.time();
+        let mut truth = Pose2::default();
+        while sim.time() - start < seconds {
+            let event = sim.next_event();
+            truth = event.truth.robot.to_pose2();
+            if let SensorEvent::Laser(scan) = &event.sensor {
+                let update = tracker.track(scan, mount, None, None);
+                hand(TrackedScan {
+                    index,
+                    scan: scan.clone(),
+                    mount,
+                    increment: update.increment,
+                    tracker: update.pose,
+                });
+                index += 1;
+            }
+        }
+        truth
+    }
+
+    #[test]
+    fn the_thread_gives_what_the_stage_gives_run_inline() {
+        let config = FastSlamConfig {
+            particles: 8,
+            ..FastSlamConfig::default()
+        };
+        let mut inline = Mapper::new(config.clone());
+        let mut thread = MappingThread::start(config);
+        let (mut expected, mut got) = (Vec::new(), Vec::new());
+        drive(6.0, |scan| {
+            if let Some(e) = inline.take(ToMapping::Scan(Box::new(scan.clone()))) {
+                expected.push((e.index, e.pose));
+            }
+            // Waits for room, handing the refused scan again with no motion of its own (its
+            // motion is carried), so the thread takes the scans the inline stage took.
+            let mut attempt = scan;
+            while !thread.scan(attempt.clone()).unwrap() {
+                std::thread::sleep(std::time::Duration::from_millis(1));
+                attempt.increment = Pose2::default();
+            }
+            got.extend(
+                thread
+                    .estimates()
+                    .unwrap()
+                    .iter()
+                    .map(|e| (e.index, e.pose)),
+            );
+        });
+        thread.to = None;
+        if let Some(t) = thread.thread.take() {
+            t.join().unwrap();
+        }
+        got.extend(
+            thread
+                .estimates()
+                .unwrap_or_default()
+                .iter()
+                .map(|e| (e.index, e.pose)),
+        );
+        assert!(expected.len() > 5, "{} updates", expected.len());
+        assert_eq!(got, expected);
+    }
+
+    #[test]
+    fn a_stopped_thread_is_an_error_not_a_hang() {
+        let mut thread = MappingThread::start(FastSlamConfig::default());
+        thread.to = None;
+        if let Some(t) = thread.thread.take() {
+            t.join().unwrap();
+        }
+        assert!(thread.estimates().is_err());
+        assert!(thread.keyframe(1, 0, Pose2::default()).is_err());
+    }
+
+    #[test]
+    fn a_keyframe_sits_where_the_robot_was_when_it_was_taken() {
+        let mut mapper = Mapper::new(FastSlamConfig {
+            particles: 8,
+            ..FastSlamConfig::default()
+        });
+        let mut last = None;
+        let mut at_keyframe = None;
+        drive(8.0, |scan| {
+            if scan.index == 120 {
+                mapper.take(ToMapping::Keyframe {
+                    id: 7,
+                    scan: scan.index,
+                    tracker: scan.tracker,
+                });
+            }
+            let index = scan.index;
+            if let Some(e) = mapper.take(ToMapping::Scan(Box::new(scan))) {
+                if index <= 120 {
+                    at_keyframe = Some(e.clone());
+                }
+                last = Some(e);
+            }
+        });
+        let estimate = last.expect("the filter updated");
+        assert_eq!(estimate.keyframes.len(), 1);
+        let (id, placed) = estimate.keyframes[0];
+        assert_eq!(id, 7);
+        // About 3 s of 0.3 m/s from the start, well away from where the robot is now.
+        let from_start = placed.position().length();
+        assert!((0.6..1.2).contains(&from_start), "{placed:?}");
+        assert!(
+            estimate.pose.position().distance(placed.position()) > 0.5,
+            "{:?} {placed:?}",
+            estimate.pose
+        );
+        // Where the filter had the robot at the keyframe's scan, up to what it corrected since.
+        let then = at_keyframe.expect("an update before the keyframe");
+        let carried = then.pose_now(then.tracker);
+        assert!(
+            carried.position().distance(placed.position()) < 0.2,
+            "{carried:?} {placed:?}"
+        );
+    }
+}
