@@ -43,7 +43,8 @@ struct Cli {
     /// Write the link's figures here (JSON).
     #[arg(long)]
     stats: Option<PathBuf>,
-    /// Take control and drive: "LINEAR ANGULAR DURATIONs; ...".
+    /// Take control and drive: "LINEAR ANGULAR DURATIONs; ..."; a segment "scan [DURATIONs]" asks
+    /// for a keyframe and stands.
     #[arg(long)]
     teleop: Option<String>,
 }
@@ -178,16 +179,25 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
     // Renewed well within the agent's 300 ms deadman.
     let teleop_period = Duration::from_millis(100);
     let mut next_teleop = Instant::now();
+    let mut segment = None;
     while start.elapsed().as_secs_f64() < cli.duration {
         if let Some(segments) = &segments
             && driving
             && Instant::now() >= next_teleop
         {
             next_teleop += teleop_period;
-            let (linear, angular) =
-                script::at(segments, start.elapsed().as_secs_f64()).unwrap_or((0.0, 0.0));
+            let now = script::at(segments, start.elapsed().as_secs_f64());
+            let (linear, angular) = now.map_or((0.0, 0.0), |(_, s)| (s.linear, s.angular));
+            if let Some((i, s)) = now
+                && segment != Some(i)
+            {
+                segment = Some(i);
+                if s.scan_here {
+                    link.send(CommandBody::ScanHere);
+                }
+            }
             link.send(CommandBody::Teleop(Teleop { linear, angular }));
-            if script::at(segments, start.elapsed().as_secs_f64()).is_none() {
+            if now.is_none() {
                 link.send(CommandBody::SetMode(Mode::Stopped));
                 driving = false;
             }

@@ -1,5 +1,5 @@
-//! Teleop scripts: `"0.3 0.0 5s; 0 0.5 2s"` drives 0.3 m/s straight for 5 s, then turns at
-//! 0.5 rad/s for 2 s.
+//! Teleop scripts: `"0.3 0.0 5s; 0 0.5 2s; scan 4s"` drives 0.3 m/s straight for 5 s, turns at
+//! 0.5 rad/s for 2 s, then asks for a keyframe ("scan here") and waits 4 s standing.
 
 use std::fmt;
 
@@ -12,6 +12,8 @@ pub struct Segment {
     pub angular: f64,
     /// How long (s).
     pub duration: f64,
+    /// Ask "scan here" as the segment starts (then stand for its duration).
+    pub scan_here: bool,
 }
 
 /// A script that does not parse, with the segment and what is wrong.
@@ -29,7 +31,7 @@ impl fmt::Display for ScriptError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "teleop script, segment {} ({:?}): {}; expected \"LINEAR ANGULAR DURATIONs\", e.g. \"0.3 0.0 5s\"",
+            "teleop script, segment {} ({:?}): {}; expected \"LINEAR ANGULAR DURATIONs\" or \"scan [DURATIONs]\", e.g. \"0.3 0.0 5s; scan 3s\"",
             self.segment, self.text, self.reason
         )
     }
@@ -37,8 +39,11 @@ impl fmt::Display for ScriptError {
 
 impl std::error::Error for ScriptError {}
 
-/// Parses a script: segments separated by `;`, each `linear angular duration` with the duration
-/// in seconds, `s` optional.
+/// How long a `scan` segment stands by default (s): braking, the frame, and a margin.
+const SCAN_STAND: f64 = 3.0;
+
+/// Parses a script: segments separated by `;`, each `linear angular duration` or
+/// `scan [duration]`, with durations in seconds, `s` optional.
 pub fn parse(text: &str) -> Result<Vec<Segment>, ScriptError> {
     let mut segments = Vec::new();
     for (i, part) in text.split(';').enumerate() {
@@ -52,30 +57,51 @@ pub fn parse(text: &str) -> Result<Vec<Segment>, ScriptError> {
             reason,
         };
         let fields: Vec<&str> = part.split_whitespace().collect();
+        let seconds = |s: &str| {
+            s.trim_end_matches('s')
+                .parse::<f64>()
+                .ok()
+                .filter(|d| d.is_finite() && *d >= 0.0)
+                .ok_or_else(|| error("the duration is not a number of seconds"))
+        };
+        if fields.first() == Some(&"scan") {
+            let duration = match fields[1..] {
+                [] => SCAN_STAND,
+                [d] => seconds(d)?,
+                _ => return Err(error("scan takes at most a duration")),
+            };
+            segments.push(Segment {
+                linear: 0.0,
+                angular: 0.0,
+                duration,
+                scan_here: true,
+            });
+            continue;
+        }
         let [linear, angular, duration] = fields[..] else {
             return Err(error("needs three fields"));
         };
         let number = |s: &str| s.parse::<f64>().ok().filter(|v| v.is_finite());
         let linear = number(linear).ok_or_else(|| error("the speed is not a number"))?;
         let angular = number(angular).ok_or_else(|| error("the turn rate is not a number"))?;
-        let duration = number(duration.trim_end_matches('s'))
-            .filter(|d| *d >= 0.0)
-            .ok_or_else(|| error("the duration is not a number of seconds"))?;
+        let duration = seconds(duration)?;
         segments.push(Segment {
             linear,
             angular,
             duration,
+            scan_here: false,
         });
     }
     Ok(segments)
 }
 
-/// The velocity a script asks at `t` seconds from its start, `None` once it has ended.
-pub fn at(segments: &[Segment], t: f64) -> Option<(f64, f64)> {
+/// The segment (number and segment) a script is in at `t` seconds from its start, `None` once
+/// it has ended.
+pub fn at(segments: &[Segment], t: f64) -> Option<(usize, Segment)> {
     let mut start = 0.0;
-    for s in segments {
+    for (i, s) in segments.iter().enumerate() {
         if t < start + s.duration {
-            return Some((s.linear, s.angular));
+            return Some((i, *s));
         }
         start += s.duration;
     }
@@ -88,11 +114,17 @@ mod tests {
 
     #[test]
     fn scripts_parse_and_bad_ones_say_which_segment() {
-        let s = parse("0.3 0.0 5s; 0 0.5 2").unwrap();
-        assert_eq!(s.len(), 2);
-        assert_eq!(at(&s, 4.9), Some((0.3, 0.0)));
-        assert_eq!(at(&s, 6.0), Some((0.0, 0.5)));
-        assert_eq!(at(&s, 7.1), None);
+        let s = parse("0.3 0.0 5s; 0 0.5 2; scan; scan 1s").unwrap();
+        assert_eq!(s.len(), 4);
+        let velocity = |t| at(&s, t).map(|(_, g)| (g.linear, g.angular));
+        assert_eq!(velocity(4.9), Some((0.3, 0.0)));
+        assert_eq!(velocity(6.0), Some((0.0, 0.5)));
+        let (i, scan) = at(&s, 7.1).unwrap();
+        assert_eq!((i, scan.scan_here, scan.duration), (2, true, 3.0));
+        assert_eq!(at(&s, 10.5).unwrap().0, 3);
+        assert_eq!(at(&s, 11.1), None);
+        assert!(parse("scan 2 3").is_err());
+        assert!(parse("scan soon").is_err());
         let e = parse("0.3 0 1s; fast 0 2s").unwrap_err();
         assert_eq!(e.segment, 2);
         assert!(e.to_string().contains("speed is not a number"), "{e}");

@@ -50,6 +50,8 @@ pub struct LinkStats {
     pub tiles: u64,
     /// Keyframes received.
     pub keyframes: u64,
+    /// Bytes of those keyframes on the wire.
+    pub keyframe_bytes: u64,
 }
 
 fn lane_name(lane: Lane) -> &'static str {
@@ -106,6 +108,7 @@ impl Mirror {
             }
             AgentMessage::Keyframe(k) => {
                 s.keyframes += 1;
+                s.keyframe_bytes += bytes as u64;
                 self.keyframes.insert(k.header.id, *k);
             }
             // The pixels stay; only where the camera was changes.
@@ -163,6 +166,8 @@ pub struct StatsReport {
     pub tiles_received: u64,
     /// Keyframes received.
     pub keyframes_received: u64,
+    /// Mean bytes per keyframe on the wire (`null` before any).
+    pub bytes_per_keyframe: Option<f64>,
     /// Whether the mirror's map equals the agent's as of its latest map round (`null` before).
     pub map_hash_equal: Option<bool>,
     /// Commands refused by the agent.
@@ -193,6 +198,8 @@ impl Mirror {
             bytes_per_s: s.bytes.iter().map(|(k, v)| (*k, *v as f64 / d)).collect(),
             tiles_received: s.tiles,
             keyframes_received: s.keyframes,
+            bytes_per_keyframe: (s.keyframes > 0)
+                .then(|| s.keyframe_bytes as f64 / s.keyframes as f64),
             map_hash_equal: self.map_equal(),
             commands_refused: self
                 .acks

@@ -171,12 +171,23 @@ impl MappingThread {
     pub fn start(config: FastSlamConfig) -> Self {
         let (to, inputs) = mpsc::sync_channel::<ToMapping>(QUEUE);
         let (out, from) = mpsc::channel();
+        // The particles are updated in parallel on all cores but one: the control loop and the
+        // link keep a core, so a filter update never delays a pose or a motor command.
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(cores.saturating_sub(1).max(1))
+            .thread_name(|i| format!("slam particles {i}"))
+            .build();
         let thread = std::thread::Builder::new()
             .name("slam".into())
             .spawn(move || {
                 let mut mapper = Mapper::new(config);
                 for input in inputs {
-                    if let Some(estimate) = mapper.take(input)
+                    let estimate = match &pool {
+                        Ok(pool) => pool.install(|| mapper.take(input)),
+                        Err(_) => mapper.take(input),
+                    };
+                    if let Some(estimate) = estimate
                         && out.send(estimate).is_err()
                     {
                         return;
