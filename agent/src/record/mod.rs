@@ -241,7 +241,36 @@ impl Drop for Recorder {
     }
 }
 
-/// A recording as read back.
+/// What reading a recording found, besides its records.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Extent {
+    /// Records read.
+    pub records: usize,
+    /// Robot time of the first and last record (s).
+    pub span: Option<(f64, f64)>,
+    /// `None` if the file is whole; else what was wrong where reading stopped.
+    pub damage: Option<String>,
+}
+
+impl Extent {
+    /// A line for the operator: what was read and whether it is all.
+    pub fn summary(&self) -> String {
+        let span = match self.span {
+            Some((a, b)) => format!("{a:.1}–{b:.1} s"),
+            None => "nothing".into(),
+        };
+        match &self.damage {
+            None => format!("{} records, {span}, complete", self.records),
+            Some(why) => format!(
+                "{} records recovered, {span}; the recording was cut short ({why}): what followed \
+                 the last closed chunk is lost",
+                self.records
+            ),
+        }
+    }
+}
+
+/// A recording as read back whole.
 #[derive(Debug)]
 pub struct Recovered {
     /// Records with their robot time (s), in order.
@@ -253,24 +282,34 @@ pub struct Recovered {
 impl Recovered {
     /// A line for the operator: what was read and whether it is all.
     pub fn summary(&self) -> String {
-        let span = match (self.records.first(), self.records.last()) {
-            (Some(a), Some(b)) => format!("{:.1}–{:.1} s", a.0, b.0),
-            _ => "nothing".into(),
-        };
-        match &self.damage {
-            None => format!("{} records, {span}, complete", self.records.len()),
-            Some(why) => format!(
-                "{} records recovered, {span}; the recording was cut short ({why}): what followed \
-                 the last closed chunk is lost",
-                self.records.len()
-            ),
+        Extent {
+            records: self.records.len(),
+            span: self
+                .records
+                .first()
+                .zip(self.records.last())
+                .map(|(a, b)| (a.0, b.0)),
+            damage: self.damage.clone(),
         }
+        .summary()
     }
 }
 
-/// Reads a recording, recovering what a crash left: every message before the first damaged
-/// record. A message that decodes wrongly inside an intact chunk is an error.
+/// Reads a whole recording into memory (see [`for_each`]).
 pub fn read(path: &Path) -> Result<Recovered, RecordingError> {
+    let mut records = Vec::new();
+    let extent = for_each(path, |time, record| records.push((time, record)))?;
+    Ok(Recovered {
+        records,
+        damage: extent.damage,
+    })
+}
+
+/// Hands each record of a recording, in the order written, with its robot time (s), to `take`,
+/// one chunk decompressed at a time (an hour's recording is never decoded into memory at once).
+/// Recovers what a crash left: every message before the first damaged record. A message that
+/// decodes wrongly inside an intact chunk is an error.
+pub fn for_each(path: &Path, mut take: impl FnMut(f64, Record)) -> Result<Extent, RecordingError> {
     let bytes = std::fs::read(path).map_err(|e| RecordingError::File {
         path: path.to_path_buf(),
         reason: e.to_string(),
@@ -289,13 +328,12 @@ pub fn read(path: &Path) -> Result<Recovered, RecordingError> {
             reason: format!("not an MCAP recording: {e}"),
         }
     })?;
-    let mut records = Vec::new();
-    let mut damage = None;
+    let mut extent = Extent::default();
     for message in stream {
         let message = match message {
             Ok(m) => m,
             Err(e) => {
-                damage = Some(e.to_string());
+                extent.damage = Some(e.to_string());
                 break;
             }
         };
@@ -306,7 +344,10 @@ pub fn read(path: &Path) -> Result<Recovered, RecordingError> {
                 topic: message.channel.topic.clone(),
                 reason: e.to_string(),
             })?;
-        records.push((message.log_time as f64 * 1e-9, record));
+        let time = message.log_time as f64 * 1e-9;
+        extent.records += 1;
+        extent.span = Some((extent.span.map_or(time, |s| s.0), time));
+        take(time, record);
     }
-    Ok(Recovered { records, damage })
+    Ok(extent)
 }

@@ -116,7 +116,6 @@ struct Outputs {
 
 /// Replays `path` with `settings` (those the recording was made with).
 pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
-    let recovered = record::read(path)?;
     let mut tracker = Tracker::new(settings.tracker.clone());
     let mut mapper = Mapper::new(settings.fastslam.clone());
     let mut arbiter = Arbiter::new(settings.arbiter.clone());
@@ -135,11 +134,12 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
     let mut carried: Option<Pose2> = None;
     // The latest keyframe taken: its id, frame and camera on the robot, and the tracker then.
     let mut taken: Option<(u64, Box<RgbdFrame>, Pose3, Pose2)> = None;
-    for (_, r) in &recovered.records {
+    let extent = record::for_each(path, |_, r| {
+        let r = &r;
         let now = match r {
             Record::Session { control_period: p } => {
                 control_period = *p;
-                continue;
+                return;
             }
             Record::Link { time, event } => {
                 match event {
@@ -157,26 +157,26 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                     LinkEvent::Disconnected { station } => arbiter.disconnected(*station),
                     LinkEvent::Connected { .. } | LinkEvent::Resync { .. } => {}
                 }
-                continue;
+                return;
             }
             Record::Pose(p) => {
                 recorded.poses.push(*p);
-                continue;
+                return;
             }
             Record::Motors(t) => {
                 recorded.motors.push(*t);
-                continue;
+                return;
             }
             Record::Slam { index, pose } => {
                 recorded.slam.push((*index, *pose));
-                continue;
+                return;
             }
             Record::Map { index, hash } => {
                 recorded.maps.push((*index, *hash));
                 replayed
                     .maps
                     .push((*index, map_hashes.get(index).copied().unwrap_or(0)));
-                continue;
+                return;
             }
             Record::KeyframePlaced {
                 id,
@@ -195,7 +195,7 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                         replayed.keyframes.push((taken_id, k.header.camera_pose));
                     }
                 }
-                continue;
+                return;
             }
             Record::Keyframe {
                 id,
@@ -260,15 +260,15 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
             commanded = safe;
             replayed.motors.push(safe);
         }
-    }
+    })?;
     // A recording cut short may end between an input and its output.
-    if recovered.damage.is_some() {
+    if extent.damage.is_some() {
         replayed.poses.truncate(recorded.poses.len());
         replayed.motors.truncate(recorded.motors.len());
         replayed.slam.truncate(recorded.slam.len());
     }
     Ok(ReplayReport {
-        recording: recovered.summary(),
+        recording: extent.summary(),
         poses: Compared::of(&recorded.poses, &replayed.poses),
         motors: Compared::of(&recorded.motors, &replayed.motors),
         slam: Compared::of(&recorded.slam, &replayed.slam),
