@@ -151,6 +151,16 @@ fn gather(link: &StationLink, mirror: &mut Mirror, time: Duration) {
     }
 }
 
+/// An agent, and one station of its authorised identity connected as "operator" in teleop.
+fn agent_with_operator() -> (Identity, Agent, StationLink, Mirror) {
+    let station_id = Identity::generate("station").unwrap();
+    let agent = Agent::start(&[&station_id]);
+    let mut link = agent.connect(&station_id, "operator").unwrap();
+    let mut mirror = Mirror::default();
+    take_teleop(&mut link, &mut mirror);
+    (station_id, agent, link, mirror)
+}
+
 fn take_teleop(link: &mut StationLink, mirror: &mut Mirror) {
     link.send(CommandBody::TakeControl);
     link.send(CommandBody::SetMode(Mode::Teleop));
@@ -239,11 +249,7 @@ fn teleop_drives_the_robot_and_a_silent_link_stops_it_within_the_deadman() {
 
 #[test]
 fn a_closed_link_stops_the_robot_at_once() {
-    let station_id = Identity::generate("station").unwrap();
-    let agent = Agent::start(&[&station_id]);
-    let mut link = agent.connect(&station_id, "operator").unwrap();
-    let mut mirror = Mirror::default();
-    take_teleop(&mut link, &mut mirror);
+    let (_, agent, mut link, mut mirror) = agent_with_operator();
     drive(&mut link, &mut mirror, 0.3, 1.0);
     drop(link);
     std::thread::sleep(Duration::from_millis(600));
@@ -304,13 +310,37 @@ fn another_protocol_version_is_refused_with_a_message() {
     }
 }
 
+/// An agent with two stations connected: "operator" and "observer".
+struct Stations {
+    agent: Agent,
+    obs_id: Identity,
+    op: StationLink,
+    obs: StationLink,
+}
+
+fn two_stations() -> Stations {
+    let op_id = Identity::generate("a").unwrap();
+    let obs_id = Identity::generate("b").unwrap();
+    let agent = Agent::start(&[&op_id, &obs_id]);
+    let op = agent.connect(&op_id, "operator").unwrap();
+    let obs = agent.connect(&obs_id, "observer").unwrap();
+    Stations {
+        agent,
+        obs_id,
+        op,
+        obs,
+    }
+}
+
 #[test]
 fn two_stations_one_controls_the_other_observes() {
-    let a = Identity::generate("a").unwrap();
-    let b = Identity::generate("b").unwrap();
-    let agent = Agent::start(&[&a, &b]);
-    let mut op = agent.connect(&a, "operator").unwrap();
-    let mut obs = agent.connect(&b, "observer").unwrap();
+    let Stations {
+        // Kept to the end of the test: dropping it stops the robot.
+        agent: _agent,
+        obs_id: _,
+        mut op,
+        mut obs,
+    } = two_stations();
     let (mut m_op, mut m_obs) = (Mirror::default(), Mirror::default());
     take_teleop(&mut op, &mut m_op);
     let seq = obs.send(CommandBody::Teleop(Teleop {
@@ -337,11 +367,7 @@ fn two_stations_one_controls_the_other_observes() {
 
 #[test]
 fn a_station_that_reconnects_gets_only_what_changed_and_ends_with_the_agents_map() {
-    let station_id = Identity::generate("station").unwrap();
-    let agent = Agent::start(&[&station_id]);
-    let mut link = agent.connect(&station_id, "operator").unwrap();
-    let mut mirror = Mirror::default();
-    take_teleop(&mut link, &mut mirror);
+    let (station_id, agent, mut link, mut mirror) = agent_with_operator();
     drive(&mut link, &mut mirror, 0.3, 1.5);
     gather(&link, &mut mirror, Duration::from_millis(1200));
     assert_eq!(
@@ -382,11 +408,12 @@ fn a_station_that_reconnects_gets_only_what_changed_and_ends_with_the_agents_map
 
 #[test]
 fn landmarks_reach_every_station_and_an_edit_of_a_stale_revision_is_refused() {
-    let a = Identity::generate("a").unwrap();
-    let b = Identity::generate("b").unwrap();
-    let agent = Agent::start(&[&a, &b]);
-    let mut op = agent.connect(&a, "operator").unwrap();
-    let mut obs = agent.connect(&b, "observer").unwrap();
+    let Stations {
+        agent,
+        obs_id: b,
+        mut op,
+        mut obs,
+    } = two_stations();
     let (mut m_op, mut m_obs) = (Mirror::default(), Mirror::default());
     op.send(CommandBody::MarkLandmark(LandmarkMark {
         kind: LandmarkKind::Victim,
@@ -446,11 +473,7 @@ fn landmarks_reach_every_station_and_an_edit_of_a_stale_revision_is_refused() {
 
 #[test]
 fn scan_here_stops_the_robot_and_sends_a_keyframe_placed_by_its_pose() {
-    let station_id = Identity::generate("station").unwrap();
-    let mut agent = Agent::start(&[&station_id]);
-    let mut link = agent.connect(&station_id, "operator").unwrap();
-    let mut mirror = Mirror::default();
-    take_teleop(&mut link, &mut mirror);
+    let (station_id, mut agent, mut link, mut mirror) = agent_with_operator();
     drive(&mut link, &mut mirror, 0.3, 1.0);
     let seq = link.send(CommandBody::ScanHere);
     // Teleop goes on being sent: the scan must hold the robot anyway.
