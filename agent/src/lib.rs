@@ -3,6 +3,7 @@
 
 pub mod control;
 pub mod eval;
+pub mod explore;
 pub mod geom;
 pub mod link;
 pub mod record;

@@ -1,0 +1,7 @@
+//! Autonomous exploration (ALGORITHMS §4–5): the Voronoi grid that says where the robot may go
+//! and which lines it follows, and the strategies that drive on it.
+
+pub mod astar;
+pub mod distance;
+pub mod follower;
+pub mod voronoi;

@@ -1,0 +1,524 @@
+//! The Voronoi grid (ALGORITHMS §4): where the robot may go and the lines it follows.
+//!
+//! Phase one finds the walls (occupied cells) and the forbidden region around them: cells
+//! closer to a wall than the robot's radius plus a margin (the robot's centre may not enter them:
+//! it would touch). Phase two expands up to a safety margin beyond that, and finds the skeleton:
+//! cells equidistant from two different walls (the generalised Voronoi diagram), plus the
+//! "horizon" at the margin's limit in open areas, so that there the robot follows the wall at a
+//! fixed clearance rather than heading for a far-away medial axis.
+//!
+//! Two wall cells closer together than the robot's width (twice the forbidden radius) count as
+//! one wall: a gap too narrow for the robot separates nothing and makes no skeleton. The test is
+//! made pairwise, on the two nearest wall cells of neighbouring cells (as Lau et al. test
+//! adjacency rather than wall identities), which also finds the mid-line of a dead end formed by
+//! a single U-shaped wall.
+//!
+//! Distances come from a [`DistanceMap`], updated incrementally when cells change; only the cells
+//! whose nearest wall changed, and their neighbours, are classified again.
+
+use super::distance::{DistanceMap, FAR};
+use crate::slam::grid::{Cell, OccupancyGrid};
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+/// The Voronoi grid's parameters (`[voronoi]`).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct VoronoiConfig {
+    /// Radius around a wall the robot's centre may not enter (m): its footprint radius (0.30 m
+    /// for the simulated robot) plus a margin for the map's and the pose's errors.
+    pub restricted: f64,
+    /// Radius of the partially restricted zone (m, at least `restricted`): the planner avoids
+    /// it, but a robot already inside may drive out.
+    pub partial: f64,
+    /// Safety margin expanded beyond the partial zone (m); the horizon lies at its end.
+    pub expand: f64,
+    /// A cell is a wall above this log-odds (0: as likely occupied as not).
+    pub wall_log_odds: f32,
+    /// A cell has been seen if its log-odds is farther than this from 0.
+    pub known_log_odds: f32,
+}
+
+impl Default for VoronoiConfig {
+    fn default() -> Self {
+        Self {
+            restricted: 0.35,
+            partial: 0.35,
+            expand: 0.5,
+            wall_log_odds: 0.5,
+            known_log_odds: 0.1,
+        }
+    }
+}
+
+/// What a cell is to the robot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Status {
+    /// Occupied.
+    Wall,
+    /// The robot's centre may not be here: it would touch a wall.
+    Restricted,
+    /// Close to a wall: avoided by plans.
+    PartiallyRestricted,
+    /// Within the safety margin.
+    Expansion,
+    /// Farther from any wall than the margin.
+    Vacant,
+}
+
+/// Thresholds in cells.
+#[derive(Clone, Copy, Debug)]
+struct Limits {
+    restricted: f64,
+    partial: f64,
+    expand: f64,
+    /// Squared distance (cells²) above which two wall cells belong to different walls.
+    separation: i64,
+}
+
+/// The Voronoi grid of a rectangular window of the map.
+#[derive(Clone, Debug)]
+pub struct VoronoiGrid {
+    config: VoronoiConfig,
+    resolution: f64,
+    /// The map cell of window cell (0, 0).
+    origin: Cell,
+    limits: Limits,
+    distance: DistanceMap,
+    status: Vec<Status>,
+    skeleton: Vec<bool>,
+    known: Vec<bool>,
+}
+
+impl VoronoiGrid {
+    /// An empty grid (no walls, nothing known) over `width` × `height` cells of side
+    /// `resolution`, its cell (0, 0) being map cell `origin`.
+    pub fn new(
+        config: VoronoiConfig,
+        resolution: f64,
+        origin: Cell,
+        width: usize,
+        height: usize,
+    ) -> Self {
+        // Within a rounding error of a whole number of cells is that number (0.35 / 0.05).
+        let cells = |m: f64| (m / resolution - 1e-9).ceil();
+        let restricted = cells(config.restricted);
+        let partial = cells(config.partial).max(restricted);
+        let expand = (config.expand / resolution).round() + partial;
+        let connection = 2.0 * restricted;
+        let limits = Limits {
+            restricted,
+            partial,
+            expand,
+            separation: (connection * connection) as i64,
+        };
+        let n = width * height;
+        Self {
+            config,
+            resolution,
+            origin,
+            limits,
+            // The horizon is a cell beyond the margin; one more so its test has neighbours.
+            distance: DistanceMap::new(width, height, expand + 3.0),
+            status: vec![Status::Vacant; n],
+            skeleton: vec![false; n],
+            known: vec![false; n],
+        }
+    }
+
+    /// The grid of the whole of `map` (its known extent, plus a margin).
+    pub fn of_map(config: VoronoiConfig, map: &OccupancyGrid) -> Self {
+        let margin = 2;
+        let (lo, hi) = map.cell_bounds().unwrap_or(((0, 0), (0, 0)));
+        let origin = (lo.0 - margin, lo.1 - margin);
+        let width = (hi.0 - lo.0 + 1 + 2 * margin) as usize;
+        let height = (hi.1 - lo.1 + 1 + 2 * margin) as usize;
+        let mut grid = Self::new(config, map.resolution(), origin, width, height);
+        grid.update(map, &[]);
+        grid
+    }
+
+    /// The grid of the square of side `side` (m) centred on `centre`, from `map` and `extra`
+    /// obstacle points (the latest scan's returns: people walking past are walls too).
+    pub fn around(
+        config: VoronoiConfig,
+        map: &OccupancyGrid,
+        centre: DVec2,
+        side: f64,
+        extra: &[DVec2],
+    ) -> Self {
+        let cells = (side / map.resolution()).ceil() as i32;
+        let c = map.cell_of(centre);
+        let origin = (c.0 - cells / 2, c.1 - cells / 2);
+        let mut grid = Self::new(
+            config,
+            map.resolution(),
+            origin,
+            cells as usize,
+            cells as usize,
+        );
+        grid.update(map, extra);
+        grid
+    }
+
+    /// Takes the walls of `map` within the window, and `extra` obstacle points, as they are now:
+    /// only the cells that changed are propagated and classified again.
+    pub fn update(&mut self, map: &OccupancyGrid, extra: &[DVec2]) {
+        let (w, h) = (self.width() as i32, self.height() as i32);
+        let mut wall = vec![false; self.status.len()];
+        for y in 0..h {
+            for x in 0..w {
+                let i = (x + y * w) as usize;
+                let l = map.log_odds((self.origin.0 + x, self.origin.1 + y));
+                wall[i] = l > self.config.wall_log_odds;
+                self.known[i] = l.abs() > self.config.known_log_odds;
+            }
+        }
+        for p in extra {
+            if let Some(i) = self.index(map.cell_of(*p)) {
+                wall[i as usize] = true;
+                self.known[i as usize] = true;
+            }
+        }
+        self.set_walls(&wall);
+    }
+
+    /// Takes the walls as a mask over the window (row-major), e.g. for tests and benchmarks.
+    pub fn set_walls(&mut self, wall: &[bool]) {
+        for (i, &is_wall) in wall.iter().enumerate() {
+            let i = i as u32;
+            match (is_wall, self.distance.is_occupied(i)) {
+                (true, false) => self.distance.occupy(i),
+                (false, true) => self.distance.clear(i),
+                _ => {}
+            }
+        }
+        self.distance.update();
+        let changed: Vec<u32> = self.distance.changed().to_vec();
+        let mut todo = Vec::with_capacity(changed.len() * 2);
+        let mut seen = vec![false; self.status.len()];
+        for c in changed {
+            let (x, y) = self.distance.coords(c);
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    if let Some(n) = self.distance.index(x + dx, y + dy)
+                        && !seen[n as usize]
+                    {
+                        seen[n as usize] = true;
+                        todo.push(n);
+                    }
+                }
+            }
+        }
+        for i in todo {
+            self.classify(i);
+        }
+    }
+
+    /// Marks every cell known (for worlds given as masks).
+    pub fn mark_all_known(&mut self) {
+        self.known.fill(true);
+    }
+
+    fn classify(&mut self, i: u32) {
+        let c = i as usize;
+        let l = self.limits;
+        let d = self.distance.distance(i);
+        self.status[c] = if self.distance.is_occupied(i) {
+            Status::Wall
+        } else if d <= l.restricted {
+            Status::Restricted
+        } else if d <= l.partial {
+            Status::PartiallyRestricted
+        } else if d <= l.expand {
+            Status::Expansion
+        } else {
+            Status::Vacant
+        };
+        self.skeleton[c] = match self.status[c] {
+            Status::Wall | Status::Restricted | Status::PartiallyRestricted => false,
+            // The horizon: a contour just beyond the margin.
+            Status::Vacant => d <= l.expand + 1.5,
+            Status::Expansion => self.between_two_walls(i),
+        };
+    }
+
+    /// Whether `i` lies where two walls are equally near: a 4-neighbour's nearest wall cell
+    /// belongs to another wall (is farther from `i`'s than the robot's width), and `i` is the
+    /// more stable of the two (Lau: the one the other's wall is relatively nearer to; both on a
+    /// tie), so the line is one or two cells wide.
+    fn between_two_walls(&self, i: u32) -> bool {
+        let Some(own) = self.distance.nearest(i) else {
+            return false;
+        };
+        let (x, y) = self.distance.coords(i);
+        let (ox, oy) = self.distance.coords(own);
+        let squared = |(ax, ay): (i32, i32), (bx, by): (i32, i32)| {
+            let (dx, dy) = (i64::from(ax - bx), i64::from(ay - by));
+            dx * dx + dy * dy
+        };
+        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+            let Some(n) = self.distance.index(x + dx, y + dy) else {
+                continue;
+            };
+            let Some(theirs) = self.distance.nearest(n) else {
+                continue;
+            };
+            let t = self.distance.coords(theirs);
+            if squared((ox, oy), t) <= self.limits.separation {
+                continue;
+            }
+            let mine = i64::from(self.distance.squared(i));
+            let their_d = i64::from(self.distance.squared(n));
+            if mine == i64::from(FAR) || their_d == i64::from(FAR) {
+                continue;
+            }
+            let stability_here = squared((x, y), t) - mine;
+            let stability_there = squared((x + dx, y + dy), (ox, oy)) - their_d;
+            if stability_here >= 0 && stability_here <= stability_there {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Width (cells).
+    pub fn width(&self) -> usize {
+        self.distance.width()
+    }
+
+    /// Height (cells).
+    pub fn height(&self) -> usize {
+        self.distance.height()
+    }
+
+    /// Cell side (m).
+    pub fn resolution(&self) -> f64 {
+        self.resolution
+    }
+
+    /// The map cell of the window's cell (0, 0).
+    pub fn origin(&self) -> Cell {
+        self.origin
+    }
+
+    /// The window index of map cell `c`, if inside.
+    pub fn index(&self, c: Cell) -> Option<u32> {
+        self.distance
+            .index(c.0 - self.origin.0, c.1 - self.origin.1)
+    }
+
+    /// The map cell of window index `i`.
+    pub fn cell(&self, i: u32) -> Cell {
+        let (x, y) = self.distance.coords(i);
+        (x + self.origin.0, y + self.origin.1)
+    }
+
+    /// The map cell containing `p`.
+    pub fn cell_of(&self, p: DVec2) -> Cell {
+        (
+            (p.x / self.resolution).floor() as i32,
+            (p.y / self.resolution).floor() as i32,
+        )
+    }
+
+    /// The centre of map cell `c` (m).
+    pub fn center_of(&self, c: Cell) -> DVec2 {
+        DVec2::new(
+            (f64::from(c.0) + 0.5) * self.resolution,
+            (f64::from(c.1) + 0.5) * self.resolution,
+        )
+    }
+
+    /// What map cell `c` is; outside the window, as far from walls as can be.
+    pub fn status(&self, c: Cell) -> Status {
+        self.index(c)
+            .map_or(Status::Vacant, |i| self.status[i as usize])
+    }
+
+    /// Whether map cell `c` is on the skeleton.
+    pub fn is_skeleton(&self, c: Cell) -> bool {
+        self.index(c).is_some_and(|i| self.skeleton[i as usize])
+    }
+
+    /// Whether map cell `c` has been seen.
+    pub fn is_known(&self, c: Cell) -> bool {
+        self.index(c).is_some_and(|i| self.known[i as usize])
+    }
+
+    /// Whether the robot's centre may be at map cell `c` (not a wall, not restricted).
+    pub fn is_allowed(&self, c: Cell) -> bool {
+        !matches!(self.status(c), Status::Wall | Status::Restricted)
+    }
+
+    /// Distance from map cell `c` to the nearest wall (m), infinite beyond the margin.
+    pub fn clearance(&self, c: Cell) -> f64 {
+        self.index(c).map_or(f64::INFINITY, |i| {
+            self.distance.distance(i) * self.resolution
+        })
+    }
+
+    /// The nearest wall cell of map cell `c`, within the margin.
+    pub fn nearest_wall(&self, c: Cell) -> Option<Cell> {
+        self.index(c)
+            .and_then(|i| self.distance.nearest(i))
+            .map(|n| self.cell(n))
+    }
+
+    /// The margin's end from walls (m): beyond it, cells are vacant.
+    pub fn expansion_limit(&self) -> f64 {
+        self.limits.expand * self.resolution
+    }
+
+    /// The forbidden radius (m).
+    pub fn restricted_radius(&self) -> f64 {
+        self.limits.restricted * self.resolution
+    }
+
+    /// Skeleton cells, as map cells.
+    pub fn skeleton_cells(&self) -> impl Iterator<Item = Cell> + '_ {
+        self.skeleton
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| **s)
+            .map(|(i, _)| self.cell(i as u32))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A grid from rows of text: `#` wall, `.` free; row 0 at the top is the highest y.
+    fn grid_of(rows: &[&str]) -> VoronoiGrid {
+        let height = rows.len();
+        let width = rows[0].len();
+        let mut wall = vec![false; width * height];
+        for (r, row) in rows.iter().enumerate() {
+            let y = height - 1 - r;
+            for (x, ch) in row.chars().enumerate() {
+                wall[x + y * width] = ch == '#';
+            }
+        }
+        let mut g = VoronoiGrid::new(VoronoiConfig::default(), 0.05, (0, 0), width, height);
+        g.set_walls(&wall);
+        g.mark_all_known();
+        g
+    }
+
+    /// A corridor `inner` cells wide between two walls, `length` cells long.
+    fn corridor(inner: usize, length: usize) -> VoronoiGrid {
+        let wall = "#".repeat(length);
+        let free = ".".repeat(length);
+        let mut rows = vec![free.as_str(); 4];
+        rows.push(wall.as_str());
+        rows.extend(std::iter::repeat_n(free.as_str(), inner));
+        rows.push(wall.as_str());
+        rows.extend(std::iter::repeat_n(free.as_str(), 4));
+        grid_of(&rows)
+    }
+
+    #[test]
+    fn a_corridors_skeleton_is_its_mid_line() {
+        // 1.2 m between the walls (rows 4 and 29 from the bottom: 24 free cells).
+        let g = corridor(24, 120);
+        let (low, high) = (4, 29);
+        let mid = f64::from(low + high) / 2.0;
+        for x in 20..100 {
+            let on: Vec<i32> = (low + 1..high).filter(|&y| g.is_skeleton((x, y))).collect();
+            assert!(!on.is_empty() && on.len() <= 2, "column {x}: {on:?}");
+            for y in on {
+                assert!(
+                    (f64::from(y) - mid).abs() <= 1.0,
+                    "column {x}: skeleton at {y}"
+                );
+            }
+            // The forbidden band is the robot's radius plus the margin from each wall.
+            assert_eq!(g.status((x, low + 7)), Status::Restricted);
+            assert_eq!(g.status((x, low + 8)), Status::Expansion);
+        }
+    }
+
+    #[test]
+    fn a_gap_narrower_than_the_robot_makes_no_skeleton_through_it() {
+        // A wall across a wide room with a 0.5 m gap (10 cells): the robot (0.7 m across with
+        // its margin) cannot pass, so no skeleton line crosses the wall there.
+        let width = 120;
+        let height = 80;
+        let mut wall = vec![false; width * height];
+        for x in 0..width {
+            if !(55..65).contains(&x) {
+                wall[x + 40 * width] = true;
+            }
+        }
+        let mut g = VoronoiGrid::new(VoronoiConfig::default(), 0.05, (0, 0), width, height);
+        g.set_walls(&wall);
+        for y in 30..50 {
+            for x in 50..70 {
+                assert!(!g.is_skeleton((x, y)), "skeleton at {x} {y}");
+            }
+        }
+        for x in 55..65 {
+            assert!(!g.is_allowed((x, 40)));
+        }
+        // A gap of 1.0 m (20 cells) lets the robot through, and the skeleton goes with it.
+        let mut wide = vec![false; width * height];
+        for x in 0..width {
+            if !(50..70).contains(&x) {
+                wide[x + 40 * width] = true;
+            }
+        }
+        g.set_walls(&wide);
+        assert!(
+            (35..46).all(|y| (57..63).any(|x| g.is_skeleton((x, y)))),
+            "no skeleton through the 1 m gap"
+        );
+        assert!(g.is_allowed((60, 40)));
+    }
+
+    #[test]
+    fn open_space_has_a_horizon_at_the_margin_from_a_lone_wall() {
+        let width = 100;
+        let mut wall = vec![false; width * width];
+        for x in 10..90 {
+            wall[x + 10 * width] = true;
+        }
+        let mut g = VoronoiGrid::new(VoronoiConfig::default(), 0.05, (0, 0), width, width);
+        g.set_walls(&wall);
+        let limit = (g.expansion_limit() / 0.05).round() as i32;
+        for x in 30..70 {
+            let on: Vec<i32> = (11..60).filter(|&y| g.is_skeleton((x, y))).collect();
+            assert!(!on.is_empty(), "column {x}");
+            assert!(
+                on.iter().all(|&y| (y - 10 - limit).abs() <= 2),
+                "column {x}: {on:?}, horizon expected at {}",
+                10 + limit
+            );
+        }
+    }
+
+    #[test]
+    fn an_incremental_update_gives_what_a_rebuild_gives() {
+        let mut g = corridor(24, 120);
+        let mut walls: Vec<bool> = (0..g.status.len())
+            .map(|i| g.distance.is_occupied(i as u32))
+            .collect();
+        // Someone stands in the corridor, then leaves.
+        for (x, y) in [(60, 17), (61, 17), (60, 18), (61, 18)] {
+            walls[x + y * 120] = true;
+        }
+        g.set_walls(&walls);
+        let mut fresh = VoronoiGrid::new(VoronoiConfig::default(), 0.05, (0, 0), 120, g.height());
+        fresh.set_walls(&walls);
+        assert_eq!(g.status, fresh.status);
+        assert_eq!(g.skeleton, fresh.skeleton);
+        assert!(!g.is_allowed((60, 22)));
+        for (x, y) in [(60, 17), (61, 17), (60, 18), (61, 18)] {
+            walls[x + y * 120] = false;
+        }
+        g.set_walls(&walls);
+        let again = corridor(24, 120);
+        assert_eq!(g.status, again.status);
+        assert_eq!(g.skeleton, again.skeleton);
+    }
+}
