@@ -70,6 +70,39 @@ enum Command {
         #[arg(long)]
         settings: Option<PathBuf>,
     },
+    /// Explore a simulated world autonomously, in lockstep (faster than real time), and report
+    /// how well it was covered.
+    Explore {
+        /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
+        #[arg(long, default_value = "arena")]
+        world: String,
+        /// left or right (wall following with loop escape), or frontier (the baseline).
+        #[arg(long, default_value = "left")]
+        strategy: agent::explore::explorer::Strategy,
+        /// Seed of the simulator's noise.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        /// Simulated seconds at most.
+        #[arg(long, default_value_t = 900.0)]
+        max_time: f64,
+        /// The pose the explorer uses: slam (tracker and FastSLAM) or truth.
+        #[arg(long, default_value = "slam")]
+        pose: agent::runtime::exploration::PoseSource,
+        /// Write the report here (JSON).
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Draw coverage against time here (PNG), and the map with the path beside it
+        /// (NAME-map.png).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Settings (TOML: [voronoi], [planner], [follower], [loops], [frontier], [drive],
+        /// [explore], [tracker], [fastslam], [safety], [run]).
+        #[arg(long)]
+        settings: Option<PathBuf>,
+        /// Robot and sensor configuration (TOML, as for `agent sim --config`).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Simulate the robot in a world and write its sensor logs with ground truth.
     Sim {
         /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
@@ -320,6 +353,25 @@ fn main() -> ExitCode {
             print!("{}", agent::sense::sim::SimConfig::default().to_toml());
             ExitCode::SUCCESS
         }
+        Command::Explore {
+            world,
+            strategy,
+            seed,
+            max_time,
+            pose,
+            report,
+            plot,
+            settings,
+            config,
+        } => match explore(
+            world, strategy, seed, max_time, pose, report, plot, settings, config,
+        ) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Sim {
             world,
             duration,
@@ -407,6 +459,78 @@ fn evaluate(
             "absolute error     {:.4} ± {:.4} m over {n} poses",
             ate.mean, ate.std
         )?;
+    }
+    Ok(())
+}
+
+/// `agent explore`: runs, prints the headline figures, writes the report and plots.
+#[allow(clippy::too_many_arguments)]
+fn explore(
+    world: String,
+    strategy: agent::explore::explorer::Strategy,
+    seed: u64,
+    max_time: f64,
+    pose: agent::runtime::exploration::PoseSource,
+    report: Option<PathBuf>,
+    plot: Option<PathBuf>,
+    settings: Option<PathBuf>,
+    config: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    use agent::runtime::exploration::{self, ExplorationOptions, ExplorationSettings};
+    let settings = match &settings {
+        Some(path) => ExplorationSettings::load(path)?,
+        None => ExplorationSettings::default(),
+    };
+    let run = exploration::run(&ExplorationOptions {
+        world,
+        strategy,
+        seed,
+        max_time,
+        pose,
+        sim_config: config,
+        settings,
+    })?;
+    let r = &run.report;
+    let time = |t: Option<f64>| t.map_or("not reached".to_string(), |t| format!("{t:.0} s"));
+    println!(
+        "{} {:?} seed {} ({} pose): coverage {:.1} % of {:.0} m² in {:.0} s (T90 {}, T99 {}), \
+         path {:.1} m, {} collisions, {} near misses, {} loop escapes, {} A* runs, {} keyframes{}; \
+         {:.1} s wall ({:.1}× real time)",
+        r.world,
+        r.strategy,
+        r.seed,
+        r.pose,
+        100.0 * r.coverage,
+        r.reachable_area_m2,
+        r.duration_s,
+        time(r.t90_s),
+        time(r.t99_s),
+        r.path_length_m,
+        r.collisions,
+        r.near_misses,
+        r.loop_escapes,
+        r.astar_runs,
+        r.keyframes,
+        if r.finished { ", finished" } else { "" },
+        r.wall_s,
+        r.duration_s / r.wall_s.max(1e-9)
+    );
+    if let Some(path) = &report {
+        let json = serde_json::to_string_pretty(r)?;
+        std::fs::write(path, json)
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    }
+    if let Some(path) = &plot {
+        exploration::coverage_plot(r)
+            .save(path)
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+        let stem = path
+            .file_stem()
+            .map_or("explore".into(), |s| s.to_string_lossy().to_string());
+        let map_path = path.with_file_name(format!("{stem}-map.png"));
+        agent::slam::picture::map_with_path(&run.map, &run.path)
+            .save(&map_path)
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", map_path.display()))?;
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! Trajectory accuracy: the relation metric of Kümmerle et al. (2009) used by the public SLAM
-//! benchmarks, and the absolute error against a simulator's ground truth.
+//! benchmarks, and the absolute error against a simulator's ground truth; exploration coverage.
 
+pub mod coverage;
 pub mod plot;
 
 use crate::geom::{Pose2, normalize_angle};

@@ -3,5 +3,10 @@
 
 pub mod astar;
 pub mod distance;
+pub mod drive;
+pub mod explorer;
 pub mod follower;
+pub mod frontier;
+pub mod loops;
+pub mod searched;
 pub mod voronoi;

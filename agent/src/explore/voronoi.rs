@@ -88,6 +88,8 @@ pub struct VoronoiGrid {
     status: Vec<Status>,
     skeleton: Vec<bool>,
     known: Vec<bool>,
+    /// Scratch: cells queued for classification.
+    pending: Vec<bool>,
 }
 
 impl VoronoiGrid {
@@ -123,6 +125,7 @@ impl VoronoiGrid {
             status: vec![Status::Vacant; n],
             skeleton: vec![false; n],
             known: vec![false; n],
+            pending: vec![false; n],
         }
     }
 
@@ -185,32 +188,46 @@ impl VoronoiGrid {
 
     /// Takes the walls as a mask over the window (row-major), e.g. for tests and benchmarks.
     pub fn set_walls(&mut self, wall: &[bool]) {
+        let (mut occupied, mut freed) = (Vec::new(), Vec::new());
         for (i, &is_wall) in wall.iter().enumerate() {
             let i = i as u32;
             match (is_wall, self.distance.is_occupied(i)) {
-                (true, false) => self.distance.occupy(i),
-                (false, true) => self.distance.clear(i),
+                (true, false) => occupied.push(i),
+                (false, true) => freed.push(i),
                 _ => {}
             }
+        }
+        self.apply(&occupied, &freed);
+    }
+
+    /// Cells (window indices) that became walls and cells that stopped being walls: the
+    /// distances around them are updated and the cells whose nearest wall changed classified
+    /// again. Cost grows with the cells that change, not with the window.
+    pub fn apply(&mut self, occupied: &[u32], freed: &[u32]) {
+        for &i in occupied {
+            self.distance.occupy(i);
+        }
+        for &i in freed {
+            self.distance.clear(i);
         }
         self.distance.update();
         let changed: Vec<u32> = self.distance.changed().to_vec();
         let mut todo = Vec::with_capacity(changed.len() * 2);
-        let mut seen = vec![false; self.status.len()];
         for c in changed {
             let (x, y) = self.distance.coords(c);
             for dy in -1..=1 {
                 for dx in -1..=1 {
                     if let Some(n) = self.distance.index(x + dx, y + dy)
-                        && !seen[n as usize]
+                        && !self.pending[n as usize]
                     {
-                        seen[n as usize] = true;
+                        self.pending[n as usize] = true;
                         todo.push(n);
                     }
                 }
             }
         }
         for i in todo {
+            self.pending[i as usize] = false;
             self.classify(i);
         }
     }

@@ -1,0 +1,791 @@
+//! The exploration strategies, as one state machine stepped at a fixed rate:
+//!
+//! - **Wall following** (left or right): follow the wall's skeleton section on the local Voronoi
+//!   grid; when the robot's path shows it is going round a loop, escape: first to a skeleton
+//!   section nearby that it has not followed, else by A* over the whole map's Voronoi grid to the
+//!   nearest unexplored area (frontier); on arrival, follow walls again.
+//! - **Frontier** (the baseline): always drive to the nearest frontier by the same planner.
+//!
+//! Both stop and scan (an RGB-D keyframe) every so many metres or seconds, and finish when no
+//! frontier can be reached. The local grid is built from the map and the latest scan, so people
+//! walking past are obstacles; it is updated incrementally while the robot stays near its centre.
+
+use super::astar::{self, Goal, Plan, PlannerConfig};
+use super::drive::{self, DriveConfig};
+use super::follower::{FollowError, FollowerConfig, Side, WallFollower};
+use super::frontier::{self, FrontierConfig};
+use super::loops::{LoopConfig, LoopDetector};
+use super::searched::Searched;
+use super::voronoi::{VoronoiConfig, VoronoiGrid};
+use crate::geom::Pose2;
+use crate::sense::Twist;
+use crate::slam::grid::{Cell, OccupancyGrid};
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
+use std::time::Instant;
+
+/// How the robot explores.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Strategy {
+    /// Follow the wall on the left, escaping loops.
+    Left,
+    /// Follow the wall on the right, escaping loops.
+    Right,
+    /// Drive to the nearest frontier (Yamauchi), the baseline.
+    Frontier,
+}
+
+impl std::str::FromStr for Strategy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "left" => Ok(Strategy::Left),
+            "right" => Ok(Strategy::Right),
+            "frontier" => Ok(Strategy::Frontier),
+            other => Err(format!(
+                "unknown strategy {other:?}: expected left, right or frontier"
+            )),
+        }
+    }
+}
+
+/// Every stage's parameters (`[explore]` and the sections beside it).
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExplorerConfig {
+    /// The Voronoi grid.
+    pub voronoi: VoronoiConfig,
+    /// The planner.
+    pub planner: PlannerConfig,
+    /// The wall follower.
+    pub follower: FollowerConfig,
+    /// Loop detection.
+    pub loops: LoopConfig,
+    /// Frontiers.
+    pub frontier: FrontierConfig,
+    /// The waypoint controller.
+    pub drive: DriveConfig,
+    /// The strategy's own settings.
+    pub explore: ExploreConfig,
+}
+
+/// The strategy's own settings (`[explore]`).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExploreConfig {
+    /// Side of the local grid around the robot (m).
+    pub local_side: f64,
+    /// The local grid is rebuilt when the robot is this far from its centre (m); else updated.
+    pub recentre_distance: f64,
+    /// Seconds between re-plans of a path over the whole map (the map changes as it is driven).
+    pub replan_period: f64,
+    /// Seconds between checks that some frontier is left (exploration ends when none is).
+    pub finished_check_period: f64,
+    /// A path's goal is reached within this distance (m).
+    pub arrive_distance: f64,
+    /// A goal not reached in this long is given up and avoided (s).
+    pub goal_timeout: f64,
+    /// How far a loop escape looks for a skeleton section not yet followed (m of path).
+    pub escape_search: f64,
+    /// A skeleton cell this near the path driven has been followed (m).
+    pub followed_radius: f64,
+    /// How far ahead along a path the waypoint is (m).
+    pub path_look_ahead: f64,
+    /// A new wall-following waypoint this far off the bearing of the one being driven to waits
+    /// until that one is reached (rad).
+    pub waypoint_switch_angle: f64,
+    /// Asked to drive but not moving for this long (s), the robot is stuck on something the
+    /// laser cannot see (a low box, a step): it marks an obstacle ahead and backs off.
+    pub stall_time: f64,
+    /// Where the unseen obstacle is marked: this far ahead of the robot's centre (m).
+    pub bump_distance: f64,
+    /// Backing off after a stall: for this long (s) ...
+    pub back_off_time: f64,
+    /// ... at this speed (m/s).
+    pub back_off_speed: f64,
+    /// A place counts as searched once it has been this near the robot, in its sight (m).
+    pub search_range: f64,
+    /// Following walls this long (s) without searching `min_new_area` more is going round in
+    /// circles too, even where the path never quite closes: escape as from a loop.
+    pub no_progress_time: f64,
+    /// The area that counts as progress (m²).
+    pub min_new_area: f64,
+    /// Stop and scan after this many metres driven (0: never).
+    pub scan_every_distance: f64,
+    /// Stop and scan after this many seconds (0: never).
+    pub scan_every_time: f64,
+}
+
+impl Default for ExploreConfig {
+    fn default() -> Self {
+        Self {
+            local_side: 8.0,
+            recentre_distance: 1.0,
+            replan_period: 2.0,
+            finished_check_period: 10.0,
+            arrive_distance: 0.4,
+            goal_timeout: 60.0,
+            escape_search: 6.0,
+            followed_radius: 0.8,
+            path_look_ahead: 1.0,
+            waypoint_switch_angle: 45f64.to_radians(),
+            stall_time: 3.0,
+            bump_distance: 0.4,
+            back_off_time: 1.5,
+            back_off_speed: 0.15,
+            search_range: 4.0,
+            no_progress_time: 30.0,
+            min_new_area: 1.0,
+            scan_every_distance: 8.0,
+            scan_every_time: 90.0,
+        }
+    }
+}
+
+/// What the explorer is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activity {
+    /// Following a wall.
+    FollowingWall,
+    /// Escaping a loop along a planned path.
+    Escaping,
+    /// Driving to a frontier along a planned path.
+    ToFrontier,
+    /// Nothing left to explore that can be reached.
+    Finished,
+}
+
+/// One step's output.
+#[derive(Clone, Debug)]
+pub struct Decision {
+    /// The velocity asked (the safety layer still limits it).
+    pub twist: Twist,
+    /// What it is doing.
+    pub activity: Activity,
+    /// Where it is heading (m).
+    pub waypoint: Option<DVec2>,
+    /// The path being followed, if any (m).
+    pub path: Vec<DVec2>,
+    /// Stop and take a keyframe now.
+    pub scan_here: bool,
+    /// Something to tell the operator.
+    pub event: Option<String>,
+}
+
+/// What the explorer did over a run, and what it cost.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ExplorerStats {
+    /// Loops detected and escaped.
+    pub loop_escapes: u64,
+    /// Escapes to a skeleton section nearby (no whole-map plan needed).
+    pub local_escapes: u64,
+    /// Plans over the whole map (A* and Dijkstra runs).
+    pub plans: u64,
+    /// Plans that found no way.
+    pub failed_plans: u64,
+    /// Goals given up.
+    pub goals_given_up: u64,
+    /// CPU seconds building and updating the local Voronoi grid.
+    pub local_grid_s: f64,
+    /// CPU seconds building whole-map Voronoi grids.
+    pub map_grid_s: f64,
+    /// CPU seconds planning.
+    pub planning_s: f64,
+    /// CPU seconds in the wall follower.
+    pub following_s: f64,
+}
+
+/// Why there is no goal to go to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum NoGoal {
+    /// Nothing is left unexplored.
+    NoneLeft,
+    /// Something is, but no way there was found from here.
+    Unreachable,
+}
+
+/// A path being followed.
+#[derive(Clone, Debug)]
+struct Route {
+    cells: Vec<Cell>,
+    /// Why: escaping a loop, or heading for a frontier.
+    activity: Activity,
+    started: f64,
+    planned: f64,
+}
+
+/// The explorer.
+pub struct Explorer {
+    config: ExplorerConfig,
+    strategy: Strategy,
+    follower: WallFollower,
+    loops: LoopDetector,
+    local: Option<(VoronoiGrid, DVec2)>,
+    route: Option<Route>,
+    /// Goals given up (m), avoided from then on.
+    given_up: Vec<DVec2>,
+    finished: bool,
+    finished_checked: f64,
+    /// The wall follower's waypoint being driven to.
+    held_waypoint: Option<DVec2>,
+    /// Obstacles the laser cannot see, found by getting stuck on them (m).
+    bumps: Vec<DVec2>,
+    /// When and where the robot last made progress while asked to drive.
+    progress: (f64, DVec2),
+    /// The last velocity asked.
+    last_asked: Twist,
+    /// Backing off after a stall until this time (s).
+    backing_off_until: f64,
+    /// Where the robot has searched.
+    searched: Option<Searched>,
+    /// When the searched area last grew by the minimum, and its size then (cells).
+    search_progress: (f64, usize),
+    last_scan: (f64, f64),
+    stats: ExplorerStats,
+}
+
+impl Explorer {
+    /// An explorer with `strategy`.
+    pub fn new(config: ExplorerConfig, strategy: Strategy) -> Self {
+        let side = match strategy {
+            Strategy::Right => Side::Right,
+            _ => Side::Left,
+        };
+        Self {
+            follower: WallFollower::new(config.follower.clone(), side),
+            loops: LoopDetector::new(config.loops.clone()),
+            config,
+            strategy,
+            local: None,
+            route: None,
+            given_up: Vec::new(),
+            finished: false,
+            held_waypoint: None,
+            bumps: Vec::new(),
+            progress: (0.0, DVec2::ZERO),
+            last_asked: Twist::ZERO,
+            backing_off_until: f64::NEG_INFINITY,
+            searched: None,
+            search_progress: (0.0, 0),
+            // The first check waits a period: at the start the map holds next to nothing.
+            finished_checked: 0.0,
+            last_scan: (0.0, 0.0),
+            stats: ExplorerStats::default(),
+        }
+    }
+
+    /// The strategy.
+    pub fn strategy(&self) -> Strategy {
+        self.strategy
+    }
+
+    /// Switches to another strategy (the operator's choice); a path under way is dropped.
+    pub fn set_strategy(&mut self, strategy: Strategy) {
+        self.strategy = strategy;
+        self.route = None;
+        self.finished = false;
+        match strategy {
+            Strategy::Left => self.follower.set_side(Side::Left),
+            Strategy::Right => self.follower.set_side(Side::Right),
+            Strategy::Frontier => {}
+        }
+    }
+
+    /// What it did so far.
+    pub fn stats(&self) -> &ExplorerStats {
+        &self.stats
+    }
+
+    /// The path driven (m of path).
+    pub fn path_length(&self) -> f64 {
+        self.loops.path_length()
+    }
+
+    /// The local Voronoi grid, as of the last step.
+    pub fn local_grid(&self) -> Option<&VoronoiGrid> {
+        self.local.as_ref().map(|(g, _)| g)
+    }
+
+    /// Obstacles found by getting stuck on them (m, map frame).
+    pub fn bumps(&self) -> &[DVec2] {
+        &self.bumps
+    }
+
+    /// One step at `time` with the robot at `pose` on `map`, `obstacles` the latest scan's
+    /// returns in the map frame.
+    pub fn step(
+        &mut self,
+        time: f64,
+        pose: Pose2,
+        map: &OccupancyGrid,
+        obstacles: &[DVec2],
+    ) -> Decision {
+        let decision = self.decide(time, pose, map, obstacles);
+        self.last_asked = decision.twist;
+        decision
+    }
+
+    /// Whether the robot has been asked to drive without moving: if so, the unseen obstacle is
+    /// marked and the robot backs off.
+    fn stalled(&mut self, time: f64, pose: Pose2) -> bool {
+        let here = pose.position();
+        let c = &self.config.explore;
+        if self.last_asked.linear.abs() < 0.05 || here.distance(self.progress.1) > 0.1 {
+            self.progress = (time, here);
+            return false;
+        }
+        if time - self.progress.0 < c.stall_time {
+            return false;
+        }
+        let ahead = if self.last_asked.linear > 0.0 {
+            1.0
+        } else {
+            -1.0
+        } * c.bump_distance;
+        // A short mark (the width of the robot's front): a longer one could close a doorway.
+        for k in -1..=1 {
+            self.bumps
+                .push(pose.transform_point(DVec2::new(ahead, 0.1 * f64::from(k))));
+        }
+        self.progress = (time, here);
+        self.backing_off_until = time + c.back_off_time;
+        self.held_waypoint = None;
+        self.route = None;
+        // The old local grid is rebuilt with the new obstacle.
+        self.local = None;
+        true
+    }
+
+    fn decide(
+        &mut self,
+        time: f64,
+        pose: Pose2,
+        map: &OccupancyGrid,
+        obstacles: &[DVec2],
+    ) -> Decision {
+        let here = pose.position();
+        let mut event = None;
+        if self.stalled(time, pose) {
+            event = Some(format!(
+                "stuck at ({:.2}, {:.2}) on something the laser cannot see: marked, backing off",
+                here.x, here.y
+            ));
+        }
+        self.searched
+            .get_or_insert_with(|| Searched::new(map.resolution()))
+            .look(here, obstacles, self.config.explore.search_range);
+        let mut seen: Vec<DVec2> = obstacles.to_vec();
+        seen.extend_from_slice(&self.bumps);
+        self.update_local(map, here, &seen);
+        if time < self.backing_off_until {
+            let twist = Twist {
+                linear: -self.config.explore.back_off_speed * self.last_asked.linear.signum(),
+                angular: 0.0,
+            };
+            return self.decision(twist, Activity::FollowingWall, None, false, event);
+        }
+        let looped = self.loops.update(time, pose);
+        let scan_here = self.scan_due(time);
+        if self.finished {
+            return self.decision(Twist::ZERO, Activity::Finished, None, scan_here, None);
+        }
+        if time - self.finished_checked >= self.config.explore.finished_check_period
+            && self.route.is_none()
+        {
+            self.finished_checked = time;
+            let grid = self.map_grid(map);
+            // Finished only when nothing is left: a frontier that cannot be reached from here
+            // now may be reachable once the map or the robot has moved.
+            if self.nearest_frontier(&grid, pose) == Err(NoGoal::NoneLeft) {
+                self.finished = true;
+                return self.decision(
+                    Twist::ZERO,
+                    Activity::Finished,
+                    None,
+                    scan_here,
+                    Some("exploration finished: no frontier left that can be reached".into()),
+                );
+            }
+        }
+        let stale = self.no_progress(time);
+        if self.strategy != Strategy::Frontier && self.route.is_none() {
+            let why = match (looped, stale) {
+                (Some(found), _) => Some(format!(
+                    "loop detected ({:.0} m round): escaping",
+                    found.length
+                )),
+                (None, true) => Some(format!(
+                    "nothing new searched in {:.0} s: escaping",
+                    self.config.explore.no_progress_time
+                )),
+                (None, false) => None,
+            };
+            if let Some(why) = why {
+                self.stats.loop_escapes += 1;
+                self.loops.reset();
+                self.search_progress = (time, self.searched.as_ref().map_or(0, Searched::count));
+                event = Some(why);
+                self.start_escape(time, pose, map);
+            }
+        }
+        if self.strategy == Strategy::Frontier && self.route.is_none() {
+            self.plan_to_frontier(time, pose, map, Activity::ToFrontier);
+            if self.route.is_none() {
+                return self.decision(Twist::ZERO, Activity::ToFrontier, None, scan_here, event);
+            }
+        }
+        if let Some(route) = self.route.clone() {
+            if let Some((twist, waypoint)) = self.follow_route(time, pose, map, &route) {
+                let activity = self.route.as_ref().map_or(route.activity, |r| r.activity);
+                let mut d = self.decision(twist, activity, Some(waypoint), scan_here, event);
+                d.path = self.route.as_ref().map_or_else(Vec::new, |r| {
+                    r.cells.iter().map(|c| self.grid_center(*c)).collect()
+                });
+                return d;
+            }
+            // Arrived or given up: back to the strategy's own behaviour.
+            if self.strategy == Strategy::Frontier {
+                return self.decision(Twist::ZERO, Activity::ToFrontier, None, scan_here, event);
+            }
+        }
+        let (twist, waypoint) = self.follow_wall(pose);
+        self.decision(twist, Activity::FollowingWall, waypoint, scan_here, event)
+    }
+
+    /// Whether the searched area has not grown by the minimum for the no-progress time.
+    fn no_progress(&mut self, time: f64) -> bool {
+        let c = &self.config.explore;
+        let count = self.searched.as_ref().map_or(0, Searched::count);
+        let cell_area = self
+            .local
+            .as_ref()
+            .map_or(0.0025, |(g, _)| g.resolution() * g.resolution());
+        if (count - self.search_progress.1.min(count)) as f64 * cell_area >= c.min_new_area
+            || self.route.is_some()
+        {
+            self.search_progress = (time, count);
+            return false;
+        }
+        time - self.search_progress.0 >= c.no_progress_time
+    }
+
+    fn decision(
+        &self,
+        twist: Twist,
+        activity: Activity,
+        waypoint: Option<DVec2>,
+        scan_here: bool,
+        event: Option<String>,
+    ) -> Decision {
+        Decision {
+            twist,
+            activity,
+            waypoint,
+            path: Vec::new(),
+            scan_here,
+            event,
+        }
+    }
+
+    fn grid_center(&self, c: Cell) -> DVec2 {
+        self.local
+            .as_ref()
+            .map_or(DVec2::ZERO, |(g, _)| g.center_of(c))
+    }
+
+    fn scan_due(&mut self, time: f64) -> bool {
+        let c = &self.config.explore;
+        let (at_path, at_time) = self.last_scan;
+        let path = self.loops.path_length();
+        let due = (c.scan_every_distance > 0.0 && path - at_path >= c.scan_every_distance)
+            || (c.scan_every_time > 0.0 && time - at_time >= c.scan_every_time);
+        if due {
+            self.last_scan = (path, time);
+        }
+        due
+    }
+
+    fn update_local(&mut self, map: &OccupancyGrid, here: DVec2, obstacles: &[DVec2]) {
+        let started = Instant::now();
+        let c = &self.config.explore;
+        match &mut self.local {
+            Some((grid, centre)) if centre.distance(here) < c.recentre_distance => {
+                grid.update(map, obstacles);
+            }
+            _ => {
+                let grid = VoronoiGrid::around(
+                    self.config.voronoi.clone(),
+                    map,
+                    here,
+                    c.local_side,
+                    obstacles,
+                );
+                self.local = Some((grid, here));
+            }
+        }
+        self.stats.local_grid_s += started.elapsed().as_secs_f64();
+    }
+
+    fn map_grid(&mut self, map: &OccupancyGrid) -> VoronoiGrid {
+        let started = Instant::now();
+        let mut grid = VoronoiGrid::of_map(self.config.voronoi.clone(), map);
+        if !self.bumps.is_empty() {
+            grid.update(map, &self.bumps);
+        }
+        self.stats.map_grid_s += started.elapsed().as_secs_f64();
+        grid
+    }
+
+    fn follow_wall(&mut self, pose: Pose2) -> (Twist, Option<DVec2>) {
+        let started = Instant::now();
+        let Some((grid, _)) = &self.local else {
+            return (Twist::ZERO, None);
+        };
+        let result = self.follower.target(grid, pose);
+        self.stats.following_s += started.elapsed().as_secs_f64();
+        let drive = &self.config.drive;
+        match result {
+            Ok(target) => {
+                let waypoint = hold_waypoint(
+                    &mut self.held_waypoint,
+                    &self.config.explore,
+                    grid,
+                    pose,
+                    target.waypoint,
+                );
+                (drive::towards(drive, pose, waypoint), Some(waypoint))
+            }
+            // No wall near: go straight until one is (the safety layer slows it near one).
+            Err(FollowError::NoWall) => {
+                let ahead = pose.transform_point(DVec2::new(1.0, 0.0));
+                (drive::towards(drive, pose, ahead), Some(ahead))
+            }
+            // A wall but no line beside it (a tight spot): turn away from the wall to find one.
+            Err(FollowError::NoSkeleton | FollowError::ClosedLoop) => (
+                Twist {
+                    linear: 0.0,
+                    angular: -self.follower.side().sign() * drive.max_angular * 0.5,
+                },
+                None,
+            ),
+        }
+    }
+
+    /// A loop was found: to an unfollowed skeleton section nearby, else to the nearest frontier.
+    fn start_escape(&mut self, time: f64, pose: Pose2, map: &OccupancyGrid) {
+        let started = Instant::now();
+        let local = self.local.as_ref().map(|(g, _)| g);
+        let here = pose.position();
+        let local_plan = local.and_then(|grid| {
+            let loops = &self.loops;
+            let searched = self.searched.as_ref();
+            let radius = self.config.explore.followed_radius;
+            let reach = self.config.explore.escape_search;
+            let unfollowed = |c: Cell| {
+                let p = grid.center_of(c);
+                grid.is_skeleton(c)
+                    && p.distance(here) > radius
+                    && p.distance(here) < reach
+                    && !loops.passed_near(p, radius)
+                    && searched.is_none_or(|s| !s.contains(c))
+            };
+            astar::plan(
+                grid,
+                &self.config.planner,
+                grid.cell_of(here),
+                Goal::Nearest(&unfollowed),
+            )
+            .ok()
+        });
+        self.stats.planning_s += started.elapsed().as_secs_f64();
+        if let Some(plan) = local_plan {
+            self.stats.local_escapes += 1;
+            self.route = Some(Route {
+                cells: plan.cells,
+                activity: Activity::Escaping,
+                started: time,
+                planned: time,
+            });
+            return;
+        }
+        self.plan_to_frontier(time, pose, map, Activity::Escaping);
+        if self.route.is_none() {
+            // Nowhere to escape to: follow the other wall instead, which leaves the loop.
+            let other = self.follower.side().other();
+            self.follower.set_side(other);
+            self.held_waypoint = None;
+        }
+    }
+
+    fn nearest_frontier(&mut self, grid: &VoronoiGrid, pose: Pose2) -> Result<Plan, NoGoal> {
+        let started = Instant::now();
+        let regions = frontier::frontiers(grid, &self.config.frontier, self.searched.as_ref());
+        let given_up = &self.given_up;
+        let radius = self.config.explore.arrive_distance.max(1.0);
+        let cells: HashSet<Cell> = regions
+            .iter()
+            .flat_map(|r| r.cells.iter().copied())
+            .filter(|c| {
+                let p = grid.center_of(*c);
+                !given_up.iter().any(|g| g.distance(p) < radius)
+            })
+            .collect();
+        if cells.is_empty() {
+            self.stats.planning_s += started.elapsed().as_secs_f64();
+            return Err(NoGoal::NoneLeft);
+        }
+        let is_goal = |c: Cell| cells.contains(&c);
+        let result = astar::plan(
+            grid,
+            &self.config.planner,
+            grid.cell_of(pose.position()),
+            Goal::Nearest(&is_goal),
+        );
+        self.stats.plans += 1;
+        self.stats.planning_s += started.elapsed().as_secs_f64();
+        result.map_err(|_| {
+            self.stats.failed_plans += 1;
+            NoGoal::Unreachable
+        })
+    }
+
+    fn plan_to_frontier(
+        &mut self,
+        time: f64,
+        pose: Pose2,
+        map: &OccupancyGrid,
+        activity: Activity,
+    ) {
+        let grid = self.map_grid(map);
+        self.route = self.nearest_frontier(&grid, pose).ok().map(|plan| Route {
+            cells: plan.cells,
+            activity,
+            started: time,
+            planned: time,
+        });
+    }
+
+    /// Drives along the route; `None` once it is over (arrived, or given up).
+    fn follow_route(
+        &mut self,
+        time: f64,
+        pose: Pose2,
+        map: &OccupancyGrid,
+        route: &Route,
+    ) -> Option<(Twist, DVec2)> {
+        let here = pose.position();
+        let goal_cell = *route.cells.last()?;
+        let goal = self.grid_center(goal_cell);
+        let c = self.config.explore.clone();
+        if goal.distance(here) <= c.arrive_distance {
+            self.route = None;
+            return None;
+        }
+        if time - route.started > c.goal_timeout {
+            self.stats.goals_given_up += 1;
+            self.given_up.push(goal);
+            self.route = None;
+            return None;
+        }
+        // Frontier paths are planned again as the map grows: the frontier moves as it is seen.
+        if route.activity != Activity::FollowingWall
+            && time - route.planned >= c.replan_period
+            && route.cells.len() > 1
+        {
+            let grid = self.map_grid(map);
+            let still_frontier =
+                frontier::frontiers(&grid, &self.config.frontier, self.searched.as_ref())
+                    .iter()
+                    .any(|r| r.cells.contains(&goal_cell));
+            if !still_frontier {
+                let activity = route.activity;
+                if self.strategy == Strategy::Frontier {
+                    self.route = self.nearest_frontier(&grid, pose).ok().map(|plan| Route {
+                        cells: plan.cells,
+                        activity,
+                        started: time,
+                        planned: time,
+                    });
+                } else {
+                    // The unexplored place it was going to is seen: back to following walls.
+                    self.route = None;
+                    return None;
+                }
+            } else {
+                let start = Instant::now();
+                let replanned = astar::plan(
+                    &grid,
+                    &self.config.planner,
+                    grid.cell_of(here),
+                    Goal::Cell(goal_cell),
+                );
+                self.stats.plans += 1;
+                self.stats.planning_s += start.elapsed().as_secs_f64();
+                match replanned {
+                    Ok(plan) => {
+                        if let Some(r) = self.route.as_mut() {
+                            r.cells = plan.cells;
+                            r.planned = time;
+                        }
+                    }
+                    Err(_) => {
+                        self.stats.failed_plans += 1;
+                        self.stats.goals_given_up += 1;
+                        self.given_up.push(goal);
+                        self.route = None;
+                        return None;
+                    }
+                }
+            }
+        }
+        let route = self.route.as_ref()?;
+        let (grid, _) = self.local.as_ref()?;
+        // The farthest cell of the path within the look-ahead that can be seen from here.
+        let nearest = route
+            .cells
+            .iter()
+            .enumerate()
+            .min_by(|a, b| {
+                let da = grid.center_of(*a.1).distance_squared(here);
+                let db = grid.center_of(*b.1).distance_squared(here);
+                da.total_cmp(&db)
+            })
+            .map_or(0, |(i, _)| i);
+        let mut waypoint = grid.center_of(route.cells[nearest]);
+        for cell in &route.cells[nearest..] {
+            let p = grid.center_of(*cell);
+            if p.distance(here) > c.path_look_ahead || !WallFollower::visible(grid, here, p) {
+                break;
+            }
+            waypoint = p;
+        }
+        Some((drive::towards(&self.config.drive, pose, waypoint), waypoint))
+    }
+}
+
+/// The waypoint to drive to, given the follower's new one: at a junction of skeleton lines
+/// the trace may pick one branch, then the other, from one step to the next; a waypoint that
+/// turns the robot far from the one it is driving to waits until that one is reached (or lost
+/// from sight), so the robot does not swing on the spot between them.
+fn hold_waypoint(
+    held: &mut Option<DVec2>,
+    config: &ExploreConfig,
+    grid: &VoronoiGrid,
+    pose: Pose2,
+    new: DVec2,
+) -> DVec2 {
+    let here = pose.position();
+    let bearing = |p: DVec2| (p - here).y.atan2((p - here).x);
+    let keep = held.filter(|held| {
+        held.distance(here) > config.arrive_distance
+            && crate::geom::normalize_angle(bearing(*held) - bearing(new)).abs()
+                > config.waypoint_switch_angle
+            && WallFollower::visible(grid, here, *held)
+    });
+    let chosen = keep.unwrap_or(new);
+    *held = Some(chosen);
+    chosen
+}

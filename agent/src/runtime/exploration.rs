@@ -1,0 +1,455 @@
+//! `agent explore`: the closed loop in lockstep, faster than real time: the simulator's sensors,
+//! the tracker and FastSLAM (or the true pose), the explorer at a fixed rate, the safety layer
+//! between the explorer and the motors, stop-and-scan, and a report of how well the world was
+//! covered, measured against the simulator's truth.
+
+use super::live::ScanHere;
+use super::mapping::{Estimate, Mapper, ToMapping, TrackedScan};
+use crate::control::arbiter::ArbiterConfig;
+use crate::control::safety::{self, SafetyConfig, Surroundings};
+use crate::eval::coverage::Coverage;
+use crate::explore::explorer::{Activity, Explorer, ExplorerConfig, ExplorerStats, Strategy};
+use crate::geom::Pose2;
+use crate::sense::sim::world::load_world;
+use crate::sense::sim::{SimConfig, Simulator};
+use crate::sense::{LaserScan, SensorEvent, Twist};
+use crate::slam::fastslam::{FastSlamConfig, integrate_scan};
+use crate::slam::grid::{LogOdds, OccupancyGrid};
+use crate::track::{Tracker, TrackerConfig};
+use anyhow::{Context, Result};
+use glam::DVec2;
+use image::{Rgb, RgbImage};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Where the explorer's pose comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PoseSource {
+    /// Tracker and FastSLAM (the robot's own estimate).
+    Slam,
+    /// The simulator's truth (to judge exploration apart from localisation).
+    Truth,
+}
+
+impl std::str::FromStr for PoseSource {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "slam" => Ok(PoseSource::Slam),
+            "truth" => Ok(PoseSource::Truth),
+            other => Err(format!(
+                "unknown pose source {other:?}: expected slam or truth"
+            )),
+        }
+    }
+}
+
+/// Settings of a run (`--config`): the explorer's sections, `[tracker]`, `[fastslam]`,
+/// `[safety]` and `[run]`.
+#[derive(Clone, Debug, Default, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExplorationSettings {
+    /// The explorer.
+    #[serde(flatten)]
+    pub explorer: ExplorerConfig,
+    /// The tracker.
+    pub tracker: TrackerConfig,
+    /// FastSLAM.
+    pub fastslam: FastSlamConfig,
+    /// The safety layer.
+    pub safety: SafetyConfig,
+    /// The run itself.
+    pub run: RunConfig,
+}
+
+/// The run's own settings (`[run]`).
+#[derive(Clone, Debug, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Explorer steps per second.
+    pub rate: f64,
+    /// A surface within this range of the laser counts as seen (m): the range at which the
+    /// cameras make out a victim.
+    pub seen_range: f64,
+    /// A laser return nearer than this to the robot's edge is a near miss (m).
+    pub near_miss: f64,
+    /// Stop once this share of the reachable area is covered (above 1: run to the end).
+    pub stop_at_coverage: f64,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            rate: 10.0,
+            seen_range: 4.0,
+            near_miss: 0.05,
+            stop_at_coverage: 2.0,
+        }
+    }
+}
+
+impl ExplorationSettings {
+    /// Reads a settings file (TOML); errors name the file, line and key.
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let file = path.display().to_string();
+        let source = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the settings {file}"))?;
+        toml::from_str(&source)
+            .map_err(|e| crate::sense::sim::world::file_error(&file, &source, &e).into())
+    }
+}
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct ExplorationOptions {
+    /// World: built-in name, TOML or map_server YAML.
+    pub world: String,
+    /// The strategy.
+    pub strategy: Strategy,
+    /// Seed of the simulator's noise.
+    pub seed: u64,
+    /// Simulated seconds at most.
+    pub max_time: f64,
+    /// Pose source.
+    pub pose: PoseSource,
+    /// Simulator configuration.
+    pub sim_config: Option<PathBuf>,
+    /// Settings.
+    pub settings: ExplorationSettings,
+}
+
+/// CPU seconds per stage.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct StageSeconds {
+    /// The simulator.
+    pub simulator: f64,
+    /// Scan matching.
+    pub tracking: f64,
+    /// FastSLAM.
+    pub slam: f64,
+    /// The explorer, all of it.
+    pub explorer: f64,
+    /// Coverage bookkeeping (truth; not part of the robot).
+    pub evaluation: f64,
+}
+
+/// The report (`--report`).
+#[derive(Clone, Debug, Serialize)]
+pub struct ExplorationReport {
+    /// World.
+    pub world: String,
+    /// Strategy.
+    pub strategy: Strategy,
+    /// Seed.
+    pub seed: u64,
+    /// Pose source: "slam" or "truth".
+    pub pose: &'static str,
+    /// Share of the reachable area seen at the end (0–1).
+    pub coverage: f64,
+    /// Reachable free area of the world (m²).
+    pub reachable_area_m2: f64,
+    /// Seconds to 90 % coverage.
+    pub t90_s: Option<f64>,
+    /// Seconds to 99 % coverage.
+    pub t99_s: Option<f64>,
+    /// Simulated seconds run.
+    pub duration_s: f64,
+    /// Whether the explorer said it had finished.
+    pub finished: bool,
+    /// Distance truly driven (m).
+    pub path_length_m: f64,
+    /// Collisions with the world.
+    pub collisions: u64,
+    /// Times a laser return came within the near-miss distance of the robot's edge.
+    pub near_misses: u64,
+    /// Victims seen.
+    pub victims_found: usize,
+    /// Victims in the world.
+    pub victims_total: usize,
+    /// Loops detected and escaped.
+    pub loop_escapes: u64,
+    /// Whole-map plans run.
+    pub astar_runs: u64,
+    /// Keyframes taken by stop-and-scan.
+    pub keyframes: u64,
+    /// What the explorer did.
+    pub explorer: ExplorerStats,
+    /// CPU seconds per stage.
+    pub cpu_s: StageSeconds,
+    /// Wall seconds for the run.
+    pub wall_s: f64,
+    /// (time s, coverage) every few seconds.
+    pub coverage_over_time: Vec<(f64, f64)>,
+    /// Position error of the pose used at the end (m; 0 with the true pose).
+    pub final_pose_error_m: f64,
+}
+
+/// What a run leaves besides the report: the map and the path, for pictures.
+pub struct ExplorationRun {
+    /// The report.
+    pub report: ExplorationReport,
+    /// The robot's map (its frame: the start pose).
+    pub map: OccupancyGrid,
+    /// The pose used, every explorer step.
+    pub path: Vec<Pose2>,
+}
+
+fn scan_points(scan: &LaserScan, laser: Pose2) -> Vec<DVec2> {
+    (0..scan.ranges.len())
+        .filter(|&i| scan.is_valid(i))
+        .map(|i| {
+            let r = f64::from(scan.ranges[i]);
+            laser.transform_point(DVec2::from_angle(scan.bearing(i)) * r)
+        })
+        .collect()
+}
+
+/// Runs the closed loop.
+pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
+    let started = Instant::now();
+    let mut sim_config = match &options.sim_config {
+        Some(path) => SimConfig::load(path)?,
+        None => SimConfig::default(),
+    };
+    // The camera takes stop-and-scan frames only; victims come with the thermal stage.
+    sim_config.rgbd.enabled = false;
+    sim_config.thermal.enabled = false;
+    let world = load_world(&options.world, &sim_config.robot)?;
+    let victims_total = world.victims.len();
+    let start_truth = world.start;
+    let mut sim = Simulator::new(world, sim_config, options.seed);
+    let settings = &options.settings;
+    let mut coverage = Coverage::new(sim.reachable().clone(), settings.run.seen_range);
+    let mut tracker = Tracker::new(settings.tracker.clone());
+    let mut mapper = Mapper::new(settings.fastslam.clone());
+    let mut estimate: Option<Estimate> = None;
+    let mut truth_map = OccupancyGrid::new(settings.fastslam.resolution);
+    let log_odds = LogOdds::default();
+    let mut explorer = Explorer::new(settings.explorer.clone(), options.strategy);
+    let laser_position = sim.laser().config().position;
+    let mount = Pose2::new(laser_position[0], laser_position[1], 0.0);
+    let footprint = sim.config().robot.footprint_radius;
+    let mut surroundings = Surroundings::default();
+    let mut scan_here = ScanHere::default();
+    let arbiter = ArbiterConfig::default();
+    let mut cpu = StageSeconds::default();
+    let mut asked = Twist::ZERO;
+    let mut commanded = Twist::ZERO;
+    let mut next_step = 0.0;
+    let mut next_sample = 0.0;
+    let mut scans = 0usize;
+    let mut near = false;
+    let mut near_misses = 0;
+    let mut keyframes = 0;
+    let mut finished = false;
+    let mut path = Vec::new();
+    let mut distance = 0.0;
+    let mut last_truth: Option<Pose2> = None;
+    let mut last_points = Vec::new();
+    let mut pose_now = Pose2::default();
+    let start_time = sim.time();
+    // A line per explorer step on standard error, for looking into what it did.
+    let trace = std::env::var_os("AGENT_EXPLORE_TRACE").is_some();
+    let mut last_collisions = 0;
+    // Poses in the map frame: the start pose is its origin.
+    let to_map = |world_pose: Pose2| start_truth.inverse().compose(&world_pose);
+    loop {
+        let t = Instant::now();
+        let event = sim.next_event();
+        cpu.simulator += t.elapsed().as_secs_f64();
+        let now = event.sensor.time() - start_time;
+        if now >= options.max_time || finished {
+            break;
+        }
+        let truth = event.truth.robot.to_pose2();
+        if let Some(before) = last_truth {
+            distance += truth.position().distance(before.position());
+        }
+        last_truth = Some(truth);
+        match &event.sensor {
+            SensorEvent::Laser(scan) => {
+                let t = Instant::now();
+                // With the true pose the tracker is not needed.
+                let update = match options.pose {
+                    PoseSource::Slam => Some(tracker.track(scan, mount, None, None)),
+                    PoseSource::Truth => None,
+                };
+                cpu.tracking += t.elapsed().as_secs_f64();
+                surroundings = Surroundings::from_scan(scan, mount, settings.safety.min_range);
+                let nearest = surroundings.nearest().unwrap_or(f64::INFINITY);
+                let is_near = nearest < footprint + settings.run.near_miss;
+                if is_near && !near {
+                    near_misses += 1;
+                }
+                near = is_near;
+                let t = Instant::now();
+                match update {
+                    Some(update) => {
+                        if let Some(e) = mapper.take(ToMapping::Scan(Box::new(TrackedScan {
+                            index: scans,
+                            scan: scan.clone(),
+                            mount,
+                            increment: update.increment,
+                            tracker: update.pose,
+                        }))) {
+                            estimate = Some(e);
+                        }
+                        pose_now = estimate
+                            .as_ref()
+                            .map_or(update.pose, |e| e.pose_now(update.pose));
+                    }
+                    None => {
+                        pose_now = to_map(truth);
+                        integrate_scan(
+                            &mut truth_map,
+                            scan,
+                            pose_now.compose(&mount),
+                            settings.fastslam.max_range,
+                            &log_odds,
+                        );
+                    }
+                }
+                cpu.slam += t.elapsed().as_secs_f64();
+                scans += 1;
+                last_points = scan_points(scan, pose_now.compose(&mount));
+                if scans.is_multiple_of(4) {
+                    let t = Instant::now();
+                    coverage.see(scan, truth.compose(&mount), 2);
+                    cpu.evaluation += t.elapsed().as_secs_f64();
+                }
+            }
+            SensorEvent::Rgbd(_) if scan_here.waiting_for_frame() => {
+                keyframes += 1;
+                scan_here.done();
+            }
+            _ => {}
+        }
+        if now >= next_step {
+            next_step = now + 1.0 / settings.run.rate.max(0.1);
+            let map = match options.pose {
+                PoseSource::Slam => estimate.as_ref().map(|e| &e.map),
+                PoseSource::Truth => Some(&truth_map),
+            };
+            if let Some(map) = map {
+                let t = Instant::now();
+                let decision = explorer.step(now, pose_now, map, &last_points);
+                cpu.explorer += t.elapsed().as_secs_f64();
+                if trace {
+                    eprintln!(
+                        "{now:7.1} s  pose {:6.2} {:6.2} {:6.1}°  {:?}  asked {:.2} {:.2}  waypoint {:?}{}",
+                        pose_now.x,
+                        pose_now.y,
+                        pose_now.theta.to_degrees(),
+                        decision.activity,
+                        decision.twist.linear,
+                        decision.twist.angular,
+                        decision.waypoint.map(|w| (
+                            (w.x * 100.0).round() / 100.0,
+                            (w.y * 100.0).round() / 100.0
+                        )),
+                        decision
+                            .event
+                            .as_deref()
+                            .map_or(String::new(), |e| format!("  {e}"))
+                    );
+                }
+                asked = decision.twist;
+                path.push(pose_now);
+                if decision.scan_here {
+                    scan_here.asked(now, &settings.safety, &arbiter);
+                }
+                if decision.activity == Activity::Finished {
+                    finished = true;
+                }
+            }
+        }
+        let (safe, hold) = safety::limit(&settings.safety, &surroundings, asked, now);
+        let collisions = sim.robot().collisions();
+        if trace && collisions != last_collisions {
+            eprintln!(
+                "{now:7.1} s  COLLISION at {truth:?}, commanded {commanded:?}, hold {hold:?}"
+            );
+        }
+        last_collisions = collisions;
+        let (safe, _) = scan_here.hold(safe, hold);
+        if scan_here.frame_due(now) {
+            sim.request_rgbd();
+        }
+        if safe != commanded {
+            sim.set_command(safe);
+            commanded = safe;
+        }
+        if now >= next_sample {
+            next_sample = now + 5.0;
+            coverage.sample(now);
+            if coverage.fraction() >= settings.run.stop_at_coverage {
+                break;
+            }
+        }
+    }
+    let end = sim.time() - start_time;
+    coverage.sample(end);
+    let final_truth = last_truth.map_or(Pose2::default(), to_map);
+    let map = match options.pose {
+        PoseSource::Slam => estimate.map(|e| e.map).unwrap_or(truth_map),
+        PoseSource::Truth => truth_map,
+    };
+    let stats = explorer.stats().clone();
+    let report = ExplorationReport {
+        world: options.world.clone(),
+        strategy: options.strategy,
+        seed: options.seed,
+        pose: match options.pose {
+            PoseSource::Slam => "slam",
+            PoseSource::Truth => "truth",
+        },
+        coverage: coverage.fraction(),
+        reachable_area_m2: coverage.reachable_area(),
+        t90_s: coverage.time_to(0.9),
+        t99_s: coverage.time_to(0.99),
+        duration_s: end,
+        finished,
+        path_length_m: distance,
+        collisions: sim.robot().collisions(),
+        near_misses,
+        victims_found: 0,
+        victims_total,
+        loop_escapes: stats.loop_escapes,
+        astar_runs: stats.plans,
+        keyframes,
+        explorer: stats,
+        cpu_s: cpu,
+        wall_s: started.elapsed().as_secs_f64(),
+        coverage_over_time: coverage.samples.clone(),
+        final_pose_error_m: pose_now.position().distance(final_truth.position()),
+    };
+    Ok(ExplorationRun { report, map, path })
+}
+
+/// Coverage against time, 0–1 up, the run's length across.
+pub fn coverage_plot(report: &ExplorationReport) -> RgbImage {
+    let (w, h, margin) = (800u32, 300u32, 20u32);
+    let mut image = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
+    let span = report.duration_s.max(1.0);
+    let x = |t: f64| margin + ((t / span) * f64::from(w - 2 * margin)) as u32;
+    let y = |c: f64| h - margin - (c.clamp(0.0, 1.0) * f64::from(h - 2 * margin)) as u32;
+    for level in [0.9, 0.99] {
+        for px in margin..w - margin {
+            image.put_pixel(px, y(level), Rgb([200, 200, 200]));
+        }
+    }
+    for pair in report.coverage_over_time.windows(2) {
+        let (x0, x1) = (x(pair[0].0), x(pair[1].0).max(x(pair[0].0)));
+        for px in x0..=x1.min(w - 1) {
+            let f = if x1 > x0 {
+                f64::from(px - x0) / f64::from(x1 - x0)
+            } else {
+                0.0
+            };
+            let c = pair[0].1 + f * (pair[1].1 - pair[0].1);
+            image.put_pixel(px, y(c), Rgb([20, 60, 200]));
+        }
+    }
+    image
+}

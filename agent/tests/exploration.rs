@@ -1,0 +1,45 @@
+//! The explorer in the closed loop on the built-in maze (an island the corridor loops round),
+//! with the true pose so that exploration is judged apart from localisation: wall following
+//! detects going round the island and escapes, and both strategies cover the maze without a
+//! collision.
+
+use agent::explore::explorer::Strategy;
+use agent::runtime::exploration::{self, ExplorationOptions, ExplorationSettings, PoseSource};
+
+fn explore(strategy: Strategy) -> exploration::ExplorationReport {
+    exploration::run(&ExplorationOptions {
+        world: "maze".into(),
+        strategy,
+        seed: 7,
+        max_time: 600.0,
+        pose: PoseSource::Truth,
+        sim_config: None,
+        settings: ExplorationSettings::default(),
+    })
+    .expect("the maze runs")
+    .report
+}
+
+#[test]
+fn wall_following_escapes_the_island_loop_and_covers_the_maze() {
+    let r = explore(Strategy::Left);
+    println!(
+        "left: coverage {:.3}, T99 {:?} s, path {:.1} m, {} escapes, {} collisions",
+        r.coverage, r.t99_s, r.path_length_m, r.loop_escapes, r.collisions
+    );
+    assert!(r.loop_escapes >= 1, "{r:?}");
+    assert!(r.coverage >= 0.99, "coverage {}", r.coverage);
+    assert!(r.finished, "the explorer did not say it had finished");
+    assert_eq!(r.collisions, 0);
+}
+
+#[test]
+fn the_frontier_baseline_covers_the_maze() {
+    let r = explore(Strategy::Frontier);
+    println!(
+        "frontier: coverage {:.3}, T99 {:?} s, path {:.1} m, {} collisions",
+        r.coverage, r.t99_s, r.path_length_m, r.collisions
+    );
+    assert!(r.coverage >= 0.99, "coverage {}", r.coverage);
+    assert_eq!(r.collisions, 0);
+}
