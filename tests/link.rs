@@ -543,3 +543,54 @@ fn scan_here_stops_the_robot_and_sends_a_keyframe_placed_by_its_pose() {
         "{replay}"
     );
 }
+
+#[test]
+fn autonomy_explores_on_its_own_is_watched_and_goes_on_out_of_radio_range() {
+    let (_, mut agent, mut link, mut mirror) = agent_with_operator();
+    let seq = link.send(CommandBody::SetMode(Mode::Autonomy(
+        proto::messages::Strategy::WallFollowLeft,
+    )));
+    gather(&link, &mut mirror, Duration::from_secs(4));
+    let ack = mirror.acks.iter().find(|a| a.seq == seq).expect("answered");
+    assert_eq!(ack.result, AckResult::Done);
+    // The station watches: what autonomy does, its overlay.
+    let state = mirror.autonomy.as_ref().expect("autonomy state received");
+    assert!(!state.activity.is_empty());
+    let overlay = mirror
+        .local_grid
+        .as_ref()
+        .expect("the local Voronoi overlay");
+    assert!(!overlay.skeleton.is_empty());
+    let moved_by = |steps: &[ControlStep], from: f64| {
+        let mut d = 0.0;
+        for pair in steps.windows(2).filter(|p| p[0].time >= from) {
+            d += (pair[1].truth.x - pair[0].truth.x).hypot(pair[1].truth.y - pair[0].truth.y);
+        }
+        d
+    };
+    let steps = agent.steps();
+    assert!(moved_by(&steps, 0.0) > 0.5, "autonomy did not drive");
+    // No teleop was sent: once in autonomy, no deadman holds the robot.
+    let end = steps.last().unwrap().time;
+    assert!(
+        steps
+            .iter()
+            .filter(|s| s.time > end - 2.0)
+            .all(|s| s.hold != Some(Hold::Deadman))
+    );
+    // Out of radio range: autonomy goes on (the default), as the robots of the paper did.
+    drop(link);
+    let cut = agent.steps().last().unwrap().time;
+    std::thread::sleep(Duration::from_secs(3));
+    let after = agent.steps();
+    assert!(
+        moved_by(&after, cut + 0.5) > 0.3,
+        "autonomy stopped with the link"
+    );
+    assert!(after.iter().all(|s| s.hold != Some(Hold::EStop)));
+    agent.stop();
+    let replay =
+        agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
+    assert!(replay.identical(), "{replay}");
+    assert!(replay.motors.recorded > 10, "{replay}");
+}

@@ -95,8 +95,9 @@ enum Command {
         /// (NAME-map.png).
         #[arg(long)]
         plot: Option<PathBuf>,
-        /// Settings (TOML: [voronoi], [planner], [follower], [loops], [frontier], [drive],
-        /// [explore], [tracker], [fastslam], [safety], [run]).
+        /// Settings (TOML: [explorer.voronoi], [explorer.planner], [explorer.follower],
+        /// [explorer.loops], [explorer.frontier], [explorer.drive], [explorer.explore], [tracker],
+        /// [fastslam], [safety], [run]).
         #[arg(long)]
         settings: Option<PathBuf>,
         /// Robot and sensor configuration (TOML, as for `agent sim --config`).

@@ -56,6 +56,8 @@ pub enum AgentMessage {
     },
     /// What the robot is doing on its own.
     Autonomy(AutonomyState),
+    /// The Voronoi grid around the robot, for the overlay.
+    LocalGrid(LocalGrid),
     /// Who holds control, and whether the e-stop is latched.
     Control(ControlState),
     /// Something the operator should know about.
@@ -70,6 +72,7 @@ impl AgentMessage {
         match self {
             Self::Pose(_) | Self::Telemetry(_) => Lane::Datagram,
             Self::MapInfo(_) | Self::MapTile(_) | Self::Path(_) | Self::Plan(_) => Lane::Map,
+            Self::LocalGrid(_) => Lane::Map,
             Self::Planes(_) => Lane::Map,
             Self::Keyframe(_) | Self::KeyframePoses(_) => Lane::Keyframes,
             Self::Landmark(_) | Self::LandmarkRemoved { .. } => Lane::Landmarks,
@@ -366,12 +369,31 @@ pub enum LandmarkChange {
 /// What the autonomy is doing.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AutonomyState {
+    /// Robot time (s).
+    pub stamp: f64,
     /// The mode in force.
     pub mode: Mode,
     /// What it is doing, in words ("following the left wall", "escaping a loop").
     pub activity: String,
     /// Its goal, if any.
     pub goal: Option<Pose2>,
+    /// The waypoint it is driving to now (m, map frame).
+    pub waypoint: Option<[f64; 2]>,
+    /// The area searched so far: seen from within the search range (m²).
+    pub searched_area: f64,
+    /// Loops detected and escaped so far.
+    pub loop_escapes: u64,
+}
+
+/// The Voronoi grid around the robot, for the operator's overlay: its skeleton cells.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LocalGrid {
+    /// Robot time (s).
+    pub stamp: f64,
+    /// Cell side (m); cell (i, j) spans [i·r, (i+1)·r) × [j·r, (j+1)·r) in the map frame.
+    pub resolution: f64,
+    /// Skeleton cells (the lines the robot follows).
+    pub skeleton: Vec<[i32; 2]>,
 }
 
 /// Who holds control.

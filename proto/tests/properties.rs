@@ -9,8 +9,8 @@ use proto::keyframe::{Intrinsics, Keyframe, KeyframeHeader};
 use proto::messages::{
     Ack, AckResult, AgentMessage, AutonomyState, Command, CommandBody, ControlState, Event,
     Holdings, KeyframePoses, Landmark, LandmarkChange, LandmarkEdit, LandmarkKind, LandmarkMark,
-    MapInfo, Mode, PathUpdate, PlanUpdate, Plane, PlaneSet, PoseUpdate, Severity, StationMessage,
-    Telemetry, Teleop, VictimState,
+    LocalGrid, MapInfo, Mode, PathUpdate, PlanUpdate, Plane, PlaneSet, PoseUpdate, Severity,
+    StationMessage, Telemetry, Teleop, VictimState,
 };
 use proto::tiles::{MapTile, TILE_CELLS, TileKey};
 
@@ -246,13 +246,40 @@ fn agent_message() -> impl Strategy<Value = AgentMessage> {
             ),
         (any::<u64>(), any::<u64>())
             .prop_map(|(id, revision)| AgentMessage::LandmarkRemoved { id, revision }),
-        (mode(), text(), prop::option::of(pose2())).prop_map(|(mode, activity, goal)| {
-            AgentMessage::Autonomy(AutonomyState {
-                mode,
-                activity,
-                goal,
-            })
-        }),
+        (
+            any::<f64>(),
+            mode(),
+            text(),
+            prop::option::of(pose2()),
+            prop::option::of(any::<[f64; 2]>()),
+            any::<f64>(),
+            any::<u64>()
+        )
+            .prop_map(
+                |(stamp, mode, activity, goal, waypoint, searched_area, loop_escapes)| {
+                    AgentMessage::Autonomy(AutonomyState {
+                        stamp,
+                        mode,
+                        activity,
+                        goal,
+                        waypoint,
+                        searched_area,
+                        loop_escapes,
+                    })
+                }
+            ),
+        (
+            any::<f64>(),
+            any::<f64>(),
+            prop::collection::vec(any::<[i32; 2]>(), 0..50)
+        )
+            .prop_map(
+                |(stamp, resolution, skeleton)| AgentMessage::LocalGrid(LocalGrid {
+                    stamp,
+                    resolution,
+                    skeleton
+                })
+            ),
         (
             prop::option::of(text()),
             any::<bool>(),

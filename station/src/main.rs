@@ -3,7 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use proto::identity::{Fingerprint, Identity};
-use proto::messages::{CommandBody, Mode, Teleop};
+use proto::messages::{CommandBody, Mode, Strategy, Teleop};
 use station::link::{ConnectConfig, ConnectError, StationLink};
 use station::script;
 use station::state::Mirror;
@@ -47,6 +47,10 @@ struct Cli {
     /// for a keyframe and stands.
     #[arg(long)]
     teleop: Option<String>,
+    /// Take control and let the robot explore on its own: left or right (wall following), or
+    /// frontier. With --teleop, the script drives first and autonomy takes over after it.
+    #[arg(long)]
+    autonomy: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -175,6 +179,19 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
         link.send(CommandBody::TakeControl);
         link.send(CommandBody::SetMode(Mode::Teleop));
     }
+    let strategy = match cli.autonomy.as_deref() {
+        None => None,
+        Some("left") => Some(Strategy::WallFollowLeft),
+        Some("right") => Some(Strategy::WallFollowRight),
+        Some("frontier") => Some(Strategy::Frontier),
+        Some(other) => anyhow::bail!("--autonomy {other:?}: expected left, right or frontier"),
+    };
+    if let Some(strategy) = strategy
+        && segments.is_none()
+    {
+        link.send(CommandBody::TakeControl);
+        link.send(CommandBody::SetMode(Mode::Autonomy(strategy)));
+    }
     let mut driving = segments.is_some();
     // Renewed well within the agent's 300 ms deadman.
     let teleop_period = Duration::from_millis(100);
@@ -198,7 +215,8 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
             }
             link.send(CommandBody::Teleop(Teleop { linear, angular }));
             if now.is_none() {
-                link.send(CommandBody::SetMode(Mode::Stopped));
+                let after = strategy.map_or(Mode::Stopped, Mode::Autonomy);
+                link.send(CommandBody::SetMode(after));
                 driving = false;
             }
         }

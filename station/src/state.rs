@@ -3,8 +3,8 @@
 
 use proto::keyframe::Keyframe;
 use proto::messages::{
-    Ack, AgentMessage, ControlState, Event, Holdings, Landmark, Lane, MapInfo, PoseUpdate,
-    Telemetry,
+    Ack, AgentMessage, AutonomyState, ControlState, Event, Holdings, Landmark, Lane, LocalGrid,
+    MapInfo, PlanUpdate, PoseUpdate, Telemetry,
 };
 use proto::tiles::{TileKey, map_hash};
 use serde::Serialize;
@@ -33,6 +33,12 @@ pub struct Mirror {
     pub landmarks: BTreeMap<u64, Landmark>,
     /// Keyframes by id, each with its newest camera pose.
     pub keyframes: BTreeMap<u64, Keyframe>,
+    /// What autonomy is doing, as of its latest word.
+    pub autonomy: Option<AutonomyState>,
+    /// The route autonomy plans to take.
+    pub plan: Option<PlanUpdate>,
+    /// The Voronoi grid around the robot (its skeleton), for the overlay.
+    pub local_grid: Option<LocalGrid>,
     /// Figures of the link.
     pub stats: LinkStats,
 }
@@ -111,6 +117,9 @@ impl Mirror {
                 s.keyframe_bytes += bytes as u64;
                 self.keyframes.insert(k.header.id, *k);
             }
+            AgentMessage::Autonomy(a) => self.autonomy = Some(a),
+            AgentMessage::Plan(p) => self.plan = Some(p),
+            AgentMessage::LocalGrid(g) => self.local_grid = Some(g),
             // The pixels stay; only where the camera was changes.
             AgentMessage::KeyframePoses(moved) => {
                 for (id, pose) in moved.poses {
@@ -172,6 +181,10 @@ pub struct StatsReport {
     pub map_hash_equal: Option<bool>,
     /// Commands refused by the agent.
     pub commands_refused: usize,
+    /// What autonomy said it was doing last (`null` if it never ran).
+    pub autonomy_activity: Option<String>,
+    /// The area autonomy has searched (m², `null` if it never ran).
+    pub searched_area_m2: Option<f64>,
 }
 
 /// The `p`-quantile (0 to 1) of `values` by the nearest-rank method.
@@ -206,6 +219,8 @@ impl Mirror {
                 .iter()
                 .filter(|a| matches!(a.result, proto::messages::AckResult::Refused(_)))
                 .count(),
+            autonomy_activity: self.autonomy.as_ref().map(|a| a.activity.clone()),
+            searched_area_m2: self.autonomy.as_ref().map(|a| a.searched_area),
         }
     }
 }

@@ -304,6 +304,11 @@ impl Explorer {
         self.loops.path_length()
     }
 
+    /// The area searched so far (m²).
+    pub fn searched_area(&self) -> f64 {
+        self.searched.as_ref().map_or(0.0, Searched::area)
+    }
+
     /// The local Voronoi grid, as of the last step.
     pub fn local_grid(&self) -> Option<&VoronoiGrid> {
         self.local.as_ref().map(|(g, _)| g)

@@ -35,6 +35,11 @@ impl Searched {
         self.count
     }
 
+    /// The area searched (m²).
+    pub fn area(&self) -> f64 {
+        self.count as f64 * self.resolution * self.resolution
+    }
+
     /// Whether map cell `c` has been searched.
     pub fn contains(&self, c: Cell) -> bool {
         self.index(c).is_some_and(|i| self.cells[i])

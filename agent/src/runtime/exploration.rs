@@ -3,6 +3,7 @@
 //! between the explorer and the motors, stop-and-scan, and a report of how well the world was
 //! covered, measured against the simulator's truth.
 
+use super::autonomy::scan_points;
 use super::live::ScanHere;
 use super::mapping::{Estimate, Mapper, ToMapping, TrackedScan};
 use crate::control::arbiter::ArbiterConfig;
@@ -12,12 +13,11 @@ use crate::explore::explorer::{Activity, Explorer, ExplorerConfig, ExplorerStats
 use crate::geom::Pose2;
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
-use crate::sense::{LaserScan, SensorEvent, Twist};
+use crate::sense::{SensorEvent, Twist};
 use crate::slam::fastslam::{FastSlamConfig, integrate_scan};
 use crate::slam::grid::{LogOdds, OccupancyGrid};
 use crate::track::{Tracker, TrackerConfig};
 use anyhow::{Context, Result};
-use glam::DVec2;
 use image::{Rgb, RgbImage};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -45,13 +45,13 @@ impl std::str::FromStr for PoseSource {
     }
 }
 
-/// Settings of a run (`--config`): the explorer's sections, `[tracker]`, `[fastslam]`,
+/// Settings of a run (`--settings`): `[explorer.*]` (the explorer's sections: `voronoi`,
+/// `planner`, `follower`, `loops`, `frontier`, `drive`, `explore`), `[tracker]`, `[fastslam]`,
 /// `[safety]` and `[run]`.
 #[derive(Clone, Debug, Default, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExplorationSettings {
     /// The explorer.
-    #[serde(flatten)]
     pub explorer: ExplorerConfig,
     /// The tracker.
     pub tracker: TrackerConfig,
@@ -193,16 +193,6 @@ pub struct ExplorationRun {
     pub map: OccupancyGrid,
     /// The pose used, every explorer step.
     pub path: Vec<Pose2>,
-}
-
-fn scan_points(scan: &LaserScan, laser: Pose2) -> Vec<DVec2> {
-    (0..scan.ranges.len())
-        .filter(|&i| scan.is_valid(i))
-        .map(|i| {
-            let r = f64::from(scan.ranges[i]);
-            laser.transform_point(DVec2::from_angle(scan.bearing(i)) * r)
-        })
-        .collect()
 }
 
 /// Runs the closed loop.

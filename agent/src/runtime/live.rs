@@ -6,10 +6,12 @@
 use crate::control::arbiter::{Arbiter, ArbiterConfig, StationId};
 use crate::control::safety::{self, SafetyConfig, Surroundings};
 use crate::control::{Hold, Twist};
+use crate::explore::explorer::ExplorerConfig;
 use crate::geom::Pose2;
 use crate::link::map_sync::MapSync;
 use crate::link::{Link, LinkEvent};
 use crate::record::{Record, Recorder};
+use crate::runtime::autonomy::{AutonomyStage, scan_points};
 use crate::runtime::keyframes::{self as keyframe, KeyframeStore};
 use crate::runtime::landmarks::LandmarkStore;
 use crate::runtime::mapping::{Estimate, MappingThread, TrackedScan};
@@ -38,6 +40,8 @@ pub struct LiveSettings {
     pub tracker: TrackerConfig,
     /// The SLAM stage (its `resolution` is the map's the stations get).
     pub fastslam: FastSlamConfig,
+    /// Autonomous exploration (`[explorer.voronoi]`, `[explorer.explore]`, ...).
+    pub explorer: ExplorerConfig,
     /// Rates of what is published.
     pub live: PublishConfig,
 }
@@ -192,6 +196,8 @@ pub fn run(
         estimate: None,
     };
     let mut fault: Option<&'static str> = None;
+    let mut autonomy = AutonomyStage::new(settings.explorer.clone());
+    let mut obstacles = Vec::new();
     let mut stores = Stores::default();
     let mut scan = ScanHere::default();
     let mut keyframes = 0u64;
@@ -303,6 +309,7 @@ pub fn run(
                     },
                 );
                 record(now, Record::Pose(update.pose));
+                obstacles = scan_points(laser, here.map_pose().compose(&mount));
                 report.scans += 1;
                 // One pose per scan tracked.
                 link.broadcast(&AgentMessage::Pose(PoseUpdate {
@@ -355,12 +362,30 @@ pub fn run(
             SensorEvent::Rgbd(_) | SensorEvent::Thermal(_) => {}
         }
         offer_keyframes(link, &mut stores.keyframes);
+        let map = here.estimate.as_ref().map(|e| &e.map);
+        if let Some(decision) = autonomy.step(now, arbiter.mode(), here.map_pose(), map, &obstacles)
+        {
+            if decision.scan_here {
+                scan.asked(now, &settings.safety, &settings.arbiter);
+            }
+            if let Some(text) = &decision.event {
+                link.broadcast(&AgentMessage::Event(Event {
+                    stamp: now,
+                    severity: Severity::Info,
+                    text: format!("autonomy: {text}"),
+                }));
+            }
+        }
+        for message in autonomy.state_due(now, arbiter.mode()) {
+            publish_autonomy(link, &message);
+        }
         let (asked, safe, arbiter_hold, safety_hold) = motor_command(
             &arbiter,
             &settings.safety,
             &surroundings,
             now,
             control_period,
+            autonomy.asked(),
         );
         let (safe, safety_hold) = scan.hold(safe, safety_hold);
         let (safe, safety_hold) = match fault {
@@ -439,6 +464,19 @@ pub fn run(
     // Whatever ended the run, the robot is left standing.
     sim.set_command(Twist::ZERO);
     report
+}
+
+/// Sends autonomy's state: the small state on the control stream; the path and the overlay,
+/// which the next round replaces, only where the map queue has room.
+fn publish_autonomy(link: &Link, message: &AgentMessage) {
+    match message.lane() {
+        proto::messages::Lane::Map => {
+            for (station, _) in link.stations() {
+                link.offer(station, message);
+            }
+        }
+        _ => link.broadcast(message),
+    }
 }
 
 /// What the robot keeps for the stations: map tiles, landmarks, keyframes, and who holds what.
@@ -539,16 +577,18 @@ pub fn decide(
     }
 }
 
-/// The velocity for the motors at `now` (shared by the live loop and replay): the arbiter's,
-/// valid until the next control step, limited by the safety layer.
+/// The velocity for the motors at `now` (shared by the live loop and replay): the arbiter's
+/// (teleop valid until the next control step, or what autonomy asks), limited by the safety
+/// layer.
 pub fn motor_command(
     arbiter: &Arbiter,
     safety: &SafetyConfig,
     surroundings: &Surroundings,
     now: f64,
     control_period: f64,
+    autonomy: Option<Twist>,
 ) -> (Twist, Twist, Option<Hold>, Option<Hold>) {
-    let (asked, arbiter_hold) = arbiter.velocity(now + control_period, None);
+    let (asked, arbiter_hold) = arbiter.velocity(now + control_period, autonomy);
     let (safe, safety_hold) = safety::limit(safety, surroundings, asked, now);
     (asked, safe, arbiter_hold, safety_hold)
 }

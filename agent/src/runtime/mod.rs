@@ -1,6 +1,7 @@
 //! Wires the stages together into the programs the robot runs (live, replay, offline SLAM,
 //! simulated recordings) and owns the clock.
 
+pub mod autonomy;
 pub mod exploration;
 pub mod keyframes;
 pub mod landmarks;

@@ -2,9 +2,10 @@
 //! checks it gives the recorded outputs exactly: tracker poses, motor commands, the SLAM stage's
 //! poses and maps, and where keyframes were placed.
 
+use super::autonomy::{AutonomyStage, scan_points};
 use super::keyframes as keyframe;
 use super::live::{LiveSettings, ScanHere, decide, motor_command};
-use super::mapping::{Mapper, ToMapping, TrackedScan};
+use super::mapping::{Estimate, Mapper, ToMapping, TrackedScan};
 use crate::control::Twist;
 use crate::control::arbiter::Arbiter;
 use crate::control::safety::Surroundings;
@@ -17,7 +18,7 @@ use crate::sense::RgbdFrame;
 use crate::track::Tracker;
 use anyhow::Result;
 use proto::messages::{AckResult, CommandBody};
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::path::Path;
 
 /// Outputs of one kind as recorded and as replayed.
@@ -132,6 +133,12 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
     let mut tracker_pose = Pose2::default();
     let mut scans = 0usize;
     let mut carried: Option<Pose2> = None;
+    // The estimates the replay's filter has made that the live loop had not taken yet, and the
+    // one it had taken (named by the recording's SLAM records): what autonomy saw.
+    let mut pending: VecDeque<Estimate> = VecDeque::new();
+    let mut current: Option<Estimate> = None;
+    let mut autonomy = AutonomyStage::new(settings.explorer.clone());
+    let mut obstacles = Vec::new();
     // The latest keyframe taken: its id, frame and camera on the robot, and the tracker then.
     let mut taken: Option<(u64, Box<RgbdFrame>, Pose3, Pose2)> = None;
     let extent = record::for_each(path, |_, r| {
@@ -169,6 +176,12 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
             }
             Record::Slam { index, pose } => {
                 recorded.slam.push((*index, *pose));
+                while let Some(e) = pending.pop_front() {
+                    if e.index == *index {
+                        current = Some(e);
+                        break;
+                    }
+                }
                 return;
             }
             Record::Map { index, hash } => {
@@ -237,22 +250,37 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                         estimates.insert(e.index, (e.pose, e.tracker));
                         map_sync.refresh(&e.map);
                         map_hashes.insert(e.index, map_sync.map_hash());
+                        pending.push_back(e);
                     }
                 } else {
                     carried = Some(increment);
                 }
                 scans += 1;
+                let map_pose = current
+                    .as_ref()
+                    .map_or(tracker_pose, |e| e.pose_now(tracker_pose));
+                obstacles = scan_points(laser, map_pose.compose(mount));
                 laser.time
             }
             Record::Odometry(o) => o.time,
             Record::Imu(i) => i.time,
         };
+        let map_pose = current
+            .as_ref()
+            .map_or(tracker_pose, |e| e.pose_now(tracker_pose));
+        let map = current.as_ref().map(|e| &e.map);
+        if let Some(decision) = autonomy.step(now, arbiter.mode(), map_pose, map, &obstacles)
+            && decision.scan_here
+        {
+            scan.asked(now, &settings.safety, &settings.arbiter);
+        }
         let (_, safe, _, hold) = motor_command(
             &arbiter,
             &settings.safety,
             &surroundings,
             now,
             control_period,
+            autonomy.asked(),
         );
         let (safe, _) = scan.hold(safe, hold);
         scan.frame_due(now);
@@ -261,11 +289,12 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
             replayed.motors.push(safe);
         }
     })?;
+    // The SLAM thread's last estimates may still have been on their way when the run ended.
+    replayed.slam.truncate(recorded.slam.len());
     // A recording cut short may end between an input and its output.
     if extent.damage.is_some() {
         replayed.poses.truncate(recorded.poses.len());
         replayed.motors.truncate(recorded.motors.len());
-        replayed.slam.truncate(recorded.slam.len());
     }
     Ok(ReplayReport {
         recording: extent.summary(),
