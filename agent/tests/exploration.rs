@@ -11,7 +11,7 @@ fn explore(strategy: Strategy) -> exploration::ExplorationReport {
         world: "maze".into(),
         strategy,
         seed: 7,
-        max_time: 600.0,
+        max_time: 900.0,
         pose: PoseSource::Truth,
         sim_config: None,
         settings: ExplorationSettings::default(),

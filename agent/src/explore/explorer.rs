@@ -15,6 +15,7 @@ use super::drive::{self, DriveConfig};
 use super::follower::{FollowError, FollowerConfig, Side, WallFollower};
 use super::frontier::{self, FrontierConfig};
 use super::loops::{LoopConfig, LoopDetector};
+use super::low_obstacles::LowObstacleConfig;
 use super::searched::Searched;
 use super::voronoi::{VoronoiConfig, VoronoiGrid};
 use crate::geom::Pose2;
@@ -67,6 +68,8 @@ pub struct ExplorerConfig {
     pub frontier: FrontierConfig,
     /// The waypoint controller.
     pub drive: DriveConfig,
+    /// Obstacles below the laser, from the depth camera.
+    pub low_obstacles: LowObstacleConfig,
     /// The strategy's own settings.
     pub explore: ExploreConfig,
 }

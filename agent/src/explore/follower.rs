@@ -155,16 +155,21 @@ impl WallFollower {
         None
     }
 
-    /// Whether the straight line between two points crosses no wall or forbidden cell.
+    /// Whether the straight line between two points crosses no wall or forbidden cell. From
+    /// inside the forbidden region (the robot got too close to something) only the cells nearer
+    /// to a wall than the robot itself block: it may see, and drive, its way out.
     pub fn visible(grid: &VoronoiGrid, from: DVec2, to: DVec2) -> bool {
         let along = to - from;
         let heading = along.y.atan2(along.x);
         let target = grid.cell_of(to);
+        let own = grid
+            .clearance(grid.cell_of(from))
+            .min(grid.restricted_radius());
         Self::cast(grid, from, heading, along.length(), |c| {
             if c == target {
                 Some(true)
-            } else if matches!(grid.status(c), Status::Wall | Status::Restricted)
-                && c != grid.cell_of(from)
+            } else if grid.status(c) == Status::Wall
+                || (grid.status(c) == Status::Restricted && grid.clearance(c) < own - 1e-9)
             {
                 Some(false)
             } else {

@@ -8,5 +8,6 @@ pub mod explorer;
 pub mod follower;
 pub mod frontier;
 pub mod loops;
+pub mod low_obstacles;
 pub mod searched;
 pub mod voronoi;

@@ -10,6 +10,7 @@ use crate::control::arbiter::ArbiterConfig;
 use crate::control::safety::{self, SafetyConfig, Surroundings};
 use crate::eval::coverage::Coverage;
 use crate::explore::explorer::{Activity, Explorer, ExplorerConfig, ExplorerStats, Strategy};
+use crate::explore::low_obstacles::LowObstacles;
 use crate::geom::Pose2;
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
@@ -130,6 +131,8 @@ pub struct StageSeconds {
     pub slam: f64,
     /// The explorer, all of it.
     pub explorer: f64,
+    /// Finding obstacles below the laser in the depth images.
+    pub low_obstacles: f64,
     /// Coverage bookkeeping (truth; not part of the robot).
     pub evaluation: f64,
 }
@@ -202,8 +205,13 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         Some(path) => SimConfig::load(path)?,
         None => SimConfig::default(),
     };
-    // The camera takes stop-and-scan frames only; victims come with the thermal stage.
-    sim_config.rgbd.enabled = false;
+    // The depth camera looks for obstacles below the laser's plane twice a second, at a quarter
+    // of its full resolution (enough at 5 cm cells, and four times cheaper to render); victims
+    // come with the thermal stage.
+    sim_config.rgbd.enabled = true;
+    sim_config.rgbd.period = 0.5;
+    sim_config.rgbd.width = 320;
+    sim_config.rgbd.height = 240;
     sim_config.thermal.enabled = false;
     let world = load_world(&options.world, &sim_config.robot)?;
     let victims_total = world.victims.len();
@@ -217,6 +225,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
     let mut truth_map = OccupancyGrid::new(settings.fastslam.resolution);
     let log_odds = LogOdds::default();
     let mut explorer = Explorer::new(settings.explorer.clone(), options.strategy);
+    let mut low = LowObstacles::new(settings.explorer.low_obstacles.clone());
     let laser_position = sim.laser().config().position;
     let mount = Pose2::new(laser_position[0], laser_position[1], 0.0);
     let footprint = sim.config().robot.footprint_radius;
@@ -303,15 +312,22 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 cpu.slam += t.elapsed().as_secs_f64();
                 scans += 1;
                 last_points = scan_points(scan, pose_now.compose(&mount));
+                last_points.extend(low.near(pose_now.position(), 6.0));
                 if scans.is_multiple_of(4) {
                     let t = Instant::now();
                     coverage.see(scan, truth.compose(&mount), 2);
                     cpu.evaluation += t.elapsed().as_secs_f64();
                 }
             }
-            SensorEvent::Rgbd(_) if scan_here.waiting_for_frame() => {
-                keyframes += 1;
-                scan_here.done();
+            SensorEvent::Rgbd(frame) => {
+                let t = Instant::now();
+                let camera_in_base = sim.config().arm.camera_in_base(frame.arm.joints);
+                low.take(frame, pose_now, camera_in_base);
+                cpu.low_obstacles += t.elapsed().as_secs_f64();
+                if scan_here.waiting_for_frame() {
+                    keyframes += 1;
+                    scan_here.done();
+                }
             }
             _ => {}
         }

@@ -1,0 +1,212 @@
+//! Obstacles the laser cannot see: boxes and step fields below its scan plane, stair edges. The
+//! depth camera's points, placed by the robot's pose and the arm's kinematics, make a height map
+//! of the floor ahead; a cell is an obstacle where the floor rises more than the robot can step
+//! within a cell or two (an edge), not where it rises gently (a ramp the robot can climb). The
+//! camera sees only part of the surroundings at a time, so what it found is kept, cell by cell,
+//! until it sees the cell again as passable floor (people and things move).
+
+use crate::geom::{Pose2, Pose3};
+use crate::sense::RgbdFrame;
+use crate::slam::grid::Cell;
+use glam::{DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// The detector's parameters (`[explorer.low_obstacles]`).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct LowObstacleConfig {
+    /// Height map cell side (m).
+    pub resolution: f64,
+    /// The robot steps over a rise of this much (m): its step height (0.08 m simulated).
+    pub max_step: f64,
+    /// Points higher than this above the floor are above the robot (m): not in its way.
+    pub max_height: f64,
+    /// Points farther than this from the robot are not used (m): depth noise grows as z².
+    pub max_distance: f64,
+    /// Points nearer than this to the robot's centre are its own body (m).
+    pub min_distance: f64,
+    /// Every n-th pixel along rows and columns is used.
+    pub pixel_step: usize,
+}
+
+impl Default for LowObstacleConfig {
+    fn default() -> Self {
+        Self {
+            resolution: 0.05,
+            max_step: 0.08,
+            max_height: 0.6,
+            max_distance: 3.0,
+            min_distance: 0.35,
+            pixel_step: 4,
+        }
+    }
+}
+
+/// The obstacles found so far, by map cell.
+#[derive(Clone, Debug, Default)]
+pub struct LowObstacles {
+    config: LowObstacleConfig,
+    cells: HashMap<Cell, ()>,
+}
+
+impl LowObstacles {
+    /// None found yet.
+    pub fn new(config: LowObstacleConfig) -> Self {
+        Self {
+            config,
+            cells: HashMap::new(),
+        }
+    }
+
+    /// Cells that are obstacles.
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    /// Whether none is.
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+
+    /// Their centres (m, map frame), within `radius` of `around`.
+    pub fn near(&self, around: DVec2, radius: f64) -> Vec<DVec2> {
+        let r = self.config.resolution;
+        self.cells
+            .keys()
+            .map(|c| DVec2::new((f64::from(c.0) + 0.5) * r, (f64::from(c.1) + 0.5) * r))
+            .filter(|p| p.distance_squared(around) <= radius * radius)
+            .collect()
+    }
+
+    /// Takes a depth frame taken with the robot at `robot` (map frame) and the camera at
+    /// `camera_in_base`; returns how many cells are obstacles now.
+    pub fn take(&mut self, frame: &RgbdFrame, robot: Pose2, camera_in_base: Pose3) -> usize {
+        let c = &self.config;
+        let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, 0.0, 0.0, robot.theta);
+        let camera = base.compose(&camera_in_base);
+        let i = &frame.intrinsics;
+        let (w, h) = (i.width as usize, i.height as usize);
+        // Highest and lowest floor seen per cell.
+        let mut heights: HashMap<Cell, (f64, f64)> = HashMap::new();
+        let step = c.pixel_step.max(1);
+        for v in (0..h).step_by(step) {
+            for u in (0..w).step_by(step) {
+                let d = f64::from(frame.depth[u + v * w]);
+                if !(d.is_finite() && d > 0.0) {
+                    continue;
+                }
+                let p = DVec3::new(
+                    (u as f64 - i.cx) * d / i.fx,
+                    (v as f64 - i.cy) * d / i.fy,
+                    d,
+                );
+                let world = camera.transform_point(p);
+                let flat = DVec2::new(world.x, world.y);
+                let from_robot = flat.distance(robot.position());
+                if from_robot > c.max_distance
+                    || from_robot < c.min_distance
+                    || world.z > c.max_height
+                {
+                    continue;
+                }
+                let cell = (
+                    (world.x / c.resolution).floor() as i32,
+                    (world.y / c.resolution).floor() as i32,
+                );
+                let e = heights.entry(cell).or_insert((world.z, world.z));
+                e.0 = e.0.max(world.z);
+                e.1 = e.1.min(world.z);
+            }
+        }
+        // An edge: the cell stands more than a step above a cell up to two away. A ramp rises
+        // well under a step over that distance.
+        for (&cell, &(top, _)) in &heights {
+            let mut edge = false;
+            for dy in -2..=2 {
+                for dx in -2..=2 {
+                    if let Some(&(_, low)) = heights.get(&(cell.0 + dx, cell.1 + dy))
+                        && top - low > c.max_step
+                    {
+                        edge = true;
+                    }
+                }
+            }
+            if edge {
+                self.cells.insert(cell, ());
+            } else {
+                // Seen as passable floor: whatever was there has gone.
+                self.cells.remove(&cell);
+            }
+        }
+        self.cells.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sense::{ArmState, CameraIntrinsics};
+
+    /// A camera 0.6 m up looking straight down at the floor ahead; `surface(x, y)` the height of
+    /// what it sees (m).
+    fn frame_of(surface: impl Fn(f64, f64) -> f64) -> (RgbdFrame, Pose3) {
+        let intrinsics = CameraIntrinsics::kinect(160, 120);
+        // Optical z down, x right (−y of the robot), y back (−x of the robot).
+        let camera_in_base = Pose3::from_parts(
+            DVec3::new(1.0, 0.0, 0.6),
+            glam::DMat3::from_cols(DVec3::NEG_Y, DVec3::NEG_X, DVec3::NEG_Z),
+        );
+        let mut depth = vec![0f32; intrinsics.pixel_count()];
+        for v in 0..120 {
+            for u in 0..160 {
+                // The ray's ground point, then the surface's height there (flat enough).
+                let (rx, ry) = (
+                    (u as f64 - intrinsics.cx) / intrinsics.fx,
+                    (v as f64 - intrinsics.cy) / intrinsics.fy,
+                );
+                let ground = camera_in_base.transform_point(DVec3::new(rx * 0.6, ry * 0.6, 0.6));
+                let z = surface(ground.x, ground.y);
+                depth[u + v * 160] = (0.6 - z) as f32;
+            }
+        }
+        let frame = RgbdFrame {
+            time: 0.0,
+            intrinsics,
+            depth,
+            rgb: vec![[0, 0, 0]; intrinsics.pixel_count()],
+            arm: ArmState {
+                time: 0.0,
+                joints: [0.0; 4],
+            },
+        };
+        (frame, camera_in_base)
+    }
+
+    #[test]
+    fn a_low_box_is_an_obstacle_a_ramp_is_not_and_a_box_taken_away_is_forgotten() {
+        let config = LowObstacleConfig {
+            pixel_step: 1,
+            ..LowObstacleConfig::default()
+        };
+        let mut found = LowObstacles::new(config);
+        // A 0.2 m box ahead-left: below a laser at 0.3 m would still be seen, one at 0.15 m not.
+        let (frame, arm) = frame_of(|x, y| if x > 1.05 && y > 0.0 { 0.2 } else { 0.0 });
+        found.take(&frame, Pose2::default(), arm);
+        assert!(!found.is_empty());
+        let near = found.near(DVec2::ZERO, 5.0);
+        assert!(near.iter().all(|p| p.x > 0.9 && p.y > -0.15), "{near:?}");
+        // A 15° ramp rising ahead: no obstacle.
+        let mut ramp = LowObstacles::new(LowObstacleConfig {
+            pixel_step: 1,
+            ..LowObstacleConfig::default()
+        });
+        let (frame, arm) = frame_of(|x, _| (x - 0.8).max(0.0) * 15f64.to_radians().tan());
+        ramp.take(&frame, Pose2::default(), arm);
+        assert!(ramp.is_empty(), "{} cells on a ramp", ramp.len());
+        // The box is gone: the floor seen there again clears it.
+        let (frame, arm) = frame_of(|_, _| 0.0);
+        found.take(&frame, Pose2::default(), arm);
+        assert!(found.is_empty(), "{} cells left", found.len());
+    }
+}
