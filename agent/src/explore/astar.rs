@@ -93,25 +93,43 @@ impl PartialOrd for Open {
     }
 }
 
-/// The multiplier of a step into a cell; `None` where the robot may not go.
-fn step_factor(grid: &VoronoiGrid, config: &PlannerConfig, c: Cell) -> Option<f64> {
-    if !grid.is_known(c) {
-        return None;
+/// The costs of the grid's cells, read once per plan.
+struct Costs {
+    /// Clearance beyond which a cell has no risk (m).
+    limit: f64,
+    /// From the forbidden region's edge to that (m).
+    span: f64,
+}
+
+impl Costs {
+    fn of(grid: &VoronoiGrid) -> Self {
+        let restricted = grid.restricted_radius();
+        let limit = grid.expansion_limit();
+        Self {
+            limit,
+            span: (limit - restricted).max(grid.resolution()),
+        }
     }
-    match grid.status(c) {
-        Status::Wall | Status::Restricted => return None,
-        Status::PartiallyRestricted if !config.enter_partial => return None,
-        _ => {}
+
+    /// The multiplier of a step into window cell `i`; `None` where the robot may not go.
+    #[inline]
+    fn factor(&self, grid: &VoronoiGrid, config: &PlannerConfig, i: u32) -> Option<f64> {
+        let (status, known, skeleton, clearance) = grid.cell_info(i);
+        if !known {
+            return None;
+        }
+        match status {
+            Status::Wall | Status::Restricted => return None,
+            Status::PartiallyRestricted if !config.enter_partial => return None,
+            _ => {}
+        }
+        let clearance = clearance.min(self.limit);
+        let mut risk = (config.risk_at_wall * (self.limit - clearance) / self.span).max(0.0);
+        if skeleton {
+            risk *= config.skeleton_discount;
+        }
+        Some(1.0 + risk)
     }
-    let restricted = grid.restricted_radius();
-    let limit = grid.expansion_limit();
-    let clearance = grid.clearance(c).min(limit);
-    let span = (limit - restricted).max(grid.resolution());
-    let mut risk = (config.risk_at_wall * (limit - clearance) / span).max(0.0);
-    if grid.is_skeleton(c) {
-        risk *= config.skeleton_discount;
-    }
-    Some(1.0 + risk)
 }
 
 fn octile(a: Cell, b: Cell) -> f64 {
@@ -151,6 +169,7 @@ pub fn plan(
     let mut parent = vec![u32::MAX; n];
     let mut closed = vec![false; n];
     let mut open = BinaryHeap::new();
+    let costs = Costs::of(grid);
     let heuristic = |c: Cell| match &goal {
         Goal::Cell(target) => octile(c, *target),
         Goal::Nearest(_) => 0.0,
@@ -191,39 +210,45 @@ pub fn plan(
         if expanded >= config.max_expansions {
             break;
         }
-        let here_clearance = grid.clearance(c);
+        let (x, y) = grid.coords(cell);
+        let (w, h) = (grid.width() as i32, grid.height() as i32);
+        let (here_status, _, _, here_clearance) = grid.cell_info(cell);
+        let here_allowed = !matches!(here_status, Status::Wall | Status::Restricted);
+        let is_wall = |i: i32| grid.cell_info(i as u32).0 == Status::Wall;
         for (dx, dy, length) in STEPS {
-            let next = (c.0 + dx, c.1 + dy);
-            let Some(ni) = grid.index(next) else {
+            let (nx, ny) = (x + dx, y + dy);
+            if nx < 0 || ny < 0 || nx >= w || ny >= h {
                 continue;
-            };
+            }
+            let ni = (nx + ny * w) as u32;
             if closed[ni as usize] {
                 continue;
             }
-            let factor = match step_factor(grid, config, next) {
+            let factor = match costs.factor(grid, config, ni) {
                 Some(f) => f,
-                // Out of the forbidden region the way it came in: away from the wall.
-                None if grid.is_known(next)
-                    && grid.status(next) != Status::Wall
-                    && !grid.is_allowed(c)
-                    && grid.clearance(next) > here_clearance =>
-                {
-                    1.0 + config.risk_at_wall
+                None => {
+                    // Out of the forbidden region the way it came in: away from the wall.
+                    let (status, known, _, clearance) = grid.cell_info(ni);
+                    if known
+                        && status != Status::Wall
+                        && !here_allowed
+                        && clearance > here_clearance
+                    {
+                        1.0 + config.risk_at_wall
+                    } else {
+                        continue;
+                    }
                 }
-                None => continue,
             };
             // No corner cutting past a wall cell.
-            if dx != 0
-                && dy != 0
-                && (grid.status((c.0 + dx, c.1)) == Status::Wall
-                    || grid.status((c.0, c.1 + dy)) == Status::Wall)
-            {
+            if dx != 0 && dy != 0 && (is_wall(x + dx + y * w) || is_wall(x + (y + dy) * w)) {
                 continue;
             }
             let tentative = cost + length * factor;
             if tentative < g[ni as usize] {
                 g[ni as usize] = tentative;
                 parent[ni as usize] = cell;
+                let next = grid.cell(ni);
                 open.push(Open {
                     f: tentative + heuristic(next),
                     g: tentative,

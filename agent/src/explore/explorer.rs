@@ -17,6 +17,7 @@ use super::frontier::{self, FrontierConfig};
 use super::loops::{LoopConfig, LoopDetector};
 use super::low_obstacles::LowObstacleConfig;
 use super::searched::Searched;
+use super::victims::VictimConfig;
 use super::voronoi::{VoronoiConfig, VoronoiGrid};
 use crate::geom::Pose2;
 use crate::sense::Twist;
@@ -70,6 +71,8 @@ pub struct ExplorerConfig {
     pub drive: DriveConfig,
     /// Obstacles below the laser, from the depth camera.
     pub low_obstacles: LowObstacleConfig,
+    /// Victims, from the thermal camera.
+    pub victims: VictimConfig,
     /// The strategy's own settings.
     pub explore: ExploreConfig,
 }

@@ -10,4 +10,5 @@ pub mod frontier;
 pub mod loops;
 pub mod low_obstacles;
 pub mod searched;
+pub mod victims;
 pub mod voronoi;

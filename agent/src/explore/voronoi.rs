@@ -299,6 +299,25 @@ impl VoronoiGrid {
         false
     }
 
+    /// What a planner needs of window cell `i`: its status, whether it has been seen, whether it
+    /// is on the skeleton, and its clearance (m).
+    #[inline]
+    pub fn cell_info(&self, i: u32) -> (Status, bool, bool, f64) {
+        let c = i as usize;
+        (
+            self.status[c],
+            self.known[c],
+            self.skeleton[c],
+            self.distance.distance(i) * self.resolution,
+        )
+    }
+
+    /// The window coordinates of index `i`.
+    #[inline]
+    pub fn coords(&self, i: u32) -> (i32, i32) {
+        self.distance.coords(i)
+    }
+
     /// Width (cells).
     pub fn width(&self) -> usize {
         self.distance.width()

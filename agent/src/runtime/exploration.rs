@@ -11,7 +11,9 @@ use crate::control::safety::{self, SafetyConfig, Surroundings};
 use crate::eval::coverage::Coverage;
 use crate::explore::explorer::{Activity, Explorer, ExplorerConfig, ExplorerStats, Strategy};
 use crate::explore::low_obstacles::LowObstacles;
+use crate::explore::victims::VictimFinder;
 use crate::geom::Pose2;
+use crate::sense::ThermalFrame;
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
 use crate::sense::{SensorEvent, Twist};
@@ -77,6 +79,8 @@ pub struct RunConfig {
     pub near_miss: f64,
     /// Stop once this share of the reachable area is covered (above 1: run to the end).
     pub stop_at_coverage: f64,
+    /// A victim reported this near a true one has found it (m).
+    pub victim_distance: f64,
 }
 
 impl Default for RunConfig {
@@ -86,6 +90,7 @@ impl Default for RunConfig {
             seen_range: 4.0,
             near_miss: 0.05,
             stop_at_coverage: 2.0,
+            victim_distance: 1.0,
         }
     }
 }
@@ -133,6 +138,8 @@ pub struct StageSeconds {
     pub explorer: f64,
     /// Finding obstacles below the laser in the depth images.
     pub low_obstacles: f64,
+    /// Finding victims in the thermal images.
+    pub victims: f64,
     /// Coverage bookkeeping (truth; not part of the robot).
     pub evaluation: f64,
 }
@@ -162,14 +169,18 @@ pub struct ExplorationReport {
     pub finished: bool,
     /// Distance truly driven (m).
     pub path_length_m: f64,
-    /// Collisions with the world.
+    /// Collisions with the world: contacts, one however long it lasts.
     pub collisions: u64,
+    /// Physics steps spent in contact with the world.
+    pub contact_steps: u64,
     /// Times a laser return came within the near-miss distance of the robot's edge.
     pub near_misses: u64,
     /// Victims seen.
     pub victims_found: usize,
     /// Victims in the world.
     pub victims_total: usize,
+    /// Victims the robot reported (more than found: false alarms or one victim twice).
+    pub victims_reported: usize,
     /// Loops detected and escaped.
     pub loop_escapes: u64,
     /// Whole-map plans run.
@@ -206,15 +217,17 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         None => SimConfig::default(),
     };
     // The depth camera looks for obstacles below the laser's plane twice a second, at a quarter
-    // of its full resolution (enough at 5 cm cells, and four times cheaper to render); victims
-    // come with the thermal stage.
+    // of its full resolution (enough at 5 cm cells, and four times cheaper to render); the
+    // thermal camera beside it looks for victims at the same moments.
     sim_config.rgbd.enabled = true;
     sim_config.rgbd.period = 0.5;
     sim_config.rgbd.width = 320;
     sim_config.rgbd.height = 240;
-    sim_config.thermal.enabled = false;
+    sim_config.thermal.enabled = true;
+    sim_config.thermal.period = 0.5;
     let world = load_world(&options.world, &sim_config.robot)?;
     let victims_total = world.victims.len();
+    let true_victims: Vec<glam::DVec2> = world.victims.iter().map(|v| v.position).collect();
     let start_truth = world.start;
     let mut sim = Simulator::new(world, sim_config, options.seed);
     let settings = &options.settings;
@@ -226,6 +239,8 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
     let log_odds = LogOdds::default();
     let mut explorer = Explorer::new(settings.explorer.clone(), options.strategy);
     let mut low = LowObstacles::new(settings.explorer.low_obstacles.clone());
+    let mut finder = VictimFinder::new(settings.explorer.victims.clone());
+    let mut thermal: Option<ThermalFrame> = None;
     let laser_position = sim.laser().config().position;
     let mount = Pose2::new(laser_position[0], laser_position[1], 0.0);
     let footprint = sim.config().robot.footprint_radius;
@@ -250,7 +265,9 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
     let start_time = sim.time();
     // A line per explorer step on standard error, for looking into what it did.
     let trace = std::env::var_os("AGENT_EXPLORE_TRACE").is_some();
-    let mut last_collisions = 0;
+    let mut last_contacts = 0;
+    let mut last_contact_time = f64::NEG_INFINITY;
+    let mut collisions = 0u64;
     // Poses in the map frame: the start pose is its origin.
     let to_map = |world_pose: Pose2| start_truth.inverse().compose(&world_pose);
     loop {
@@ -319,11 +336,33 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                     cpu.evaluation += t.elapsed().as_secs_f64();
                 }
             }
+            SensorEvent::Thermal(frame) => thermal = Some(frame.clone()),
             SensorEvent::Rgbd(frame) => {
                 let t = Instant::now();
                 let camera_in_base = sim.config().arm.camera_in_base(frame.arm.joints);
                 low.take(frame, pose_now, camera_in_base);
                 cpu.low_obstacles += t.elapsed().as_secs_f64();
+                // The thermal frame taken at the same moment, placed by this depth.
+                if let Some(heat) = thermal
+                    .take()
+                    .filter(|h| (h.time - frame.time).abs() < 1e-6)
+                {
+                    let t = Instant::now();
+                    let new = finder.take(&heat, frame, pose_now, camera_in_base);
+                    cpu.victims += t.elapsed().as_secs_f64();
+                    for v in &new {
+                        if trace {
+                            eprintln!(
+                                "{now:7.1} s  VICTIM at ({:.2}, {:.2}), {:.1} K",
+                                v.position.x, v.position.y, v.temperature
+                            );
+                        }
+                    }
+                    // Stop and scan at every victim seen.
+                    if !new.is_empty() {
+                        scan_here.asked(now, &settings.safety, &arbiter);
+                    }
+                }
                 if scan_here.waiting_for_frame() {
                     keyframes += 1;
                     scan_here.done();
@@ -371,13 +410,21 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
             }
         }
         let (safe, hold) = safety::limit(&settings.safety, &surroundings, asked, now);
-        let collisions = sim.robot().collisions();
-        if trace && collisions != last_collisions {
-            eprintln!(
-                "{now:7.1} s  COLLISION at {truth:?}, commanded {commanded:?}, hold {hold:?}"
-            );
+        // The simulator counts every physics step in contact; one contact that lasts is one
+        // collision (a new one starts after a second free of contact).
+        let contacts = sim.robot().collisions();
+        if contacts != last_contacts {
+            if now - last_contact_time > 1.0 {
+                collisions += 1;
+                if trace {
+                    eprintln!(
+                        "{now:7.1} s  COLLISION at {truth:?}, commanded {commanded:?}, hold {hold:?}"
+                    );
+                }
+            }
+            last_contact_time = now;
         }
-        last_collisions = collisions;
+        last_contacts = contacts;
         let (safe, _) = scan_here.hold(safe, hold);
         if scan_here.frame_due(now) {
             sim.request_rgbd();
@@ -417,9 +464,20 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         duration_s: end,
         finished,
         path_length_m: distance,
-        collisions: sim.robot().collisions(),
+        collisions,
+        contact_steps: sim.robot().collisions(),
         near_misses,
-        victims_found: 0,
+        victims_found: true_victims
+            .iter()
+            .filter(|v| {
+                let in_map = start_truth.inverse().transform_point(**v);
+                finder
+                    .victims()
+                    .iter()
+                    .any(|f| f.position.distance(in_map) < settings.run.victim_distance)
+            })
+            .count(),
+        victims_reported: finder.victims().len(),
         victims_total,
         loop_escapes: stats.loop_escapes,
         astar_runs: stats.plans,

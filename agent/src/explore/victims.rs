@@ -1,0 +1,239 @@
+//! Victims seen by the thermal camera: pixels well above the ambient temperature, grouped into
+//! blobs; each blob is placed in the map by the depth camera's range along its direction (the two
+//! cameras share the arm's mount), and blobs near a victim already found are the same victim.
+
+use crate::geom::{Pose2, Pose3};
+use crate::sense::{RgbdFrame, ThermalFrame};
+use glam::{DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+
+/// The detector's parameters (`[explorer.victims]`).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct VictimConfig {
+    /// A pixel is warm this much above the scene's median temperature (K). Bodies are some 15 K
+    /// above a room; heaters and sun-warmed walls rarely are, over a blob.
+    pub warm_above_ambient: f64,
+    /// Fewest warm pixels in a blob.
+    pub min_pixels: usize,
+    /// Blobs this near a victim already found are that victim (m).
+    pub same_victim: f64,
+    /// Farthest victim placed (m): beyond, the range is too uncertain.
+    pub max_range: f64,
+}
+
+impl Default for VictimConfig {
+    fn default() -> Self {
+        Self {
+            warm_above_ambient: 8.0,
+            min_pixels: 3,
+            same_victim: 1.0,
+            max_range: 5.0,
+        }
+    }
+}
+
+/// A victim found.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Victim {
+    /// Position (m, map frame), the mean of its sightings.
+    pub position: DVec2,
+    /// Sightings.
+    pub seen: usize,
+    /// Warmest pixel seen (K).
+    pub temperature: f64,
+}
+
+/// The victims found so far.
+#[derive(Clone, Debug, Default)]
+pub struct VictimFinder {
+    config: VictimConfig,
+    victims: Vec<Victim>,
+}
+
+impl VictimFinder {
+    /// None found yet.
+    pub fn new(config: VictimConfig) -> Self {
+        Self {
+            config,
+            victims: Vec::new(),
+        }
+    }
+
+    /// The victims found.
+    pub fn victims(&self) -> &[Victim] {
+        &self.victims
+    }
+
+    /// Takes a thermal frame and the depth frame taken with it (the same mount, the same time),
+    /// with the robot at `robot` and the camera at `camera_in_base`; returns the victims seen
+    /// for the first time.
+    pub fn take(
+        &mut self,
+        thermal: &ThermalFrame,
+        depth: &RgbdFrame,
+        robot: Pose2,
+        camera_in_base: Pose3,
+    ) -> Vec<Victim> {
+        let t = &thermal.intrinsics;
+        let (w, h) = (t.width as usize, t.height as usize);
+        let mut sorted: Vec<f32> = thermal.kelvin.clone();
+        sorted.sort_by(f32::total_cmp);
+        let Some(&median) = sorted.get(sorted.len() / 2) else {
+            return Vec::new();
+        };
+        let threshold = f64::from(median) + self.config.warm_above_ambient;
+        let warm: Vec<bool> = thermal
+            .kelvin
+            .iter()
+            .map(|&k| f64::from(k) > threshold)
+            .collect();
+        let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, 0.0, 0.0, robot.theta);
+        let camera = base.compose(&camera_in_base);
+        let mut seen = vec![false; w * h];
+        let mut new = Vec::new();
+        for start in 0..w * h {
+            if !warm[start] || seen[start] {
+                continue;
+            }
+            // One blob by flood fill (4-connected).
+            seen[start] = true;
+            let mut blob = vec![start];
+            let mut k = 0;
+            while k < blob.len() {
+                let i = blob[k];
+                k += 1;
+                let (x, y) = ((i % w) as i32, (i / w) as i32);
+                for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
+                        continue;
+                    }
+                    let n = nx as usize + ny as usize * w;
+                    if warm[n] && !seen[n] {
+                        seen[n] = true;
+                        blob.push(n);
+                    }
+                }
+            }
+            if blob.len() < self.config.min_pixels {
+                continue;
+            }
+            let Some(point) = self.place(&blob, thermal, depth) else {
+                continue;
+            };
+            let world = camera.transform_point(point);
+            let position = DVec2::new(world.x, world.y);
+            let temperature = blob
+                .iter()
+                .map(|&i| f64::from(thermal.kelvin[i]))
+                .fold(f64::MIN, f64::max);
+            match self
+                .victims
+                .iter_mut()
+                .find(|v| v.position.distance(position) < self.config.same_victim)
+            {
+                Some(v) => {
+                    v.position = (v.position * v.seen as f64 + position) / (v.seen as f64 + 1.0);
+                    v.seen += 1;
+                    v.temperature = v.temperature.max(temperature);
+                }
+                None => {
+                    let v = Victim {
+                        position,
+                        seen: 1,
+                        temperature,
+                    };
+                    self.victims.push(v);
+                    new.push(v);
+                }
+            }
+        }
+        new
+    }
+
+    /// The blob's point in the camera's optical frame: along its pixels' directions, at the
+    /// median depth the depth camera measured there.
+    fn place(&self, blob: &[usize], thermal: &ThermalFrame, depth: &RgbdFrame) -> Option<DVec3> {
+        let t = &thermal.intrinsics;
+        let d = &depth.intrinsics;
+        let mut ranges = Vec::new();
+        let mut direction = DVec3::ZERO;
+        for &i in blob {
+            let (u, v) = ((i % t.width as usize) as f64, (i / t.width as usize) as f64);
+            let ray = DVec3::new((u - t.cx) / t.fx, (v - t.cy) / t.fy, 1.0);
+            direction += ray;
+            let (du, dv) = (d.cx + d.fx * ray.x, d.cy + d.fy * ray.y);
+            if du < 0.0 || dv < 0.0 || du >= f64::from(d.width) || dv >= f64::from(d.height) {
+                continue;
+            }
+            let z = f64::from(depth.depth[du as usize + dv as usize * d.width as usize]);
+            if z.is_finite() && z > 0.0 {
+                ranges.push(z);
+            }
+        }
+        if ranges.is_empty() {
+            return None;
+        }
+        ranges.sort_by(f64::total_cmp);
+        let z = ranges[ranges.len() / 2];
+        if z > self.config.max_range {
+            return None;
+        }
+        let ray = direction / blob.len() as f64;
+        Some(DVec3::new(ray.x / ray.z * z, ray.y / ray.z * z, z))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sense::{ArmState, CameraIntrinsics};
+
+    #[test]
+    fn a_warm_blob_is_placed_by_the_depth_along_its_direction_and_seen_once() {
+        let thermal_intrinsics = CameraIntrinsics::kinect(80, 60);
+        let mut kelvin = vec![293.0f32; 80 * 60];
+        // A warm figure right of the image centre.
+        for v in 25..35 {
+            for u in 50..56 {
+                kelvin[u + v * 80] = 309.0;
+            }
+        }
+        // One hot pixel alone: noise, not a victim.
+        kelvin[5 + 5 * 80] = 320.0;
+        let thermal = ThermalFrame {
+            time: 0.0,
+            intrinsics: thermal_intrinsics,
+            kelvin,
+        };
+        let depth_intrinsics = CameraIntrinsics::kinect(160, 120);
+        let depth = RgbdFrame {
+            time: 0.0,
+            intrinsics: depth_intrinsics,
+            depth: vec![2.0; 160 * 120],
+            rgb: vec![[0, 0, 0]; 160 * 120],
+            arm: ArmState {
+                time: 0.0,
+                joints: [0.0; 4],
+            },
+        };
+        // The camera looks along the robot's +x from 0.5 m up (optical z = robot x).
+        let camera_in_base = Pose3::from_parts(
+            DVec3::new(0.0, 0.0, 0.5),
+            glam::DMat3::from_cols(DVec3::NEG_Y, DVec3::NEG_Z, DVec3::X),
+        );
+        let mut finder = VictimFinder::new(VictimConfig::default());
+        let new = finder.take(&thermal, &depth, Pose2::new(1.0, 1.0, 0.0), camera_in_base);
+        assert_eq!(new.len(), 1, "{new:?}");
+        let v = new[0];
+        // 2 m ahead, a little to the right (image right is the robot's −y).
+        assert!((v.position.x - 3.0).abs() < 0.05, "{v:?}");
+        assert!(v.position.y < 1.0 && v.position.y > 0.5, "{v:?}");
+        // Seen again: the same victim.
+        let again = finder.take(&thermal, &depth, Pose2::new(1.0, 1.0, 0.0), camera_in_base);
+        assert!(again.is_empty());
+        assert_eq!(finder.victims().len(), 1);
+        assert_eq!(finder.victims()[0].seen, 2);
+    }
+}
