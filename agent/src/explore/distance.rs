@@ -307,12 +307,15 @@ mod tests {
         let mut rng = Rng::new(5, "distance map");
         let mut map = DistanceMap::new(60, 40, 12.0);
         let mut obstacles: Vec<u32> = Vec::new();
-        for _ in 0..40 {
+        let add = |map: &mut DistanceMap, obstacles: &mut Vec<u32>, rng: &mut Rng| {
             let i = (rng.uniform() * 2400.0) as u32;
             if !obstacles.contains(&i) {
                 obstacles.push(i);
                 map.occupy(i);
             }
+        };
+        for _ in 0..40 {
+            add(&mut map, &mut obstacles, &mut rng);
         }
         map.update();
         assert_close(&map, &obstacles);
@@ -322,11 +325,7 @@ mod tests {
                 let k = (rng.uniform() * obstacles.len() as f64) as usize % obstacles.len();
                 map.clear(obstacles.swap_remove(k));
             } else {
-                let i = (rng.uniform() * 2400.0) as u32;
-                if !obstacles.contains(&i) {
-                    obstacles.push(i);
-                    map.occupy(i);
-                }
+                add(&mut map, &mut obstacles, &mut rng);
             }
             map.update();
             assert_close(&map, &obstacles);

@@ -7,7 +7,7 @@
 
 use crate::geom::{Pose2, Pose3};
 use crate::sense::RgbdFrame;
-use crate::slam::grid::Cell;
+use crate::slam::grid::{Cell, cell_at, cell_center};
 use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -74,7 +74,7 @@ impl LowObstacles {
         let r = self.config.resolution;
         self.cells
             .keys()
-            .map(|c| DVec2::new((f64::from(c.0) + 0.5) * r, (f64::from(c.1) + 0.5) * r))
+            .map(|c| cell_center(*c, r))
             .filter(|p| p.distance_squared(around) <= radius * radius)
             .collect()
     }
@@ -110,10 +110,7 @@ impl LowObstacles {
                 {
                     continue;
                 }
-                let cell = (
-                    (world.x / c.resolution).floor() as i32,
-                    (world.y / c.resolution).floor() as i32,
-                );
+                let cell = cell_at(flat, c.resolution);
                 let e = heights.entry(cell).or_insert((world.z, world.z));
                 e.0 = e.0.max(world.z);
                 e.1 = e.1.min(world.z);

@@ -3,7 +3,7 @@
 //! done when the laser has seen the walls from afar, but when every place has been looked at from
 //! near enough; the explorer's goals are the places not yet searched.
 
-use crate::slam::grid::Cell;
+use crate::slam::grid::{Cell, cell_at};
 use glam::DVec2;
 
 /// A growable mask of searched cells, aligned with the map's cells.
@@ -98,12 +98,7 @@ impl Searched {
     /// cells along each ray, up to the return or `range` (m), whichever is nearer.
     pub fn look(&mut self, from: DVec2, points: &[DVec2], range: f64) {
         let resolution = self.resolution;
-        let cell_of = |p: DVec2| {
-            (
-                (p.x / resolution).floor() as i32,
-                (p.y / resolution).floor() as i32,
-            )
-        };
+        let cell_of = |p: DVec2| cell_at(p, resolution);
         let reach = (range / self.resolution).ceil() as i32 + 2;
         self.reserve(cell_of(from), reach);
         let step = 0.7 * self.resolution;

@@ -17,7 +17,7 @@
 //! whose nearest wall changed, and their neighbours, are classified again.
 
 use super::distance::{DistanceMap, FAR};
-use crate::slam::grid::{Cell, OccupancyGrid};
+use crate::slam::grid::{Cell, OccupancyGrid, cell_at, cell_center};
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
@@ -352,18 +352,12 @@ impl VoronoiGrid {
 
     /// The map cell containing `p`.
     pub fn cell_of(&self, p: DVec2) -> Cell {
-        (
-            (p.x / self.resolution).floor() as i32,
-            (p.y / self.resolution).floor() as i32,
-        )
+        cell_at(p, self.resolution)
     }
 
     /// The centre of map cell `c` (m).
     pub fn center_of(&self, c: Cell) -> DVec2 {
-        DVec2::new(
-            (f64::from(c.0) + 0.5) * self.resolution,
-            (f64::from(c.1) + 0.5) * self.resolution,
-        )
+        cell_center(c, self.resolution)
     }
 
     /// What map cell `c` is; outside the window, as far from walls as can be.

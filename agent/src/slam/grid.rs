@@ -63,6 +63,23 @@ pub struct OccupancyGrid {
 /// A cell index (x, y) at the grid's resolution; cell (0, 0) has its corner at the origin.
 pub type Cell = (i32, i32);
 
+/// The cell of side `resolution` (m) containing `p`: every grid over the map (occupancy,
+/// Voronoi, searched, height) shares these cells.
+pub fn cell_at(p: DVec2, resolution: f64) -> Cell {
+    (
+        (p.x / resolution).floor() as i32,
+        (p.y / resolution).floor() as i32,
+    )
+}
+
+/// The centre of cell `c` of side `resolution` (m).
+pub fn cell_center(c: Cell, resolution: f64) -> DVec2 {
+    DVec2::new(
+        (f64::from(c.0) + 0.5) * resolution,
+        (f64::from(c.1) + 0.5) * resolution,
+    )
+}
+
 impl OccupancyGrid {
     /// An empty grid of `resolution` metres per cell.
     pub fn new(resolution: f64) -> Self {
@@ -82,18 +99,12 @@ impl OccupancyGrid {
 
     /// The cell containing `p`.
     pub fn cell_of(&self, p: DVec2) -> Cell {
-        (
-            (p.x / self.resolution).floor() as i32,
-            (p.y / self.resolution).floor() as i32,
-        )
+        cell_at(p, self.resolution)
     }
 
     /// Centre of a cell (m).
     pub fn center_of(&self, c: Cell) -> DVec2 {
-        DVec2::new(
-            (f64::from(c.0) + 0.5) * self.resolution,
-            (f64::from(c.1) + 0.5) * self.resolution,
-        )
+        cell_center(c, self.resolution)
     }
 
     fn tile_of(c: Cell) -> ((i32, i32), usize) {
