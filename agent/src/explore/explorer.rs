@@ -241,6 +241,9 @@ pub struct Explorer {
     bumps: Vec<DVec2>,
     /// When and where the robot last made progress while asked to drive.
     progress: (f64, DVec2),
+    /// Distance asked since then (m), and when it was last added to.
+    asked_distance: f64,
+    progress_time: f64,
     /// The last velocity asked.
     last_asked: Twist,
     /// Backing off after a stall until this time (s).
@@ -272,6 +275,8 @@ impl Explorer {
             held_waypoint: None,
             bumps: Vec::new(),
             progress: (0.0, DVec2::ZERO),
+            asked_distance: 0.0,
+            progress_time: 0.0,
             last_asked: Twist::ZERO,
             backing_off_until: f64::NEG_INFINITY,
             searched: None,
@@ -344,13 +349,21 @@ impl Explorer {
     fn stalled(&mut self, time: f64, pose: Pose2) -> bool {
         let here = pose.position();
         let c = &self.config.explore;
-        if self.last_asked.linear.abs() < 0.05 || here.distance(self.progress.1) > 0.1 {
+        // How far it was asked to go since it last made progress: creeping counts too (a robot
+        // asked for 2 cm/s that never moves is as stuck as one asked for 40).
+        let dt = (time - self.progress_time).max(0.0);
+        self.progress_time = time;
+        self.asked_distance += self.last_asked.linear.abs() * dt;
+        let moved = here.distance(self.progress.1);
+        if moved > 0.1 || self.last_asked.linear.abs() < 1e-3 {
             self.progress = (time, here);
+            self.asked_distance = 0.0;
             return false;
         }
-        if time - self.progress.0 < c.stall_time {
+        if time - self.progress.0 < c.stall_time || self.asked_distance < 0.1 {
             return false;
         }
+        self.asked_distance = 0.0;
         let ahead = if self.last_asked.linear > 0.0 {
             1.0
         } else {
@@ -772,6 +785,16 @@ impl Explorer {
                 break;
             }
             waypoint = p;
+        }
+        // Nothing of the way ahead can be seen from here (something new blocks it): give the
+        // goal up rather than creep on the spot.
+        if waypoint.distance(here) < 2.0 * grid.resolution()
+            && goal.distance(here) > c.path_look_ahead
+        {
+            self.stats.goals_given_up += 1;
+            self.given_up.push(goal);
+            self.route = None;
+            return None;
         }
         Some((drive::towards(&self.config.drive, pose, waypoint), waypoint))
     }
