@@ -89,12 +89,18 @@ impl From<Pose3> for proto::geometry::Pose3 {
 }
 
 impl From<proto::geometry::Pose3> for Pose3 {
-    /// The wire's quaternion is normalised: a frame from elsewhere need not carry a unit one.
+    /// A quaternion from elsewhere that is not a unit one is normalised; one that is (within
+    /// rounding) is kept bit for bit, so that a pose written and read back is the same pose.
     fn from(p: proto::geometry::Pose3) -> Self {
         let [x, y, z, w] = p.rotation;
+        let q = DQuat::from_xyzw(x, y, z, w);
         Self {
             translation: DVec3::from_array(p.translation),
-            rotation: DQuat::from_xyzw(x, y, z, w).normalize(),
+            rotation: if (q.length_squared() - 1.0).abs() < 1e-12 {
+                q
+            } else {
+                q.normalize()
+            },
         }
     }
 }
@@ -180,6 +186,22 @@ impl Pose3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_pose_sent_and_read_back_is_the_same_pose_bit_for_bit() {
+        let arm = Pose3::from_xyz_rpy(0.1, -0.2, 0.6, 0.3, -1.1, 2.0);
+        let p = Pose3::from_xyz_rpy(1.3, 0.0, 0.0, 0.0, 0.0, 1.64).compose(&arm);
+        let wire: proto::geometry::Pose3 = p.into();
+        let back: Pose3 = wire.into();
+        assert_eq!(back, p);
+        // A quaternion that is not a unit one is made one.
+        let odd: Pose3 = proto::geometry::Pose3 {
+            translation: [0.0; 3],
+            rotation: [0.0, 0.0, 0.0, 2.0],
+        }
+        .into();
+        assert_eq!(odd.rotation, DQuat::IDENTITY);
+    }
 
     #[test]
     fn pose2_compose_with_inverse_is_identity() {
