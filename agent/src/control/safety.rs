@@ -79,13 +79,6 @@ impl Surroundings {
         }
     }
 
-    /// Adds obstacles found by other sensors (robot frame, m): what the depth camera saw below
-    /// the laser's plane stops the robot as a wall would.
-    pub fn with_obstacles(mut self, points: impl IntoIterator<Item = DVec2>) -> Self {
-        self.points.extend(points);
-        self
-    }
-
     /// Distance from the robot's centre to the nearest return (m), if any.
     pub fn nearest(&self) -> Option<f64> {
         self.points

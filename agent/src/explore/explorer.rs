@@ -13,7 +13,7 @@
 use super::astar::{self, Goal, Plan, PlannerConfig};
 use super::drive::{self, DriveConfig};
 use super::follower::{FollowError, FollowerConfig, Side, WallFollower};
-use super::frontier::{self, FrontierConfig};
+use super::frontier::{self, Frontier, FrontierConfig};
 use super::loops::{LoopConfig, LoopDetector};
 use super::low_obstacles::LowObstacleConfig;
 use super::searched::Searched;
@@ -21,7 +21,7 @@ use super::victims::VictimConfig;
 use super::voronoi::{VoronoiConfig, VoronoiGrid};
 use crate::geom::Pose2;
 use crate::sense::Twist;
-use crate::slam::grid::{Cell, OccupancyGrid};
+use crate::slam::grid::{Cell, OccupancyGrid, cell_center};
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
@@ -250,6 +250,8 @@ pub struct Explorer {
     backing_off_until: f64,
     /// Where the robot has searched.
     searched: Option<Searched>,
+    /// The map's cell side (m), as of the last step.
+    resolution: f64,
     /// When the searched area last grew by the minimum, and its size then (cells).
     search_progress: (f64, usize),
     last_scan: (f64, f64),
@@ -280,6 +282,8 @@ impl Explorer {
             last_asked: Twist::ZERO,
             backing_off_until: f64::NEG_INFINITY,
             searched: None,
+            // Replaced by the map's at the first step.
+            resolution: 0.05,
             search_progress: (0.0, 0),
             // The first check waits a period: at the start the map holds next to nothing.
             finished_checked: 0.0,
@@ -391,6 +395,7 @@ impl Explorer {
         obstacles: &[DVec2],
     ) -> Decision {
         let here = pose.position();
+        self.resolution = map.resolution();
         let mut event = None;
         if self.stalled(time, pose) {
             event = Some(format!(
@@ -423,7 +428,7 @@ impl Explorer {
             let grid = self.map_grid(map);
             // Finished only when nothing is left: a frontier that cannot be reached from here
             // now may be reachable once the map or the robot has moved.
-            if self.nearest_frontier(&grid, pose) == Err(NoGoal::NoneLeft) {
+            if self.nearest_frontier(&grid, &self.frontiers(&grid), pose) == Err(NoGoal::NoneLeft) {
                 self.finished = true;
                 return self.decision(
                     Twist::ZERO,
@@ -515,9 +520,7 @@ impl Explorer {
     }
 
     fn grid_center(&self, c: Cell) -> DVec2 {
-        self.local
-            .as_ref()
-            .map_or(DVec2::ZERO, |(g, _)| g.center_of(c))
+        cell_center(c, self.resolution)
     }
 
     fn scan_due(&mut self, time: f64) -> bool {
@@ -644,9 +647,18 @@ impl Explorer {
         }
     }
 
-    fn nearest_frontier(&mut self, grid: &VoronoiGrid, pose: Pose2) -> Result<Plan, NoGoal> {
+    fn frontiers(&self, grid: &VoronoiGrid) -> Vec<Frontier> {
+        frontier::frontiers(grid, &self.config.frontier, self.searched.as_ref())
+    }
+
+    /// A plan to the nearest of `regions` (the frontiers of `grid`) not given up.
+    fn nearest_frontier(
+        &mut self,
+        grid: &VoronoiGrid,
+        regions: &[Frontier],
+        pose: Pose2,
+    ) -> Result<Plan, NoGoal> {
         let started = Instant::now();
-        let regions = frontier::frontiers(grid, &self.config.frontier, self.searched.as_ref());
         let given_up = &self.given_up;
         let radius = self.config.explore.arrive_distance.max(1.0);
         let cells: HashSet<Cell> = regions
@@ -684,12 +696,15 @@ impl Explorer {
         activity: Activity,
     ) {
         let grid = self.map_grid(map);
-        self.route = self.nearest_frontier(&grid, pose).ok().map(|plan| Route {
-            cells: plan.cells,
-            activity,
-            started: time,
-            planned: time,
-        });
+        self.route = self
+            .nearest_frontier(&grid, &self.frontiers(&grid), pose)
+            .ok()
+            .map(|plan| Route {
+                cells: plan.cells,
+                activity,
+                started: time,
+                planned: time,
+            });
     }
 
     /// Drives along the route; `None` once it is over (arrived, or given up).
@@ -720,19 +735,20 @@ impl Explorer {
             && route.cells.len() > 1
         {
             let grid = self.map_grid(map);
-            let still_frontier =
-                frontier::frontiers(&grid, &self.config.frontier, self.searched.as_ref())
-                    .iter()
-                    .any(|r| r.cells.contains(&goal_cell));
+            let regions = self.frontiers(&grid);
+            let still_frontier = regions.iter().any(|r| r.cells.contains(&goal_cell));
             if !still_frontier {
                 let activity = route.activity;
                 if self.strategy == Strategy::Frontier {
-                    self.route = self.nearest_frontier(&grid, pose).ok().map(|plan| Route {
-                        cells: plan.cells,
-                        activity,
-                        started: time,
-                        planned: time,
-                    });
+                    self.route = self
+                        .nearest_frontier(&grid, &regions, pose)
+                        .ok()
+                        .map(|plan| Route {
+                            cells: plan.cells,
+                            activity,
+                            started: time,
+                            planned: time,
+                        });
                 } else {
                     // The unexplored place it was going to is seen: back to following walls.
                     self.route = None;

@@ -10,7 +10,7 @@ use crate::sense::RgbdFrame;
 use crate::slam::grid::{Cell, cell_at, cell_center};
 use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// The detector's parameters (`[explorer.low_obstacles]`).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -47,7 +47,7 @@ impl Default for LowObstacleConfig {
 #[derive(Clone, Debug, Default)]
 pub struct LowObstacles {
     config: LowObstacleConfig,
-    cells: HashMap<Cell, ()>,
+    cells: HashSet<Cell>,
 }
 
 impl LowObstacles {
@@ -55,7 +55,7 @@ impl LowObstacles {
     pub fn new(config: LowObstacleConfig) -> Self {
         Self {
             config,
-            cells: HashMap::new(),
+            cells: HashSet::new(),
         }
     }
 
@@ -73,7 +73,7 @@ impl LowObstacles {
     pub fn near(&self, around: DVec2, radius: f64) -> Vec<DVec2> {
         let r = self.config.resolution;
         self.cells
-            .keys()
+            .iter()
             .map(|c| cell_center(*c, r))
             .filter(|p| p.distance_squared(around) <= radius * radius)
             .collect()
@@ -130,7 +130,7 @@ impl LowObstacles {
                 }
             }
             if edge {
-                self.cells.insert(cell, ());
+                self.cells.insert(cell);
             } else {
                 // Seen as passable floor: whatever was there has gone.
                 self.cells.remove(&cell);
