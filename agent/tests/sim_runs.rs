@@ -321,3 +321,25 @@ fn a_robot_pressed_against_a_wall_can_still_turn_away() {
         "did not drive off along the wall: {pose:?}"
     );
 }
+
+#[test]
+fn a_robot_driven_off_the_top_of_a_ramp_stops_at_the_edge_and_can_back_away() {
+    // A ramp up to 0.3 m whose high end drops straight to the floor (x = 2.5); the robot drives up
+    // it and on, then reverses. Half its footprint over the drop must not jam it: it stops with
+    // its centre at the edge, counted as a contact, and drives back down.
+    let extra = "[[ramps]]\ncenter = [1.5, 0.0]\nsize = [2.0, 2.0]\nslope = 0.1489\nascent = \"+x\"\n\n\
+                 [[script]]\nduration = 8.0\nlinear = 0.4\n\n\
+                 [[script]]\nduration = 5.0\nlinear = -0.4\n";
+    let world = room(4.0, extra);
+    let mut sim = Simulator::new(world, noiseless(), 1);
+    run_until(&mut sim, 8.0);
+    let at_edge = sim.robot().pose3().translation;
+    assert!(
+        (at_edge.x - 2.5).abs() < 0.05 && at_edge.z > 0.25,
+        "should stand at the edge, on the ramp: {at_edge:?}"
+    );
+    assert_eq!(sim.robot().collisions(), 1, "the drop is a contact");
+    run_until(&mut sim, 13.0);
+    let back = sim.robot().pose3().translation;
+    assert!(back.x < at_edge.x - 1.0, "did not back away: {back:?}");
+}

@@ -79,6 +79,12 @@ impl Surroundings {
         }
     }
 
+    /// Adds obstacles another sensor found (robot frame, m): the depth camera's low obstacles,
+    /// which the laser passes over. They count wherever the laser looks.
+    pub fn add_obstacles(&mut self, points: impl IntoIterator<Item = DVec2>) {
+        self.points.extend(points);
+    }
+
     /// Distance from the robot's centre to the nearest return (m), if any.
     pub fn nearest(&self) -> Option<f64> {
         self.points
@@ -197,7 +203,13 @@ pub fn limit(
         return (command, None);
     }
     if room <= 0.0 {
-        return (Twist::ZERO, Some(Hold::Obstacle(free)));
+        // No travel, but the turn on the spot stays (the round footprint sweeps nothing new):
+        // a driver, or the explorer, can still face a way that is free.
+        let turn = Twist {
+            linear: 0.0,
+            angular: command.angular,
+        };
+        return (turn, Some(Hold::Obstacle(free)));
     }
     // The fastest speed v that stops within the room: v·t + v²/(2a) = room.
     let (a, t) = (config.braking, config.reaction_time);
@@ -253,9 +265,21 @@ mod tests {
         // The allowed speed stops within the room: v t + v²/2a ≤ free − margin.
         let stop = v.linear * c.reaction_time + v.linear.powi(2) / (2.0 * c.braking);
         assert!(stop <= free - c.stop_margin + 1e-9, "{stop}");
-        // At the margin: stopped, but free to back away and to turn.
+        // At the margin: stopped, but free to back away and to turn, even while asking to
+        // go on.
         let close = wall_ahead(c.footprint_radius + c.stop_margin, 0.0);
         assert_eq!(limit(&c, &close, ahead, 0.0).0, Twist::ZERO);
+        let curving = Twist {
+            linear: 0.2,
+            angular: 0.5,
+        };
+        assert_eq!(
+            limit(&c, &close, curving, 0.0).0,
+            Twist {
+                linear: 0.0,
+                angular: 0.5
+            }
+        );
         let turn = Twist {
             linear: 0.0,
             angular: 1.0,

@@ -3,13 +3,18 @@
 //! the safety margin's end to `risk_at_wall` at the forbidden region's edge, and is halved on the
 //! skeleton, so paths keep their distance from walls and run along the skeleton where they can.
 //! Walls, the forbidden region and cells never seen cannot be entered. Every multiplier is at
-//! least 1, so the octile distance is an admissible and consistent heuristic. To reach the nearest
-//! of many goals (frontiers, unexplored skeleton) the same search runs as Dijkstra.
+//! least 1, so the octile distance never overestimates; the search is guided by a better
+//! estimate, the cost over a coarse grid of blocks (see [`Heuristic`]), which may overestimate:
+//! plans come out within 10 % of the cheapest (most of them the cheapest) and are found with a
+//! third of the work or less. To
+//! reach the nearest of many goals (frontiers, unexplored skeleton) the same search runs as
+//! Dijkstra.
 
 use super::voronoi::{Status, VoronoiGrid};
 use crate::slam::grid::Cell;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::cmp::Ordering;
+use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 /// Costs of the planner (`[planner]`).
@@ -71,64 +76,182 @@ pub enum Goal<'a> {
     Nearest(&'a dyn Fn(Cell) -> bool),
 }
 
-#[derive(Clone, Copy, PartialEq)]
-struct Open {
-    f: f64,
-    g: f64,
-    cell: u32,
+/// An open cell: its priority's bits above its index, so that the heap compares one integer
+/// (non-negative floats order as their bits do).
+fn open_key(f: f32, cell: u32) -> Reverse<u64> {
+    Reverse((u64::from(f.to_bits()) << 32) | u64::from(cell))
 }
 
-impl Eq for Open {}
-
-impl Ord for Open {
-    fn cmp(&self, other: &Self) -> Ordering {
-        // A max-heap: the lowest f first; on equal f, the larger g (closer to the goal).
-        other.f.total_cmp(&self.f).then(self.g.total_cmp(&other.g))
-    }
-}
-
-impl PartialOrd for Open {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-/// The costs of the grid's cells, read once per plan.
+/// The step-cost multipliers of the grid's cells, by squared clearance (no square root per
+/// step), read once per plan.
 struct Costs {
-    /// Clearance beyond which a cell has no risk (m).
-    limit: f64,
-    /// From the forbidden region's edge to that (m).
-    span: f64,
+    /// `1 + risk` by squared clearance (cells²), off the skeleton and on it; beyond the table
+    /// the risk is 0.
+    plain: Vec<f32>,
+    skeleton: Vec<f32>,
+    enter_partial: bool,
+    risk_at_wall: f32,
 }
 
 impl Costs {
-    fn of(grid: &VoronoiGrid) -> Self {
+    fn of(grid: &VoronoiGrid, config: &PlannerConfig) -> Self {
+        let resolution = grid.resolution();
         let restricted = grid.restricted_radius();
         let limit = grid.expansion_limit();
+        let span = (limit - restricted).max(resolution);
+        let cells = (limit / resolution).ceil() as usize + 1;
+        let risk = |squared: usize| {
+            let clearance = (squared as f64).sqrt() * resolution;
+            (config.risk_at_wall * (limit - clearance.min(limit)) / span).max(0.0)
+        };
+        let table = |discount: f64| {
+            (0..=cells * cells)
+                .map(|d2| (1.0 + risk(d2) * discount) as f32)
+                .collect::<Vec<f32>>()
+        };
         Self {
-            limit,
-            span: (limit - restricted).max(grid.resolution()),
+            plain: table(1.0),
+            skeleton: table(config.skeleton_discount),
+            enter_partial: config.enter_partial,
+            risk_at_wall: config.risk_at_wall as f32,
         }
     }
 
     /// The multiplier of a step into window cell `i`; `None` where the robot may not go.
     #[inline]
-    fn factor(&self, grid: &VoronoiGrid, config: &PlannerConfig, i: u32) -> Option<f64> {
-        let (status, known, skeleton, clearance) = grid.cell_info(i);
+    fn factor(&self, grid: &VoronoiGrid, i: u32) -> Option<f32> {
+        let (status, known, skeleton, squared) = grid.cell_squared(i);
         if !known {
             return None;
         }
         match status {
             Status::Wall | Status::Restricted => return None,
-            Status::PartiallyRestricted if !config.enter_partial => return None,
+            Status::PartiallyRestricted if !self.enter_partial => return None,
             _ => {}
         }
-        let clearance = clearance.min(self.limit);
-        let mut risk = (config.risk_at_wall * (self.limit - clearance) / self.span).max(0.0);
-        if skeleton {
-            risk *= config.skeleton_discount;
+        let table = if skeleton {
+            &self.skeleton
+        } else {
+            &self.plain
+        };
+        Some(table.get(squared as usize).copied().unwrap_or(1.0))
+    }
+}
+
+/// Window cells per side of a block of the coarse grid that guides the search.
+const BLOCK: usize = 5;
+
+/// A block costs this much of its cells' mean multiplier, the rest of its cheapest: the way
+/// over the cells keeps to the cheaper ones, which the mean overstates and the cheapest
+/// understates.
+const MEAN_WEIGHT: f32 = 0.5;
+
+/// What the search has left to go, estimated: the octile distance, or better, the cost of the
+/// way to the goal over a coarse grid of blocks, each costing what its cheapest cell costs, found
+/// by Dijkstra from the goal's block. Walls and doorways are in it, so the search heads for the
+/// doorway the plan goes through instead of flooding every room nearer than the goal (risk near
+/// walls makes a doorway expensive, which the octile distance cannot know). Any way over the
+/// cells is a way over the blocks, so a block without a way to the goal's has none.
+enum Heuristic {
+    /// Dijkstra: every cell is as near as any.
+    Zero,
+    /// Towards one cell (window coordinates).
+    Guided {
+        goal: (i32, i32),
+        /// Blocks per row.
+        columns: usize,
+        /// Cost from each block to the goal's (cells, weighted); infinite: no way.
+        to_goal: Vec<f32>,
+    },
+}
+
+impl Heuristic {
+    fn guided(grid: &VoronoiGrid, costs: &Costs, goal: (i32, i32)) -> Self {
+        let (w, h) = (grid.width(), grid.height());
+        let (columns, rows) = (w.div_ceil(BLOCK), h.div_ceil(BLOCK));
+        // The mean multiplier of each block's passable cells, a row of blocks at a time (the
+        // cheapest cell would say too little: the risk changes by half its range across a block
+        // beside a wall).
+        let mut cheapest = vec![f32::INFINITY; columns * rows];
+        cheapest
+            .par_chunks_mut(columns)
+            .enumerate()
+            .for_each(|(by, row)| {
+                let mut sums = vec![(0.0f32, 0u32, f32::INFINITY); columns];
+                for y in by * BLOCK..((by + 1) * BLOCK).min(h) {
+                    for x in 0..w {
+                        if let Some(f) = costs.factor(grid, (x + y * w) as u32) {
+                            let s = &mut sums[x / BLOCK];
+                            s.0 += f;
+                            s.1 += 1;
+                            s.2 = s.2.min(f);
+                        }
+                    }
+                }
+                for (b, (sum, count, least)) in row.iter_mut().zip(sums) {
+                    if count > 0 {
+                        *b = MEAN_WEIGHT * sum / count as f32 + (1.0 - MEAN_WEIGHT) * least;
+                    }
+                }
+            });
+        let goal_block = goal.0 as usize / BLOCK + goal.1 as usize / BLOCK * columns;
+        let mut to_goal = vec![f32::INFINITY; columns * rows];
+        let mut open = BinaryHeap::new();
+        to_goal[goal_block] = 0.0;
+        open.push(open_key(0.0, goal_block as u32));
+        let side = BLOCK as f32;
+        while let Some(Reverse(key)) = open.pop() {
+            let (d, b) = (f32::from_bits((key >> 32) as u32), key as u32 as usize);
+            if d > to_goal[b] {
+                continue;
+            }
+            let (bx, by) = ((b % columns) as i32, (b / columns) as i32);
+            for (dx, dy, length) in STEPS {
+                let (nx, ny) = (bx + dx, by + dy);
+                if nx < 0 || ny < 0 || nx >= columns as i32 || ny >= rows as i32 {
+                    continue;
+                }
+                let n = nx as usize + ny as usize * columns;
+                if !cheapest[n].is_finite() {
+                    continue;
+                }
+                let factor = cheapest[n].min(cheapest[b]);
+                let next = d + side * length as f32 * factor;
+                if next < to_goal[n] {
+                    to_goal[n] = next;
+                    open.push(open_key(next, n as u32));
+                }
+            }
         }
-        Some(1.0 + risk)
+        Heuristic::Guided {
+            goal,
+            columns,
+            to_goal,
+        }
+    }
+
+    #[inline]
+    fn at(&self, x: i32, y: i32) -> f32 {
+        match self {
+            Heuristic::Zero => 0.0,
+            Heuristic::Guided {
+                goal,
+                columns,
+                to_goal,
+            } => {
+                let octile = octile((x, y), *goal) as f32;
+                let coarse = to_goal[x as usize / BLOCK + y as usize / BLOCK * columns];
+                // The coarse way is a block's side or so too long or short at either end. A
+                // thousandth more breaks ties towards the goal: among the many equally cheap
+                // ways across open floor, the search follows one instead of all.
+                let estimate = if coarse.is_finite() {
+                    octile.max(coarse - 2.0 * BLOCK as f32)
+                } else {
+                    octile
+                };
+                estimate * 1.001
+            }
+        }
     }
 }
 
@@ -164,37 +287,45 @@ pub fn plan(
     if grid.status(start) == Status::Wall {
         return Err(PlanError::BadStart);
     }
+    let (w, h) = (grid.width() as i32, grid.height() as i32);
     let n = grid.width() * grid.height();
-    let mut g = vec![f64::INFINITY; n];
+    let costs = Costs::of(grid, config);
+    let target = match &goal {
+        Goal::Cell(c) => {
+            let Some(i) = grid.index(*c) else {
+                return Err(PlanError::Unreachable { expanded: 0 });
+            };
+            Some(i)
+        }
+        Goal::Nearest(_) => None,
+    };
+    let heuristic = match target {
+        Some(i) => Heuristic::guided(grid, &costs, grid.coords(i)),
+        None => Heuristic::Zero,
+    };
+    let mut g = vec![f32::INFINITY; n];
     let mut parent = vec![u32::MAX; n];
     let mut closed = vec![false; n];
     let mut open = BinaryHeap::new();
-    let costs = Costs::of(grid);
-    let heuristic = |c: Cell| match &goal {
-        Goal::Cell(target) => octile(c, *target),
-        Goal::Nearest(_) => 0.0,
-    };
-    let reached = |c: Cell| match &goal {
-        Goal::Cell(target) => c == *target,
-        Goal::Nearest(test) => test(c),
-    };
     g[start_i as usize] = 0.0;
-    open.push(Open {
-        f: heuristic(start),
-        g: 0.0,
-        cell: start_i,
-    });
+    let (sx, sy) = grid.coords(start_i);
+    open.push(open_key(heuristic.at(sx, sy), start_i));
     let mut expanded = 0;
-    while let Some(Open { g: cost, cell, .. }) = open.pop() {
+    while let Some(Reverse(key)) = open.pop() {
+        let cell = key as u32;
         let ci = cell as usize;
         if closed[ci] {
             continue;
         }
         closed[ci] = true;
         expanded += 1;
-        let c = grid.cell(cell);
-        if reached(c) {
-            let mut cells = vec![c];
+        let reached = match (&goal, target) {
+            (_, Some(t)) => cell == t,
+            (Goal::Nearest(test), None) => test(grid.cell(cell)),
+            (Goal::Cell(_), None) => false,
+        };
+        if reached {
+            let mut cells = vec![grid.cell(cell)];
             let mut at = cell;
             while parent[at as usize] != u32::MAX {
                 at = parent[at as usize];
@@ -203,18 +334,18 @@ pub fn plan(
             cells.reverse();
             return Ok(Plan {
                 cells,
-                cost,
+                cost: f64::from(g[ci]),
                 expanded,
             });
         }
         if expanded >= config.max_expansions {
             break;
         }
+        let cost = g[ci];
         let (x, y) = grid.coords(cell);
-        let (w, h) = (grid.width() as i32, grid.height() as i32);
-        let (here_status, _, _, here_clearance) = grid.cell_info(cell);
+        let (here_status, _, _, here_clearance) = grid.cell_squared(cell);
         let here_allowed = !matches!(here_status, Status::Wall | Status::Restricted);
-        let is_wall = |i: i32| grid.cell_info(i as u32).0 == Status::Wall;
+        let is_wall = |i: i32| grid.cell_squared(i as u32).0 == Status::Wall;
         for (dx, dy, length) in STEPS {
             let (nx, ny) = (x + dx, y + dy);
             if nx < 0 || ny < 0 || nx >= w || ny >= h {
@@ -224,17 +355,17 @@ pub fn plan(
             if closed[ni as usize] {
                 continue;
             }
-            let factor = match costs.factor(grid, config, ni) {
+            let factor = match costs.factor(grid, ni) {
                 Some(f) => f,
                 None => {
                     // Out of the forbidden region the way it came in: away from the wall.
-                    let (status, known, _, clearance) = grid.cell_info(ni);
+                    let (status, known, _, clearance) = grid.cell_squared(ni);
                     if known
                         && status != Status::Wall
                         && !here_allowed
                         && clearance > here_clearance
                     {
-                        1.0 + config.risk_at_wall
+                        1.0 + costs.risk_at_wall
                     } else {
                         continue;
                     }
@@ -244,16 +375,11 @@ pub fn plan(
             if dx != 0 && dy != 0 && (is_wall(x + dx + y * w) || is_wall(x + (y + dy) * w)) {
                 continue;
             }
-            let tentative = cost + length * factor;
+            let tentative = cost + length as f32 * factor;
             if tentative < g[ni as usize] {
                 g[ni as usize] = tentative;
                 parent[ni as usize] = cell;
-                let next = grid.cell(ni);
-                open.push(Open {
-                    f: tentative + heuristic(next),
-                    g: tentative,
-                    cell: ni,
-                });
+                open.push(open_key(tentative + heuristic.at(nx, ny), ni));
             }
         }
     }
@@ -350,6 +476,53 @@ mod tests {
         let first_allowed = p.cells.iter().position(|c| g.is_allowed(*c)).unwrap();
         for pair in p.cells[..=first_allowed].windows(2) {
             assert!(g.clearance(pair[1]) > g.clearance(pair[0]));
+        }
+    }
+
+    /// Rooms of 60 cells with doorways 24 cells wide between them.
+    fn rooms() -> VoronoiGrid {
+        let side = 300usize;
+        let mut wall = vec![false; side * side];
+        for line in (0..side).step_by(60).chain([side - 1]) {
+            for along in 0..side {
+                if line > 0 && line < side - 1 && (18..42).contains(&(along % 60)) {
+                    continue;
+                }
+                wall[along + line * side] = true;
+                wall[line + along * side] = true;
+            }
+        }
+        let mut g = VoronoiGrid::new(VoronoiConfig::default(), 0.05, (0, 0), side, side);
+        g.set_walls(&wall);
+        g.mark_all_known();
+        g
+    }
+
+    #[test]
+    fn the_guided_search_finds_a_plan_nearly_as_cheap_as_the_cheapest_with_less_work() {
+        let config = PlannerConfig::default();
+        for (g, start, goal) in [
+            (rooms(), (30, 30), (270, 270)),
+            (rooms(), (270, 30), (30, 150)),
+            (room_with_pillars(2), (12, 12), (187, 147)),
+        ] {
+            let guided = plan(&g, &config, start, Goal::Cell(goal)).unwrap();
+            // Dijkstra to the same cell: the cheapest plan there is.
+            let is_goal = |c: Cell| c == goal;
+            let cheapest = plan(&g, &config, start, Goal::Nearest(&is_goal)).unwrap();
+            assert!(
+                guided.cost <= cheapest.cost * 1.1,
+                "{start:?} to {goal:?}: {} against {}",
+                guided.cost,
+                cheapest.cost
+            );
+            assert!(guided.cost >= cheapest.cost * (1.0 - 1e-5));
+            assert!(
+                guided.expanded * 3 < cheapest.expanded,
+                "expanded {} against {}",
+                guided.expanded,
+                cheapest.expanded
+            );
         }
     }
 }

@@ -7,6 +7,13 @@
 //!
 //! Distances are only propagated up to a limit: beyond it a cell has no nearest obstacle. The
 //! Voronoi grid needs nothing farther, and the limit bounds the work.
+//!
+//! A whole grid is built at once by the exact Euclidean distance transform of Felzenszwalb and
+//! Huttenlocher (a pass down the columns, then the lower envelope of parabolas along each row,
+//! rows in parallel), which keeps the nearest obstacle too: the state it leaves is one the
+//! incremental update goes on from.
+
+use rayon::prelude::*;
 
 /// No obstacle within the limit.
 pub const NONE: u32 = u32::MAX;
@@ -31,6 +38,14 @@ impl BucketQueue {
         self.buckets[key].push(cell);
         self.lowest = self.lowest.min(key);
         self.len += 1;
+    }
+
+    fn clear(&mut self) {
+        for bucket in &mut self.buckets {
+            bucket.clear();
+        }
+        self.lowest = 0;
+        self.len = 0;
     }
 
     fn pop(&mut self) -> Option<u32> {
@@ -176,6 +191,77 @@ impl DistanceMap {
         self.queue.push(0, i);
     }
 
+    /// Makes the obstacles exactly those of `occupied` (row-major, one flag per cell) and
+    /// computes every distance afresh; changes not yet propagated are dropped (the mask is the
+    /// truth). [`DistanceMap::changed`] is left empty: every cell may have changed.
+    pub fn rebuild(&mut self, occupied: &[bool]) {
+        assert_eq!(occupied.len(), self.occupied.len(), "mask of another size");
+        let (w, h) = (self.width, self.height);
+        self.queue.clear();
+        self.raising.fill(false);
+        for &c in &self.changed {
+            self.marked[c as usize] = false;
+        }
+        self.changed.clear();
+        self.occupied.copy_from_slice(occupied);
+        let limit = (f64::from(self.limit_squared).sqrt().floor() as i32).max(0);
+        // Down the columns: the row of the nearest obstacle in the same column, within the limit,
+        // by a sweep up and a sweep down (row by row, so memory is read in order).
+        let mut column_row = vec![i32::MIN; w * h];
+        let mut last = vec![i32::MIN; w];
+        for y in 0..h {
+            let row = &occupied[y * w..(y + 1) * w];
+            let out = &mut column_row[y * w..(y + 1) * w];
+            for x in 0..w {
+                if row[x] {
+                    last[x] = y as i32;
+                }
+                if last[x] != i32::MIN && y as i32 - last[x] <= limit {
+                    out[x] = last[x];
+                }
+            }
+        }
+        last.fill(i32::MIN);
+        for y in (0..h).rev() {
+            let row = &occupied[y * w..(y + 1) * w];
+            let out = &mut column_row[y * w..(y + 1) * w];
+            for x in 0..w {
+                if row[x] {
+                    last[x] = y as i32;
+                }
+                let yi = y as i32;
+                if last[x] != i32::MIN
+                    && last[x] - yi <= limit
+                    && (out[x] == i32::MIN || last[x] - yi < yi - out[x])
+                {
+                    out[x] = last[x];
+                }
+            }
+        }
+        // Along the rows: the lower envelope of the parabolas (x − q)² + dy(q)².
+        let limit_squared = i64::from(self.limit_squared);
+        self.squared
+            .par_chunks_mut(w)
+            .zip(self.nearest.par_chunks_mut(w))
+            .enumerate()
+            .for_each_init(
+                || Envelope::with_capacity(w),
+                |envelope, (y, (squared, nearest))| {
+                    let rows = &column_row[y * w..(y + 1) * w];
+                    envelope.build(rows, y as i32);
+                    envelope.read(|x, q, d| {
+                        if d <= limit_squared {
+                            squared[x] = d as u32;
+                            nearest[x] = (q as usize + rows[q as usize] as usize * w) as u32;
+                        } else {
+                            squared[x] = FAR;
+                            nearest[x] = NONE;
+                        }
+                    });
+                },
+            );
+    }
+
     /// Propagates the changes since the last update.
     pub fn update(&mut self) {
         for &c in &self.changed {
@@ -257,6 +343,83 @@ impl DistanceMap {
     }
 }
 
+/// The lower envelope of one row's parabolas, scratch reused from row to row.
+struct Envelope {
+    /// Columns whose parabolas make the envelope, left to right.
+    columns: Vec<i32>,
+    /// Their heights dy² at their vertex.
+    heights: Vec<i64>,
+    /// Where each begins to be the lowest (the first is −∞).
+    starts: Vec<f64>,
+    width: usize,
+}
+
+impl Envelope {
+    fn with_capacity(width: usize) -> Self {
+        Self {
+            columns: Vec::with_capacity(width),
+            heights: Vec::with_capacity(width),
+            starts: Vec::with_capacity(width),
+            width,
+        }
+    }
+
+    /// From each column's nearest obstacle row (`i32::MIN`: none), for row `y`.
+    fn build(&mut self, rows: &[i32], y: i32) {
+        self.columns.clear();
+        self.heights.clear();
+        self.starts.clear();
+        for (q, &row) in rows.iter().enumerate() {
+            if row == i32::MIN {
+                continue;
+            }
+            let q = q as i32;
+            let f = i64::from(row - y).pow(2);
+            // Where parabola q overtakes the last one kept; drop those it hides entirely.
+            loop {
+                let Some(&p) = self.columns.last() else {
+                    self.starts.push(f64::NEG_INFINITY);
+                    break;
+                };
+                let fp = *self.heights.last().expect("kept with columns");
+                let s = ((f + i64::from(q).pow(2)) - (fp + i64::from(p).pow(2))) as f64
+                    / f64::from(2 * (q - p));
+                if s <= *self.starts.last().expect("kept with columns") {
+                    self.columns.pop();
+                    self.heights.pop();
+                    self.starts.pop();
+                } else {
+                    self.starts.push(s);
+                    break;
+                }
+            }
+            self.columns.push(q);
+            self.heights.push(f);
+        }
+    }
+
+    /// Calls `out(x, q, d)` for every column `x`: its nearest parabola `q` and the squared
+    /// distance `d` (`i64::MAX` where the row has none).
+    fn read(&self, mut out: impl FnMut(usize, i32, i64)) {
+        if self.columns.is_empty() {
+            for x in 0..self.width {
+                out(x, 0, i64::MAX);
+            }
+            return;
+        }
+        let mut k = 0;
+        for x in 0..self.width {
+            let xf = x as f64;
+            while k + 1 < self.columns.len() && self.starts[k + 1] < xf {
+                k += 1;
+            }
+            let q = self.columns[k];
+            let dx = i64::from(x as i32 - q);
+            out(x, q, dx * dx + self.heights[k]);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -330,6 +493,37 @@ mod tests {
             map.update();
             assert_close(&map, &obstacles);
         }
+    }
+
+    #[test]
+    fn a_rebuild_is_exact_and_the_updates_go_on_from_it() {
+        let mut rng = Rng::new(9, "distance rebuild");
+        let (w, h) = (70usize, 50usize);
+        let mut mask = vec![false; w * h];
+        for _ in 0..60 {
+            mask[(rng.uniform() * (w * h) as f64) as usize % (w * h)] = true;
+        }
+        let mut map = DistanceMap::new(w, h, 9.0);
+        map.rebuild(&mask);
+        let obstacles: Vec<u32> = (0..(w * h) as u32).filter(|&i| mask[i as usize]).collect();
+        assert_eq!(map.squared, brute(&map, &obstacles));
+        for i in 0..(w * h) as u32 {
+            if let Some(o) = map.nearest(i) {
+                let ((x, y), (ox, oy)) = (map.coords(i), map.coords(o));
+                assert!(mask[o as usize]);
+                assert_eq!(((x - ox).pow(2) + (y - oy).pow(2)) as u32, map.squared(i));
+            }
+        }
+        // An obstacle taken away and one put down afterwards are propagated from that state.
+        let mut obstacles = obstacles;
+        map.clear(obstacles.swap_remove(7));
+        let fresh = (rng.uniform() * (w * h) as f64) as u32 % (w * h) as u32;
+        if !obstacles.contains(&fresh) {
+            obstacles.push(fresh);
+            map.occupy(fresh);
+        }
+        map.update();
+        assert_close(&map, &obstacles);
     }
 
     #[test]

@@ -14,6 +14,7 @@ use super::astar::{self, Goal, Plan, PlannerConfig};
 use super::drive::{self, DriveConfig};
 use super::follower::{FollowError, FollowerConfig, Side, WallFollower};
 use super::frontier::{self, Frontier, FrontierConfig};
+use super::gaze::GazeConfig;
 use super::loops::{LoopConfig, LoopDetector};
 use super::low_obstacles::LowObstacleConfig;
 use super::searched::Searched;
@@ -71,6 +72,8 @@ pub struct ExplorerConfig {
     pub drive: DriveConfig,
     /// Obstacles below the laser, from the depth camera.
     pub low_obstacles: LowObstacleConfig,
+    /// Where the camera looks while driving.
+    pub gaze: GazeConfig,
     /// Victims, from the thermal camera.
     pub victims: VictimConfig,
     /// The strategy's own settings.
@@ -239,6 +242,10 @@ pub struct Explorer {
     held_waypoint: Option<DVec2>,
     /// Obstacles the laser cannot see, found by getting stuck on them (m).
     bumps: Vec<DVec2>,
+    /// The last twist the safety layer let through, if told.
+    last_commanded: Option<Twist>,
+    /// When and where the last escape to a skeleton section nearby started.
+    last_local_escape: Option<(f64, DVec2)>,
     /// When and where the robot last made progress while asked to drive.
     progress: (f64, DVec2),
     /// Distance asked since then (m), and when it was last added to.
@@ -276,6 +283,8 @@ impl Explorer {
             finished: false,
             held_waypoint: None,
             bumps: Vec::new(),
+            last_commanded: None,
+            last_local_escape: None,
             progress: (0.0, DVec2::ZERO),
             asked_distance: 0.0,
             progress_time: 0.0,
@@ -348,18 +357,25 @@ impl Explorer {
         decision
     }
 
-    /// Whether the robot has been asked to drive without moving: if so, the unseen obstacle is
-    /// marked and the robot backs off.
+    /// What the safety layer let through of the last step's twist: a robot it stops for an
+    /// obstacle it can see has not run into one it cannot.
+    pub fn commanded(&mut self, twist: Twist) {
+        self.last_commanded = Some(twist);
+    }
+
+    /// Whether the robot has been driven without moving: if so, the unseen obstacle is marked
+    /// and the robot backs off.
     fn stalled(&mut self, time: f64, pose: Pose2) -> bool {
         let here = pose.position();
         let c = &self.config.explore;
-        // How far it was asked to go since it last made progress: creeping counts too (a robot
-        // asked for 2 cm/s that never moves is as stuck as one asked for 40).
+        // How far it was driven since it last made progress: creeping counts too (a robot
+        // driven at 2 cm/s that never moves is as stuck as one driven at 40).
+        let driven = self.last_commanded.take().unwrap_or(self.last_asked);
         let dt = (time - self.progress_time).max(0.0);
         self.progress_time = time;
-        self.asked_distance += self.last_asked.linear.abs() * dt;
+        self.asked_distance += driven.linear.abs() * dt;
         let moved = here.distance(self.progress.1);
-        if moved > 0.1 || self.last_asked.linear.abs() < 1e-3 {
+        if moved > 0.1 || driven.linear.abs() < 1e-3 {
             self.progress = (time, here);
             self.asked_distance = 0.0;
             return false;
@@ -368,11 +384,7 @@ impl Explorer {
             return false;
         }
         self.asked_distance = 0.0;
-        let ahead = if self.last_asked.linear > 0.0 {
-            1.0
-        } else {
-            -1.0
-        } * c.bump_distance;
+        let ahead = if driven.linear > 0.0 { 1.0 } else { -1.0 } * c.bump_distance;
         // A short mark (the width of the robot's front): a longer one could close a doorway.
         for k in -1..=1 {
             self.bumps
@@ -590,21 +602,40 @@ impl Explorer {
                 let ahead = pose.transform_point(DVec2::new(1.0, 0.0));
                 (drive::towards(drive, pose, ahead), Some(ahead))
             }
-            // A wall but no line beside it (a tight spot): turn away from the wall to find one.
-            Err(FollowError::NoSkeleton | FollowError::ClosedLoop) => (
-                Twist {
-                    linear: 0.0,
-                    angular: -self.follower.side().sign() * drive.max_angular * 0.5,
-                },
-                None,
-            ),
+            // A wall but no line beside it that can be seen (a tight spot, say with something
+            // found just now close round it): the way out to the nearest skeleton, else turn
+            // away from the wall to find one.
+            Err(FollowError::NoSkeleton | FollowError::ClosedLoop) => {
+                match way_out(grid, &self.config.planner, pose) {
+                    Some(waypoint) => (drive::towards(drive, pose, waypoint), Some(waypoint)),
+                    None => (
+                        Twist {
+                            linear: 0.0,
+                            angular: -self.follower.side().sign() * drive.max_angular * 0.5,
+                        },
+                        None,
+                    ),
+                }
+            }
         }
     }
 
     /// A loop was found: to an unfollowed skeleton section nearby, else to the nearest frontier.
     fn start_escape(&mut self, time: f64, pose: Pose2, map: &OccupancyGrid) {
         let started = Instant::now();
-        let local = self.local.as_ref().map(|(g, _)| g);
+        // An escape nearby that led to no new ground soon after is not tried again: the
+        // skeleton sections left round here (a ramp's rims, a cluttered corner) are not where
+        // the unexplored is.
+        let c = &self.config.explore;
+        let local_failed = self.last_local_escape.is_some_and(|(at, from)| {
+            time - at < 2.0 * c.no_progress_time + c.goal_timeout
+                && from.distance(pose.position()) < c.escape_search
+        });
+        let local = self
+            .local
+            .as_ref()
+            .map(|(g, _)| g)
+            .filter(|_| !local_failed);
         let here = pose.position();
         let local_plan = local.and_then(|grid| {
             let loops = &self.loops;
@@ -630,6 +661,7 @@ impl Explorer {
         self.stats.planning_s += started.elapsed().as_secs_f64();
         if let Some(plan) = local_plan {
             self.stats.local_escapes += 1;
+            self.last_local_escape = Some((time, here));
             self.route = Some(Route {
                 cells: plan.cells,
                 activity: Activity::Escaping,
@@ -720,6 +752,11 @@ impl Explorer {
         let goal = self.grid_center(goal_cell);
         let c = self.config.explore.clone();
         if goal.distance(here) <= c.arrive_distance {
+            // A frontier still there once the robot stands at it cannot be seen from the floor
+            // (behind a ramp's rise, under a table): it is not a goal again.
+            if route.activity != Activity::FollowingWall {
+                self.given_up.push(goal);
+            }
             self.route = None;
             return None;
         }
@@ -838,4 +875,20 @@ fn hold_waypoint(
     let chosen = keep.unwrap_or(new);
     *held = Some(chosen);
     chosen
+}
+
+/// A waypoint on the way from `pose` to the nearest skeleton cell of `grid` at least a cell
+/// away (the planner may leave the forbidden region, moving away from the wall), half a metre
+/// along it; `None` without one.
+fn way_out(grid: &VoronoiGrid, planner: &PlannerConfig, pose: Pose2) -> Option<DVec2> {
+    let here = grid.cell_of(pose.position());
+    let target = |c: Cell| c != here && grid.is_skeleton(c);
+    let plan = astar::plan(grid, planner, here, Goal::Nearest(&target)).ok()?;
+    let from = pose.position();
+    plan.cells
+        .iter()
+        .map(|c| grid.center_of(*c))
+        .take_while(|p| p.distance(from) <= 0.5)
+        .last()
+        .filter(|p| p.distance(from) > 1e-6)
 }

@@ -79,21 +79,47 @@ impl LowObstacles {
             .collect()
     }
 
-    /// Takes a depth frame taken with the robot at `robot` (map frame) and the camera at
-    /// `camera_in_base`; returns how many cells are obstacles now.
-    pub fn take(&mut self, frame: &RgbdFrame, robot: Pose2, camera_in_base: Pose3) -> usize {
+    /// For each obstacle cell within `radius` of `around`, the point of it nearest to `around`
+    /// (m, map frame): what a footprint centred there would touch first (a cell's centre lies
+    /// half a cell inside the obstacle's face).
+    pub fn nearest_points(&self, around: DVec2, radius: f64) -> Vec<DVec2> {
+        let r = self.config.resolution;
+        let half = DVec2::splat(r / 2.0);
+        self.cells
+            .iter()
+            .map(|c| {
+                let centre = cell_center(*c, r);
+                around.clamp(centre - half, centre + half)
+            })
+            .filter(|p| p.distance_squared(around) <= radius * radius)
+            .collect()
+    }
+
+    /// Takes a depth frame taken with the robot at `robot` (map frame), tilted by `attitude`
+    /// (roll, pitch from the IMU: on a ramp the camera looks across it, not down at the floor)
+    /// and the camera at `camera_in_base`; returns how many cells are obstacles now.
+    pub fn take(
+        &mut self,
+        frame: &RgbdFrame,
+        robot: Pose2,
+        attitude: (f64, f64),
+        camera_in_base: Pose3,
+    ) -> usize {
         let c = &self.config;
-        let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, 0.0, 0.0, robot.theta);
+        let (roll, pitch) = attitude;
+        let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, roll, pitch, robot.theta);
         let camera = base.compose(&camera_in_base);
         let i = &frame.intrinsics;
         let (w, h) = (i.width as usize, i.height as usize);
-        // Highest and lowest floor seen per cell.
-        let mut heights: HashMap<Cell, (f64, f64)> = HashMap::new();
         let step = c.pixel_step.max(1);
+        let (columns, rows) = (w.div_ceil(step), h.div_ceil(step));
+        // The floor point of each pixel used, if it is one to use.
+        let mut points: Vec<Option<DVec3>> = Vec::with_capacity(columns * rows);
         for v in (0..h).step_by(step) {
             for u in (0..w).step_by(step) {
                 let d = f64::from(frame.depth[u + v * w]);
                 if !(d.is_finite() && d > 0.0) {
+                    points.push(None);
                     continue;
                 }
                 let p = DVec3::new(
@@ -102,37 +128,58 @@ impl LowObstacles {
                     d,
                 );
                 let world = camera.transform_point(p);
-                let flat = DVec2::new(world.x, world.y);
-                let from_robot = flat.distance(robot.position());
-                if from_robot > c.max_distance
-                    || from_robot < c.min_distance
-                    || world.z > c.max_height
-                {
+                let from_robot = DVec2::new(world.x, world.y).distance(robot.position());
+                let usable = from_robot <= c.max_distance
+                    && from_robot >= c.min_distance
+                    && world.z <= c.max_height;
+                points.push(usable.then_some(world));
+            }
+        }
+        // Highest and lowest floor seen per cell.
+        let mut heights: HashMap<Cell, (f64, f64)> = HashMap::new();
+        for world in points.iter().flatten() {
+            let cell = cell_at(DVec2::new(world.x, world.y), c.resolution);
+            let e = heights.entry(cell).or_insert((world.z, world.z));
+            e.0 = e.0.max(world.z);
+            e.1 = e.1.min(world.z);
+        }
+        // The rim of a drop (a ramp's or platform's edge, a hole): going up an image column, away
+        // from the robot, the surface seen next lies more than a step lower. The floor just past
+        // the rim is hidden behind it, so the height map alone would show no edge there.
+        let mut rims: HashSet<Cell> = HashSet::new();
+        for u in 0..columns {
+            let mut previous: Option<DVec3> = None;
+            for v in (0..rows).rev() {
+                let Some(p) = points[u + v * columns] else {
                     continue;
+                };
+                if let Some(q) = previous
+                    && p.z < q.z - c.max_step
+                {
+                    rims.insert(cell_at(DVec2::new(q.x, q.y), c.resolution));
                 }
-                let cell = cell_at(flat, c.resolution);
-                let e = heights.entry(cell).or_insert((world.z, world.z));
-                e.0 = e.0.max(world.z);
-                e.1 = e.1.min(world.z);
+                previous = Some(p);
             }
         }
         // An edge: the cell stands more than a step above a cell up to two away. A ramp rises
         // well under a step over that distance.
         for (&cell, &(top, _)) in &heights {
             let mut edge = false;
+            let mut surrounded = true;
             for dy in -2..=2 {
                 for dx in -2..=2 {
-                    if let Some(&(_, low)) = heights.get(&(cell.0 + dx, cell.1 + dy))
-                        && top - low > c.max_step
-                    {
-                        edge = true;
+                    match heights.get(&(cell.0 + dx, cell.1 + dy)) {
+                        Some(&(_, low)) => edge |= top - low > c.max_step,
+                        None => surrounded = false,
                     }
                 }
             }
-            if edge {
+            if edge || rims.contains(&cell) {
                 self.cells.insert(cell);
-            } else {
-                // Seen as passable floor: whatever was there has gone.
+            } else if surrounded {
+                // Seen as passable floor, with all that lies round it: whatever was there has
+                // gone. A cell at the edge of the view keeps what it was: the floor below a
+                // box's side may just be out of sight.
                 self.cells.remove(&cell);
             }
         }
@@ -189,21 +236,54 @@ mod tests {
         let mut found = LowObstacles::new(config);
         // A 0.2 m box ahead-left: below a laser at 0.3 m would still be seen, one at 0.15 m not.
         let (frame, arm) = frame_of(|x, y| if x > 1.05 && y > 0.0 { 0.2 } else { 0.0 });
-        found.take(&frame, Pose2::default(), arm);
+        found.take(&frame, Pose2::default(), (0.0, 0.0), arm);
         assert!(!found.is_empty());
         let near = found.near(DVec2::ZERO, 5.0);
         assert!(near.iter().all(|p| p.x > 0.9 && p.y > -0.15), "{near:?}");
+        // The nearest points lie on the cells' faces, half a cell nearer than their centres.
+        let from = DVec2::new(0.7, 0.2);
+        let closest = |points: Vec<DVec2>| {
+            points
+                .iter()
+                .map(|p| p.distance(from))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let (face, centre) = (
+            closest(found.nearest_points(from, 5.0)),
+            closest(found.near(from, 5.0)),
+        );
+        assert!(
+            face <= centre - 0.02 && face >= centre - 0.036,
+            "{face} against {centre}"
+        );
         // A 15° ramp rising ahead: no obstacle.
         let mut ramp = LowObstacles::new(LowObstacleConfig {
             pixel_step: 1,
             ..LowObstacleConfig::default()
         });
         let (frame, arm) = frame_of(|x, _| (x - 0.8).max(0.0) * 15f64.to_radians().tan());
-        ramp.take(&frame, Pose2::default(), arm);
+        ramp.take(&frame, Pose2::default(), (0.0, 0.0), arm);
         assert!(ramp.is_empty(), "{} cells on a ramp", ramp.len());
         // The box is gone: the floor seen there again clears it.
         let (frame, arm) = frame_of(|_, _| 0.0);
-        found.take(&frame, Pose2::default(), arm);
+        found.take(&frame, Pose2::default(), (0.0, 0.0), arm);
         assert!(found.is_empty(), "{} cells left", found.len());
+    }
+
+    #[test]
+    fn the_rim_of_a_drop_is_an_obstacle_and_the_floor_below_is_not() {
+        let mut found = LowObstacles::new(LowObstacleConfig {
+            pixel_step: 1,
+            ..LowObstacleConfig::default()
+        });
+        // The floor ends at x = 1.1 m; beyond it lies 0.3 m lower (a platform's edge).
+        let (frame, arm) = frame_of(|x, _| if x > 1.1 { -0.3 } else { 0.0 });
+        found.take(&frame, Pose2::default(), (0.0, 0.0), arm);
+        let near = found.near(DVec2::ZERO, 5.0);
+        assert!(!near.is_empty(), "no rim found");
+        assert!(
+            near.iter().all(|p| p.x > 0.95 && p.x < 1.15),
+            "obstacles off the rim: {near:?}"
+        );
     }
 }

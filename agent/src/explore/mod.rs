@@ -7,6 +7,7 @@ pub mod drive;
 pub mod explorer;
 pub mod follower;
 pub mod frontier;
+pub mod gaze;
 pub mod loops;
 pub mod low_obstacles;
 pub mod searched;

@@ -66,13 +66,14 @@ impl VictimFinder {
     }
 
     /// Takes a thermal frame and the depth frame taken with it (the same mount, the same time),
-    /// with the robot at `robot` and the camera at `camera_in_base`; returns the victims seen
-    /// for the first time.
+    /// with the robot at `robot` tilted by `attitude` (roll, pitch) and the camera at
+    /// `camera_in_base`; returns the victims seen for the first time.
     pub fn take(
         &mut self,
         thermal: &ThermalFrame,
         depth: &RgbdFrame,
         robot: Pose2,
+        attitude: (f64, f64),
         camera_in_base: Pose3,
     ) -> Vec<Victim> {
         let t = &thermal.intrinsics;
@@ -88,7 +89,7 @@ impl VictimFinder {
             .iter()
             .map(|&k| f64::from(k) > threshold)
             .collect();
-        let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, 0.0, 0.0, robot.theta);
+        let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, attitude.0, attitude.1, robot.theta);
         let camera = base.compose(&camera_in_base);
         let mut seen = vec![false; w * h];
         let mut new = Vec::new();
@@ -224,14 +225,26 @@ mod tests {
             glam::DMat3::from_cols(DVec3::NEG_Y, DVec3::NEG_Z, DVec3::X),
         );
         let mut finder = VictimFinder::new(VictimConfig::default());
-        let new = finder.take(&thermal, &depth, Pose2::new(1.0, 1.0, 0.0), camera_in_base);
+        let new = finder.take(
+            &thermal,
+            &depth,
+            Pose2::new(1.0, 1.0, 0.0),
+            (0.0, 0.0),
+            camera_in_base,
+        );
         assert_eq!(new.len(), 1, "{new:?}");
         let v = new[0];
         // 2 m ahead, a little to the right (image right is the robot's −y).
         assert!((v.position.x - 3.0).abs() < 0.05, "{v:?}");
         assert!(v.position.y < 1.0 && v.position.y > 0.5, "{v:?}");
         // Seen again: the same victim.
-        let again = finder.take(&thermal, &depth, Pose2::new(1.0, 1.0, 0.0), camera_in_base);
+        let again = finder.take(
+            &thermal,
+            &depth,
+            Pose2::new(1.0, 1.0, 0.0),
+            (0.0, 0.0),
+            camera_in_base,
+        );
         assert!(again.is_empty());
         assert_eq!(finder.victims().len(), 1);
         assert_eq!(finder.victims()[0].seen, 2);

@@ -19,6 +19,7 @@
 use super::distance::{DistanceMap, FAR};
 use crate::slam::grid::{Cell, OccupancyGrid, cell_at, cell_center};
 use glam::DVec2;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// The Voronoi grid's parameters (`[voronoi]`).
@@ -187,6 +188,7 @@ impl VoronoiGrid {
     }
 
     /// Takes the walls as a mask over the window (row-major), e.g. for tests and benchmarks.
+    /// Few changes are propagated; many (a new grid, a corrected map) rebuild it all.
     pub fn set_walls(&mut self, wall: &[bool]) {
         let (mut occupied, mut freed) = (Vec::new(), Vec::new());
         for (i, &is_wall) in wall.iter().enumerate() {
@@ -197,7 +199,31 @@ impl VoronoiGrid {
                 _ => {}
             }
         }
-        self.apply(&occupied, &freed);
+        // A changed wall cell makes the brushfire visit the disc of the margin around it; the
+        // transform visits every cell a few times.
+        let reach = self.limits.expand as usize + 3;
+        if (occupied.len() + freed.len()) * reach * reach * REBUILD_FRACTION > wall.len() {
+            self.rebuild(wall);
+        } else {
+            self.apply(&occupied, &freed);
+        }
+    }
+
+    /// Computes the whole grid afresh from a wall mask over the window (row-major).
+    pub fn rebuild(&mut self, wall: &[bool]) {
+        self.distance.rebuild(wall);
+        let (distance, limits, width) = (&self.distance, self.limits, self.width());
+        self.status
+            .par_chunks_mut(width)
+            .zip(self.skeleton.par_chunks_mut(width))
+            .enumerate()
+            .for_each(|(y, (status, skeleton))| {
+                for x in 0..width {
+                    let (s, k) = classify(distance, &limits, (x + y * width) as u32);
+                    status[x] = s;
+                    skeleton[x] = k;
+                }
+            });
     }
 
     /// Cells (window indices) that became walls and cells that stopped being walls: the
@@ -228,75 +254,15 @@ impl VoronoiGrid {
         }
         for i in todo {
             self.pending[i as usize] = false;
-            self.classify(i);
+            let (status, skeleton) = classify(&self.distance, &self.limits, i);
+            self.status[i as usize] = status;
+            self.skeleton[i as usize] = skeleton;
         }
     }
 
     /// Marks every cell known (for worlds given as masks).
     pub fn mark_all_known(&mut self) {
         self.known.fill(true);
-    }
-
-    fn classify(&mut self, i: u32) {
-        let c = i as usize;
-        let l = self.limits;
-        let d = self.distance.distance(i);
-        self.status[c] = if self.distance.is_occupied(i) {
-            Status::Wall
-        } else if d <= l.restricted {
-            Status::Restricted
-        } else if d <= l.partial {
-            Status::PartiallyRestricted
-        } else if d <= l.expand {
-            Status::Expansion
-        } else {
-            Status::Vacant
-        };
-        self.skeleton[c] = match self.status[c] {
-            Status::Wall | Status::Restricted | Status::PartiallyRestricted => false,
-            // The horizon: a contour just beyond the margin.
-            Status::Vacant => d <= l.expand + 1.5,
-            Status::Expansion => self.between_two_walls(i),
-        };
-    }
-
-    /// Whether `i` lies where two walls are equally near: a 4-neighbour's nearest wall cell
-    /// belongs to another wall (is farther from `i`'s than the robot's width), and `i` is the
-    /// more stable of the two (Lau: the one the other's wall is relatively nearer to; both on a
-    /// tie), so the line is one or two cells wide.
-    fn between_two_walls(&self, i: u32) -> bool {
-        let Some(own) = self.distance.nearest(i) else {
-            return false;
-        };
-        let (x, y) = self.distance.coords(i);
-        let (ox, oy) = self.distance.coords(own);
-        let squared = |(ax, ay): (i32, i32), (bx, by): (i32, i32)| {
-            let (dx, dy) = (i64::from(ax - bx), i64::from(ay - by));
-            dx * dx + dy * dy
-        };
-        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
-            let Some(n) = self.distance.index(x + dx, y + dy) else {
-                continue;
-            };
-            let Some(theirs) = self.distance.nearest(n) else {
-                continue;
-            };
-            let t = self.distance.coords(theirs);
-            if squared((ox, oy), t) <= self.limits.separation {
-                continue;
-            }
-            let mine = i64::from(self.distance.squared(i));
-            let their_d = i64::from(self.distance.squared(n));
-            if mine == i64::from(FAR) || their_d == i64::from(FAR) {
-                continue;
-            }
-            let stability_here = squared((x, y), t) - mine;
-            let stability_there = squared((x + dx, y + dy), (ox, oy)) - their_d;
-            if stability_here >= 0 && stability_here <= stability_there {
-                return true;
-            }
-        }
-        false
     }
 
     /// What a planner needs of window cell `i`: its status, whether it has been seen, whether it
@@ -309,6 +275,19 @@ impl VoronoiGrid {
             self.known[c],
             self.skeleton[c],
             self.distance.distance(i) * self.resolution,
+        )
+    }
+
+    /// As [`VoronoiGrid::cell_info`], with the clearance as the squared distance to the nearest
+    /// wall in cells² ([`FAR`] beyond the margin): no square root in a planner's inner loop.
+    #[inline]
+    pub fn cell_squared(&self, i: u32) -> (Status, bool, bool, u32) {
+        let c = i as usize;
+        (
+            self.status[c],
+            self.known[c],
+            self.skeleton[c],
+            self.distance.squared(i),
         )
     }
 
@@ -413,6 +392,72 @@ impl VoronoiGrid {
             .filter(|(_, s)| **s)
             .map(|(i, _)| self.cell(i as u32))
     }
+}
+
+/// When the discs of the margin round the changed cells would cover this fraction of the grid
+/// (as 1/n), a whole rebuild is cheaper than propagating the changes.
+const REBUILD_FRACTION: usize = 4;
+
+/// The status of cell `i` and whether it is on the skeleton.
+fn classify(distance: &DistanceMap, l: &Limits, i: u32) -> (Status, bool) {
+    let d = distance.distance(i);
+    let status = if distance.is_occupied(i) {
+        Status::Wall
+    } else if d <= l.restricted {
+        Status::Restricted
+    } else if d <= l.partial {
+        Status::PartiallyRestricted
+    } else if d <= l.expand {
+        Status::Expansion
+    } else {
+        Status::Vacant
+    };
+    let skeleton = match status {
+        Status::Wall | Status::Restricted | Status::PartiallyRestricted => false,
+        // The horizon: a contour just beyond the margin.
+        Status::Vacant => d <= l.expand + 1.5,
+        Status::Expansion => between_two_walls(distance, l, i),
+    };
+    (status, skeleton)
+}
+
+/// Whether `i` lies where two walls are equally near: a 4-neighbour's nearest wall cell
+/// belongs to another wall (is farther from `i`'s than the robot's width), and `i` is the
+/// more stable of the two (Lau: the one the other's wall is relatively nearer to; both on a
+/// tie), so the line is one or two cells wide.
+fn between_two_walls(distance: &DistanceMap, l: &Limits, i: u32) -> bool {
+    let Some(own) = distance.nearest(i) else {
+        return false;
+    };
+    let (x, y) = distance.coords(i);
+    let (ox, oy) = distance.coords(own);
+    let squared = |(ax, ay): (i32, i32), (bx, by): (i32, i32)| {
+        let (dx, dy) = (i64::from(ax - bx), i64::from(ay - by));
+        dx * dx + dy * dy
+    };
+    for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+        let Some(n) = distance.index(x + dx, y + dy) else {
+            continue;
+        };
+        let Some(theirs) = distance.nearest(n) else {
+            continue;
+        };
+        let t = distance.coords(theirs);
+        if squared((ox, oy), t) <= l.separation {
+            continue;
+        }
+        let mine = i64::from(distance.squared(i));
+        let their_d = i64::from(distance.squared(n));
+        if mine == i64::from(FAR) || their_d == i64::from(FAR) {
+            continue;
+        }
+        let stability_here = squared((x, y), t) - mine;
+        let stability_there = squared((x + dx, y + dy), (ox, oy)) - their_d;
+        if stability_here >= 0 && stability_here <= stability_there {
+            return true;
+        }
+    }
+    false
 }
 
 #[cfg(test)]

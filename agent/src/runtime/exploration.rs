@@ -10,6 +10,7 @@ use crate::control::arbiter::ArbiterConfig;
 use crate::control::safety::{self, SafetyConfig, Surroundings};
 use crate::eval::coverage::Coverage;
 use crate::explore::explorer::{Activity, Explorer, ExplorerConfig, ExplorerStats, Strategy};
+use crate::explore::gaze::aim;
 use crate::explore::low_obstacles::LowObstacles;
 use crate::explore::victims::VictimFinder;
 use crate::geom::Pose2;
@@ -268,6 +269,8 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
     let mut last_contacts = 0;
     let mut last_contact_time = f64::NEG_INFINITY;
     let mut collisions = 0u64;
+    // Roll and pitch from the IMU, to place the cameras' points.
+    let mut attitude = (0.0, 0.0);
     // Poses in the map frame: the start pose is its origin.
     let to_map = |world_pose: Pose2| start_truth.inverse().compose(&world_pose);
     loop {
@@ -293,6 +296,19 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 };
                 cpu.tracking += t.elapsed().as_secs_f64();
                 surroundings = Surroundings::from_scan(scan, mount, settings.safety.min_range);
+                // What the depth camera found below the laser stops the robot too.
+                let to_robot = pose_now.inverse();
+                let map = match options.pose {
+                    PoseSource::Slam => estimate.as_ref().map(|e| &e.map),
+                    PoseSource::Truth => Some(&truth_map),
+                };
+                let wall_log_odds = settings.explorer.voronoi.wall_log_odds;
+                surroundings.add_obstacles(
+                    low.nearest_points(pose_now.position(), 1.5)
+                        .into_iter()
+                        .filter(|p| !map.is_some_and(|m| beside_wall(m, *p, wall_log_odds)))
+                        .map(|p| to_robot.transform_point(p)),
+                );
                 let nearest = surroundings.nearest().unwrap_or(f64::INFINITY);
                 let is_near = nearest < footprint + settings.run.near_miss;
                 if is_near && !near {
@@ -329,18 +345,28 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 cpu.slam += t.elapsed().as_secs_f64();
                 scans += 1;
                 last_points = scan_points(scan, pose_now.compose(&mount));
-                last_points.extend(low.near(pose_now.position(), 6.0));
+                let map = match options.pose {
+                    PoseSource::Slam => estimate.as_ref().map(|e| &e.map),
+                    PoseSource::Truth => Some(&truth_map),
+                };
+                let wall_log_odds = settings.explorer.voronoi.wall_log_odds;
+                last_points.extend(
+                    low.near(pose_now.position(), 6.0)
+                        .into_iter()
+                        .filter(|p| !map.is_some_and(|m| beside_wall(m, *p, wall_log_odds))),
+                );
                 if scans.is_multiple_of(4) {
                     let t = Instant::now();
                     coverage.see(scan, truth.compose(&mount), 2);
                     cpu.evaluation += t.elapsed().as_secs_f64();
                 }
             }
+            SensorEvent::Imu(imu) => attitude = (imu.roll, imu.pitch),
             SensorEvent::Thermal(frame) => thermal = Some(frame.clone()),
             SensorEvent::Rgbd(frame) => {
                 let t = Instant::now();
                 let camera_in_base = sim.config().arm.camera_in_base(frame.arm.joints);
-                low.take(frame, pose_now, camera_in_base);
+                low.take(frame, pose_now, attitude, camera_in_base);
                 cpu.low_obstacles += t.elapsed().as_secs_f64();
                 // The thermal frame taken at the same moment, placed by this depth.
                 if let Some(heat) = thermal
@@ -348,7 +374,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                     .filter(|h| (h.time - frame.time).abs() < 1e-6)
                 {
                     let t = Instant::now();
-                    let new = finder.take(&heat, frame, pose_now, camera_in_base);
+                    let new = finder.take(&heat, frame, pose_now, attitude, camera_in_base);
                     cpu.victims += t.elapsed().as_secs_f64();
                     for v in &new {
                         if trace {
@@ -382,7 +408,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 cpu.explorer += t.elapsed().as_secs_f64();
                 if trace {
                     eprintln!(
-                        "{now:7.1} s  pose {:6.2} {:6.2} {:6.1}°  {:?}  asked {:.2} {:.2}  waypoint {:?}{}",
+                        "{now:7.1} s  pose {:6.2} {:6.2} {:6.1}°  {:?}  asked {:.2} {:.2}  waypoint {:?}  low {}{}",
                         pose_now.x,
                         pose_now.y,
                         pose_now.theta.to_degrees(),
@@ -393,6 +419,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                             (w.x * 100.0).round() / 100.0,
                             (w.y * 100.0).round() / 100.0
                         )),
+                        low.near(pose_now.position(), 1.0).len(),
                         decision
                             .event
                             .as_deref()
@@ -400,6 +427,10 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                     );
                 }
                 asked = decision.twist;
+                let gaze = &settings.explorer.gaze;
+                if gaze.enabled {
+                    sim.aim_arm(Some(aim(gaze, pose_now, decision.waypoint)));
+                }
                 path.push(pose_now);
                 if decision.scan_here {
                     scan_here.asked(now, &settings.safety, &arbiter);
@@ -410,6 +441,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
             }
         }
         let (safe, hold) = safety::limit(&settings.safety, &surroundings, asked, now);
+        explorer.commanded(safe);
         // The simulator counts every physics step in contact; one contact that lasts is one
         // collision (a new one starts after a second free of contact).
         let contacts = sim.robot().collisions();
@@ -516,4 +548,12 @@ pub fn coverage_plot(report: &ExplorationReport) -> RgbImage {
         }
     }
     image
+}
+
+/// Whether `p` lies within two cells of a wall the laser mapped: the depth camera sees the foot
+/// of every wall as an edge, a cell or two thick with its noise, which would only make the wall
+/// thicker (and a doorway too narrow to pass). What it finds below the laser lies elsewhere.
+fn beside_wall(map: &OccupancyGrid, p: glam::DVec2, wall_log_odds: f32) -> bool {
+    let c = map.cell_of(p);
+    (-2..=2).any(|dy| (-2..=2).any(|dx| map.log_odds((c.0 + dx, c.1 + dy)) > wall_log_odds))
 }

@@ -128,6 +128,9 @@ impl ArmConfig {
 #[derive(Clone, Debug)]
 pub struct Arm {
     config: ArmConfig,
+    /// Joint angles commanded from outside (the explorer aiming the camera), instead of the
+    /// held pose and its sweep.
+    aim: Option<[f64; 4]>,
     motor: [f64; 4],
     link: [f64; 4],
     offset: [f64; 4],
@@ -138,6 +141,7 @@ impl Arm {
     pub fn new(config: ArmConfig, rng: &mut Rng) -> Self {
         let offset = [0; 4].map(|_| rng.normal(config.encoder_offset_sigma));
         Self {
+            aim: None,
             motor: config.pose,
             link: config.pose,
             offset,
@@ -161,8 +165,19 @@ impl Arm {
         }
     }
 
-    /// Advances the arm's own motion (the held pose with its slow sweep) to `time`.
+    /// Holds the joints at `target` from now on (within the speed limit); `None` goes back to
+    /// the held pose and its sweep.
+    pub fn aim(&mut self, target: Option<[f64; 4]>) {
+        self.aim = target;
+    }
+
+    /// Advances the arm's own motion (the aimed joints, else the held pose with its slow sweep)
+    /// to `time`.
     pub fn step(&mut self, time: f64, dt: f64) {
+        if let Some(target) = self.aim {
+            self.drive_to(target, dt);
+            return;
+        }
         let mut target = self.config.pose;
         if self.config.pan_amplitude != 0.0 && self.config.pan_period > 0.0 {
             target[0] += self.config.pan_amplitude

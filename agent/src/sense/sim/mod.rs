@@ -470,6 +470,12 @@ impl Simulator {
         self.driver = Driver::External(twist);
     }
 
+    /// Aims the arm: its joints go to `joints` (rad, base to wrist) within their speed limit;
+    /// `None` returns to the configured pose and sweep.
+    pub fn aim_arm(&mut self, joints: Option<[f64; 4]>) {
+        self.arm.aim(joints);
+    }
+
     /// The true optical frame of the arm's camera in the world.
     pub fn camera_pose(&self) -> Pose3 {
         self.robot.pose3().compose(&self.arm.camera_in_base())

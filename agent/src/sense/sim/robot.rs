@@ -255,14 +255,15 @@ impl Robot {
             normalize_angle(self.pose.theta + w_body * dt),
         );
         let (z, roll, pitch, support) = rest_on(scene, candidate, &self.support, &self.config);
-        let blocked = scene
-            .footprint_obstacle(
-                candidate.position(),
-                c.footprint_radius,
-                &support,
-                &self.config,
-            )
-            .is_some();
+        // A body already pressed into an obstacle (a person walked into it, it slid off a step)
+        // may move so as to come out of it, never farther in.
+        let depth = |at: DVec2, support: &SupportPlane| {
+            scene
+                .footprint_contact(at, c.footprint_radius, support, &self.config)
+                .map_or(0.0, |(_, d)| d)
+        };
+        let into = depth(candidate.position(), &support);
+        let blocked = into > 0.0 && into >= depth(self.pose.position(), &self.support) - 1e-6;
         if blocked {
             if !self.in_contact {
                 self.collisions += 1;
@@ -280,15 +281,13 @@ impl Robot {
         }
         if self.in_contact {
             // Contact ends only once the robot has backed off, so that pressing on against an
-            // obstacle counts as one collision.
-            self.in_contact = scene
-                .footprint_obstacle(
-                    candidate.position(),
-                    c.footprint_radius + CONTACT_MARGIN,
-                    &support,
-                    &self.config,
-                )
-                .is_some();
+            // obstacle (or an edge) counts as one collision: it lasts while a little farther on
+            // along the way it drives would be blocked.
+            let ahead = candidate.position()
+                + DVec2::from_angle(candidate.theta) * (CONTACT_MARGIN * v.signum());
+            let probe = Pose2::new(ahead.x, ahead.y, candidate.theta);
+            let (_, _, _, probe_support) = rest_on(scene, probe, &support, &self.config);
+            self.in_contact = depth(ahead, &probe_support) > 0.0;
         }
         self.distance += (candidate.position() - self.pose.position()).length();
         self.pose = candidate;
@@ -326,8 +325,20 @@ pub fn rest_on(
         let p = pose.transform_point(DVec2::new(dx, dy));
         scene.ground_height(p, previous.height_at(p) + config.max_step_height)
     };
-    let (front, back) = (sample(a, 0.0), sample(-a, 0.0));
-    let (left, right) = (sample(0.0, a), sample(0.0, -a));
+    // A side hanging over a drop (the edge of a ramp or platform) rests on nothing: the body
+    // lies on the surface under its centre, continued from the opposite side.
+    let centre = sample(0.0, 0.0);
+    let rest = |near: f64, far: f64| {
+        let drop = |h: f64| h < centre - config.max_step_height;
+        match (drop(near), drop(far)) {
+            (false, false) => (near, far),
+            (true, false) => (2.0 * centre - far, far),
+            (false, true) => (near, 2.0 * centre - near),
+            (true, true) => (centre, centre),
+        }
+    };
+    let (front, back) = rest(sample(a, 0.0), sample(-a, 0.0));
+    let (left, right) = rest(sample(0.0, a), sample(0.0, -a));
     let z = (front + back + left + right) / 4.0;
     let gx = (front - back) / (2.0 * a);
     let gy = (left - right) / (2.0 * a);

@@ -353,31 +353,50 @@ impl Scene {
         support: &SupportPlane,
         robot: &RobotConfig,
     ) -> Option<SolidKind> {
-        let blocks = |solid: &Solid| {
+        self.footprint_contact(center, radius, support, robot)
+            .map(|(kind, _)| kind)
+    }
+
+    /// The obstacle the footprint overlaps deepest, and by how much (m): what blocks the robot
+    /// and whether a move takes it farther in or out.
+    pub fn footprint_contact(
+        &self,
+        center: DVec2,
+        radius: f64,
+        support: &SupportPlane,
+        robot: &RobotConfig,
+    ) -> Option<(SolidKind, f64)> {
+        let depth = |solid: &Solid| {
             let (d, q) = solid.footprint_distance(center);
             if d >= radius {
-                return false;
+                return None;
             }
             let underside = support.height_at(q);
-            solid.z_bottom < underside + robot.height
-                && solid.top.height_at(q) > underside + robot.max_step_height
+            (solid.z_bottom < underside + robot.height
+                && solid.top.height_at(q) > underside + robot.max_step_height)
+                .then_some(radius - d)
+        };
+        let mut deepest: Option<(SolidKind, f64)> = None;
+        let mut consider = |solid: &Solid| {
+            if let Some(d) = depth(solid)
+                && deepest.is_none_or(|(_, best)| d > best)
+            {
+                deepest = Some((solid.kind, d));
+            }
         };
         let lo = Self::cell_of_raw(self.origin, self.nx, self.ny, center - DVec2::splat(radius));
         let hi = Self::cell_of_raw(self.origin, self.nx, self.ny, center + DVec2::splat(radius));
         for cy in lo.1..=hi.1 {
             for cx in lo.0..=hi.0 {
                 for &item in self.cell_items(cx, cy) {
-                    let solid = &self.solid_data[item as usize];
-                    if blocks(solid) {
-                        return Some(solid.kind);
-                    }
+                    consider(&self.solid_data[item as usize]);
                 }
             }
         }
-        self.people
-            .iter()
-            .find(|(_, s)| blocks(s))
-            .map(|(_, s)| s.kind)
+        for (_, person) in &self.people {
+            consider(person);
+        }
+        deepest
     }
 
     /// The highest static solid whose footprint contains `p` (for top views).
