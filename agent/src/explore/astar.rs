@@ -287,7 +287,6 @@ pub fn plan(
     if grid.status(start) == Status::Wall {
         return Err(PlanError::BadStart);
     }
-    let (w, h) = (grid.width() as i32, grid.height() as i32);
     let n = grid.width() * grid.height();
     let costs = Costs::of(grid, config);
     let target = match &goal {
@@ -303,11 +302,79 @@ pub fn plan(
         Some(i) => Heuristic::guided(grid, &costs, grid.coords(i)),
         None => Heuristic::Zero,
     };
-    let mut g = vec![f32::INFINITY; n];
-    let mut parent = vec![u32::MAX; n];
-    let mut closed = vec![false; n];
+    SCRATCH.with(|scratch| {
+        let mut scratch = scratch.borrow_mut();
+        scratch.fit(n);
+        let result = search(
+            grid,
+            config,
+            &costs,
+            &heuristic,
+            &goal,
+            target,
+            start_i,
+            &mut scratch,
+        );
+        scratch.reset();
+        result
+    })
+}
+
+/// The search's per-cell state, kept between plans on a thread: allocating and paging in some
+/// megabytes per plan cost as much as the search. Only the cells touched are reset.
+#[derive(Default)]
+struct Scratch {
+    g: Vec<f32>,
+    parent: Vec<u32>,
+    closed: Vec<bool>,
+    touched: Vec<u32>,
+}
+
+impl Scratch {
+    fn fit(&mut self, n: usize) {
+        if self.g.len() < n {
+            self.g.resize(n, f32::INFINITY);
+            self.parent.resize(n, u32::MAX);
+            self.closed.resize(n, false);
+        }
+    }
+
+    fn reset(&mut self) {
+        for &i in &self.touched {
+            let i = i as usize;
+            self.g[i] = f32::INFINITY;
+            self.parent[i] = u32::MAX;
+            self.closed[i] = false;
+        }
+        self.touched.clear();
+    }
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+#[allow(clippy::too_many_arguments)]
+fn search(
+    grid: &VoronoiGrid,
+    config: &PlannerConfig,
+    costs: &Costs,
+    heuristic: &Heuristic,
+    goal: &Goal<'_>,
+    target: Option<u32>,
+    start_i: u32,
+    scratch: &mut Scratch,
+) -> Result<Plan, PlanError> {
+    let (w, h) = (grid.width() as i32, grid.height() as i32);
+    let Scratch {
+        g,
+        parent,
+        closed,
+        touched,
+    } = scratch;
     let mut open = BinaryHeap::new();
     g[start_i as usize] = 0.0;
+    touched.push(start_i);
     let (sx, sy) = grid.coords(start_i);
     open.push(open_key(heuristic.at(sx, sy), start_i));
     let mut expanded = 0;
@@ -319,7 +386,7 @@ pub fn plan(
         }
         closed[ci] = true;
         expanded += 1;
-        let reached = match (&goal, target) {
+        let reached = match (goal, target) {
             (_, Some(t)) => cell == t,
             (Goal::Nearest(test), None) => test(grid.cell(cell)),
             (Goal::Cell(_), None) => false,
@@ -377,6 +444,9 @@ pub fn plan(
             }
             let tentative = cost + length as f32 * factor;
             if tentative < g[ni as usize] {
+                if g[ni as usize] == f32::INFINITY {
+                    touched.push(ni);
+                }
                 g[ni as usize] = tentative;
                 parent[ni as usize] = cell;
                 open.push(open_key(tentative + heuristic.at(nx, ny), ni));
