@@ -495,7 +495,8 @@ fn explore(
     let time = |t: Option<f64>| t.map_or("not reached".to_string(), |t| format!("{t:.0} s"));
     println!(
         "{} {:?} seed {} ({} pose): coverage {:.1} % of {:.0} m² in {:.0} s (T90 {}, T99 {}), \
-         path {:.1} m, {} collisions, {} near misses, victims {} of {} ({} reported), \
+         path {:.1} m, {} collisions ({} times run into while still), {} near misses, \
+         victims {} of {} ({} reported), \
          {} loop escapes, {} A* runs, {} keyframes{}; \
          {:.1} s wall ({:.1}× real time)",
         r.world,
@@ -509,6 +510,7 @@ fn explore(
         time(r.t99_s),
         r.path_length_m,
         r.collisions,
+        r.struck_while_still,
         r.near_misses,
         r.victims_found,
         r.victims_total,

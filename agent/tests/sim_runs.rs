@@ -343,3 +343,30 @@ fn a_robot_driven_off_the_top_of_a_ramp_stops_at_the_edge_and_can_back_away() {
     let back = sim.robot().pose3().translation;
     assert!(back.x < at_edge.x - 1.0, "did not back away: {back:?}");
 }
+
+#[test]
+fn a_person_walking_at_a_standing_robot_waits_short_of_it() {
+    // The walk passes through the robot's centre: the person stops a hand's breadth short and
+    // never touches it; the laser straight ahead keeps seeing them there.
+    let person = "[[people]]\nfrom = [1.5, 0.0]\nto = [-1.5, 0.0]\nspeed = 1.0\n";
+    let mut config = noiseless();
+    config.rgbd.enabled = false;
+    config.thermal.enabled = false;
+    let mut sim = Simulator::new(room(2.0, person), config, 1);
+    let mut nearest = f64::INFINITY;
+    while sim.time() < 4.0 {
+        if let SensorEvent::Laser(scan) = sim.next_event().sensor {
+            nearest = nearest.min(f64::from(scan.ranges[540]));
+        }
+    }
+    let person = sim.scene().people().next().expect("one person");
+    let (d, _) = person.footprint_distance(sim.robot().pose2().position());
+    let footprint = sim.config().robot.footprint_radius;
+    assert!(
+        d > footprint && d < footprint + 0.2,
+        "waits {d} m from the robot's centre"
+    );
+    assert_eq!(sim.robot().struck(), 0);
+    assert_eq!(sim.robot().collisions(), 0);
+    assert!(nearest < 0.6, "the laser saw them come: {nearest}");
+}

@@ -174,6 +174,9 @@ pub struct ExplorationReport {
     pub collisions: u64,
     /// Physics steps spent in contact with the world.
     pub contact_steps: u64,
+    /// Times something moving (a walking person) ran into the robot while it stood or turned
+    /// on the spot: not counted in `collisions`, which are the robot's own.
+    pub struck_while_still: u64,
     /// Times a laser return came within the near-miss distance of the robot's edge.
     pub near_misses: u64,
     /// Victims seen.
@@ -498,6 +501,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         path_length_m: distance,
         collisions,
         contact_steps: sim.robot().collisions(),
+        struck_while_still: sim.robot().struck(),
         near_misses,
         victims_found: true_victims
             .iter()

@@ -332,6 +332,8 @@ pub struct Simulator {
     body_yaw_rate: f64,
     /// One RGB-D frame asked for outside the camera's period ("scan here").
     rgbd_requested: bool,
+    /// Each person's own time along their walk (behind the clock after waiting).
+    people_clocks: Vec<f64>,
 }
 
 /// Physics ticks between readings at `rate` (Hz); 0 = never. A period of 0 s (rate ∞) means
@@ -370,6 +372,7 @@ impl Simulator {
         } else {
             Driver::Idle
         };
+        let world_people = world.people.len();
         let mut sim = Self {
             faces: static_faces(&world),
             laser: Laser::new(config.laser.clone()),
@@ -392,6 +395,7 @@ impl Simulator {
             encoders,
             imu,
             arm,
+            people_clocks: vec![0.0; world_people],
             driver,
             tick: 0,
             periods,
@@ -481,6 +485,26 @@ impl Simulator {
         self.robot.pose3().compose(&self.arm.camera_in_base())
     }
 
+    /// People walk on, but none walks into the robot: one whose next step would bring them
+    /// within a hand's breadth of its footprint, nearer than they are, waits (as people do).
+    fn walk_people(&mut self) {
+        const GAP: f64 = 0.1;
+        let robot = self.robot.pose2().position();
+        let footprint = self.config.robot.footprint_radius;
+        for (person, clock) in self.world.people.iter().zip(&mut self.people_clocks) {
+            let (now, next) = (
+                person.position_at(*clock),
+                person.position_at(*clock + self.dt),
+            );
+            let keep = footprint + person.radius + GAP;
+            let closing = next.distance(robot) < now.distance(robot);
+            if !(closing && next.distance(robot) < keep) {
+                *clock += self.dt;
+            }
+        }
+        self.scene.place_people_at(&self.world, &self.people_clocks);
+    }
+
     /// The next sensor event, advancing the physics as far as needed.
     pub fn next_event(&mut self) -> SimEvent {
         loop {
@@ -506,7 +530,7 @@ impl Simulator {
         self.tick += 1;
         self.arm.step(self.time(), self.dt);
         if !self.world.people.is_empty() {
-            self.scene.place_people(&self.world, self.time());
+            self.walk_people();
         }
         self.emit_due();
     }

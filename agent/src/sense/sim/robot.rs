@@ -107,6 +107,10 @@ pub struct Robot {
     slip_state: [f64; 2],
     in_contact: bool,
     collisions: u64,
+    /// Times something moving (a person) ran into the robot while it stood (turning on the
+    /// spot at most): not the robot's collisions.
+    struck: u64,
+    struck_now: bool,
     distance: f64,
 }
 
@@ -136,6 +140,8 @@ impl Robot {
             slip_state: [0.0; 2],
             in_contact: false,
             collisions: 0,
+            struck: 0,
+            struck_now: false,
             distance: 0.0,
         };
         robot.support = TopPlane::flat(
@@ -187,6 +193,11 @@ impl Robot {
     /// Number of collisions so far (each contact counts once).
     pub fn collisions(&self) -> u64 {
         self.collisions
+    }
+
+    /// Times something moving ran into the robot while it stood or turned on the spot.
+    pub fn struck(&self) -> u64 {
+        self.struck
     }
 
     /// Whether the robot is pressed against an obstacle now.
@@ -263,7 +274,17 @@ impl Robot {
                 .map_or(0.0, |(_, d)| d)
         };
         let into = depth(candidate.position(), &support);
-        let blocked = into > 0.0 && into >= depth(self.pose.position(), &self.support) - 1e-6;
+        // Turning on the spot sweeps nothing new with a round footprint: what overlaps a robot
+        // that does not travel came to it.
+        let travels = candidate.position().distance(self.pose.position()) > 1e-12;
+        if !travels {
+            if into > 0.0 && !self.struck_now {
+                self.struck += 1;
+            }
+            self.struck_now = into > 0.0;
+        }
+        let blocked =
+            travels && into > 0.0 && into >= depth(self.pose.position(), &self.support) - 1e-6;
         if blocked {
             if !self.in_contact {
                 self.collisions += 1;

@@ -172,9 +172,16 @@ impl Scene {
 
     /// Moves the walking people to where they are at time `t`.
     pub fn place_people(&mut self, world: &World, t: f64) {
+        let clocks = vec![t; world.people.len()];
+        self.place_people_at(world, &clocks);
+    }
+
+    /// Places each person where their own walk clock (s) puts them: a person who waited for
+    /// the robot is behind the schedule.
+    pub fn place_people_at(&mut self, world: &World, clocks: &[f64]) {
         self.people_planes.clear();
         self.people.clear();
-        for (i, person) in world.people.iter().enumerate() {
+        for (i, (person, &t)) in world.people.iter().zip(clocks).enumerate() {
             let solid = person.solid_at(i, t);
             let planes = planes_of(&solid, &mut self.people_planes);
             self.people.push((planes, solid));
