@@ -468,8 +468,16 @@ impl Explorer {
                 self.stats.loop_escapes += 1;
                 self.loops.reset();
                 self.search_progress = (time, self.searched.as_ref().map_or(0, Searched::count));
-                event = Some(why);
                 self.start_escape(time, pose, map);
+                let goal = self
+                    .route
+                    .as_ref()
+                    .and_then(|r| r.cells.last())
+                    .map(|c| self.grid_center(*c));
+                event = Some(match goal {
+                    Some(g) => format!("{why} to ({:.2}, {:.2})", g.x, g.y),
+                    None => format!("{why}: nowhere to go, following the other wall"),
+                });
             }
         }
         if self.strategy == Strategy::Frontier && self.route.is_none() {
