@@ -782,24 +782,20 @@ impl Explorer {
             let grid = self.map_grid(map);
             let regions = self.frontiers(&grid);
             let still_frontier = regions.iter().any(|r| r.cells.contains(&goal_cell));
-            if !still_frontier {
+            if !still_frontier && self.strategy == Strategy::Frontier {
                 let activity = route.activity;
-                if self.strategy == Strategy::Frontier {
-                    self.route = self
-                        .nearest_frontier(&grid, &regions, pose)
-                        .ok()
-                        .map(|plan| Route {
-                            cells: plan.cells,
-                            activity,
-                            started: time,
-                            planned: time,
-                        });
-                } else {
-                    // The unexplored place it was going to is seen: back to following walls.
-                    self.route = None;
-                    return None;
-                }
+                self.route = self
+                    .nearest_frontier(&grid, &regions, pose)
+                    .ok()
+                    .map(|plan| Route {
+                        cells: plan.cells,
+                        activity,
+                        started: time,
+                        planned: time,
+                    });
             } else {
+                // An escape goes on to its goal even once the place is seen from afar, so that
+                // wall following resumes there, in the new ground, not back where it looped.
                 let start = Instant::now();
                 let replanned = astar::plan(
                     &grid,
