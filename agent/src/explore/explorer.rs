@@ -226,6 +226,18 @@ struct Route {
     planned: f64,
 }
 
+impl Route {
+    /// Along `plan`, for `activity`, planned and started at `time`.
+    fn new(plan: Plan, activity: Activity, time: f64) -> Self {
+        Self {
+            cells: plan.cells,
+            activity,
+            started: time,
+            planned: time,
+        }
+    }
+}
+
 /// The explorer.
 pub struct Explorer {
     config: ExplorerConfig,
@@ -670,12 +682,7 @@ impl Explorer {
         if let Some(plan) = local_plan {
             self.stats.local_escapes += 1;
             self.last_local_escape = Some((time, here));
-            self.route = Some(Route {
-                cells: plan.cells,
-                activity: Activity::Escaping,
-                started: time,
-                planned: time,
-            });
+            self.route = Some(Route::new(plan, Activity::Escaping, time));
             return;
         }
         self.plan_to_frontier(time, pose, map, Activity::Escaping);
@@ -739,12 +746,7 @@ impl Explorer {
         self.route = self
             .nearest_frontier(&grid, &self.frontiers(&grid), pose)
             .ok()
-            .map(|plan| Route {
-                cells: plan.cells,
-                activity,
-                started: time,
-                planned: time,
-            });
+            .map(|plan| Route::new(plan, activity, time));
     }
 
     /// Drives along the route; `None` once it is over (arrived, or given up).
@@ -787,12 +789,7 @@ impl Explorer {
                 self.route = self
                     .nearest_frontier(&grid, &regions, pose)
                     .ok()
-                    .map(|plan| Route {
-                        cells: plan.cells,
-                        activity,
-                        started: time,
-                        planned: time,
-                    });
+                    .map(|plan| Route::new(plan, activity, time));
             } else {
                 // An escape goes on to its goal even once the place is seen from afar, so that
                 // wall following resumes there, in the new ground, not back where it looped.

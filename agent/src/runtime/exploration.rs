@@ -301,16 +301,15 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 surroundings = Surroundings::from_scan(scan, mount, settings.safety.min_range);
                 // What the depth camera found below the laser stops the robot too.
                 let to_robot = pose_now.inverse();
-                let map = match options.pose {
-                    PoseSource::Slam => estimate.as_ref().map(|e| &e.map),
-                    PoseSource::Truth => Some(&truth_map),
-                };
+                let map = map_in_use(options.pose, &estimate, &truth_map);
                 let wall_log_odds = settings.explorer.voronoi.wall_log_odds;
                 surroundings.add_obstacles(
-                    low.nearest_points(pose_now.position(), 1.5)
-                        .into_iter()
-                        .filter(|p| !map.is_some_and(|m| beside_wall(m, *p, wall_log_odds)))
-                        .map(|p| to_robot.transform_point(p)),
+                    off_walls(
+                        low.nearest_points(pose_now.position(), 1.5),
+                        map,
+                        wall_log_odds,
+                    )
+                    .map(|p| to_robot.transform_point(p)),
                 );
                 let nearest = surroundings.nearest().unwrap_or(f64::INFINITY);
                 let is_near = nearest < footprint + settings.run.near_miss;
@@ -348,16 +347,13 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 cpu.slam += t.elapsed().as_secs_f64();
                 scans += 1;
                 last_points = scan_points(scan, pose_now.compose(&mount));
-                let map = match options.pose {
-                    PoseSource::Slam => estimate.as_ref().map(|e| &e.map),
-                    PoseSource::Truth => Some(&truth_map),
-                };
+                let map = map_in_use(options.pose, &estimate, &truth_map);
                 let wall_log_odds = settings.explorer.voronoi.wall_log_odds;
-                last_points.extend(
-                    low.near(pose_now.position(), 6.0)
-                        .into_iter()
-                        .filter(|p| !map.is_some_and(|m| beside_wall(m, *p, wall_log_odds))),
-                );
+                last_points.extend(off_walls(
+                    low.near(pose_now.position(), 6.0),
+                    map,
+                    wall_log_odds,
+                ));
                 if scans.is_multiple_of(4) {
                     let t = Instant::now();
                     coverage.see(scan, truth.compose(&mount), 2);
@@ -401,11 +397,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         }
         if now >= next_step {
             next_step = now + 1.0 / settings.run.rate.max(0.1);
-            let map = match options.pose {
-                PoseSource::Slam => estimate.as_ref().map(|e| &e.map),
-                PoseSource::Truth => Some(&truth_map),
-            };
-            if let Some(map) = map {
+            if let Some(map) = map_in_use(options.pose, &estimate, &truth_map) {
                 let t = Instant::now();
                 let decision = explorer.step(now, pose_now, map, &last_points);
                 cpu.explorer += t.elapsed().as_secs_f64();
@@ -552,6 +544,30 @@ pub fn coverage_plot(report: &ExplorationReport) -> RgbImage {
         }
     }
     image
+}
+
+/// The map the explorer drives by: SLAM's, or the one built along the true path.
+fn map_in_use<'a>(
+    pose: PoseSource,
+    estimate: &'a Option<Estimate>,
+    truth_map: &'a OccupancyGrid,
+) -> Option<&'a OccupancyGrid> {
+    match pose {
+        PoseSource::Slam => estimate.as_ref().map(|e| &e.map),
+        PoseSource::Truth => Some(truth_map),
+    }
+}
+
+/// The low obstacles among `points` that do not lie beside a wall of `map` (all of them
+/// without a map yet).
+fn off_walls(
+    points: Vec<glam::DVec2>,
+    map: Option<&OccupancyGrid>,
+    wall_log_odds: f32,
+) -> impl Iterator<Item = glam::DVec2> + '_ {
+    points
+        .into_iter()
+        .filter(move |p| !map.is_some_and(|m| beside_wall(m, *p, wall_log_odds)))
 }
 
 /// Whether `p` lies within two cells of a wall the laser mapped: the depth camera sees the foot
