@@ -578,20 +578,21 @@ mod tests {
         let mut walls: Vec<bool> = (0..g.status.len())
             .map(|i| g.distance.is_occupied(i as u32))
             .collect();
-        // Someone stands in the corridor, then leaves.
-        for (x, y) in [(60, 17), (61, 17), (60, 18), (61, 18)] {
-            walls[x + y * 120] = true;
+        // Someone stands in the corridor, then leaves: propagated (`apply`), not rebuilt.
+        let person: Vec<u32> = [(60, 17), (61, 17), (60, 18), (61, 18)]
+            .iter()
+            .map(|&(x, y)| (x + y * 120) as u32)
+            .collect();
+        for &i in &person {
+            walls[i as usize] = true;
         }
-        g.set_walls(&walls);
+        g.apply(&person, &[]);
         let mut fresh = VoronoiGrid::new(VoronoiConfig::default(), 0.05, (0, 0), 120, g.height());
-        fresh.set_walls(&walls);
+        fresh.rebuild(&walls);
         assert_eq!(g.status, fresh.status);
         assert_eq!(g.skeleton, fresh.skeleton);
         assert!(!g.is_allowed((60, 22)));
-        for (x, y) in [(60, 17), (61, 17), (60, 18), (61, 18)] {
-            walls[x + y * 120] = false;
-        }
-        g.set_walls(&walls);
+        g.apply(&[], &person);
         let again = corridor(24, 120);
         assert_eq!(g.status, again.status);
         assert_eq!(g.skeleton, again.skeleton);
