@@ -276,13 +276,19 @@ mod tests {
             pixel_step: 1,
             ..LowObstacleConfig::default()
         });
-        // The floor ends at x = 1.1 m; beyond it lies 0.3 m lower (a platform's edge).
-        let (frame, arm) = frame_of(|x, _| if x > 1.1 { -0.3 } else { 0.0 });
+        // The floor ends at x = 1.0 m; beyond it lies 0.3 m lower (a platform's edge), and the
+        // first 0.15 m of it is hidden behind the rim (no depth there, NaN): no cell within
+        // two of the rim is seen lower, so only the walk up the image columns finds the drop.
+        let (frame, arm) = frame_of(|x, _| match x {
+            x if x <= 1.0 => 0.0,
+            x if x < 1.15 => f64::NAN,
+            _ => -0.3,
+        });
         found.take(&frame, Pose2::default(), (0.0, 0.0), arm);
         let near = found.near(DVec2::ZERO, 5.0);
         assert!(!near.is_empty(), "no rim found");
         assert!(
-            near.iter().all(|p| p.x > 0.95 && p.x < 1.15),
+            near.iter().all(|p| p.x > 0.9 && p.x < 1.05),
             "obstacles off the rim: {near:?}"
         );
     }

@@ -360,7 +360,8 @@ impl Scene {
         support: &SupportPlane,
         robot: &RobotConfig,
     ) -> Option<SolidKind> {
-        self.footprint_contact(center, radius, support, robot)
+        self.contacts(center, radius, support, robot)
+            .next()
             .map(|(kind, _)| kind)
     }
 
@@ -373,37 +374,37 @@ impl Scene {
         support: &SupportPlane,
         robot: &RobotConfig,
     ) -> Option<(SolidKind, f64)> {
-        let depth = |solid: &Solid| {
-            let (d, q) = solid.footprint_distance(center);
-            if d >= radius {
-                return None;
-            }
-            let underside = support.height_at(q);
-            (solid.z_bottom < underside + robot.height
-                && solid.top.height_at(q) > underside + robot.max_step_height)
-                .then_some(radius - d)
-        };
-        let mut deepest: Option<(SolidKind, f64)> = None;
-        let mut consider = |solid: &Solid| {
-            if let Some(d) = depth(solid)
-                && deepest.is_none_or(|(_, best)| d > best)
-            {
-                deepest = Some((solid.kind, d));
-            }
-        };
+        self.contacts(center, radius, support, robot)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
+    /// Every obstacle the footprint overlaps, with the depth of the overlap (m), lazily: a solid
+    /// rising more than the robot's step height above its underside and not passing above it.
+    fn contacts<'a>(
+        &'a self,
+        center: DVec2,
+        radius: f64,
+        support: &'a SupportPlane,
+        robot: &'a RobotConfig,
+    ) -> impl Iterator<Item = (SolidKind, f64)> + 'a {
         let lo = Self::cell_of_raw(self.origin, self.nx, self.ny, center - DVec2::splat(radius));
         let hi = Self::cell_of_raw(self.origin, self.nx, self.ny, center + DVec2::splat(radius));
-        for cy in lo.1..=hi.1 {
-            for cx in lo.0..=hi.0 {
-                for &item in self.cell_items(cx, cy) {
-                    consider(&self.solid_data[item as usize]);
+        let statics = (lo.1..=hi.1)
+            .flat_map(move |cy| (lo.0..=hi.0).map(move |cx| (cx, cy)))
+            .flat_map(move |(cx, cy)| self.cell_items(cx, cy))
+            .map(move |&item| &self.solid_data[item as usize]);
+        statics
+            .chain(self.people.iter().map(|(_, s)| s))
+            .filter_map(move |solid| {
+                let (d, q) = solid.footprint_distance(center);
+                if d >= radius {
+                    return None;
                 }
-            }
-        }
-        for (_, person) in &self.people {
-            consider(person);
-        }
-        deepest
+                let underside = support.height_at(q);
+                (solid.z_bottom < underside + robot.height
+                    && solid.top.height_at(q) > underside + robot.max_step_height)
+                    .then_some((solid.kind, radius - d))
+            })
     }
 
     /// The highest static solid whose footprint contains `p` (for top views).
