@@ -30,8 +30,16 @@ struct Agent {
     _dir: tempfile::TempDir,
 }
 
+/// A 10 m square room, the robot in its middle facing +x.
+const ROOM: &str = "[start]\nx = 0.0\ny = 0.0\ntheta = 0.0\n\n[[walls]]\npoints = [[-5, -5], [5, -5], [5, 5], [-5, 5], [-5, -5]]\nthickness = 0.1\nheight = 1.2\n";
+
 impl Agent {
     fn start(authorized: &[&Identity]) -> Agent {
+        Self::start_in(authorized, ROOM, false)
+    }
+
+    /// An agent in the world `world` (TOML), its cameras on or off (off: faster).
+    fn start_in(authorized: &[&Identity], world: &str, cameras: bool) -> Agent {
         let dir = tempfile::tempdir().unwrap();
         let list: String = authorized
             .iter()
@@ -50,15 +58,12 @@ impl Agent {
             .unwrap(),
         );
         let mut config = SimConfig::default();
-        config.rgbd.enabled = false;
-        config.thermal.enabled = false;
-        let world = load_world_from_str(
-            "[start]\nx = 0.0\ny = 0.0\ntheta = 0.0\n\n[[walls]]\npoints = [[-5, -5], [5, -5], [5, 5], [-5, 5], [-5, -5]]\nthickness = 0.1\nheight = 1.2\n",
-            "room.toml",
-            None,
-            &config.robot,
-        )
-        .unwrap();
+        // As `agent serve` has them.
+        config.rgbd.enabled = cameras;
+        config.rgbd.period = 0.5;
+        config.thermal.enabled = cameras;
+        config.thermal.period = 0.5;
+        let world = load_world_from_str(world, "room.toml", None, &config.robot).unwrap();
         let sim = Simulator::new(world, config, 3);
         let options = LiveOptions::default();
         let stop = Arc::new(AtomicBool::new(false));
@@ -589,6 +594,50 @@ fn autonomy_explores_on_its_own_is_watched_and_goes_on_out_of_radio_range() {
     );
     assert!(after.iter().all(|s| s.hold != Some(Hold::EStop)));
     agent.stop();
+    let replay =
+        agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
+    assert!(replay.identical(), "{replay}");
+    assert!(replay.motors.recorded > 10, "{replay}");
+}
+
+#[test]
+fn a_victim_the_thermal_camera_sees_becomes_the_agents_landmark_and_replays_alike() {
+    let operator = Identity::generate("operator").unwrap();
+    let world = format!("{ROOM}\n[[victims]]\nname = \"V\"\nposition = [1.8, 0.3]\n");
+    let mut agent = Agent::start_in(&[&operator], &world, true);
+    let mut link = agent.connect(&operator, "operator").unwrap();
+    let mut mirror = Mirror::default();
+    take_teleop(&mut link, &mut mirror);
+    let seq = link.send(CommandBody::SetMode(Mode::Autonomy(
+        proto::messages::Strategy::WallFollowLeft,
+    )));
+    gather(&link, &mut mirror, Duration::from_secs(6));
+    assert!(
+        mirror
+            .acks
+            .iter()
+            .any(|a| a.seq == seq && a.result == AckResult::Done)
+    );
+    let found: Vec<_> = mirror
+        .landmarks
+        .values()
+        .filter(|l| l.author == "agent" && l.kind == proto::messages::LandmarkKind::Victim)
+        .collect();
+    assert_eq!(found.len(), 1, "{:?}", mirror.landmarks);
+    let at = &found[0].position;
+    assert!(
+        (at.x - 1.8).hypot(at.y - 0.3) < 0.5,
+        "victim placed at ({:.2}, {:.2}), truly at (1.80, 0.30)",
+        at.x,
+        at.y
+    );
+    // Roll and pitch come from the IMU: on the flat floor, about nothing.
+    let attitude = mirror.telemetry.as_ref().expect("telemetry").roll_pitch;
+    assert!(attitude.iter().all(|a| a.abs() < 0.05), "{attitude:?}");
+    drop(link);
+    agent.stop();
+    // The recording holds what the cameras showed: a replay without the frames sees the same
+    // obstacles and victims, so autonomy drives the same.
     let replay =
         agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
     assert!(replay.identical(), "{replay}");

@@ -19,8 +19,8 @@ use super::loops::{LoopConfig, LoopDetector};
 use super::low_obstacles::LowObstacleConfig;
 use super::searched::Searched;
 use super::victims::VictimConfig;
-use super::voronoi::{VoronoiConfig, VoronoiGrid};
-use crate::geom::Pose2;
+use super::voronoi::{Status, VoronoiConfig, VoronoiGrid};
+use crate::geom::{Pose2, normalize_angle};
 use crate::sense::Twist;
 use crate::slam::grid::{Cell, OccupancyGrid, cell_center};
 use glam::DVec2;
@@ -114,6 +114,14 @@ pub struct ExploreConfig {
     pub back_off_time: f64,
     /// ... at this speed (m/s).
     pub back_off_speed: f64,
+    /// Asked to drive but held still by the safety layer this long (s) (something it can see is
+    /// too close ahead, often found only once the robot stood next to it), the robot drives out
+    /// to where it has more room before going on.
+    pub hold_time: f64,
+    /// Driving out to more room ends after this long (s) ...
+    pub clear_time: f64,
+    /// ... or once the robot is this far (m) beyond the restricted radius from any wall.
+    pub clear_margin: f64,
     /// A place counts as searched once it has been this near the robot, in its sight (m).
     pub search_range: f64,
     /// Following walls this long (s) without searching `min_new_area` more is going round in
@@ -144,6 +152,9 @@ impl Default for ExploreConfig {
             bump_distance: 0.4,
             back_off_time: 1.5,
             back_off_speed: 0.15,
+            hold_time: 1.5,
+            clear_time: 4.0,
+            clear_margin: 0.1,
             search_range: 4.0,
             no_progress_time: 30.0,
             min_new_area: 1.0,
@@ -189,6 +200,8 @@ pub struct Decision {
 pub struct ExplorerStats {
     /// Loops detected and escaped.
     pub loop_escapes: u64,
+    /// Times the safety layer held the robot still long enough that it drove out to more room.
+    pub safety_holds: u64,
     /// Escapes to a skeleton section nearby (no whole-map plan needed).
     pub local_escapes: u64,
     /// Plans over the whole map (A* and Dijkstra runs).
@@ -254,6 +267,11 @@ pub struct Explorer {
     held_waypoint: Option<DVec2>,
     /// Obstacles the laser cannot see, found by getting stuck on them (m).
     bumps: Vec<DVec2>,
+    /// Obstacles the laser cannot see that other sensors found (the depth camera's low
+    /// obstacles, m): whole-map plans go round them too.
+    low_obstacles: Vec<DVec2>,
+    /// Where the safety layer last held the robot still long enough to drive out (m).
+    last_hold: Option<DVec2>,
     /// The last twist the safety layer let through, if told.
     last_commanded: Option<Twist>,
     /// When and where the last escape to a skeleton section nearby started.
@@ -267,6 +285,10 @@ pub struct Explorer {
     last_asked: Twist,
     /// Backing off after a stall until this time (s).
     backing_off_until: f64,
+    /// Since when the safety layer has held the robot still while it was asked to drive (s).
+    held_since: Option<f64>,
+    /// Driving out to more room after being held: until this time (s), towards this point (m).
+    clearing: Option<(f64, DVec2)>,
     /// Where the robot has searched.
     searched: Option<Searched>,
     /// The map's cell side (m), as of the last step.
@@ -295,6 +317,8 @@ impl Explorer {
             finished: false,
             held_waypoint: None,
             bumps: Vec::new(),
+            low_obstacles: Vec::new(),
+            last_hold: None,
             last_commanded: None,
             last_local_escape: None,
             progress: (0.0, DVec2::ZERO),
@@ -302,6 +326,8 @@ impl Explorer {
             progress_time: 0.0,
             last_asked: Twist::ZERO,
             backing_off_until: f64::NEG_INFINITY,
+            held_since: None,
+            clearing: None,
             searched: None,
             // Replaced by the map's at the first step.
             resolution: 0.05,
@@ -350,6 +376,12 @@ impl Explorer {
         self.local.as_ref().map(|(g, _)| g)
     }
 
+    /// Obstacles the laser cannot see that other sensors found (m, map frame), for the plans
+    /// over the whole map; the local grid takes those near the robot with each step's points.
+    pub fn set_low_obstacles(&mut self, points: Vec<DVec2>) {
+        self.low_obstacles = points;
+    }
+
     /// Obstacles found by getting stuck on them (m, map frame).
     pub fn bumps(&self) -> &[DVec2] {
         &self.bumps
@@ -373,6 +405,57 @@ impl Explorer {
     /// obstacle it can see has not run into one it cannot.
     pub fn commanded(&mut self, twist: Twist) {
         self.last_commanded = Some(twist);
+    }
+
+    /// Whether the safety layer has held the robot still for the hold time while it was asked to
+    /// drive (it lets a turn through, so turning alone is never held).
+    fn held(&mut self, time: f64) -> bool {
+        let asked = self.last_asked.linear.abs();
+        let let_through = self.last_commanded.map_or(asked, |t| t.linear.abs());
+        if asked < 0.02 || let_through > 0.25 * asked {
+            self.held_since = None;
+            return false;
+        }
+        let since = *self.held_since.get_or_insert(time);
+        if time - since < self.config.explore.hold_time {
+            return false;
+        }
+        self.held_since = None;
+        true
+    }
+
+    /// A point a short drive away, in sight, where the robot has the most room: the local
+    /// grid's clearance there, less a little for the turn to face it. Backwards if none is
+    /// better than here.
+    fn more_room(&self, pose: Pose2) -> DVec2 {
+        const DIRECTIONS: usize = 16;
+        const DISTANCE: f64 = 0.4;
+        let here = pose.position();
+        let behind = pose.transform_point(DVec2::new(-0.3, 0.0));
+        let Some((grid, _)) = &self.local else {
+            return behind;
+        };
+        let own = grid.clearance(grid.cell_of(here));
+        let best = (0..DIRECTIONS)
+            .filter_map(|k| {
+                let heading = k as f64 * std::f64::consts::TAU / DIRECTIONS as f64;
+                let to = here + DVec2::from_angle(heading) * DISTANCE;
+                let cell = grid.cell_of(to);
+                if !grid.is_known(cell)
+                    || grid.status(cell) == Status::Wall
+                    || !WallFollower::visible(grid, here, to)
+                {
+                    return None;
+                }
+                let turn = normalize_angle(heading - pose.theta).abs();
+                let room = grid.clearance(cell).min(grid.expansion_limit());
+                Some((room - 0.02 * turn, room, to))
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        match best {
+            Some((_, room, to)) if room > own + 1e-9 => to,
+            _ => behind,
+        }
     }
 
     /// Whether the robot has been driven without moving: if so, the unseen obstacle is marked
@@ -421,6 +504,7 @@ impl Explorer {
         let here = pose.position();
         self.resolution = map.resolution();
         let mut event = None;
+        let held = self.held(time);
         if self.stalled(time, pose) {
             event = Some(format!(
                 "stuck at ({:.2}, {:.2}) on something the laser cannot see: marked, backing off",
@@ -439,6 +523,40 @@ impl Explorer {
                 angular: 0.0,
             };
             return self.decision(twist, Activity::FollowingWall, None, false, event);
+        }
+        if held {
+            self.stats.safety_holds += 1;
+            self.held_waypoint = None;
+            // Held again where it was held last: the way this route takes does not pass.
+            let again = self.last_hold.is_some_and(|p| p.distance(here) < 0.3);
+            self.last_hold = Some(here);
+            if again && let Some(route) = self.route.take() {
+                if let Some(goal) = route.cells.last() {
+                    self.given_up.push(self.grid_center(*goal));
+                }
+                self.stats.goals_given_up += 1;
+            }
+            let target = self.more_room(pose);
+            self.clearing = Some((time + self.config.explore.clear_time, target));
+            event = Some(format!(
+                "held still by the safety layer at ({:.2}, {:.2}): driving out to ({:.2}, {:.2})",
+                here.x, here.y, target.x, target.y
+            ));
+        }
+        if let Some((until, target)) = self.clearing {
+            let roomy = self.local.as_ref().is_some_and(|(g, _)| {
+                g.clearance(g.cell_of(here))
+                    >= g.restricted_radius() + self.config.explore.clear_margin
+            });
+            if time < until && !roomy && target.distance(here) > 0.05 {
+                let twist = drive::towards(&self.config.drive, pose, target);
+                let activity = self
+                    .route
+                    .as_ref()
+                    .map_or(Activity::FollowingWall, |r| r.activity);
+                return self.decision(twist, activity, Some(target), false, event);
+            }
+            self.clearing = None;
         }
         let looped = self.loops.update(time, pose);
         let scan_here = self.scan_due(time);
@@ -591,8 +709,10 @@ impl Explorer {
     fn map_grid(&mut self, map: &OccupancyGrid) -> VoronoiGrid {
         let started = Instant::now();
         let mut grid = VoronoiGrid::of_map(self.config.voronoi.clone(), map);
-        if !self.bumps.is_empty() {
-            grid.update(map, &self.bumps);
+        if !self.bumps.is_empty() || !self.low_obstacles.is_empty() {
+            let mut extra = self.bumps.clone();
+            extra.extend_from_slice(&self.low_obstacles);
+            grid.update(map, &extra);
         }
         self.stats.map_grid_s += started.elapsed().as_secs_f64();
         grid

@@ -1,7 +1,10 @@
 //! Where the arm's camera looks while the robot explores: along the way it is about to drive and
 //! down at the floor ahead, where the obstacles the laser passes over lie (low boxes, a victim
 //! lying down, the first stair, the drop at a ramp's edge). A camera left to sweep the room sees
-//! them only by chance before the robot is on them.
+//! them only by chance before the robot is on them; one held fixed on the way ahead never sees
+//! the side of a box it passes close by, so the aim swings a little either side of the way. A
+//! camera looking down sees no victim farther than a metre or two, nor one lying on a table:
+//! every few swings the wrist lifts the camera to look out for them.
 
 use crate::geom::{Pose2, normalize_angle};
 use glam::DVec2;
@@ -19,6 +22,15 @@ pub struct GazeConfig {
     pub joints: [f64; 3],
     /// The base joint turns the camera towards the waypoint up to this far (rad).
     pub max_pan: f64,
+    /// The aim swings this far either side of the waypoint's bearing (rad); 0 holds it.
+    pub sweep: f64,
+    /// Period of a whole swing (s).
+    pub sweep_period: f64,
+    /// Every this many swings, one looks out instead of down (0: never).
+    pub look_out_every: u32,
+    /// The wrist's angle (rad) while looking out: the simulated arm's 0° looks 10° down, so
+    /// the thermal camera's 39° of height takes in the floor from 2 m and a person on a bed.
+    pub look_out_wrist: f64,
 }
 
 impl Default for GazeConfig {
@@ -27,20 +39,39 @@ impl Default for GazeConfig {
             enabled: true,
             joints: [70f64.to_radians(), -80f64.to_radians(), -25f64.to_radians()],
             max_pan: 0.9,
+            // With the camera's 57° field of view: ±52° round the way ahead, each side seen
+            // every 4 s (a metre of driving at most), within the arm's joint speed.
+            sweep: 0.4,
+            sweep_period: 4.0,
+            look_out_every: 3,
+            look_out_wrist: 0.0,
         }
     }
 }
 
-/// The arm's joints (base to wrist) for a robot at `pose` heading for `waypoint`: the camera
-/// turned towards it, or straight ahead without one.
-pub fn aim(config: &GazeConfig, pose: Pose2, waypoint: Option<DVec2>) -> [f64; 4] {
-    let pan = waypoint
+/// The arm's joints (base to wrist) at `time` (s) for a robot at `pose` heading for
+/// `waypoint`: the camera turned towards it, or straight ahead without one, and swung by the
+/// sweep.
+pub fn aim(config: &GazeConfig, pose: Pose2, waypoint: Option<DVec2>, time: f64) -> [f64; 4] {
+    let towards = waypoint
         .map(|w| w - pose.position())
         .filter(|d| d.length() > 1e-6)
-        .map_or(0.0, |d| {
-            normalize_angle(d.y.atan2(d.x) - pose.theta).clamp(-config.max_pan, config.max_pan)
-        });
-    let [shoulder, elbow, wrist] = config.joints;
+        .map_or(0.0, |d| normalize_angle(d.y.atan2(d.x) - pose.theta));
+    let swing = if config.sweep_period > 0.0 {
+        config.sweep * (std::f64::consts::TAU * time / config.sweep_period).sin()
+    } else {
+        0.0
+    };
+    let pan = (towards + swing).clamp(-config.max_pan, config.max_pan);
+    let [shoulder, elbow, mut wrist] = config.joints;
+    if config.look_out_every > 0 && config.sweep_period > 0.0 {
+        let swing = (time / config.sweep_period).floor() as i64;
+        if swing.rem_euclid(i64::from(config.look_out_every))
+            == i64::from(config.look_out_every) - 1
+        {
+            wrist = config.look_out_wrist;
+        }
+    }
     [pan, shoulder, elbow, wrist]
 }
 
@@ -50,18 +81,46 @@ mod tests {
 
     #[test]
     fn the_camera_turns_towards_the_waypoint_as_far_as_it_may() {
-        let config = GazeConfig::default();
+        let config = GazeConfig {
+            sweep: 0.0,
+            look_out_every: 0,
+            ..GazeConfig::default()
+        };
         let pose = Pose2::new(1.0, 1.0, std::f64::consts::FRAC_PI_2);
         // Ahead-left by 30°: the camera turns 30° left.
         let left = DVec2::new(
             1.0 - 30f64.to_radians().sin(),
             1.0 + 30f64.to_radians().cos(),
         );
-        assert!((aim(&config, pose, Some(left))[0] - 30f64.to_radians()).abs() < 1e-9);
+        assert!((aim(&config, pose, Some(left), 0.0)[0] - 30f64.to_radians()).abs() < 1e-9);
         // Behind and to the right: as far right as it turns.
         let behind = DVec2::new(1.5, 0.0);
-        assert_eq!(aim(&config, pose, Some(behind))[0], -config.max_pan);
-        assert_eq!(aim(&config, pose, None)[0], 0.0);
-        assert_eq!(aim(&config, pose, None)[1..], config.joints);
+        assert_eq!(aim(&config, pose, Some(behind), 0.0)[0], -config.max_pan);
+        assert_eq!(aim(&config, pose, None, 0.0)[0], 0.0);
+        assert_eq!(aim(&config, pose, None, 0.0)[1..], config.joints);
+    }
+
+    #[test]
+    fn the_aim_swings_either_side_of_the_way_ahead() {
+        let config = GazeConfig::default();
+        let pose = Pose2::new(0.0, 0.0, 0.0);
+        let ahead = Some(DVec2::new(2.0, 0.0));
+        let quarter = config.sweep_period / 4.0;
+        let left = aim(&config, pose, ahead, quarter)[0];
+        let right = aim(&config, pose, ahead, 3.0 * quarter)[0];
+        assert!((left - config.sweep).abs() < 1e-9, "{left}");
+        assert!((right + config.sweep).abs() < 1e-9, "{right}");
+        // Down for two swings, out for the third.
+        let period = config.sweep_period;
+        assert_eq!(aim(&config, pose, ahead, 0.5 * period)[3], config.joints[2]);
+        assert_eq!(aim(&config, pose, ahead, 1.5 * period)[3], config.joints[2]);
+        assert_eq!(
+            aim(&config, pose, ahead, 2.5 * period)[3],
+            config.look_out_wrist
+        );
+        assert_eq!(aim(&config, pose, ahead, 3.5 * period)[3], config.joints[2]);
+        // Never past the joint's reach, even swung beyond it.
+        let aside = Some(DVec2::new(0.0, 2.0));
+        assert_eq!(aim(&config, pose, aside, quarter)[0], config.max_pan);
     }
 }

@@ -10,7 +10,7 @@ use crate::sense::RgbdFrame;
 use crate::slam::grid::{Cell, cell_at, cell_center};
 use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
-use std::collections::{HashMap, HashSet};
+use std::collections::{BTreeSet, HashMap, HashSet};
 
 /// The detector's parameters (`[explorer.low_obstacles]`).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -43,11 +43,28 @@ impl Default for LowObstacleConfig {
     }
 }
 
+/// What one frame changed: cells that became obstacles and cells seen clear again. A recording
+/// keeps these, so a replay sees the obstacles the robot saw without its camera frames.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LowChanges {
+    /// Cells found to be obstacles (they were not).
+    pub added: Vec<Cell>,
+    /// Obstacle cells seen as passable floor.
+    pub cleared: Vec<Cell>,
+}
+
+impl LowChanges {
+    /// Whether the frame changed nothing.
+    pub fn is_empty(&self) -> bool {
+        self.added.is_empty() && self.cleared.is_empty()
+    }
+}
+
 /// The obstacles found so far, by map cell.
 #[derive(Clone, Debug, Default)]
 pub struct LowObstacles {
     config: LowObstacleConfig,
-    cells: HashSet<Cell>,
+    cells: BTreeSet<Cell>,
 }
 
 impl LowObstacles {
@@ -55,7 +72,7 @@ impl LowObstacles {
     pub fn new(config: LowObstacleConfig) -> Self {
         Self {
             config,
-            cells: HashSet::new(),
+            cells: BTreeSet::new(),
         }
     }
 
@@ -97,14 +114,14 @@ impl LowObstacles {
 
     /// Takes a depth frame taken with the robot at `robot` (map frame), tilted by `attitude`
     /// (roll, pitch from the IMU: on a ramp the camera looks across it, not down at the floor)
-    /// and the camera at `camera_in_base`; returns how many cells are obstacles now.
+    /// and the camera at `camera_in_base`; returns what it changed.
     pub fn take(
         &mut self,
         frame: &RgbdFrame,
         robot: Pose2,
         attitude: (f64, f64),
         camera_in_base: Pose3,
-    ) -> usize {
+    ) -> LowChanges {
         let c = &self.config;
         let (roll, pitch) = attitude;
         let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, roll, pitch, robot.theta);
@@ -163,6 +180,7 @@ impl LowObstacles {
         }
         // An edge: the cell stands more than a step above a cell up to two away. A ramp rises
         // well under a step over that distance.
+        let mut changes = LowChanges::default();
         for (&cell, &(top, _)) in &heights {
             let mut edge = false;
             let mut surrounded = true;
@@ -175,15 +193,32 @@ impl LowObstacles {
                 }
             }
             if edge || rims.contains(&cell) {
-                self.cells.insert(cell);
-            } else if surrounded {
-                // Seen as passable floor, with all that lies round it: whatever was there has
-                // gone. A cell at the edge of the view keeps what it was: the floor below a
-                // box's side may just be out of sight.
-                self.cells.remove(&cell);
+                if self.cells.insert(cell) {
+                    changes.added.push(cell);
+                }
+            } else if surrounded && top.abs() <= c.max_step {
+                // Seen as passable floor at the robot's own level, with all that lies round it:
+                // whatever was there has gone. A cell at the edge of the view keeps what it
+                // was (the floor below a box's side may just be out of sight), and so does one
+                // seen higher or lower: the top of a box's side, seen past points on its face
+                // that hide the floor beside it, looks flat.
+                if self.cells.remove(&cell) {
+                    changes.cleared.push(cell);
+                }
             }
         }
-        self.cells.len()
+        // In cell order, so that a frame's changes are the same from run to run.
+        changes.added.sort_unstable();
+        changes.cleared.sort_unstable();
+        changes
+    }
+
+    /// Applies what a frame changed (as `take` returned it, say from a recording).
+    pub fn apply(&mut self, changes: &LowChanges) {
+        self.cells.extend(changes.added.iter().copied());
+        for c in &changes.cleared {
+            self.cells.remove(c);
+        }
     }
 }
 

@@ -3,6 +3,7 @@
 //! zstd-compressed. A chunk is closed every second of robot time, so a crash (even `kill -9`)
 //! loses at most the last second; [`read`] recovers everything before it and says so.
 
+use crate::explore::low_obstacles::LowChanges;
 use crate::geom::Pose2;
 use crate::link::LinkEvent;
 use crate::sense::{Imu, LaserScan, Odometry, RgbdFrame, Twist};
@@ -80,6 +81,18 @@ pub enum Record {
         /// Its hash ([`proto::tiles::map_hash`]).
         hash: u64,
     },
+    /// What the cameras showed in one depth frame, and the thermal frame taken with it: replay
+    /// takes this in place of the frames, which are not kept (but those of "scan here").
+    Perceived {
+        /// Robot time of the frames (s).
+        time: f64,
+        /// Whether the depth frame was a "scan here" keyframe (recorded just before).
+        keyframe: bool,
+        /// Low obstacle cells found and cleared.
+        low: LowChanges,
+        /// Victims seen for the first time: where (m, map frame) and the warmest pixel (K).
+        victims: Vec<([f64; 2], f64)>,
+    },
 }
 
 impl Record {
@@ -90,7 +103,7 @@ impl Record {
             | Record::Odometry(_)
             | Record::Imu(_) => "/sensors",
             Record::Link { .. } => "/link",
-            Record::Keyframe { .. } => "/sensors",
+            Record::Keyframe { .. } | Record::Perceived { .. } => "/sensors",
             Record::Pose(_)
             | Record::Motors(_)
             | Record::KeyframePlaced { .. }

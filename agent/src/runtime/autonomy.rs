@@ -64,8 +64,19 @@ impl AutonomyStage {
         self.asked
     }
 
+    /// What the safety layer let through of what autonomy asked (the explorer judges from it
+    /// whether something holds the robot).
+    pub fn commanded(&mut self, twist: Twist) {
+        if self.asked.is_some()
+            && let Some(explorer) = &mut self.explorer
+        {
+            explorer.commanded(twist);
+        }
+    }
+
     /// Steps the explorer if the mode is autonomy and a step is due; the decision, if it
-    /// stepped.
+    /// stepped. `obstacles` are the scan's and the cameras' points round the robot;
+    /// `plan_obstacles` gives, when it steps, what the laser misses over the whole map.
     pub fn step(
         &mut self,
         now: f64,
@@ -73,6 +84,7 @@ impl AutonomyStage {
         pose: Pose2,
         map: Option<&OccupancyGrid>,
         obstacles: &[DVec2],
+        plan_obstacles: impl FnOnce(&OccupancyGrid) -> Vec<DVec2>,
     ) -> Option<&Decision> {
         let Mode::Autonomy(wanted) = mode else {
             self.asked = None;
@@ -90,6 +102,7 @@ impl AutonomyStage {
         if explorer.strategy() != wanted {
             explorer.set_strategy(wanted);
         }
+        explorer.set_low_obstacles(plan_obstacles(map));
         let decision = explorer.step(now, pose, map, obstacles);
         self.asked = Some(decision.twist);
         self.last = Some(decision);

@@ -6,15 +6,13 @@
 use super::autonomy::scan_points;
 use super::live::ScanHere;
 use super::mapping::{Estimate, Mapper, ToMapping, TrackedScan};
+use super::perception::Perception;
 use crate::control::arbiter::ArbiterConfig;
 use crate::control::safety::{self, SafetyConfig, Surroundings};
 use crate::eval::coverage::Coverage;
 use crate::explore::explorer::{Activity, Explorer, ExplorerConfig, ExplorerStats, Strategy};
 use crate::explore::gaze::aim;
-use crate::explore::low_obstacles::LowObstacles;
-use crate::explore::victims::VictimFinder;
 use crate::geom::Pose2;
-use crate::sense::ThermalFrame;
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
 use crate::sense::{SensorEvent, Twist};
@@ -242,9 +240,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
     let mut truth_map = OccupancyGrid::new(settings.fastslam.resolution);
     let log_odds = LogOdds::default();
     let mut explorer = Explorer::new(settings.explorer.clone(), options.strategy);
-    let mut low = LowObstacles::new(settings.explorer.low_obstacles.clone());
-    let mut finder = VictimFinder::new(settings.explorer.victims.clone());
-    let mut thermal: Option<ThermalFrame> = None;
+    let mut perception = Perception::new(&settings.explorer);
     let laser_position = sim.laser().config().position;
     let mount = Pose2::new(laser_position[0], laser_position[1], 0.0);
     let footprint = sim.config().robot.footprint_radius;
@@ -272,8 +268,6 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
     let mut last_contacts = 0;
     let mut last_contact_time = f64::NEG_INFINITY;
     let mut collisions = 0u64;
-    // Roll and pitch from the IMU, to place the cameras' points.
-    let mut attitude = (0.0, 0.0);
     // Poses in the map frame: the start pose is its origin.
     let to_map = |world_pose: Pose2| start_truth.inverse().compose(&world_pose);
     loop {
@@ -300,17 +294,8 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 cpu.tracking += t.elapsed().as_secs_f64();
                 surroundings = Surroundings::from_scan(scan, mount, settings.safety.min_range);
                 // What the depth camera found below the laser stops the robot too.
-                let to_robot = pose_now.inverse();
                 let map = map_in_use(options.pose, &estimate, &truth_map);
-                let wall_log_odds = settings.explorer.voronoi.wall_log_odds;
-                surroundings.add_obstacles(
-                    off_walls(
-                        low.nearest_points(pose_now.position(), 1.5),
-                        map,
-                        wall_log_odds,
-                    )
-                    .map(|p| to_robot.transform_point(p)),
-                );
+                surroundings.add_obstacles(perception.for_safety(pose_now, map));
                 let nearest = surroundings.nearest().unwrap_or(f64::INFINITY);
                 let is_near = nearest < footprint + settings.run.near_miss;
                 if is_near && !near {
@@ -348,45 +333,29 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 scans += 1;
                 last_points = scan_points(scan, pose_now.compose(&mount));
                 let map = map_in_use(options.pose, &estimate, &truth_map);
-                let wall_log_odds = settings.explorer.voronoi.wall_log_odds;
-                last_points.extend(off_walls(
-                    low.near(pose_now.position(), 6.0),
-                    map,
-                    wall_log_odds,
-                ));
+                last_points.extend(perception.for_local_grid(pose_now.position(), map));
                 if scans.is_multiple_of(4) {
                     let t = Instant::now();
                     coverage.see(scan, truth.compose(&mount), 2);
                     cpu.evaluation += t.elapsed().as_secs_f64();
                 }
             }
-            SensorEvent::Imu(imu) => attitude = (imu.roll, imu.pitch),
-            SensorEvent::Thermal(frame) => thermal = Some(frame.clone()),
+            SensorEvent::Imu(imu) => perception.imu(imu),
+            SensorEvent::Thermal(frame) => perception.thermal(frame),
             SensorEvent::Rgbd(frame) => {
-                let t = Instant::now();
                 let camera_in_base = sim.config().arm.camera_in_base(frame.arm.joints);
-                low.take(frame, pose_now, attitude, camera_in_base);
-                cpu.low_obstacles += t.elapsed().as_secs_f64();
-                // The thermal frame taken at the same moment, placed by this depth.
-                if let Some(heat) = thermal
-                    .take()
-                    .filter(|h| (h.time - frame.time).abs() < 1e-6)
-                {
-                    let t = Instant::now();
-                    let new = finder.take(&heat, frame, pose_now, attitude, camera_in_base);
-                    cpu.victims += t.elapsed().as_secs_f64();
-                    for v in &new {
-                        if trace {
-                            eprintln!(
-                                "{now:7.1} s  VICTIM at ({:.2}, {:.2}), {:.1} K",
-                                v.position.x, v.position.y, v.temperature
-                            );
-                        }
+                let seen = perception.rgbd(frame, pose_now, camera_in_base);
+                for v in &seen.victims {
+                    if trace {
+                        eprintln!(
+                            "{now:7.1} s  VICTIM at ({:.2}, {:.2}), {:.1} K",
+                            v.position.x, v.position.y, v.temperature
+                        );
                     }
-                    // Stop and scan at every victim seen.
-                    if !new.is_empty() {
-                        scan_here.asked(now, &settings.safety, &arbiter);
-                    }
+                }
+                // Stop and scan at every victim seen.
+                if !seen.victims.is_empty() {
+                    scan_here.asked(now, &settings.safety, &arbiter);
                 }
                 if scan_here.waiting_for_frame() {
                     keyframes += 1;
@@ -399,6 +368,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
             next_step = now + 1.0 / settings.run.rate.max(0.1);
             if let Some(map) = map_in_use(options.pose, &estimate, &truth_map) {
                 let t = Instant::now();
+                explorer.set_low_obstacles(perception.for_plans(map));
                 let decision = explorer.step(now, pose_now, map, &last_points);
                 cpu.explorer += t.elapsed().as_secs_f64();
                 if trace {
@@ -414,7 +384,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                             (w.x * 100.0).round() / 100.0,
                             (w.y * 100.0).round() / 100.0
                         )),
-                        low.near(pose_now.position(), 1.0).len(),
+                        perception.low_near(pose_now.position(), 1.0).len(),
                         decision
                             .event
                             .as_deref()
@@ -424,7 +394,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 asked = decision.twist;
                 let gaze = &settings.explorer.gaze;
                 if gaze.enabled {
-                    sim.aim_arm(Some(aim(gaze, pose_now, decision.waypoint)));
+                    sim.aim_arm(Some(aim(gaze, pose_now, decision.waypoint, now)));
                 }
                 path.push(pose_now);
                 if decision.scan_here {
@@ -469,6 +439,8 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         }
     }
     let end = sim.time() - start_time;
+    cpu.low_obstacles = perception.seconds().low_obstacles;
+    cpu.victims = perception.seconds().victims;
     coverage.sample(end);
     let final_truth = last_truth.map_or(Pose2::default(), to_map);
     let map = match options.pose {
@@ -499,13 +471,13 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
             .iter()
             .filter(|v| {
                 let in_map = start_truth.inverse().transform_point(**v);
-                finder
+                perception
                     .victims()
                     .iter()
                     .any(|f| f.position.distance(in_map) < settings.run.victim_distance)
             })
             .count(),
-        victims_reported: finder.victims().len(),
+        victims_reported: perception.victims().len(),
         victims_total,
         loop_escapes: stats.loop_escapes,
         astar_runs: stats.plans,
@@ -556,24 +528,4 @@ fn map_in_use<'a>(
         PoseSource::Slam => estimate.as_ref().map(|e| &e.map),
         PoseSource::Truth => Some(truth_map),
     }
-}
-
-/// The low obstacles among `points` that do not lie beside a wall of `map` (all of them
-/// without a map yet).
-fn off_walls(
-    points: Vec<glam::DVec2>,
-    map: Option<&OccupancyGrid>,
-    wall_log_odds: f32,
-) -> impl Iterator<Item = glam::DVec2> + '_ {
-    points
-        .into_iter()
-        .filter(move |p| !map.is_some_and(|m| beside_wall(m, *p, wall_log_odds)))
-}
-
-/// Whether `p` lies within two cells of a wall the laser mapped: the depth camera sees the foot
-/// of every wall as an edge, a cell or two thick with its noise, which would only make the wall
-/// thicker (and a doorway too narrow to pass). What it finds below the laser lies elsewhere.
-fn beside_wall(map: &OccupancyGrid, p: glam::DVec2, wall_log_odds: f32) -> bool {
-    let c = map.cell_of(p);
-    (-2..=2).any(|dy| (-2..=2).any(|dx| map.log_odds((c.0 + dx, c.1 + dy)) > wall_log_odds))
 }

@@ -4,7 +4,9 @@
 //! tombstone, so a station that reconnects learns of the deletion too.
 
 use proto::geometry::Point3;
-use proto::messages::{AgentMessage, Landmark, LandmarkChange, LandmarkEdit, LandmarkMark};
+use proto::messages::{
+    AgentMessage, Landmark, LandmarkChange, LandmarkEdit, LandmarkKind, LandmarkMark, VictimState,
+};
 use std::collections::{BTreeMap, HashMap};
 
 /// Longest note kept (bytes).
@@ -56,6 +58,28 @@ impl LandmarkStore {
         };
         self.live.insert(landmark.id, landmark.clone());
         Ok(AgentMessage::Landmark(landmark))
+    }
+
+    /// A victim the thermal camera found at `position` (m, map frame), its warmest pixel
+    /// `kelvin`: a landmark by the agent for the operators to judge; the message to send (none
+    /// for a position that is not a finite point).
+    pub fn victim_found(
+        &mut self,
+        position: [f64; 2],
+        kelvin: f64,
+        now: f64,
+    ) -> Option<AgentMessage> {
+        let mark = LandmarkMark {
+            kind: LandmarkKind::Victim,
+            position: Point3 {
+                x: position[0],
+                y: position[1],
+                z: 0.0,
+            },
+            victim_state: VictimState::Unknown,
+            note: format!("found by the thermal camera: {:.1} °C", kelvin - 273.15),
+        };
+        self.mark(&mark, "agent", now).ok()
     }
 
     /// Applies an edit by `author`; the message to send everyone.

@@ -7,6 +7,7 @@ use crate::control::arbiter::{Arbiter, ArbiterConfig, StationId};
 use crate::control::safety::{self, SafetyConfig, Surroundings};
 use crate::control::{Hold, Twist};
 use crate::explore::explorer::ExplorerConfig;
+use crate::explore::gaze::aim;
 use crate::geom::Pose2;
 use crate::link::map_sync::MapSync;
 use crate::link::{Link, LinkEvent};
@@ -15,14 +16,15 @@ use crate::runtime::autonomy::{AutonomyStage, scan_points};
 use crate::runtime::keyframes::{self as keyframe, KeyframeStore};
 use crate::runtime::landmarks::LandmarkStore;
 use crate::runtime::mapping::{Estimate, MappingThread, TrackedScan};
+use crate::runtime::perception::Perception;
 use crate::sense::SensorEvent;
 use crate::sense::sim::Simulator;
 use crate::slam::fastslam::FastSlamConfig;
 use crate::slam::grid::TILE;
 use crate::track::{Tracker, TrackerConfig};
 use proto::messages::{
-    Ack, AckResult, AgentMessage, CommandBody, ControlState, Event, MapInfo, PoseUpdate, Severity,
-    Telemetry, Teleop,
+    Ack, AckResult, AgentMessage, CommandBody, ControlState, Event, MapInfo, Mode, PoseUpdate,
+    Severity, Telemetry, Teleop,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -197,6 +199,9 @@ pub fn run(
     };
     let mut fault: Option<&'static str> = None;
     let mut autonomy = AutonomyStage::new(settings.explorer.clone());
+    let mut perception = Perception::new(&settings.explorer);
+    // Whether the explorer aims the arm now (it gives it back when autonomy stops).
+    let mut aiming = false;
     let mut obstacles = Vec::new();
     let mut stores = Stores::default();
     let mut scan = ScanHere::default();
@@ -310,6 +315,11 @@ pub fn run(
                 );
                 record(now, Record::Pose(update.pose));
                 obstacles = scan_points(laser, here.map_pose().compose(&mount));
+                // What the depth camera found below the laser stops the robot too, and the
+                // explorer goes round it.
+                let map = here.estimate.as_ref().map(|e| &e.map);
+                surroundings.add_obstacles(perception.for_safety(here.map_pose(), map));
+                obstacles.extend(perception.for_local_grid(here.map_pose().position(), map));
                 report.scans += 1;
                 // One pose per scan tracked.
                 link.broadcast(&AgentMessage::Pose(PoseUpdate {
@@ -321,50 +331,92 @@ pub fn run(
                 }));
             }
             SensorEvent::Odometry(o) => record(now, Record::Odometry(*o)),
-            SensorEvent::Imu(i) => record(now, Record::Imu(*i)),
-            SensorEvent::Rgbd(frame) if scan.waiting_for_frame() => {
-                keyframes += 1;
+            SensorEvent::Imu(i) => {
+                record(now, Record::Imu(*i));
+                perception.imu(i);
+            }
+            // The thermal frame waits for the depth frame of the same moment; it changes
+            // nothing else, so there is no control step for it (replay has none either).
+            SensorEvent::Thermal(frame) => {
+                perception.thermal(frame);
+                continue;
+            }
+            SensorEvent::Rgbd(frame) => {
                 let camera_in_base = sim.config().arm.camera_in_base(frame.arm.joints);
+                let keyframe = scan.waiting_for_frame();
+                if keyframe {
+                    keyframes += 1;
+                    record(
+                        now,
+                        Record::Keyframe {
+                            id: keyframes,
+                            frame: frame.clone(),
+                            camera_in_base: camera_in_base.into(),
+                        },
+                    );
+                    let robot = here.map_pose();
+                    match keyframe::pack(keyframes, frame, robot, camera_in_base) {
+                        Ok(k) => {
+                            record(
+                                now,
+                                Record::KeyframePlaced {
+                                    id: keyframes,
+                                    placed_by: here.estimate.as_ref().map(|e| e.index),
+                                    camera_pose: k.header.camera_pose,
+                                },
+                            );
+                            stores.keyframes.add(k, camera_in_base, robot);
+                        }
+                        Err(e) => link.broadcast(&AgentMessage::Event(Event {
+                            stamp: now,
+                            severity: Severity::Error,
+                            text: format!("scan here: {e}"),
+                        })),
+                    }
+                    // The filter places it from now on, whether or not it could be packed.
+                    let latest = (report.scans as usize).saturating_sub(1);
+                    if mapping.keyframe(keyframes, latest, here.tracker).is_err() {
+                        failed(&mut fault, "SLAM", now);
+                    }
+                    scan.done();
+                }
+                let seen = perception.rgbd(frame, here.map_pose(), camera_in_base);
+                let victims: Vec<([f64; 2], f64)> = seen
+                    .victims
+                    .iter()
+                    .map(|v| ([v.position.x, v.position.y], v.temperature))
+                    .collect();
+                // Every frame, for replay to step where the live loop stepped.
                 record(
                     now,
-                    Record::Keyframe {
-                        id: keyframes,
-                        frame: frame.clone(),
-                        camera_in_base: camera_in_base.into(),
+                    Record::Perceived {
+                        time: now,
+                        keyframe,
+                        low: seen.low,
+                        victims: victims.clone(),
                     },
                 );
-                let robot = here.map_pose();
-                match keyframe::pack(keyframes, frame, robot, camera_in_base) {
-                    Ok(k) => {
-                        record(
-                            now,
-                            Record::KeyframePlaced {
-                                id: keyframes,
-                                placed_by: here.estimate.as_ref().map(|e| e.index),
-                                camera_pose: k.header.camera_pose,
-                            },
-                        );
-                        stores.keyframes.add(k, camera_in_base, robot);
-                    }
-                    Err(e) => link.broadcast(&AgentMessage::Event(Event {
-                        stamp: now,
-                        severity: Severity::Error,
-                        text: format!("scan here: {e}"),
-                    })),
+                let stop =
+                    victims_seen(&mut stores.landmarks, &victims, now, arbiter.mode(), |m| {
+                        link.broadcast(&m)
+                    });
+                // A victim seen in a keyframe is in it already.
+                if stop && !keyframe {
+                    scan.asked(now, &settings.safety, &settings.arbiter);
                 }
-                // The filter places it from now on, whether or not it could be packed.
-                let latest = (report.scans as usize).saturating_sub(1);
-                if mapping.keyframe(keyframes, latest, here.tracker).is_err() {
-                    failed(&mut fault, "SLAM", now);
-                }
-                scan.done();
             }
-            SensorEvent::Rgbd(_) | SensorEvent::Thermal(_) => {}
         }
         offer_keyframes(link, &mut stores.keyframes);
         let map = here.estimate.as_ref().map(|e| &e.map);
-        if let Some(decision) = autonomy.step(now, arbiter.mode(), here.map_pose(), map, &obstacles)
-        {
+        let mode = arbiter.mode();
+        if let Some(decision) = autonomy.step(now, mode, here.map_pose(), map, &obstacles, |m| {
+            perception.for_plans(m)
+        }) {
+            let gaze = &settings.explorer.gaze;
+            if gaze.enabled {
+                sim.aim_arm(Some(aim(gaze, here.map_pose(), decision.waypoint, now)));
+                aiming = true;
+            }
             if decision.scan_here {
                 scan.asked(now, &settings.safety, &settings.arbiter);
             }
@@ -375,6 +427,10 @@ pub fn run(
                     text: format!("autonomy: {text}"),
                 }));
             }
+        }
+        if aiming && !matches!(mode, Mode::Autonomy(_)) {
+            sim.aim_arm(None);
+            aiming = false;
         }
         for message in autonomy.state_due(now, arbiter.mode()) {
             publish_autonomy(link, &message);
@@ -387,6 +443,7 @@ pub fn run(
             control_period,
             autonomy.asked(),
         );
+        autonomy.commanded(safe);
         let (safe, safety_hold) = scan.hold(safe, safety_hold);
         let (safe, safety_hold) = match fault {
             Some(stage) => (Twist::ZERO, Some(Hold::Fault(stage))),
@@ -428,7 +485,10 @@ pub fn run(
                 safety_stop: safety_hold.is_some() && safe.is_zero() && !asked.is_zero(),
                 battery: None,
                 slam_real_time_factor: here.estimate.as_ref().map_or(0.0, |e| e.real_time_factor),
-                roll_pitch: [0.0, 0.0],
+                roll_pitch: {
+                    let (roll, pitch) = perception.attitude();
+                    [roll, pitch]
+                },
             }));
         }
         if now >= map_due {
@@ -464,6 +524,23 @@ pub fn run(
     // Whatever ended the run, the robot is left standing.
     sim.set_command(Twist::ZERO);
     report
+}
+
+/// Makes a landmark of each victim the thermal camera found for the first time and sends it
+/// with `send`; whether autonomy should stop and scan there (it does at every victim it sees).
+pub(crate) fn victims_seen(
+    landmarks: &mut LandmarkStore,
+    victims: &[([f64; 2], f64)],
+    now: f64,
+    mode: Mode,
+    mut send: impl FnMut(AgentMessage),
+) -> bool {
+    for &(position, kelvin) in victims {
+        if let Some(message) = landmarks.victim_found(position, kelvin, now) {
+            send(message);
+        }
+    }
+    !victims.is_empty() && matches!(mode, Mode::Autonomy(_))
 }
 
 /// Sends autonomy's state: the small state on the control stream; the path and the overlay,

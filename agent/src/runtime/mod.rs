@@ -8,6 +8,7 @@ pub mod landmarks;
 pub mod live;
 pub mod mapping;
 pub mod offline_slam;
+pub mod perception;
 pub mod replay;
 pub mod serve;
 pub mod sim_recording;

@@ -4,8 +4,9 @@
 
 use super::autonomy::{AutonomyStage, scan_points};
 use super::keyframes as keyframe;
-use super::live::{LiveSettings, ScanHere, decide, motor_command};
+use super::live::{LiveSettings, ScanHere, decide, motor_command, victims_seen};
 use super::mapping::{Estimate, Mapper, ToMapping, TrackedScan};
+use super::perception::Perception;
 use crate::control::Twist;
 use crate::control::arbiter::Arbiter;
 use crate::control::safety::Surroundings;
@@ -138,6 +139,7 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
     let mut pending: VecDeque<Estimate> = VecDeque::new();
     let mut current: Option<Estimate> = None;
     let mut autonomy = AutonomyStage::new(settings.explorer.clone());
+    let mut perception = Perception::new(&settings.explorer);
     let mut obstacles = Vec::new();
     // The latest keyframe taken: its id, frame and camera on the robot, and the tracker then.
     let mut taken: Option<(u64, Box<RgbdFrame>, Pose3, Pose2)> = None;
@@ -222,7 +224,21 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                 });
                 taken = Some((*id, frame.clone(), (*camera_in_base).into(), tracker_pose));
                 scan.done();
-                frame.time
+                // The control step of this frame follows its perception record.
+                return;
+            }
+            Record::Perceived {
+                time,
+                keyframe,
+                low,
+                victims,
+            } => {
+                perception.apply(low);
+                let stop = victims_seen(&mut landmarks, victims, *time, arbiter.mode(), |_| {});
+                if stop && !keyframe {
+                    scan.asked(*time, &settings.safety, &settings.arbiter);
+                }
+                *time
             }
             Record::Laser {
                 scan: laser,
@@ -260,6 +276,9 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                     .as_ref()
                     .map_or(tracker_pose, |e| e.pose_now(tracker_pose));
                 obstacles = scan_points(laser, map_pose.compose(mount));
+                let map = current.as_ref().map(|e| &e.map);
+                surroundings.add_obstacles(perception.for_safety(map_pose, map));
+                obstacles.extend(perception.for_local_grid(map_pose.position(), map));
                 laser.time
             }
             Record::Odometry(o) => o.time,
@@ -269,8 +288,9 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
             .as_ref()
             .map_or(tracker_pose, |e| e.pose_now(tracker_pose));
         let map = current.as_ref().map(|e| &e.map);
-        if let Some(decision) = autonomy.step(now, arbiter.mode(), map_pose, map, &obstacles)
-            && decision.scan_here
+        if let Some(decision) = autonomy.step(now, arbiter.mode(), map_pose, map, &obstacles, |m| {
+            perception.for_plans(m)
+        }) && decision.scan_here
         {
             scan.asked(now, &settings.safety, &settings.arbiter);
         }
@@ -282,6 +302,7 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
             control_period,
             autonomy.asked(),
         );
+        autonomy.commanded(safe);
         let (safe, _) = scan.hold(safe, hold);
         scan.frame_due(now);
         if safe != commanded {

@@ -40,9 +40,12 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
         Some(path) => SimConfig::load(path)?,
         None => SimConfig::default(),
     };
-    // The live loop does not reconstruct or look for victims yet: no camera frames to render.
-    config.rgbd.enabled = false;
-    config.thermal.enabled = false;
+    // The depth and thermal cameras look for low obstacles and victims twice a second, as in
+    // `agent explore`; "scan here" takes its own frame between.
+    config.rgbd.enabled = true;
+    config.rgbd.period = 0.5;
+    config.thermal.enabled = true;
+    config.thermal.period = 0.5;
     let settings = match &options.settings {
         Some(path) => LiveSettings::load(path)?,
         None => LiveSettings::default(),

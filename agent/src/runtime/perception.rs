@@ -1,0 +1,206 @@
+//! What the cameras add to the laser: the depth camera's low obstacles (for the safety layer and
+//! the explorer) and the thermal camera's victims, both placed with the IMU's roll and pitch.
+//! One stage for the simulated harness, the live loop and replay, so that all three see alike.
+
+use crate::explore::explorer::ExplorerConfig;
+use crate::explore::low_obstacles::{LowChanges, LowObstacles};
+use crate::explore::victims::{Victim, VictimFinder};
+use crate::geom::{Pose2, Pose3};
+use crate::sense::{Imu, RgbdFrame, ThermalFrame};
+use crate::slam::grid::OccupancyGrid;
+use glam::DVec2;
+use std::time::Instant;
+
+/// Low obstacles this near the robot go to the safety layer (m).
+const SAFETY_RANGE: f64 = 1.5;
+/// Low obstacles this near the robot go into the explorer's local grid with the scan (m).
+const LOCAL_RANGE: f64 = 6.0;
+
+/// What one depth frame (and the thermal frame taken with it) showed.
+#[derive(Clone, Debug, Default)]
+pub struct Seen {
+    /// Low obstacle cells found and cleared.
+    pub low: LowChanges,
+    /// Victims seen for the first time.
+    pub victims: Vec<Victim>,
+}
+
+/// CPU seconds spent, by detector.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PerceptionSeconds {
+    /// Finding low obstacles.
+    pub low_obstacles: f64,
+    /// Finding victims.
+    pub victims: f64,
+}
+
+/// The cameras' detectors and what they found.
+pub struct Perception {
+    low: LowObstacles,
+    finder: VictimFinder,
+    /// Roll and pitch from the IMU (rad).
+    attitude: (f64, f64),
+    /// The latest thermal frame, until the depth frame of the same moment comes.
+    thermal: Option<ThermalFrame>,
+    wall_log_odds: f32,
+    seconds: PerceptionSeconds,
+}
+
+impl Perception {
+    /// Detectors set up as `config` says.
+    pub fn new(config: &ExplorerConfig) -> Self {
+        Self {
+            low: LowObstacles::new(config.low_obstacles.clone()),
+            finder: VictimFinder::new(config.victims.clone()),
+            attitude: (0.0, 0.0),
+            thermal: None,
+            wall_log_odds: config.voronoi.wall_log_odds,
+            seconds: PerceptionSeconds::default(),
+        }
+    }
+
+    /// Takes the IMU's attitude.
+    pub fn imu(&mut self, imu: &Imu) {
+        self.attitude = (imu.roll, imu.pitch);
+    }
+
+    /// Roll and pitch (rad) as of the latest IMU reading.
+    pub fn attitude(&self) -> (f64, f64) {
+        self.attitude
+    }
+
+    /// Keeps a thermal frame for the depth frame taken with it.
+    pub fn thermal(&mut self, frame: &ThermalFrame) {
+        self.thermal = Some(frame.clone());
+    }
+
+    /// Takes a depth frame, the robot at `robot` (map frame) and the camera at `camera_in_base`:
+    /// the low obstacles it shows and, with the thermal frame of the same moment, the victims.
+    pub fn rgbd(&mut self, frame: &RgbdFrame, robot: Pose2, camera_in_base: Pose3) -> Seen {
+        let t = Instant::now();
+        let low = self.low.take(frame, robot, self.attitude, camera_in_base);
+        self.seconds.low_obstacles += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let victims = match self
+            .thermal
+            .take()
+            .filter(|h| (h.time - frame.time).abs() < 1e-6)
+        {
+            Some(heat) => self
+                .finder
+                .take(&heat, frame, robot, self.attitude, camera_in_base),
+            None => Vec::new(),
+        };
+        self.seconds.victims += t.elapsed().as_secs_f64();
+        Seen { low, victims }
+    }
+
+    /// Applies low obstacle changes from a recording (replay has no camera frames).
+    pub fn apply(&mut self, changes: &LowChanges) {
+        self.low.apply(changes);
+    }
+
+    /// Victims found so far.
+    pub fn victims(&self) -> &[Victim] {
+        self.finder.victims()
+    }
+
+    /// CPU time spent so far.
+    pub fn seconds(&self) -> PerceptionSeconds {
+        self.seconds
+    }
+
+    /// Low obstacle cells within `radius` of `around` (m, map frame), their centres.
+    pub fn low_near(&self, around: DVec2, radius: f64) -> Vec<DVec2> {
+        self.low.near(around, radius)
+    }
+
+    /// For the safety layer, in the robot's frame: the point of each low obstacle cell near the
+    /// robot at `robot` nearest to it, off the walls of `map`.
+    pub fn for_safety(&self, robot: Pose2, map: Option<&OccupancyGrid>) -> Vec<DVec2> {
+        let to_robot = robot.inverse();
+        let points = self.low.nearest_points(robot.position(), SAFETY_RANGE);
+        self.off_walls(points, map)
+            .map(|p| to_robot.transform_point(p))
+            .collect()
+    }
+
+    /// For the explorer's local grid, with the scan (map frame): the low obstacles round the
+    /// robot, off the walls of `map`.
+    pub fn for_local_grid(&self, around: DVec2, map: Option<&OccupancyGrid>) -> Vec<DVec2> {
+        self.off_walls(self.low.near(around, LOCAL_RANGE), map)
+            .collect()
+    }
+
+    /// For plans over the whole map (map frame): all low obstacles, off the walls of `map`.
+    pub fn for_plans(&self, map: &OccupancyGrid) -> Vec<DVec2> {
+        self.off_walls(self.low.near(DVec2::ZERO, f64::INFINITY), Some(map))
+            .collect()
+    }
+
+    /// The points that do not lie beside a wall of `map` (all of them without a map yet).
+    fn off_walls<'a>(
+        &'a self,
+        points: Vec<DVec2>,
+        map: Option<&'a OccupancyGrid>,
+    ) -> impl Iterator<Item = DVec2> + 'a {
+        let wall = self.wall_log_odds;
+        points
+            .into_iter()
+            .filter(move |p| !map.is_some_and(|m| beside_wall(m, *p, wall)))
+    }
+}
+
+/// Whether `p` lies within two cells of a wall the laser mapped: the depth camera sees the foot
+/// of every wall as an edge, a cell or two thick with its noise, which would only make the wall
+/// thicker (and a doorway too narrow to pass). What it finds below the laser lies elsewhere.
+fn beside_wall(map: &OccupancyGrid, p: DVec2, wall_log_odds: f32) -> bool {
+    let c = map.cell_of(p);
+    (-2..=2).any(|dy| (-2..=2).any(|dx| map.log_odds((c.0 + dx, c.1 + dy)) > wall_log_odds))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn low_obstacles_beside_a_mapped_wall_are_left_to_the_laser() {
+        let config = ExplorerConfig::default();
+        let mut perception = Perception::new(&config);
+        let resolution = config.low_obstacles.resolution;
+        // Two obstacle cells: one 1 m ahead in the open, one at the foot of a wall 2 m ahead.
+        let open = (20, 0);
+        let by_wall = (40, 0);
+        perception.apply(&LowChanges {
+            added: vec![open, by_wall],
+            cleared: Vec::new(),
+        });
+        let mut map = OccupancyGrid::new(resolution);
+        for y in -5..=5 {
+            map.add((41, y), 2.0, 4.0);
+        }
+        let robot = Pose2::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        // Without a map both count; with it, only the one in the open.
+        assert_eq!(
+            perception.for_plans(&OccupancyGrid::new(resolution)).len(),
+            2
+        );
+        let planned = perception.for_plans(&map);
+        assert_eq!(planned.len(), 1);
+        assert!((planned[0].x - 1.025).abs() < 1e-9, "{planned:?}");
+        // The safety layer gets the nearest point of the cell, in the robot's frame: the robot
+        // faces +y, so the cell 1 m along +x lies to its right.
+        let near = perception.for_safety(robot, Some(&map));
+        assert_eq!(near.len(), 1);
+        assert!(
+            (near[0].y + 1.0).abs() < 1e-9 && near[0].x.abs() < 1e-9,
+            "{near:?}"
+        );
+        // Cleared again: nothing left.
+        perception.apply(&LowChanges {
+            added: Vec::new(),
+            cleared: vec![open],
+        });
+        assert!(perception.for_safety(robot, Some(&map)).is_empty());
+    }
+}
