@@ -148,7 +148,7 @@ const MEAN_WEIGHT: f32 = 0.5;
 
 /// What the search has left to go, estimated: the octile distance, or better, the cost of the
 /// way to the goal over a coarse grid of blocks, each costing what its cheapest cell costs, found
-/// by Dijkstra from the goal's block. Walls and doorways are in it, so the search heads for the
+/// by Dijkstra from the goal's block (with a bucket queue). Walls and doorways are in it, so the search heads for the
 /// doorway the plan goes through instead of flooding every room nearer than the goal (risk near
 /// walls makes a doorway expensive, which the octile distance cannot know). Any way over the
 /// cells is a way over the blocks, so a block without a way to the goal's has none.
@@ -196,13 +196,29 @@ impl Heuristic {
             });
         let goal_block = goal.0 as usize / BLOCK + goal.1 as usize / BLOCK * columns;
         let mut to_goal = vec![f32::INFINITY; columns * rows];
-        let mut open = BinaryHeap::new();
         to_goal[goal_block] = 0.0;
-        open.push(open_key(0.0, goal_block as u32));
+        // Dijkstra with a bucket queue (Dial's): a step between blocks costs at least a block's
+        // side (every multiplier is at least 1), so with buckets that wide every block a step
+        // reaches lies in a later bucket, and taking the buckets in turn settles the blocks in
+        // the order of their cost, as a heap would, without its logarithm. A step costs at most
+        // the widest bucket span, so a ring of buckets that long holds all that is queued.
         let side = BLOCK as f32;
-        while let Some(Reverse(key)) = open.pop() {
-            let (d, b) = (f32::from_bits((key >> 32) as u32), key as u32 as usize);
-            if d > to_goal[b] {
+        let widest = side * std::f32::consts::SQRT_2 * (1.0 + costs.risk_at_wall.max(0.0));
+        let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); (widest / side) as usize + 2];
+        let ring = buckets.len();
+        let bucket = |d: f32| (d / side) as usize;
+        buckets[0].push(goal_block as u32);
+        let (mut current, mut queued) = (0usize, 1usize);
+        while queued > 0 {
+            let Some(b) = buckets[current % ring].pop() else {
+                current += 1;
+                continue;
+            };
+            queued -= 1;
+            let b = b as usize;
+            let d = to_goal[b];
+            // Queued again since, at a lower cost: this entry is stale.
+            if bucket(d) != current {
                 continue;
             }
             let (bx, by) = ((b % columns) as i32, (b / columns) as i32);
@@ -219,7 +235,8 @@ impl Heuristic {
                 let next = d + side * length as f32 * factor;
                 if next < to_goal[n] {
                     to_goal[n] = next;
-                    open.push(open_key(next, n as u32));
+                    buckets[bucket(next) % ring].push(n as u32);
+                    queued += 1;
                 }
             }
         }

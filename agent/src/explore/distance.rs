@@ -132,12 +132,14 @@ impl DistanceMap {
     }
 
     /// The coordinates of cell `i`.
+    #[inline]
     pub fn coords(&self, i: u32) -> (i32, i32) {
         let i = i as usize;
         ((i % self.width) as i32, (i / self.width) as i32)
     }
 
     /// Squared distance (cells²) from cell `i` to its nearest obstacle; [`FAR`] beyond the limit.
+    #[inline]
     pub fn squared(&self, i: u32) -> u32 {
         self.squared[i as usize]
     }

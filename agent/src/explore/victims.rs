@@ -20,6 +20,9 @@ pub struct VictimConfig {
     pub same_victim: f64,
     /// Farthest victim placed (m): beyond, the range is too uncertain.
     pub max_range: f64,
+    /// The robot keeps this far from where a victim was placed (m), as from an obstacle (and
+    /// the footprint's and the margin's distance more): never over a person, nor brushing one.
+    pub keep_out: f64,
 }
 
 impl Default for VictimConfig {
@@ -29,6 +32,7 @@ impl Default for VictimConfig {
             min_pixels: 3,
             same_victim: 1.0,
             max_range: 5.0,
+            keep_out: 0.3,
         }
     }
 }

@@ -15,6 +15,8 @@ use std::time::Instant;
 const SAFETY_RANGE: f64 = 1.5;
 /// Low obstacles this near the robot go into the explorer's local grid with the scan (m).
 const LOCAL_RANGE: f64 = 6.0;
+/// Points on the circle kept clear round a victim.
+const KEEP_OUT_POINTS: usize = 16;
 
 /// What one depth frame (and the thermal frame taken with it) showed.
 #[derive(Clone, Debug, Default)]
@@ -43,6 +45,10 @@ pub struct Perception {
     /// The latest thermal frame, until the depth frame of the same moment comes.
     thermal: Option<ThermalFrame>,
     wall_log_odds: f32,
+    /// Where each victim was first seen (m, map frame): the robot keeps clear of it.
+    victims_at: Vec<DVec2>,
+    /// How far (m).
+    keep_out: f64,
     seconds: PerceptionSeconds,
 }
 
@@ -55,6 +61,8 @@ impl Perception {
             attitude: (0.0, 0.0),
             thermal: None,
             wall_log_odds: config.voronoi.wall_log_odds,
+            victims_at: Vec::new(),
+            keep_out: config.victims.keep_out,
             seconds: PerceptionSeconds::default(),
         }
     }
@@ -92,12 +100,33 @@ impl Perception {
             None => Vec::new(),
         };
         self.seconds.victims += t.elapsed().as_secs_f64();
+        self.victims_at.extend(victims.iter().map(|v| v.position));
         Seen { low, victims }
     }
 
-    /// Applies low obstacle changes from a recording (replay has no camera frames).
-    pub fn apply(&mut self, changes: &LowChanges) {
+    /// Applies what a frame showed, from a recording (replay has no camera frames): low
+    /// obstacle changes and where new victims were first seen.
+    pub fn apply(&mut self, changes: &LowChanges, victims: &[([f64; 2], f64)]) {
         self.low.apply(changes);
+        self.victims_at
+            .extend(victims.iter().map(|(p, _)| DVec2::new(p[0], p[1])));
+    }
+
+    /// Points on a circle of the keep-out radius round every victim found (m, map frame),
+    /// within `radius` of `around`: a person lying on the floor is below the laser, and the
+    /// depth camera may not have seen the side the robot passes, so the robot keeps clear of
+    /// where the thermal camera placed them, as of an obstacle.
+    fn round_victims(&self, around: DVec2, radius: f64) -> impl Iterator<Item = DVec2> + '_ {
+        let keep_out = self.keep_out;
+        self.victims_at
+            .iter()
+            .filter(move |v| keep_out > 0.0 && v.distance(around) <= radius + keep_out)
+            .flat_map(move |v| {
+                (0..KEEP_OUT_POINTS).map(move |k| {
+                    let a = k as f64 * std::f64::consts::TAU / KEEP_OUT_POINTS as f64;
+                    *v + DVec2::from_angle(a) * keep_out
+                })
+            })
     }
 
     /// Victims found so far.
@@ -121,6 +150,7 @@ impl Perception {
         let to_robot = robot.inverse();
         let points = self.low.nearest_points(robot.position(), SAFETY_RANGE);
         self.off_walls(points, map)
+            .chain(self.round_victims(robot.position(), SAFETY_RANGE))
             .map(|p| to_robot.transform_point(p))
             .collect()
     }
@@ -129,12 +159,14 @@ impl Perception {
     /// robot, off the walls of `map`.
     pub fn for_local_grid(&self, around: DVec2, map: Option<&OccupancyGrid>) -> Vec<DVec2> {
         self.off_walls(self.low.near(around, LOCAL_RANGE), map)
+            .chain(self.round_victims(around, LOCAL_RANGE))
             .collect()
     }
 
     /// For plans over the whole map (map frame): all low obstacles, off the walls of `map`.
     pub fn for_plans(&self, map: &OccupancyGrid) -> Vec<DVec2> {
         self.off_walls(self.low.near(DVec2::ZERO, f64::INFINITY), Some(map))
+            .chain(self.round_victims(DVec2::ZERO, f64::INFINITY))
             .collect()
     }
 
@@ -171,10 +203,13 @@ mod tests {
         // Two obstacle cells: one 1 m ahead in the open, one at the foot of a wall 2 m ahead.
         let open = (20, 0);
         let by_wall = (40, 0);
-        perception.apply(&LowChanges {
-            added: vec![open, by_wall],
-            cleared: Vec::new(),
-        });
+        perception.apply(
+            &LowChanges {
+                added: vec![open, by_wall],
+                cleared: Vec::new(),
+            },
+            &[],
+        );
         let mut map = OccupancyGrid::new(resolution);
         for y in -5..=5 {
             map.add((41, y), 2.0, 4.0);
@@ -197,10 +232,38 @@ mod tests {
             "{near:?}"
         );
         // Cleared again: nothing left.
-        perception.apply(&LowChanges {
-            added: Vec::new(),
-            cleared: vec![open],
-        });
+        perception.apply(
+            &LowChanges {
+                added: Vec::new(),
+                cleared: vec![open],
+            },
+            &[],
+        );
         assert!(perception.for_safety(robot, Some(&map)).is_empty());
+    }
+
+    #[test]
+    fn the_robot_keeps_clear_of_a_victim_as_of_an_obstacle() {
+        let config = ExplorerConfig::default();
+        let keep_out = config.victims.keep_out;
+        let mut perception = Perception::new(&config);
+        perception.apply(&LowChanges::default(), &[([1.0, 0.0], 310.0)]);
+        let robot = Pose2::new(0.0, 0.0, 0.0);
+        let near = perception.for_safety(robot, None);
+        assert_eq!(near.len(), KEEP_OUT_POINTS);
+        // All on the circle round the victim; the nearest straight ahead, short of it.
+        for p in &near {
+            assert!((p.distance(DVec2::new(1.0, 0.0)) - keep_out).abs() < 1e-9);
+        }
+        let nearest = near
+            .iter()
+            .map(|p| p.length())
+            .fold(f64::INFINITY, f64::min);
+        assert!((nearest - (1.0 - keep_out)).abs() < 1e-9, "{nearest}");
+        // Far away, the safety layer is not told of it; the plans are.
+        let far = Pose2::new(10.0, 0.0, 0.0);
+        assert!(perception.for_safety(far, None).is_empty());
+        let map = OccupancyGrid::new(config.low_obstacles.resolution);
+        assert_eq!(perception.for_plans(&map).len(), KEEP_OUT_POINTS);
     }
 }

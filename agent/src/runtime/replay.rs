@@ -233,7 +233,7 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                 low,
                 victims,
             } => {
-                perception.apply(low);
+                perception.apply(low, victims);
                 let stop = victims_seen(&mut landmarks, victims, *time, arbiter.mode(), |_| {});
                 if stop && !keyframe {
                     scan.asked(*time, &settings.safety, &settings.arbiter);
