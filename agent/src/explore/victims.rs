@@ -21,7 +21,9 @@ pub struct VictimConfig {
     /// Farthest victim placed (m): beyond, the range is too uncertain.
     pub max_range: f64,
     /// The robot keeps this far from where a victim was placed (m), as from an obstacle (and
-    /// the footprint's and the margin's distance more): never over a person, nor brushing one.
+    /// the footprint's and the margin's distance more). Off (0) by default: the thermal
+    /// placement is some 0.2 m off, so a disc large enough to keep the robot off a person by
+    /// a wall also closes the gap it is in, and trapped it there (arena, seed 2).
     pub keep_out: f64,
 }
 
@@ -32,7 +34,7 @@ impl Default for VictimConfig {
             min_pixels: 3,
             same_victim: 1.0,
             max_range: 5.0,
-            keep_out: 0.3,
+            keep_out: 0.0,
         }
     }
 }

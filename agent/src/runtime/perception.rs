@@ -244,7 +244,8 @@ mod tests {
 
     #[test]
     fn the_robot_keeps_clear_of_a_victim_as_of_an_obstacle() {
-        let config = ExplorerConfig::default();
+        let mut config = ExplorerConfig::default();
+        config.victims.keep_out = 0.3;
         let keep_out = config.victims.keep_out;
         let mut perception = Perception::new(&config);
         perception.apply(&LowChanges::default(), &[([1.0, 0.0], 310.0)]);
