@@ -624,6 +624,7 @@ fn a_victim_the_thermal_camera_sees_becomes_the_agents_landmark_and_replays_alik
         .filter(|l| l.author == "agent" && l.kind == proto::messages::LandmarkKind::Victim)
         .collect();
     assert_eq!(found.len(), 1, "{:?}", mirror.landmarks);
+    assert_eq!(mirror.report(6.0).victims_found_by_agent, 1);
     let at = &found[0].position;
     assert!(
         (at.x - 1.8).hypot(at.y - 0.3) < 0.5,

@@ -185,6 +185,10 @@ pub struct StatsReport {
     pub autonomy_activity: Option<String>,
     /// The area autonomy has searched (m², `null` if it never ran).
     pub searched_area_m2: Option<f64>,
+    /// Landmarks held at the end, of every kind and author.
+    pub landmarks: usize,
+    /// Of those, the victims the agent's thermal camera found.
+    pub victims_found_by_agent: usize,
 }
 
 /// The `p`-quantile (0 to 1) of `values` by the nearest-rank method.
@@ -221,6 +225,12 @@ impl Mirror {
                 .count(),
             autonomy_activity: self.autonomy.as_ref().map(|a| a.activity.clone()),
             searched_area_m2: self.autonomy.as_ref().map(|a| a.searched_area),
+            landmarks: self.landmarks.len(),
+            victims_found_by_agent: self
+                .landmarks
+                .values()
+                .filter(|l| l.author == "agent" && l.kind == proto::messages::LandmarkKind::Victim)
+                .count(),
         }
     }
 }
