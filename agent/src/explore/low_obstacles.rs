@@ -53,13 +53,6 @@ pub struct LowChanges {
     pub cleared: Vec<Cell>,
 }
 
-impl LowChanges {
-    /// Whether the frame changed nothing.
-    pub fn is_empty(&self) -> bool {
-        self.added.is_empty() && self.cleared.is_empty()
-    }
-}
-
 /// The obstacles found so far, by map cell.
 #[derive(Clone, Debug, Default)]
 pub struct LowObstacles {
