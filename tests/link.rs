@@ -481,8 +481,13 @@ fn scan_here_stops_the_robot_and_sends_a_keyframe_placed_by_its_pose() {
     let (station_id, mut agent, mut link, mut mirror) = agent_with_operator();
     drive(&mut link, &mut mirror, 0.3, 1.0);
     let seq = link.send(CommandBody::ScanHere);
-    // Teleop goes on being sent: the scan must hold the robot anyway.
-    drive(&mut link, &mut mirror, 0.3, 1.5);
+    // Teleop goes on being sent: the scan must hold the robot anyway. Drive on until the keyframe
+    // comes and then some more, so the robot travels after it however slow the machine is.
+    let asked = Instant::now();
+    while mirror.stats.keyframes == 0 && asked.elapsed() < Duration::from_secs(20) {
+        drive(&mut link, &mut mirror, 0.3, 0.1);
+    }
+    drive(&mut link, &mut mirror, 0.3, 2.0);
     gather(&link, &mut mirror, Duration::from_millis(500));
     let ack = mirror.acks.iter().find(|a| a.seq == seq).expect("answered");
     assert_eq!(ack.result, AckResult::Done);
