@@ -158,8 +158,9 @@ enum Heuristic {
     /// Towards one cell (window coordinates).
     Guided {
         goal: (i32, i32),
-        /// Blocks per row.
+        /// Blocks per row and per column.
         columns: usize,
+        rows: usize,
         /// Cost from each block to the goal's (cells, weighted); infinite: no way.
         to_goal: Vec<f32>,
     },
@@ -177,20 +178,21 @@ impl Heuristic {
             .par_chunks_mut(columns)
             .enumerate()
             .for_each(|(by, row)| {
-                let mut sums = vec![(0.0f32, 0u32, f32::INFINITY); columns];
-                for y in by * BLOCK..((by + 1) * BLOCK).min(h) {
-                    for x in 0..w {
-                        if let Some(f) = costs.factor(grid, (x + y * w) as u32) {
-                            let s = &mut sums[x / BLOCK];
-                            s.0 += f;
-                            s.1 += 1;
-                            s.2 = s.2.min(f);
+                let ys = by * BLOCK..((by + 1) * BLOCK).min(h);
+                for (bx, block) in row.iter_mut().enumerate() {
+                    // Summed in registers over the block's cells, written once.
+                    let (mut sum, mut count, mut least) = (0.0f32, 0u32, f32::INFINITY);
+                    for y in ys.clone() {
+                        for x in bx * BLOCK..((bx + 1) * BLOCK).min(w) {
+                            if let Some(f) = costs.factor(grid, (x + y * w) as u32) {
+                                sum += f;
+                                count += 1;
+                                least = least.min(f);
+                            }
                         }
                     }
-                }
-                for (b, (sum, count, least)) in row.iter_mut().zip(sums) {
                     if count > 0 {
-                        *b = MEAN_WEIGHT * sum / count as f32 + (1.0 - MEAN_WEIGHT) * least;
+                        *block = MEAN_WEIGHT * sum / count as f32 + (1.0 - MEAN_WEIGHT) * least;
                     }
                 }
             });
@@ -203,39 +205,43 @@ impl Heuristic {
         // the order of their cost, as a heap would, without its logarithm. A step costs at most
         // the widest bucket span, so a ring of buckets that long holds all that is queued.
         let side = BLOCK as f32;
+        let per_bucket = 1.0 / side;
         let widest = side * std::f32::consts::SQRT_2 * (1.0 + costs.risk_at_wall.max(0.0));
-        let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); (widest / side) as usize + 2];
-        let ring = buckets.len();
-        let bucket = |d: f32| (d / side) as usize;
-        buckets[0].push(goal_block as u32);
+        // A power of two, so that the ring's index is a mask, not a division.
+        let ring = ((widest / side) as usize + 2).next_power_of_two();
+        let mut buckets: Vec<Vec<(u32, u32)>> = vec![Vec::new(); ring];
+        let bucket = |d: f32| (d * per_bucket) as usize;
+        // Blocks are queued by their coordinates: no division to find them again.
+        let (gx, gy) = (goal.0 as u32 / BLOCK as u32, goal.1 as u32 / BLOCK as u32);
+        buckets[0].push((gx, gy));
         let (mut current, mut queued) = (0usize, 1usize);
         while queued > 0 {
-            let Some(b) = buckets[current % ring].pop() else {
+            let Some((bx, by)) = buckets[current & (ring - 1)].pop() else {
                 current += 1;
                 continue;
             };
             queued -= 1;
-            let b = b as usize;
+            let b = bx as usize + by as usize * columns;
             let d = to_goal[b];
             // Queued again since, at a lower cost: this entry is stale.
             if bucket(d) != current {
                 continue;
             }
-            let (bx, by) = ((b % columns) as i32, (b / columns) as i32);
+            let own = cheapest[b];
             for (dx, dy, length) in STEPS {
-                let (nx, ny) = (bx + dx, by + dy);
+                let (nx, ny) = (bx as i32 + dx, by as i32 + dy);
                 if nx < 0 || ny < 0 || nx >= columns as i32 || ny >= rows as i32 {
                     continue;
                 }
                 let n = nx as usize + ny as usize * columns;
-                if !cheapest[n].is_finite() {
+                let theirs = cheapest[n];
+                if theirs == f32::INFINITY {
                     continue;
                 }
-                let factor = cheapest[n].min(cheapest[b]);
-                let next = d + side * length as f32 * factor;
+                let next = d + side * length as f32 * theirs.min(own);
                 if next < to_goal[n] {
                     to_goal[n] = next;
-                    buckets[bucket(next) % ring].push(n as u32);
+                    buckets[bucket(next) & (ring - 1)].push((nx as u32, ny as u32));
                     queued += 1;
                 }
             }
@@ -243,8 +249,32 @@ impl Heuristic {
         Heuristic::Guided {
             goal,
             columns,
+            rows,
             to_goal,
         }
+    }
+
+    /// The coarse cost at cell (x, y), interpolated between the centres of the blocks round
+    /// it: a block's own cost alone is flat across the block, and the search would flood each
+    /// block before it found the way down to the next. Beside a block without a way, its own.
+    #[inline]
+    fn coarse(to_goal: &[f32], columns: usize, rows: usize, x: i32, y: i32) -> f32 {
+        let own = to_goal[x as usize / BLOCK + y as usize / BLOCK * columns];
+        let side = BLOCK as f32;
+        let (fx, fy) = ((x as f32 + 0.5) / side - 0.5, (y as f32 + 0.5) / side - 0.5);
+        // Truncation is the floor here: below 0 is clamped to 0 anyway.
+        let (bx, by) = ((fx.max(0.0) as usize) as f32, (fy.max(0.0) as usize) as f32);
+        let (tx, ty) = ((fx - bx).clamp(0.0, 1.0), (fy - by).clamp(0.0, 1.0));
+        let (x0, y0) = (bx as usize, by as usize);
+        let (x1, y1) = ((x0 + 1).min(columns - 1), (y0 + 1).min(rows - 1));
+        let at = |bx: usize, by: usize| to_goal[bx + by * columns];
+        let corners = [at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1)];
+        if corners.iter().any(|c| !c.is_finite()) {
+            return own;
+        }
+        let top = corners[0] + (corners[1] - corners[0]) * tx;
+        let bottom = corners[2] + (corners[3] - corners[2]) * tx;
+        top + (bottom - top) * ty
     }
 
     #[inline]
@@ -254,10 +284,11 @@ impl Heuristic {
             Heuristic::Guided {
                 goal,
                 columns,
+                rows,
                 to_goal,
             } => {
                 let octile = octile((x, y), *goal) as f32;
-                let coarse = to_goal[x as usize / BLOCK + y as usize / BLOCK * columns];
+                let coarse = Self::coarse(to_goal, *columns, *rows, x, y);
                 // The coarse way is a block's side or so too long or short at either end. A
                 // thousandth more breaks ties towards the goal: among the many equally cheap
                 // ways across open floor, the search follows one instead of all.

@@ -125,7 +125,9 @@ pub struct ExploreConfig {
     /// A place counts as searched once it has been this near the robot, in its sight (m).
     pub search_range: f64,
     /// Following walls this long (s) without searching `min_new_area` more is going round in
-    /// circles too, even where the path never quite closes: escape as from a loop.
+    /// circles too, even where the path never quite closes: escape as from a loop. Along new
+    /// ground the robot searches square metres every second; 10 s without one is a wall whose
+    /// other side or whose room has been seen already (30 s: arena T90 420–520 s, 10 s: 325–480).
     pub no_progress_time: f64,
     /// The area that counts as progress (m²).
     pub min_new_area: f64,
@@ -156,7 +158,7 @@ impl Default for ExploreConfig {
             clear_time: 4.0,
             clear_margin: 0.1,
             search_range: 4.0,
-            no_progress_time: 30.0,
+            no_progress_time: 10.0,
             min_new_area: 1.0,
             scan_every_distance: 8.0,
             scan_every_time: 90.0,

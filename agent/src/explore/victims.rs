@@ -18,6 +18,12 @@ pub struct VictimConfig {
     pub min_pixels: usize,
     /// Blobs this near a victim already found are that victim (m).
     pub same_victim: f64,
+    /// A person may walk this fast (m/s): a blob that far more from where a victim was last
+    /// seen, since then, is that person moved on, not another victim ...
+    pub walking_speed: f64,
+    /// ... for this long after the last sighting (s): one seen again later elsewhere may be
+    /// someone else.
+    pub track_time: f64,
     /// Farthest victim placed (m): beyond, the range is too uncertain.
     pub max_range: f64,
     /// The robot keeps this far from where a victim was placed (m), as from an obstacle (and
@@ -33,6 +39,8 @@ impl Default for VictimConfig {
             warm_above_ambient: 8.0,
             min_pixels: 3,
             same_victim: 1.0,
+            walking_speed: 1.5,
+            track_time: 2.0,
             max_range: 5.0,
             keep_out: 0.0,
         }
@@ -42,10 +50,12 @@ impl Default for VictimConfig {
 /// A victim found.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Victim {
-    /// Position (m, map frame), the mean of its sightings.
+    /// Position (m, map frame), the mean of its sightings since it last moved.
     pub position: DVec2,
-    /// Sightings.
+    /// Sightings since it last moved.
     pub seen: usize,
+    /// Where (m) and when (s) it was last seen.
+    pub last_seen: (DVec2, f64),
     /// Warmest pixel seen (K).
     pub temperature: f64,
 }
@@ -135,21 +145,54 @@ impl VictimFinder {
                 .iter()
                 .map(|&i| f64::from(thermal.kelvin[i]))
                 .fold(f64::MIN, f64::max);
-            match self
-                .victims
-                .iter_mut()
-                .find(|v| v.position.distance(position) < self.config.same_victim)
-            {
-                Some(v) => {
+            let c = &self.config;
+            let time = thermal.time;
+            let nearest = |victims: &[Victim], distance: &dyn Fn(&Victim) -> Option<f64>| {
+                victims
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, v)| distance(v).map(|d| (i, d)))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .map(|(i, _)| i)
+            };
+            // Where a victim already is comes first: someone walking past one lying still must
+            // not carry that one's record off with them.
+            let still = nearest(&self.victims, &|v| {
+                let d = v.position.distance(position);
+                (d < c.same_victim).then_some(d)
+            });
+            let walked_on = || {
+                nearest(&self.victims, &|v| {
+                    let (last, at) = v.last_seen;
+                    let since = time - at;
+                    let reach = c.same_victim + c.walking_speed * since;
+                    let d = last.distance(position);
+                    (since >= 0.0 && since <= c.track_time && d < reach).then_some(d)
+                })
+            };
+            match (still, still.or_else(walked_on)) {
+                // Still where it was: the mean of the sightings places it best.
+                (Some(i), _) => {
+                    let v = &mut self.victims[i];
                     v.position = (v.position * v.seen as f64 + position) / (v.seen as f64 + 1.0);
                     v.seen += 1;
                     v.temperature = v.temperature.max(temperature);
+                    v.last_seen = (position, time);
                 }
-                None => {
+                // Walked on: where it is now.
+                (None, Some(i)) => {
+                    let v = &mut self.victims[i];
+                    v.position = position;
+                    v.seen = 1;
+                    v.temperature = v.temperature.max(temperature);
+                    v.last_seen = (position, time);
+                }
+                (None, None) => {
                     let v = Victim {
                         position,
                         seen: 1,
                         temperature,
+                        last_seen: (position, time),
                     };
                     self.victims.push(v);
                     new.push(v);
@@ -196,6 +239,64 @@ impl VictimFinder {
 mod tests {
     use super::*;
     use crate::sense::{ArmState, CameraIntrinsics};
+
+    /// A warm figure right of the image centre, at `time`, 2 m away, and the camera looking
+    /// along the robot's +x from 0.5 m up.
+    fn figure_frames(time: f64) -> (ThermalFrame, RgbdFrame, Pose3) {
+        let thermal_intrinsics = CameraIntrinsics::kinect(80, 60);
+        let mut kelvin = vec![293.0f32; 80 * 60];
+        for v in 25..35 {
+            for u in 50..56 {
+                kelvin[u + v * 80] = 309.0;
+            }
+        }
+        let thermal = ThermalFrame {
+            time,
+            intrinsics: thermal_intrinsics,
+            kelvin,
+        };
+        let depth = RgbdFrame {
+            time,
+            intrinsics: CameraIntrinsics::kinect(160, 120),
+            depth: vec![2.0; 160 * 120],
+            rgb: vec![[0, 0, 0]; 160 * 120],
+            arm: ArmState {
+                time,
+                joints: [0.0; 4],
+            },
+        };
+        let camera_in_base = Pose3::from_parts(
+            DVec3::new(0.0, 0.0, 0.5),
+            glam::DMat3::from_cols(DVec3::NEG_Y, DVec3::NEG_Z, DVec3::X),
+        );
+        (thermal, depth, camera_in_base)
+    }
+
+    #[test]
+    fn a_person_walking_through_the_view_is_one_victim_that_follows_them() {
+        let mut finder = VictimFinder::new(VictimConfig::default());
+        // The robot keeps pace with someone walking at 1.2 m/s, seen twice a second.
+        let mut found = 0;
+        for k in 0..12 {
+            let time = 0.5 * f64::from(k);
+            let (thermal, depth, camera) = figure_frames(time);
+            let robot = Pose2::new(1.2 * time, 0.0, 0.0);
+            found += finder
+                .take(&thermal, &depth, robot, (0.0, 0.0), camera)
+                .len();
+        }
+        assert_eq!(found, 1, "{:?}", finder.victims());
+        let v = finder.victims()[0];
+        let last = 1.2 * 5.5 + 2.0;
+        assert!((v.last_seen.0.x - last).abs() < 0.05, "{v:?}");
+        assert!((v.position.x - last).abs() < 1.0, "{v:?}");
+        // Someone seen a minute later 3 m on is not that person.
+        let (thermal, depth, camera) = figure_frames(66.0);
+        let robot = Pose2::new(1.2 * 5.5 + 3.0, 0.0, 0.0);
+        let new = finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
+        assert_eq!(new.len(), 1);
+        assert_eq!(finder.victims().len(), 2);
+    }
 
     #[test]
     fn a_warm_blob_is_placed_by_the_depth_along_its_direction_and_seen_once() {
