@@ -46,8 +46,7 @@ fn building() -> Vec<bool> {
 }
 
 fn grid(wall: &[bool]) -> VoronoiGrid {
-    let mut g = VoronoiGrid::new(VoronoiConfig::default(), 0.05, (0, 0), SIDE, SIDE);
-    g.set_walls(wall);
+    let mut g = VoronoiGrid::of_walls(VoronoiConfig::default(), 0.05, (0, 0), (SIDE, SIDE), wall);
     g.mark_all_known();
     g
 }
@@ -71,6 +70,17 @@ fn voronoi(c: &mut Criterion) {
     c.bench_function("voronoi grid, whole 1000 x 1000", |b| {
         b.iter(|| black_box(grid(black_box(&wall))))
     });
+    // What `update` does on a big change (a corrected map): the same walls set on an empty grid.
+    c.bench_function(
+        "voronoi grid, whole 1000 x 1000, set on an empty grid",
+        |b| {
+            b.iter(|| {
+                let mut g = VoronoiGrid::new(VoronoiConfig::default(), 0.05, (0, 0), SIDE, SIDE);
+                g.set_walls(black_box(&wall));
+                black_box(g)
+            })
+        },
+    );
     let mut g = grid(&wall);
     // A person steps 5 cm (one cell) along a room per scan: their old outline frees, the new one
     // fills; they walk to and fro across the room.

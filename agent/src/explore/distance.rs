@@ -66,6 +66,8 @@ impl BucketQueue {
 pub struct DistanceMap {
     width: usize,
     height: usize,
+    /// Divides cell indices by the width, for [`DistanceMap::coords`].
+    rows: RowOf,
     /// Squared distance (cells²) to the nearest obstacle, [`FAR`] beyond the limit.
     squared: Vec<u32>,
     /// Index of the nearest obstacle cell, [`NONE`] beyond the limit.
@@ -92,9 +94,48 @@ const NEIGHBOURS: [(i32, i32); 8] = [
     (-1, -1),
 ];
 
+/// The row of a cell index, by a multiplication rather than a division (a division costs some
+/// tens of cycles, and planners and the classification ask for coordinates in their inner
+/// loops): `i / width` is `(i · m) >> 64` with `m = ⌊2⁶⁴ / width⌋ + 1`, exact for every 32-bit
+/// `i` because `width` < 2³².
+#[derive(Clone, Copy, Debug)]
+struct RowOf {
+    multiplier: u128,
+}
+
+impl RowOf {
+    fn new(width: usize) -> Self {
+        Self {
+            multiplier: (1u128 << 64) / width.max(1) as u128 + 1,
+        }
+    }
+
+    #[inline]
+    fn of(self, i: u32) -> u32 {
+        ((u128::from(i) * self.multiplier) >> 64) as u32
+    }
+}
+
 impl DistanceMap {
     /// An empty map (no obstacles) propagating distances up to `limit` cells.
     pub fn new(width: usize, height: usize, limit: f64) -> Self {
+        let mut map = Self::unset(width, height, limit);
+        map.squared.fill(FAR);
+        map.nearest.fill(NONE);
+        map
+    }
+
+    /// The map of the obstacles of `occupied` (row-major, one flag per cell), computed at once
+    /// as by [`DistanceMap::rebuild`], without first filling an empty map.
+    pub fn of_mask(width: usize, height: usize, limit: f64, occupied: &[bool]) -> Self {
+        let mut map = Self::unset(width, height, limit);
+        map.rebuild(occupied);
+        map
+    }
+
+    /// Buffers of zeros (the allocator hands them out untouched; pages are faulted in by
+    /// whoever writes them first, in parallel in a rebuild), not yet a valid map.
+    fn unset(width: usize, height: usize, limit: f64) -> Self {
         let n = width * height;
         assert!(
             n < NONE as usize,
@@ -104,8 +145,9 @@ impl DistanceMap {
         Self {
             width,
             height,
-            squared: vec![FAR; n],
-            nearest: vec![NONE; n],
+            rows: RowOf::new(width),
+            squared: vec![0; n],
+            nearest: vec![0; n],
             occupied: vec![false; n],
             raising: vec![false; n],
             limit_squared: (limit * limit).min(f64::from(u32::MAX - 1)) as u32,
@@ -134,8 +176,8 @@ impl DistanceMap {
     /// The coordinates of cell `i`.
     #[inline]
     pub fn coords(&self, i: u32) -> (i32, i32) {
-        let i = i as usize;
-        ((i % self.width) as i32, (i / self.width) as i32)
+        let y = self.rows.of(i);
+        ((i - y * self.width as u32) as i32, y as i32)
     }
 
     /// Squared distance (cells²) from cell `i` to its nearest obstacle; [`FAR`] beyond the limit.
@@ -199,47 +241,38 @@ impl DistanceMap {
     pub fn rebuild(&mut self, occupied: &[bool]) {
         assert_eq!(occupied.len(), self.occupied.len(), "mask of another size");
         let (w, h) = (self.width, self.height);
+        // Only queued cells can be raising; a fresh map's buffers stay untouched.
+        for bucket in &self.queue.buckets {
+            for &c in bucket {
+                self.raising[c as usize] = false;
+            }
+        }
         self.queue.clear();
-        self.raising.fill(false);
         for &c in &self.changed {
             self.marked[c as usize] = false;
         }
         self.changed.clear();
         self.occupied.copy_from_slice(occupied);
-        let limit = (f64::from(self.limit_squared).sqrt().floor() as i32).max(0);
-        // Down the columns: the row of the nearest obstacle in the same column, within the limit,
-        // by a sweep up and a sweep down (row by row, so memory is read in order).
-        let mut column_row = vec![i32::MIN; w * h];
-        let mut last = vec![i32::MIN; w];
-        for y in 0..h {
-            let row = &occupied[y * w..(y + 1) * w];
-            let out = &mut column_row[y * w..(y + 1) * w];
-            for x in 0..w {
-                if row[x] {
-                    last[x] = y as i32;
-                }
-                if last[x] != i32::MIN && y as i32 - last[x] <= limit {
-                    out[x] = last[x];
-                }
-            }
+        if w == 0 || h == 0 {
+            return;
         }
-        last.fill(i32::MIN);
-        for y in (0..h).rev() {
-            let row = &occupied[y * w..(y + 1) * w];
-            let out = &mut column_row[y * w..(y + 1) * w];
-            for x in 0..w {
-                if row[x] {
-                    last[x] = y as i32;
-                }
-                let yi = y as i32;
-                if last[x] != i32::MIN
-                    && last[x] - yi <= limit
-                    && (out[x] == i32::MIN || last[x] - yi < yi - out[x])
-                {
-                    out[x] = last[x];
-                }
-            }
-        }
+        let limit = (f64::from(self.limit_squared).sqrt().floor() as usize).min(h);
+        // Down the columns: the row of the nearest obstacle in the same column within the limit
+        // (stored as row + 1, 0 for none, so the buffer starts as the allocator's zeros), by a
+        // sweep up and a sweep down, row by row so memory is read in order. Bands of rows go in
+        // parallel, each sweep starting `limit` rows before its band.
+        let mut column_row = vec![0u32; w * h];
+        let band = h
+            .div_ceil(2 * rayon::current_num_threads())
+            .max(limit)
+            .max(1);
+        column_row
+            .par_chunks_mut(band * w)
+            .enumerate()
+            .for_each(|(b, out)| {
+                let (top, bottom) = (b * band, (b * band + out.len() / w).min(h));
+                nearest_in_columns(occupied, w, limit, top, bottom, out);
+            });
         // Along the rows: the lower envelope of the parabolas (x − q)² + dy(q)².
         let limit_squared = i64::from(self.limit_squared);
         self.squared
@@ -254,7 +287,8 @@ impl DistanceMap {
                     envelope.read(|x, q, d| {
                         if d <= limit_squared {
                             squared[x] = d as u32;
-                            nearest[x] = (q as usize + rows[q as usize] as usize * w) as u32;
+                            let row = rows[q as usize] as usize - 1;
+                            nearest[x] = (q as usize + row * w) as u32;
                         } else {
                             squared[x] = FAR;
                             nearest[x] = NONE;
@@ -345,6 +379,59 @@ impl DistanceMap {
     }
 }
 
+/// The column pass for rows `top..bottom` into `out` (those rows of the row-major buffer): in
+/// each column, the row of the nearest obstacle within `limit` rows, plus one (0: none).
+fn nearest_in_columns(
+    occupied: &[bool],
+    w: usize,
+    limit: usize,
+    top: usize,
+    bottom: usize,
+    out: &mut [u32],
+) {
+    let h = occupied.len() / w;
+    // Rows start at 1 here, so 0 is "none seen".
+    let mut last = vec![0usize; w];
+    for y in top.saturating_sub(limit)..bottom {
+        let row = &occupied[y * w..(y + 1) * w];
+        for (x, &wall) in row.iter().enumerate() {
+            if wall {
+                last[x] = y + 1;
+            }
+        }
+        if y >= top {
+            let out = &mut out[(y - top) * w..(y - top + 1) * w];
+            for x in 0..w {
+                if last[x] != 0 && y + 1 - last[x] <= limit {
+                    out[x] = last[x] as u32;
+                }
+            }
+        }
+    }
+    last.fill(0);
+    for y in (top..(bottom + limit).min(h)).rev() {
+        let row = &occupied[y * w..(y + 1) * w];
+        for (x, &wall) in row.iter().enumerate() {
+            if wall {
+                last[x] = y + 1;
+            }
+        }
+        if y < bottom {
+            let out = &mut out[(y - top) * w..(y - top + 1) * w];
+            for x in 0..w {
+                let below = out[x];
+                // Above (or on) y within the limit, and nearer than the one found below.
+                if last[x] != 0
+                    && last[x] - (y + 1) <= limit
+                    && (below == 0 || last[x] - (y + 1) < y + 1 - below as usize)
+                {
+                    out[x] = last[x] as u32;
+                }
+            }
+        }
+    }
+}
+
 /// The lower envelope of one row's parabolas, scratch reused from row to row.
 struct Envelope {
     /// Columns whose parabolas make the envelope, left to right.
@@ -366,17 +453,17 @@ impl Envelope {
         }
     }
 
-    /// From each column's nearest obstacle row (`i32::MIN`: none), for row `y`.
-    fn build(&mut self, rows: &[i32], y: i32) {
+    /// From each column's nearest obstacle row plus one (0: none), for row `y`.
+    fn build(&mut self, rows: &[u32], y: i32) {
         self.columns.clear();
         self.heights.clear();
         self.starts.clear();
         for (q, &row) in rows.iter().enumerate() {
-            if row == i32::MIN {
+            if row == 0 {
                 continue;
             }
             let q = q as i32;
-            let f = i64::from(row - y).pow(2);
+            let f = i64::from(row as i32 - 1 - y).pow(2);
             // Where parabola q overtakes the last one kept; drop those it hides entirely.
             loop {
                 let Some(&p) = self.columns.last() else {
@@ -526,6 +613,22 @@ mod tests {
         }
         map.update();
         assert_close(&map, &obstacles);
+    }
+
+    #[test]
+    fn rows_by_multiplication_are_rows_by_division() {
+        for width in [1usize, 2, 3, 7, 640, 1000, 1024, 4097, 65_535, 1 << 20] {
+            let rows = RowOf::new(width);
+            let w = width as u32;
+            let samples = (0..5000u32).chain((0..64).map(|k| u32::MAX - k)).chain(
+                (1..2000)
+                    .flat_map(|k| [k * w - 1, k * w, k * w + 1])
+                    .filter(|&i| i < u32::MAX),
+            );
+            for i in samples {
+                assert_eq!(rows.of(i), i / w, "{i} / {w}");
+            }
+        }
     }
 
     #[test]

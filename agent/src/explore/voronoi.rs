@@ -71,10 +71,43 @@ pub enum Status {
 #[derive(Clone, Copy, Debug)]
 struct Limits {
     restricted: f64,
-    partial: f64,
     expand: f64,
     /// Squared distance (cells²) above which two wall cells belong to different walls.
     separation: i64,
+    /// The same thresholds as squared distances (cells², rounded down: a cell's squared
+    /// distance is a whole number), so classifying takes no square root.
+    restricted_squared: u32,
+    partial_squared: u32,
+    expand_squared: u32,
+    /// The horizon's outer edge, half a diagonal beyond the margin.
+    horizon_squared: u32,
+}
+
+impl Limits {
+    fn new(config: &VoronoiConfig, resolution: f64) -> Self {
+        // Within a rounding error of a whole number of cells is that number (0.35 / 0.05).
+        let cells = |m: f64| (m / resolution - 1e-9).ceil();
+        let restricted = cells(config.restricted);
+        let partial = cells(config.partial).max(restricted);
+        let expand = (config.expand / resolution).round() + partial;
+        let connection = 2.0 * restricted;
+        let squared = |d: f64| (d * d).floor().min(f64::from(u32::MAX - 1)) as u32;
+        Self {
+            restricted,
+            expand,
+            separation: (connection * connection) as i64,
+            restricted_squared: squared(restricted),
+            partial_squared: squared(partial),
+            expand_squared: squared(expand),
+            horizon_squared: squared(expand + 1.5),
+        }
+    }
+
+    /// How far distances must be propagated (cells): the horizon is a cell beyond the margin;
+    /// one more so its test has neighbours.
+    fn reach(&self) -> f64 {
+        self.expand + 3.0
+    }
 }
 
 /// The Voronoi grid of a rectangular window of the map.
@@ -103,28 +136,48 @@ impl VoronoiGrid {
         width: usize,
         height: usize,
     ) -> Self {
-        // Within a rounding error of a whole number of cells is that number (0.35 / 0.05).
-        let cells = |m: f64| (m / resolution - 1e-9).ceil();
-        let restricted = cells(config.restricted);
-        let partial = cells(config.partial).max(restricted);
-        let expand = (config.expand / resolution).round() + partial;
-        let connection = 2.0 * restricted;
-        let limits = Limits {
-            restricted,
-            partial,
-            expand,
-            separation: (connection * connection) as i64,
-        };
+        let limits = Limits::new(&config, resolution);
         let n = width * height;
         Self {
             config,
             resolution,
             origin,
             limits,
-            // The horizon is a cell beyond the margin; one more so its test has neighbours.
-            distance: DistanceMap::new(width, height, expand + 3.0),
+            distance: DistanceMap::new(width, height, limits.reach()),
             status: vec![Status::Vacant; n],
             skeleton: vec![false; n],
+            known: vec![false; n],
+            pending: vec![false; n],
+        }
+    }
+
+    /// The grid of the walls of `wall` (row-major over `width` × `height` cells, nothing known
+    /// yet), computed at once: what [`VoronoiGrid::new`] then [`VoronoiGrid::set_walls`] give,
+    /// without first building the empty grid.
+    pub fn of_walls(
+        config: VoronoiConfig,
+        resolution: f64,
+        origin: Cell,
+        (width, height): (usize, usize),
+        wall: &[bool],
+    ) -> Self {
+        assert_eq!(wall.len(), width * height, "mask of another size");
+        let limits = Limits::new(&config, resolution);
+        let distance = DistanceMap::of_mask(width, height, limits.reach(), wall);
+        let n = width * height;
+        let (mut status, mut skeleton) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        (0..n as u32)
+            .into_par_iter()
+            .map(|i| classify(&distance, &limits, i))
+            .unzip_into_vecs(&mut status, &mut skeleton);
+        Self {
+            config,
+            resolution,
+            origin,
+            limits,
+            distance,
+            status,
+            skeleton,
             known: vec![false; n],
             pending: vec![false; n],
         }
@@ -137,9 +190,7 @@ impl VoronoiGrid {
         let origin = (lo.0 - margin, lo.1 - margin);
         let width = (hi.0 - lo.0 + 1 + 2 * margin) as usize;
         let height = (hi.1 - lo.1 + 1 + 2 * margin) as usize;
-        let mut grid = Self::new(config, map.resolution(), origin, width, height);
-        grid.update(map, &[]);
-        grid
+        Self::of_window(config, map, origin, (width, height), &[])
     }
 
     /// The grid of the square of side `side` (m) centred on `centre`, from `map` and `extra`
@@ -154,36 +205,29 @@ impl VoronoiGrid {
         let cells = (side / map.resolution()).ceil() as i32;
         let c = map.cell_of(centre);
         let origin = (c.0 - cells / 2, c.1 - cells / 2);
-        let mut grid = Self::new(
-            config,
-            map.resolution(),
-            origin,
-            cells as usize,
-            cells as usize,
-        );
-        grid.update(map, extra);
+        let size = (cells.max(0) as usize, cells.max(0) as usize);
+        Self::of_window(config, map, origin, size, extra)
+    }
+
+    fn of_window(
+        config: VoronoiConfig,
+        map: &OccupancyGrid,
+        origin: Cell,
+        size: (usize, usize),
+        extra: &[DVec2],
+    ) -> Self {
+        let (wall, known) = window_masks(&config, map, origin, size, extra);
+        let mut grid = Self::of_walls(config, map.resolution(), origin, size, &wall);
+        grid.known = known;
         grid
     }
 
     /// Takes the walls of `map` within the window, and `extra` obstacle points, as they are now:
     /// only the cells that changed are propagated and classified again.
     pub fn update(&mut self, map: &OccupancyGrid, extra: &[DVec2]) {
-        let (w, h) = (self.width() as i32, self.height() as i32);
-        let mut wall = vec![false; self.status.len()];
-        for y in 0..h {
-            for x in 0..w {
-                let i = (x + y * w) as usize;
-                let l = map.log_odds((self.origin.0 + x, self.origin.1 + y));
-                wall[i] = l > self.config.wall_log_odds;
-                self.known[i] = l.abs() > self.config.known_log_odds;
-            }
-        }
-        for p in extra {
-            if let Some(i) = self.index(map.cell_of(*p)) {
-                wall[i as usize] = true;
-                self.known[i as usize] = true;
-            }
-        }
+        let size = (self.width(), self.height());
+        let (wall, known) = window_masks(&self.config, map, self.origin, size, extra);
+        self.known = known;
         self.set_walls(&wall);
     }
 
@@ -394,20 +438,52 @@ impl VoronoiGrid {
     }
 }
 
+/// The walls and the cells seen of the `size` window at `origin` of `map`, and `extra` obstacle
+/// points (walls, and seen), each row-major over the window.
+fn window_masks(
+    config: &VoronoiConfig,
+    map: &OccupancyGrid,
+    origin: Cell,
+    (width, height): (usize, usize),
+    extra: &[DVec2],
+) -> (Vec<bool>, Vec<bool>) {
+    let n = width * height;
+    let (mut wall, mut known) = (vec![false; n], vec![false; n]);
+    for y in 0..height {
+        for x in 0..width {
+            let i = x + y * width;
+            let l = map.log_odds((origin.0 + x as i32, origin.1 + y as i32));
+            wall[i] = l > config.wall_log_odds;
+            known[i] = l.abs() > config.known_log_odds;
+        }
+    }
+    for p in extra {
+        let c = map.cell_of(*p);
+        let (x, y) = (c.0 - origin.0, c.1 - origin.1);
+        if x >= 0 && y >= 0 && (x as usize) < width && (y as usize) < height {
+            let i = x as usize + y as usize * width;
+            wall[i] = true;
+            known[i] = true;
+        }
+    }
+    (wall, known)
+}
+
 /// When the discs of the margin round the changed cells would cover this fraction of the grid
 /// (as 1/n), a whole rebuild is cheaper than propagating the changes.
 const REBUILD_FRACTION: usize = 4;
 
 /// The status of cell `i` and whether it is on the skeleton.
 fn classify(distance: &DistanceMap, l: &Limits, i: u32) -> (Status, bool) {
-    let d = distance.distance(i);
+    // FAR (nothing within reach) is above every threshold.
+    let d = distance.squared(i);
     let status = if distance.is_occupied(i) {
         Status::Wall
-    } else if d <= l.restricted {
+    } else if d <= l.restricted_squared {
         Status::Restricted
-    } else if d <= l.partial {
+    } else if d <= l.partial_squared {
         Status::PartiallyRestricted
-    } else if d <= l.expand {
+    } else if d <= l.expand_squared {
         Status::Expansion
     } else {
         Status::Vacant
@@ -415,7 +491,7 @@ fn classify(distance: &DistanceMap, l: &Limits, i: u32) -> (Status, bool) {
     let skeleton = match status {
         Status::Wall | Status::Restricted | Status::PartiallyRestricted => false,
         // The horizon: a contour just beyond the margin.
-        Status::Vacant => d <= l.expand + 1.5,
+        Status::Vacant => d <= l.horizon_squared,
         Status::Expansion => between_two_walls(distance, l, i),
     };
     (status, skeleton)
@@ -596,5 +672,39 @@ mod tests {
         let again = corridor(24, 120);
         assert_eq!(g.status, again.status);
         assert_eq!(g.skeleton, again.skeleton);
+    }
+
+    #[test]
+    fn a_grid_built_at_once_is_the_grid_set_on_an_empty_one() {
+        // Rooms and scattered boxes, tall enough that the column pass runs in several bands.
+        let (width, height) = (90, 160);
+        let mut rng = crate::rng::Rng::new(3, "voronoi of walls");
+        let mut wall = vec![false; width * height];
+        for y in 0..height {
+            for x in 0..width {
+                let room_wall = (x % 45 == 0 || y % 40 == 0) && !(15..30).contains(&(x % 45));
+                wall[x + y * width] = room_wall || rng.uniform() < 0.004;
+            }
+        }
+        let at_once = VoronoiGrid::of_walls(
+            VoronoiConfig::default(),
+            0.05,
+            (3, -4),
+            (width, height),
+            &wall,
+        );
+        let mut set = VoronoiGrid::new(VoronoiConfig::default(), 0.05, (3, -4), width, height);
+        set.set_walls(&wall);
+        assert_eq!(at_once.status, set.status);
+        assert_eq!(at_once.skeleton, set.skeleton);
+        assert!(at_once.skeleton.iter().filter(|&&k| k).count() > 100);
+        for i in 0..(width * height) as u32 {
+            assert_eq!(
+                at_once.distance.squared(i),
+                set.distance.squared(i),
+                "cell {i}"
+            );
+            assert_eq!(at_once.cell(i), set.cell(i));
+        }
     }
 }
