@@ -96,8 +96,19 @@ pub struct ExploreConfig {
     pub arrive_distance: f64,
     /// A goal not reached in this long is given up and avoided (s).
     pub goal_timeout: f64,
+    /// A path along which the robot has not moved `route_stuck_distance` in this long (s) is
+    /// given up, its goal avoided: the map, seen anew at each turn, opens and closes a way
+    /// there, so that each re-plan turns the robot back (it would turn on the spot until the
+    /// goal timeout). Driving at 0.1 m/s it moves 1 m in 10 s.
+    pub route_stuck_time: f64,
+    /// See `route_stuck_time` (m).
+    pub route_stuck_distance: f64,
     /// How far a loop escape looks for a skeleton section not yet followed (m of path).
     pub escape_search: f64,
+    /// An escape whose goal has been seen from afar goes on to the nearest frontier instead if
+    /// the way there is at most this long (m): corners left nearby are searched in one go
+    /// rather than each after `no_progress_time` of wall following.
+    pub chain_distance: f64,
     /// A skeleton cell this near the path driven has been followed (m).
     pub followed_radius: f64,
     /// How far ahead along a path the waypoint is (m).
@@ -146,7 +157,10 @@ impl Default for ExploreConfig {
             finished_check_period: 10.0,
             arrive_distance: 0.4,
             goal_timeout: 60.0,
+            route_stuck_time: 10.0,
+            route_stuck_distance: 0.3,
             escape_search: 6.0,
+            chain_distance: 6.0,
             followed_radius: 0.8,
             path_look_ahead: 1.0,
             waypoint_switch_angle: 45f64.to_radians(),
@@ -239,6 +253,10 @@ struct Route {
     activity: Activity,
     started: f64,
     planned: f64,
+    /// When and where the robot last moved `route_stuck_distance` along it.
+    moved: Option<(f64, DVec2)>,
+    /// Whether its goal is a frontier (else a skeleton section nearby).
+    to_frontier: bool,
 }
 
 impl Route {
@@ -249,6 +267,16 @@ impl Route {
             activity,
             started: time,
             planned: time,
+            moved: None,
+            to_frontier: false,
+        }
+    }
+
+    /// Along `plan` to a frontier.
+    fn to_frontier(plan: Plan, activity: Activity, time: f64) -> Self {
+        Self {
+            to_frontier: true,
+            ..Self::new(plan, activity, time)
         }
     }
 }
@@ -868,7 +896,7 @@ impl Explorer {
         self.route = self
             .nearest_frontier(&grid, &self.frontiers(&grid), pose)
             .ok()
-            .map(|plan| Route::new(plan, activity, time));
+            .map(|plan| Route::to_frontier(plan, activity, time));
     }
 
     /// Drives along the route; `None` once it is over (arrived, or given up).
@@ -892,11 +920,19 @@ impl Explorer {
             self.route = None;
             return None;
         }
-        if time - route.started > c.goal_timeout {
+        let moved = match route.moved {
+            Some((_, at)) if at.distance(here) <= c.route_stuck_distance => route.moved,
+            _ => Some((time, here)),
+        };
+        let stuck = moved.is_some_and(|(since, _)| time - since > c.route_stuck_time);
+        if time - route.started > c.goal_timeout || stuck {
             self.stats.goals_given_up += 1;
             self.given_up.push(goal);
             self.route = None;
             return None;
+        }
+        if let Some(r) = self.route.as_mut() {
+            r.moved = moved;
         }
         // Frontier paths are planned again as the map grows: the frontier moves as it is seen.
         if route.activity != Activity::FollowingWall
@@ -906,15 +942,27 @@ impl Explorer {
             let grid = self.map_grid(map);
             let regions = self.frontiers(&grid);
             let still_frontier = regions.iter().any(|r| r.cells.contains(&goal_cell));
-            if !still_frontier && self.strategy == Strategy::Frontier {
+            let onward = (!still_frontier && route.to_frontier)
+                .then(|| self.nearest_frontier(&grid, &regions, pose));
+            // The baseline goes on to the next frontier wherever it is; an escape does only to
+            // one near (a corner left round here), else it goes on to its goal, so that wall
+            // following resumes there, in the new ground, not back where it looped.
+            let chained = match onward {
+                Some(Ok(plan))
+                    if self.strategy == Strategy::Frontier
+                        || path_length(&plan.cells, grid.resolution()) <= c.chain_distance =>
+                {
+                    Some(Ok(plan))
+                }
+                Some(Err(e)) if self.strategy == Strategy::Frontier => Some(Err(e)),
+                _ => None,
+            };
+            if let Some(onward) = chained {
                 let activity = route.activity;
-                self.route = self
-                    .nearest_frontier(&grid, &regions, pose)
+                self.route = onward
                     .ok()
-                    .map(|plan| Route::new(plan, activity, time));
+                    .map(|plan| Route::to_frontier(plan, activity, time));
             } else {
-                // An escape goes on to its goal even once the place is seen from afar, so that
-                // wall following resumes there, in the new ground, not back where it looped.
                 let start = Instant::now();
                 let replanned = astar::plan(
                     &grid,
@@ -976,6 +1024,17 @@ impl Explorer {
     }
 }
 
+/// Length (m) of a path through the centres of `cells`.
+fn path_length(cells: &[Cell], resolution: f64) -> f64 {
+    cells
+        .windows(2)
+        .map(|w| {
+            let (dx, dy) = (w[1].0 - w[0].0, w[1].1 - w[0].1);
+            f64::from(dx * dx + dy * dy).sqrt() * resolution
+        })
+        .sum()
+}
+
 /// The waypoint to drive to, given the follower's new one: at a junction of skeleton lines
 /// the trace may pick one branch, then the other, from one step to the next; a waypoint that
 /// turns the robot far from the one it is driving to waits until that one is reached (or lost
@@ -1014,4 +1073,86 @@ fn way_out(grid: &VoronoiGrid, planner: &PlannerConfig, pose: Pose2) -> Option<D
         .take_while(|p| p.distance(from) <= 0.5)
         .last()
         .filter(|p| p.distance(from) > 1e-6)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A room 6 m × 4 m, all of it seen: walls round it, free inside.
+    fn room() -> OccupancyGrid {
+        let mut map = OccupancyGrid::new(0.05);
+        for x in -20..100 {
+            for y in -20..60 {
+                let wall = x == -20 || x == 99 || y == -20 || y == 59;
+                map.add((x, y), if wall { 3.0 } else { -3.0 }, 10.0);
+            }
+        }
+        map
+    }
+
+    /// An explorer on its way from `from` to `goal` in the room.
+    fn on_route(map: &OccupancyGrid, from: Pose2, goal: DVec2) -> Explorer {
+        let mut explorer = Explorer::new(ExplorerConfig::default(), Strategy::Left);
+        explorer.update_local(map, from.position(), &[]);
+        let grid = explorer.map_grid(map);
+        let plan = astar::plan(
+            &grid,
+            &explorer.config.planner,
+            grid.cell_of(from.position()),
+            Goal::Cell(grid.cell_of(goal)),
+        )
+        .expect("a way across the room");
+        explorer.route = Some(Route::new(plan, Activity::Escaping, 0.0));
+        explorer
+    }
+
+    #[test]
+    fn a_route_the_robot_does_not_move_along_is_given_up_and_one_it_drives_is_not() {
+        let map = room();
+        let (from, goal) = (Pose2::new(0.0, 0.5, 0.0), DVec2::new(4.0, 1.0));
+        let stuck = ExploreConfig::default().route_stuck_time;
+        // Turning on the spot (each re-plan turning it back): on its way for the stuck time,
+        // then the goal is given up.
+        let mut explorer = on_route(&map, from, goal);
+        let mut time = 0.0;
+        while time < stuck {
+            let route = explorer.route.clone().expect("still on its way");
+            let pose = Pose2::new(from.x, from.y, 0.3 * (time * 2.0).sin());
+            assert!(
+                explorer.follow_route(time, pose, &map, &route).is_some(),
+                "at {time} s"
+            );
+            time += 0.5;
+        }
+        let route = explorer.route.clone().expect("still on its way");
+        assert!(
+            explorer
+                .follow_route(stuck + 0.5, from, &map, &route)
+                .is_none()
+        );
+        assert!(explorer.route.is_none());
+        assert!(explorer.given_up.iter().any(|g| g.distance(goal) < 0.1));
+        // Driving along at 0.2 m/s, as slowly as it may: never given up on the way.
+        let mut explorer = on_route(&map, from, goal);
+        let mut time = 0.0;
+        while time <= stuck + 2.0 {
+            let route = explorer.route.clone().expect("still on its way");
+            let pose = Pose2::new(from.x + 0.2 * time, from.y, 0.0);
+            assert!(
+                explorer.follow_route(time, pose, &map, &route).is_some(),
+                "at {time} s"
+            );
+            time += 0.5;
+        }
+        assert!(explorer.given_up.is_empty());
+    }
+
+    #[test]
+    fn a_paths_length_counts_diagonal_steps_as_such() {
+        let cells = [(0, 0), (1, 0), (2, 1), (2, 2)];
+        let expected = (2.0 + 2f64.sqrt()) * 0.05;
+        assert!((path_length(&cells, 0.05) - expected).abs() < 1e-12);
+        assert_eq!(path_length(&cells[..1], 0.05), 0.0);
+    }
 }

@@ -18,9 +18,13 @@ pub struct VictimConfig {
     pub min_pixels: usize,
     /// Blobs this near a victim already found are that victim (m).
     pub same_victim: f64,
-    /// A person may walk this fast (m/s): a blob that far more from where a victim was last
-    /// seen, since then, is that person moved on, not another victim ...
+    /// A person may walk this fast (m/s): a blob within `placement_error` plus that far, since
+    /// then, of where a victim was last seen is that person moved on, not another victim ...
     pub walking_speed: f64,
+    /// How far apart two placements of one figure standing still may be (m): the thermal
+    /// placement is some 0.2 m off. Not `same_victim`: with that much slack a placement that
+    /// ranged past a figure half hidden (1.3 m beyond it, in the arena) moved the victim there.
+    pub placement_error: f64,
     /// ... for this long after the last sighting (s): one seen again later elsewhere may be
     /// someone else.
     pub track_time: f64,
@@ -40,6 +44,7 @@ impl Default for VictimConfig {
             min_pixels: 3,
             same_victim: 1.0,
             walking_speed: 1.5,
+            placement_error: 0.3,
             track_time: 2.0,
             max_range: 5.0,
             keep_out: 0.0,
@@ -165,7 +170,7 @@ impl VictimFinder {
                 nearest(&self.victims, &|v| {
                     let (last, at) = v.last_seen;
                     let since = time - at;
-                    let reach = c.same_victim + c.walking_speed * since;
+                    let reach = c.placement_error + c.walking_speed * since;
                     let d = last.distance(position);
                     (since >= 0.0 && since <= c.track_time && d < reach).then_some(d)
                 })
@@ -296,6 +301,24 @@ mod tests {
         let new = finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
         assert_eq!(new.len(), 1);
         assert_eq!(finder.victims().len(), 2);
+    }
+
+    #[test]
+    fn a_placement_that_ranged_past_a_victim_lying_still_does_not_move_it() {
+        let mut finder = VictimFinder::new(VictimConfig::default());
+        let robot = Pose2::new(0.0, 0.0, 0.0);
+        for k in 0..3 {
+            let (thermal, depth, camera) = figure_frames(0.5 * f64::from(k));
+            finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
+        }
+        let placed = finder.victims()[0].position;
+        // Half a second on, the depth along the blob hits the wall 1.3 m behind the figure.
+        let (thermal, mut depth, camera) = figure_frames(1.5);
+        depth.depth.fill(3.3);
+        finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
+        let v = finder.victims()[0];
+        assert!(v.position.distance(placed) < 1e-9, "{placed:?} → {v:?}");
+        assert!((v.position.x - 2.0).abs() < 0.1, "{v:?}");
     }
 
     #[test]
