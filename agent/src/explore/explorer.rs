@@ -738,12 +738,9 @@ impl Explorer {
 
     fn map_grid(&mut self, map: &OccupancyGrid) -> VoronoiGrid {
         let started = Instant::now();
-        let mut grid = VoronoiGrid::of_map(self.config.voronoi.clone(), map);
-        if !self.bumps.is_empty() || !self.low_obstacles.is_empty() {
-            let mut extra = self.bumps.clone();
-            extra.extend_from_slice(&self.low_obstacles);
-            grid.update(map, &extra);
-        }
+        let mut extra = self.bumps.clone();
+        extra.extend_from_slice(&self.low_obstacles);
+        let grid = VoronoiGrid::of_map_and(self.config.voronoi.clone(), map, &extra);
         self.stats.map_grid_s += started.elapsed().as_secs_f64();
         grid
     }

@@ -185,12 +185,18 @@ impl VoronoiGrid {
 
     /// The grid of the whole of `map` (its known extent, plus a margin).
     pub fn of_map(config: VoronoiConfig, map: &OccupancyGrid) -> Self {
+        Self::of_map_and(config, map, &[])
+    }
+
+    /// As [`VoronoiGrid::of_map`], with `extra` obstacle points within it (ones the laser
+    /// cannot see) walls too.
+    pub fn of_map_and(config: VoronoiConfig, map: &OccupancyGrid, extra: &[DVec2]) -> Self {
         let margin = 2;
         let (lo, hi) = map.cell_bounds().unwrap_or(((0, 0), (0, 0)));
         let origin = (lo.0 - margin, lo.1 - margin);
         let width = (hi.0 - lo.0 + 1 + 2 * margin) as usize;
         let height = (hi.1 - lo.1 + 1 + 2 * margin) as usize;
-        Self::of_window(config, map, origin, (width, height), &[])
+        Self::of_window(config, map, origin, (width, height), extra)
     }
 
     /// The grid of the square of side `side` (m) centred on `centre`, from `map` and `extra`
