@@ -259,7 +259,6 @@ impl Heuristic {
     /// block before it found the way down to the next. Beside a block without a way, its own.
     #[inline]
     fn coarse(to_goal: &[f32], columns: usize, rows: usize, x: i32, y: i32) -> f32 {
-        let own = to_goal[x as usize / BLOCK + y as usize / BLOCK * columns];
         let side = BLOCK as f32;
         let (fx, fy) = ((x as f32 + 0.5) / side - 0.5, (y as f32 + 0.5) / side - 0.5);
         // Truncation is the floor here: below 0 is clamped to 0 anyway.
@@ -270,7 +269,7 @@ impl Heuristic {
         let at = |bx: usize, by: usize| to_goal[bx + by * columns];
         let corners = [at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1)];
         if corners.iter().any(|c| !c.is_finite()) {
-            return own;
+            return to_goal[x as usize / BLOCK + y as usize / BLOCK * columns];
         }
         let top = corners[0] + (corners[1] - corners[0]) * tx;
         let bottom = corners[2] + (corners[3] - corners[2]) * tx;

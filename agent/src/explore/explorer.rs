@@ -939,22 +939,18 @@ impl Explorer {
             let grid = self.map_grid(map);
             let regions = self.frontiers(&grid);
             let still_frontier = regions.iter().any(|r| r.cells.contains(&goal_cell));
-            let onward = (!still_frontier && route.to_frontier)
-                .then(|| self.nearest_frontier(&grid, &regions, pose));
             // The baseline goes on to the next frontier wherever it is; an escape does only to
             // one near (a corner left round here), else it goes on to its goal, so that wall
             // following resumes there, in the new ground, not back where it looped.
-            let chained = match onward {
-                Some(Ok(plan))
-                    if self.strategy == Strategy::Frontier
-                        || path_length(&plan.cells, grid.resolution()) <= c.chain_distance =>
-                {
-                    Some(Ok(plan))
-                }
-                Some(Err(e)) if self.strategy == Strategy::Frontier => Some(Err(e)),
-                _ => None,
-            };
-            if let Some(onward) = chained {
+            let onward = (!still_frontier && route.to_frontier)
+                .then(|| self.nearest_frontier(&grid, &regions, pose))
+                .filter(|onward| {
+                    self.strategy == Strategy::Frontier
+                        || onward.as_ref().is_ok_and(|plan| {
+                            path_length(&plan.cells, grid.resolution()) <= c.chain_distance
+                        })
+                });
+            if let Some(onward) = onward {
                 let activity = route.activity;
                 self.route = onward
                     .ok()

@@ -21,13 +21,13 @@ pub struct VictimConfig {
     /// A person may walk this fast (m/s): a blob within `placement_error` plus that far, since
     /// then, of where a victim was last seen is that person moved on, not another victim ...
     pub walking_speed: f64,
+    /// ... for this long after the last sighting (s): one seen again later elsewhere may be
+    /// someone else.
+    pub track_time: f64,
     /// How far apart two placements of one figure standing still may be (m): the thermal
     /// placement is some 0.2 m off. Not `same_victim`: with that much slack a placement that
     /// ranged past a figure half hidden (1.3 m beyond it, in the arena) moved the victim there.
     pub placement_error: f64,
-    /// ... for this long after the last sighting (s): one seen again later elsewhere may be
-    /// someone else.
-    pub track_time: f64,
     /// Farthest victim placed (m): beyond, the range is too uncertain.
     pub max_range: f64,
     /// The robot keeps this far from where a victim was placed (m), as from an obstacle (and
@@ -44,8 +44,8 @@ impl Default for VictimConfig {
             min_pixels: 3,
             same_victim: 1.0,
             walking_speed: 1.5,
-            placement_error: 0.3,
             track_time: 2.0,
+            placement_error: 0.3,
             max_range: 5.0,
             keep_out: 0.0,
         }
@@ -175,24 +175,26 @@ impl VictimFinder {
                     (since >= 0.0 && since <= c.track_time && d < reach).then_some(d)
                 })
             };
-            match (still, still.or_else(walked_on)) {
-                // Still where it was: the mean of the sightings places it best.
-                (Some(i), _) => {
+            match still
+                .map(|i| (i, false))
+                .or_else(|| walked_on().map(|i| (i, true)))
+            {
+                Some((i, moved)) => {
                     let v = &mut self.victims[i];
-                    v.position = (v.position * v.seen as f64 + position) / (v.seen as f64 + 1.0);
-                    v.seen += 1;
+                    if moved {
+                        // Walked on: where it is now.
+                        v.position = position;
+                        v.seen = 1;
+                    } else {
+                        // Still where it was: the mean of the sightings places it best.
+                        v.position =
+                            (v.position * v.seen as f64 + position) / (v.seen as f64 + 1.0);
+                        v.seen += 1;
+                    }
                     v.temperature = v.temperature.max(temperature);
                     v.last_seen = (position, time);
                 }
-                // Walked on: where it is now.
-                (None, Some(i)) => {
-                    let v = &mut self.victims[i];
-                    v.position = position;
-                    v.seen = 1;
-                    v.temperature = v.temperature.max(temperature);
-                    v.last_seen = (position, time);
-                }
-                (None, None) => {
+                None => {
                     let v = Victim {
                         position,
                         seen: 1,
@@ -323,37 +325,9 @@ mod tests {
 
     #[test]
     fn a_warm_blob_is_placed_by_the_depth_along_its_direction_and_seen_once() {
-        let thermal_intrinsics = CameraIntrinsics::kinect(80, 60);
-        let mut kelvin = vec![293.0f32; 80 * 60];
-        // A warm figure right of the image centre.
-        for v in 25..35 {
-            for u in 50..56 {
-                kelvin[u + v * 80] = 309.0;
-            }
-        }
+        let (mut thermal, depth, camera_in_base) = figure_frames(0.0);
         // One hot pixel alone: noise, not a victim.
-        kelvin[5 + 5 * 80] = 320.0;
-        let thermal = ThermalFrame {
-            time: 0.0,
-            intrinsics: thermal_intrinsics,
-            kelvin,
-        };
-        let depth_intrinsics = CameraIntrinsics::kinect(160, 120);
-        let depth = RgbdFrame {
-            time: 0.0,
-            intrinsics: depth_intrinsics,
-            depth: vec![2.0; 160 * 120],
-            rgb: vec![[0, 0, 0]; 160 * 120],
-            arm: ArmState {
-                time: 0.0,
-                joints: [0.0; 4],
-            },
-        };
-        // The camera looks along the robot's +x from 0.5 m up (optical z = robot x).
-        let camera_in_base = Pose3::from_parts(
-            DVec3::new(0.0, 0.0, 0.5),
-            glam::DMat3::from_cols(DVec3::NEG_Y, DVec3::NEG_Z, DVec3::X),
-        );
+        thermal.kelvin[5 + 5 * 80] = 320.0;
         let mut finder = VictimFinder::new(VictimConfig::default());
         let new = finder.take(
             &thermal,

@@ -165,11 +165,8 @@ impl VoronoiGrid {
         let limits = Limits::new(&config, resolution);
         let distance = DistanceMap::of_mask(width, height, limits.reach(), wall);
         let n = width * height;
-        let (mut status, mut skeleton) = (Vec::with_capacity(n), Vec::with_capacity(n));
-        (0..n as u32)
-            .into_par_iter()
-            .map(|i| classify(&distance, &limits, i))
-            .unzip_into_vecs(&mut status, &mut skeleton);
+        let (mut status, mut skeleton) = (Vec::new(), Vec::new());
+        classify_all(&distance, &limits, &mut status, &mut skeleton);
         Self {
             config,
             resolution,
@@ -262,18 +259,12 @@ impl VoronoiGrid {
     /// Computes the whole grid afresh from a wall mask over the window (row-major).
     pub fn rebuild(&mut self, wall: &[bool]) {
         self.distance.rebuild(wall);
-        let (distance, limits, width) = (&self.distance, self.limits, self.width());
-        self.status
-            .par_chunks_mut(width)
-            .zip(self.skeleton.par_chunks_mut(width))
-            .enumerate()
-            .for_each(|(y, (status, skeleton))| {
-                for x in 0..width {
-                    let (s, k) = classify(distance, &limits, (x + y * width) as u32);
-                    status[x] = s;
-                    skeleton[x] = k;
-                }
-            });
+        classify_all(
+            &self.distance,
+            &self.limits,
+            &mut self.status,
+            &mut self.skeleton,
+        );
     }
 
     /// Cells (window indices) that became walls and cells that stopped being walls: the
@@ -478,6 +469,21 @@ fn window_masks(
 /// When the discs of the margin round the changed cells would cover this fraction of the grid
 /// (as 1/n), a whole rebuild is cheaper than propagating the changes.
 const REBUILD_FRACTION: usize = 4;
+
+/// Every cell's status and whether it is on the skeleton, into `status` and `skeleton` (their
+/// old contents replaced, their buffers reused), cells in parallel.
+fn classify_all(
+    distance: &DistanceMap,
+    limits: &Limits,
+    status: &mut Vec<Status>,
+    skeleton: &mut Vec<bool>,
+) {
+    let n = (distance.width() * distance.height()) as u32;
+    (0..n)
+        .into_par_iter()
+        .map(|i| classify(distance, limits, i))
+        .unzip_into_vecs(status, skeleton);
+}
 
 /// The status of cell `i` and whether it is on the skeleton.
 fn classify(distance: &DistanceMap, l: &Limits, i: u32) -> (Status, bool) {
