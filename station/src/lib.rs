@@ -1,7 +1,17 @@
-//! The operator's station. Today: the link to the robot ([`link`]: QUIC client on its own tokio
-//! thread, talking to the rest by channels), the mirror of what the robot told it ([`state`]),
-//! and scripted teleop ([`script`]) for headless use and tests.
+//! The operator's station. Data flows one way: the link ([`link`]: QUIC client on its own tokio
+//! thread) feeds each [`robot::Robot`]'s mirror ([`state`]); the panels ([`panels`]) and views
+//! ([`views`]) read the robots and say what the operator asked; the [`app`] carries it out,
+//! sending commands back over the link. [`render`] holds every wgpu pipeline; [`review`]
+//! records sessions and plays them back. [`script`] drives
+//! the robot headless, [`demo`] runs a simulated robot in-process.
 
+pub mod app;
+pub mod demo;
 pub mod link;
+pub mod panels;
+pub mod render;
+pub mod review;
+pub mod robot;
 pub mod script;
 pub mod state;
+pub mod views;

@@ -1,5 +1,8 @@
-//! The station's command line. Today it runs headless: it connects, mirrors the robot, can drive
-//! it from a teleop script, and reports the link's figures.
+//! The station's command line: the operator's window (on a live robot, or on a demo robot
+//! simulated in this process), or headless: connect, mirror the robot, drive it from a teleop
+//! script, and report the link's figures; and the render benchmark.
+
+mod bench;
 
 use clap::{Parser, Subcommand};
 use proto::identity::{Fingerprint, Identity};
@@ -21,12 +24,40 @@ use std::time::{Duration, Instant};
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
-    /// Run without a window (the only mode so far).
+    /// Run without a window: connect, follow --teleop / --autonomy, print the link's figures.
     #[arg(long)]
     headless: bool,
-    /// The agent's address.
+    /// Start a simulated robot in this process (throwaway identities, loopback QUIC) and open
+    /// the window on it.
     #[arg(long)]
-    connect: Option<SocketAddr>,
+    demo: bool,
+    /// The demo robot's world: arena, maze, lab, a world TOML or a map_server YAML.
+    #[arg(long, default_value = "arena")]
+    world: String,
+    /// The demo robot's simulator seed.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Record every message the robots send into this session file (MCAP), for --open.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Record the demo robot's own run (its sensors, as `agent serve --record`) into this MCAP.
+    #[arg(long)]
+    agent_record: Option<PathBuf>,
+    /// Save the window to this PNG after --after seconds, then exit.
+    #[arg(long)]
+    screenshot: Option<PathBuf>,
+    /// Seconds before the screenshot.
+    #[arg(long, default_value_t = 10.0)]
+    after: f64,
+    /// The agent's address; give it again for each robot (each in its own colour).
+    #[arg(long)]
+    connect: Vec<SocketAddr>,
+    /// Review a session this station recorded (--record): timeline, play, pause, speed.
+    #[arg(long)]
+    open: Option<PathBuf>,
+    /// With --open: start the review this many seconds into the session.
+    #[arg(long, default_value_t = 0.0)]
+    seek: f64,
     /// This station's identity folder (`station keygen DIR`).
     #[arg(long)]
     identity: Option<PathBuf>,
@@ -37,7 +68,7 @@ struct Cli {
     /// the identity folder's `known_agents` is required, or the first one seen is remembered.
     #[arg(long)]
     agent_fingerprint: Option<String>,
-    /// Seconds to stay connected.
+    /// Seconds to stay connected (headless).
     #[arg(long, default_value_t = 30.0)]
     duration: f64,
     /// Write the link's figures here (JSON).
@@ -64,6 +95,9 @@ enum Command {
         #[arg(long, default_value = "station")]
         name: String,
     },
+    /// Time frames of the 3D view's point splats (1, 5 and 20 million points by default) on the
+    /// first GPU adapter found (software ones too); prints medians.
+    BenchRender(bench::BenchOptions),
 }
 
 fn main() -> ExitCode {
@@ -81,11 +115,21 @@ fn main() -> ExitCode {
             }
         };
     }
-    if !cli.headless {
-        eprintln!("error: the station's window is not built yet; run with --headless (see README)");
-        return ExitCode::from(2);
+    if let Some(Command::BenchRender(options)) = &cli.command {
+        return match bench::run(options) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        };
     }
-    match headless(&cli) {
+    let result = if cli.headless {
+        headless(&cli)
+    } else {
+        window(&cli)
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -117,14 +161,171 @@ fn known_agent(dir: &Path, addr: SocketAddr) -> anyhow::Result<Option<Fingerprin
     Ok(None)
 }
 
-fn headless(cli: &Cli) -> anyhow::Result<()> {
-    let addr = cli
-        .connect
-        .ok_or_else(|| anyhow::anyhow!("--headless needs --connect ADDR"))?;
+fn parse_strategy(text: Option<&str>) -> anyhow::Result<Option<Strategy>> {
+    Ok(match text {
+        None => None,
+        Some("left") => Some(Strategy::WallFollowLeft),
+        Some("right") => Some(Strategy::WallFollowRight),
+        Some("frontier") => Some(Strategy::Frontier),
+        Some(other) => anyhow::bail!("--autonomy {other:?}: expected left, right or frontier"),
+    })
+}
+
+/// The operator's window, on the demo robot or the one at --connect.
+fn window(cli: &Cli) -> anyhow::Result<()> {
+    use station::app::StationApp;
+    use station::review::{session, timeline::Timeline};
+    use station::robot::{ROBOT_COLOURS, Robot};
+    let strategy = parse_strategy(cli.autonomy.as_deref())?;
+    if let Some(path) = &cli.open {
+        let recorded = session::read(path)?;
+        let timeline = Timeline::new(recorded);
+        let (start, end) = timeline.span();
+        println!(
+            "{}: {} robots, {:.1} s, {} snapshots",
+            path.display(),
+            timeline.names().len(),
+            end - start,
+            timeline.snapshots()
+        );
+        if let Some(damage) = &timeline.damage {
+            eprintln!(
+                "warning: {}: the recording ends early: {damage}",
+                path.display()
+            );
+        }
+        let name = path.display().to_string();
+        let screenshot = screenshot_plan(cli);
+        let seek = start + cli.seek;
+        return run_window(Box::new(move |cc| {
+            let mut app = StationApp::review(cc.wgpu_render_state.as_ref(), timeline, &name);
+            app.review_seek(seek);
+            if let Some((path, after)) = screenshot {
+                app.screenshot_after(path, after);
+            }
+            app
+        }));
+    }
+    let mut links = Vec::new();
+    let demo = if cli.demo {
+        let (robot, link) = station::demo::start(
+            &station::demo::DemoOptions {
+                world: cli.world.clone(),
+                seed: cli.seed,
+                record: cli.agent_record.clone(),
+                cameras: true,
+            },
+            &cli.name,
+        )?;
+        links.push(link);
+        Some(robot)
+    } else {
+        None
+    };
+    for addr in &cli.connect {
+        links.push(connect(cli, *addr)?);
+    }
+    if links.is_empty() {
+        anyhow::bail!(
+            "nothing to show: give --demo (a simulated robot), --connect ADDR --identity DIR, or \
+             --open SESSION.mcap"
+        );
+    }
+    let mut robots: Vec<Robot> = links
+        .into_iter()
+        .enumerate()
+        .map(|(i, link)| Robot::live(link, ROBOT_COLOURS[i % ROBOT_COLOURS.len()]))
+        .collect();
+    if let Some(strategy) = strategy {
+        for robot in &mut robots {
+            robot.command(CommandBody::SetMode(Mode::Autonomy(strategy)));
+        }
+    }
+    let recorder = match &cli.record {
+        Some(path) => Some(session::SessionRecorder::create(path)?),
+        None => None,
+    };
+    let screenshot = screenshot_plan(cli);
+    let mut demo = demo;
+    run_window(Box::new(move |cc| {
+        let mut app = StationApp::new(cc.wgpu_render_state.as_ref(), robots);
+        if let Some(d) = demo.take() {
+            app.keep(Box::new(d));
+        }
+        if let Some(recorder) = recorder {
+            app.record_to(recorder);
+        }
+        if let Some((path, after)) = screenshot {
+            app.screenshot_after(path, after);
+        }
+        app
+    }))
+}
+
+fn screenshot_plan(cli: &Cli) -> Option<(PathBuf, Duration)> {
+    cli.screenshot
+        .clone()
+        .map(|path| (path, Duration::from_secs_f64(cli.after.max(0.0))))
+}
+
+type MakeApp = Box<dyn FnOnce(&eframe::CreationContext<'_>) -> station::app::StationApp>;
+
+/// Opens the window on the app `make` builds, until it is closed.
+fn run_window(make: MakeApp) -> anyhow::Result<()> {
+    let error = std::sync::Arc::new(std::sync::Mutex::new(None));
+    let error_out = error.clone();
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("Rescue station")
+            .with_inner_size([1440.0, 860.0]),
+        ..Default::default()
+    };
+    eframe::run_native(
+        "rescue-station",
+        options,
+        Box::new(move |cc| {
+            let app = make(cc);
+            Ok(Box::new(ExitReporter {
+                app,
+                error: error_out,
+            }))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))?;
+    if let Some(e) = error.lock().unwrap_or_else(|e| e.into_inner()).take() {
+        anyhow::bail!("{e}");
+    }
+    Ok(())
+}
+
+/// Passes a failed screenshot out of the window to the exit code.
+struct ExitReporter {
+    app: station::app::StationApp,
+    error: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+}
+
+impl eframe::App for ExitReporter {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        eframe::App::ui(&mut self.app, ui, frame);
+        if let Some(e) = self.app.screenshot_error.take() {
+            *self.error.lock().unwrap_or_else(|e| e.into_inner()) =
+                Some(format!("screenshot: {e}"));
+        }
+    }
+
+    fn on_exit(&mut self) {
+        if let Err(e) = self.app.finish_recording() {
+            *self.error.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
+        }
+    }
+}
+
+/// Connects to the robot at `addr` as the identity in --identity.
+fn connect(cli: &Cli, addr: SocketAddr) -> anyhow::Result<StationLink> {
     let dir = cli
         .identity
         .as_ref()
-        .ok_or_else(|| anyhow::anyhow!("--headless needs --identity DIR"))?;
+        .ok_or_else(|| anyhow::anyhow!("--connect needs --identity DIR"))?;
     let identity = Identity::load(dir).map_err(|e| {
         anyhow::anyhow!(
             "{e}: make an identity with `station keygen {}`",
@@ -138,11 +339,7 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
         ),
         None => known_agent(dir, addr)?,
     };
-    let segments = match &cli.teleop {
-        Some(text) => Some(script::parse(text)?),
-        None => None,
-    };
-    let mut link = match StationLink::connect(ConnectConfig {
+    let link = match StationLink::connect(ConnectConfig {
         agent: addr,
         identity,
         name: cli.name.clone(),
@@ -173,19 +370,27 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
         );
     }
     println!("connected to robot \"{}\" at {addr}", link.robot_name);
+    Ok(link)
+}
+
+fn headless(cli: &Cli) -> anyhow::Result<()> {
+    let addr = match cli.connect.as_slice() {
+        [addr] => *addr,
+        [] => anyhow::bail!("--headless needs --connect ADDR"),
+        _ => anyhow::bail!("--headless drives one robot: give --connect once"),
+    };
+    let segments = match &cli.teleop {
+        Some(text) => Some(script::parse(text)?),
+        None => None,
+    };
+    let mut link = connect(cli, addr)?;
     let mut mirror = Mirror::default();
     let start = Instant::now();
     if segments.is_some() {
         link.send(CommandBody::TakeControl);
         link.send(CommandBody::SetMode(Mode::Teleop));
     }
-    let strategy = match cli.autonomy.as_deref() {
-        None => None,
-        Some("left") => Some(Strategy::WallFollowLeft),
-        Some("right") => Some(Strategy::WallFollowRight),
-        Some("frontier") => Some(Strategy::Frontier),
-        Some(other) => anyhow::bail!("--autonomy {other:?}: expected left, right or frontier"),
-    };
+    let strategy = parse_strategy(cli.autonomy.as_deref())?;
     if let Some(strategy) = strategy
         && segments.is_none()
     {

@@ -4,14 +4,16 @@
 use proto::keyframe::Keyframe;
 use proto::messages::{
     Ack, AgentMessage, AutonomyState, ControlState, Event, Holdings, Landmark, Lane, LocalGrid,
-    MapInfo, PlanUpdate, PoseUpdate, Telemetry,
+    MapInfo, PlanUpdate, PlaneSet, PoseUpdate, Telemetry,
 };
 use proto::tiles::{TileKey, map_hash};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
 
-/// What the station knows of the robot.
-#[derive(Debug, Default)]
+/// What the station knows of the robot. Cheap to clone: tiles and keyframes are shared until
+/// one changes (the review's snapshots are clones).
+#[derive(Clone, Debug, Default)]
 pub struct Mirror {
     /// The newest pose.
     pub pose: Option<PoseUpdate>,
@@ -24,7 +26,7 @@ pub struct Mirror {
     /// Events, oldest first.
     pub events: Vec<Event>,
     /// Map tiles: content hash and quantised log-odds cells.
-    pub tiles: HashMap<TileKey, (u64, Vec<i8>)>,
+    pub tiles: HashMap<TileKey, (u64, Arc<[i8]>)>,
     /// The agent's latest word on its map.
     pub map_info: Option<MapInfo>,
     /// Tiles that failed their checks (corrupt, wrong hash), dropped.
@@ -32,19 +34,27 @@ pub struct Mirror {
     /// Landmarks by id.
     pub landmarks: BTreeMap<u64, Landmark>,
     /// Keyframes by id, each with its newest camera pose.
-    pub keyframes: BTreeMap<u64, Keyframe>,
+    pub keyframes: BTreeMap<u64, Arc<Keyframe>>,
     /// What autonomy is doing, as of its latest word.
     pub autonomy: Option<AutonomyState>,
     /// The route autonomy plans to take.
     pub plan: Option<PlanUpdate>,
     /// The Voronoi grid around the robot (its skeleton), for the overlay.
     pub local_grid: Option<LocalGrid>,
+    /// Where the robot has been (m, map frame), from its poses: a point each time it moved
+    /// [`PATH_STEP`] from the last, or the agent's own path when it sends one.
+    pub path: Vec<[f64; 2]>,
+    /// Planar segments by keyframe.
+    pub planes: BTreeMap<u64, PlaneSet>,
     /// Figures of the link.
     pub stats: LinkStats,
 }
 
+/// Distance between recorded path points (m).
+pub const PATH_STEP: f64 = 0.05;
+
 /// Figures of the link, as it ran.
-#[derive(Debug, Default)]
+#[derive(Clone, Debug, Default)]
 pub struct LinkStats {
     /// Poses received.
     pub poses: u64,
@@ -82,6 +92,14 @@ impl Mirror {
                 s.poses += 1;
                 s.pose_latencies_ms
                     .push((wall_time - p.sent_wall_time) * 1000.0);
+                let here = [p.pose.x, p.pose.y];
+                if self
+                    .path
+                    .last()
+                    .is_none_or(|l| (l[0] - here[0]).hypot(l[1] - here[1]) >= PATH_STEP)
+                {
+                    self.path.push(here);
+                }
                 self.pose = Some(p);
             }
             AgentMessage::Telemetry(t) if self.telemetry.is_none_or(|old| t.seq > old.seq) => {
@@ -94,7 +112,7 @@ impl Mirror {
                 s.tiles += 1;
                 match tile.unpack() {
                     Ok(cells) => {
-                        self.tiles.insert(tile.key, (tile.hash, cells));
+                        self.tiles.insert(tile.key, (tile.hash, cells.into()));
                     }
                     Err(_) => self.bad_tiles += 1,
                 }
@@ -115,16 +133,22 @@ impl Mirror {
             AgentMessage::Keyframe(k) => {
                 s.keyframes += 1;
                 s.keyframe_bytes += bytes as u64;
-                self.keyframes.insert(k.header.id, *k);
+                self.keyframes.insert(k.header.id, Arc::new(*k));
             }
             AgentMessage::Autonomy(a) => self.autonomy = Some(a),
             AgentMessage::Plan(p) => self.plan = Some(p),
             AgentMessage::LocalGrid(g) => self.local_grid = Some(g),
+            AgentMessage::Path(p) => {
+                self.path = p.poses.iter().map(|(_, q)| [q.x, q.y]).collect();
+            }
+            AgentMessage::Planes(p) => {
+                self.planes.insert(p.keyframe, p);
+            }
             // The pixels stay; only where the camera was changes.
             AgentMessage::KeyframePoses(moved) => {
                 for (id, pose) in moved.poses {
                     if let Some(k) = self.keyframes.get_mut(&id) {
-                        k.header.camera_pose = pose;
+                        Arc::make_mut(k).header.camera_pose = pose;
                     }
                 }
             }

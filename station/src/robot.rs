@@ -1,0 +1,205 @@
+//! One robot as the station holds it: its link, the mirror of what it said, and the few things
+//! the station remembers about what it asked of it.
+
+use crate::link::StationLink;
+use crate::render::tiles::TileTextures;
+use crate::state::Mirror;
+use egui::Color32;
+use proto::messages::{CommandBody, Mode};
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+/// Colours of robots, in the order they join: distinct on the dark map and on the floor.
+pub const ROBOT_COLOURS: [Color32; 6] = [
+    Color32::from_rgb(255, 140, 0),
+    Color32::from_rgb(0, 190, 255),
+    Color32::from_rgb(200, 90, 255),
+    Color32::from_rgb(90, 220, 90),
+    Color32::from_rgb(255, 90, 140),
+    Color32::from_rgb(240, 220, 60),
+];
+
+/// Bytes received over a sliding window, for the top bar's bandwidth.
+#[derive(Debug, Default)]
+struct BandwidthMeter {
+    samples: VecDeque<(Instant, u64)>,
+}
+
+const BANDWIDTH_WINDOW: Duration = Duration::from_secs(2);
+
+impl BandwidthMeter {
+    fn sample(&mut self, now: Instant, total: u64) {
+        self.samples.push_back((now, total));
+        while self
+            .samples
+            .front()
+            .is_some_and(|(t, _)| now.duration_since(*t) > BANDWIDTH_WINDOW)
+        {
+            self.samples.pop_front();
+        }
+    }
+
+    fn bytes_per_s(&self) -> f64 {
+        match (self.samples.front(), self.samples.back()) {
+            (Some((t0, b0)), Some((t1, b1))) if t1 > t0 => {
+                (b1 - b0) as f64 / t1.duration_since(*t0).as_secs_f64()
+            }
+            _ => 0.0,
+        }
+    }
+}
+
+/// A robot: live over a link, or a mirror alone (a review, a test).
+pub struct Robot {
+    /// Its name, from its welcome.
+    pub name: String,
+    /// Its colour in every view.
+    pub colour: Color32,
+    /// What it told this station.
+    pub mirror: Mirror,
+    /// The map's tiles as textures.
+    pub tiles: TileTextures,
+    link: Option<StationLink>,
+    closed: Option<String>,
+    bandwidth: BandwidthMeter,
+    /// The mode last asked for and not yet confirmed by the agent: a held teleop key asks for
+    /// teleop once, not every frame.
+    requested_mode: Option<Mode>,
+    /// When control was last asked for: asked again only if the agent has not granted it
+    /// within a second.
+    control_requested: Option<Instant>,
+    /// Commands sent (all kinds).
+    pub commands_sent: u64,
+}
+
+impl Robot {
+    /// A robot over a live link.
+    pub fn live(link: StationLink, colour: Color32) -> Self {
+        Self {
+            name: link.robot_name.clone(),
+            link: Some(link),
+            ..Self::offline("robot", Mirror::default(), colour)
+        }
+    }
+
+    /// A robot known only by its mirror.
+    pub fn offline(name: &str, mirror: Mirror, colour: Color32) -> Self {
+        Self {
+            name: name.to_string(),
+            colour,
+            mirror,
+            tiles: TileTextures::default(),
+            link: None,
+            closed: None,
+            bandwidth: BandwidthMeter::default(),
+            requested_mode: None,
+            control_requested: None,
+            commands_sent: 0,
+        }
+    }
+
+    /// Takes in what arrived on the link, handing each message to `record` first.
+    pub fn pump(&mut self, mut record: impl FnMut(&proto::messages::AgentMessage)) {
+        let Some(link) = &mut self.link else {
+            return;
+        };
+        for incoming in link.receive() {
+            record(&incoming.message);
+            self.mirror
+                .apply(incoming.message, incoming.bytes, incoming.wall_time);
+        }
+        if self.closed.is_none()
+            && let Some(reason) = link.closed()
+        {
+            self.closed = Some(reason);
+        }
+        let total = self.mirror.stats.bytes.values().sum();
+        self.bandwidth.sample(Instant::now(), total);
+        if let (Some(asked), Some(control)) = (self.requested_mode, &self.mirror.control)
+            && control.mode == asked
+        {
+            self.requested_mode = None;
+        }
+    }
+
+    /// How the link stands, in words.
+    pub fn link_state(&self) -> String {
+        match (&self.link, &self.closed) {
+            (None, _) => "offline".into(),
+            (Some(_), Some(reason)) => format!("link lost: {reason}"),
+            (Some(_), None) => "connected".into(),
+        }
+    }
+
+    /// Whether commands can reach it.
+    pub fn is_live(&self) -> bool {
+        self.link.is_some() && self.closed.is_none()
+    }
+
+    /// Bytes per second received lately.
+    pub fn bandwidth(&self) -> f64 {
+        self.bandwidth.bytes_per_s()
+    }
+
+    /// Median latency of the latest poses (ms).
+    pub fn latency_ms(&self) -> Option<f64> {
+        let l = &self.mirror.stats.pose_latencies_ms;
+        crate::state::quantile(&l[l.len().saturating_sub(40)..], 0.5)
+    }
+
+    /// Whether this station holds control.
+    pub fn we_control(&self) -> bool {
+        self.mirror.control.as_ref().is_some_and(|c| c.you_control)
+    }
+
+    /// The mode in force, as the agent last said.
+    pub fn mode(&self) -> Option<Mode> {
+        self.mirror.control.as_ref().map(|c| c.mode)
+    }
+
+    /// Sends a command as it is.
+    fn send_raw(&mut self, body: CommandBody) -> bool {
+        let Some(link) = &mut self.link else {
+            return false;
+        };
+        if self.closed.is_some() {
+            return false;
+        }
+        link.send(body);
+        self.commands_sent += 1;
+        true
+    }
+
+    /// Sends a command, taking control first when it needs control, and switching to teleop
+    /// first for a teleop command: the operator's hand on the keys overrides autonomy.
+    pub fn command(&mut self, body: CommandBody) -> bool {
+        let needs_control = matches!(
+            body,
+            CommandBody::SetMode(_)
+                | CommandBody::Teleop(_)
+                | CommandBody::ReleaseEStop
+                | CommandBody::ScanHere
+        );
+        if needs_control
+            && !self.we_control()
+            && self
+                .control_requested
+                .is_none_or(|t| t.elapsed() > Duration::from_secs(1))
+        {
+            self.control_requested = Some(Instant::now());
+            self.send_raw(CommandBody::TakeControl);
+        }
+        if let CommandBody::SetMode(mode) = body {
+            self.requested_mode = Some(mode);
+        }
+        if matches!(body, CommandBody::Teleop(_))
+            && self.mode() != Some(Mode::Teleop)
+            && self.requested_mode != Some(Mode::Teleop)
+        {
+            // Stopped or exploring: the operator's hand on the keys takes over.
+            self.requested_mode = Some(Mode::Teleop);
+            self.send_raw(CommandBody::SetMode(Mode::Teleop));
+        }
+        self.send_raw(body)
+    }
+}

@@ -1,0 +1,259 @@
+//! The operator's window driven as an operator would (egui_kittest: clicks and keys on the real
+//! UI), against a real agent over loopback QUIC: the demo robot in a closed room, in real time.
+//! What the robot did is read off the simulator (true pose, motors, holds), and what the agent
+//! holds off what it sent back.
+
+use agent::control::Hold;
+use egui::Key;
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use proto::messages::{LandmarkKind, Mode, Strategy};
+use station::app::StationApp;
+use station::demo::{self, DemoOptions, DemoRobot};
+use station::robot::{ROBOT_COLOURS, Robot};
+use std::time::{Duration, Instant};
+
+/// A 10 m square room, the robot in its middle facing +x.
+const ROOM: &str = "[start]\nx = 0.0\ny = 0.0\ntheta = 0.0\n\n[[walls]]\npoints = [[-5, -5], [5, -5], [5, 5], [-5, 5], [-5, -5]]\nthickness = 0.1\nheight = 1.2\n";
+
+struct Session {
+    harness: Harness<'static, StationApp>,
+    robot: DemoRobot,
+    _dir: tempfile::TempDir,
+}
+
+fn start() -> Session {
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("room.toml");
+    std::fs::write(&world, ROOM).unwrap();
+    let options = DemoOptions {
+        world: world.display().to_string(),
+        seed: 3,
+        record: None,
+        cameras: false,
+    };
+    let (robot, link) = demo::start(&options, "test operator").expect("demo robot starts");
+    let harness = Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .build_eframe(move |cc| {
+            StationApp::new(
+                cc.wgpu_render_state.as_ref(),
+                vec![Robot::live(link, ROBOT_COLOURS[0])],
+            )
+        });
+    let mut session = Session {
+        harness,
+        robot,
+        _dir: dir,
+    };
+    // The welcome, the control state and the first poses.
+    session.run_for(Duration::from_millis(800));
+    assert!(
+        session.harness.state().robots[0].mirror.control.is_some(),
+        "the agent's control state arrived"
+    );
+    session
+}
+
+impl Session {
+    /// Runs frames for `time` of wall clock, as a window would (about 50 per second).
+    fn run_for(&mut self, time: Duration) {
+        let end = Instant::now() + time;
+        while Instant::now() < end {
+            self.harness.step();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Runs frames until `done` holds, for at most `time`; says whether it held.
+    fn run_until(&mut self, time: Duration, mut done: impl FnMut(&Self) -> bool) -> bool {
+        let end = Instant::now() + time;
+        while Instant::now() < end {
+            self.harness.step();
+            if done(self) {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        false
+    }
+
+    fn truth(&self) -> (f64, f64) {
+        let step = self.robot.latest_step().expect("the robot runs");
+        (step.truth.x, step.truth.y)
+    }
+
+    fn app(&self) -> &StationApp {
+        self.harness.state()
+    }
+}
+
+fn distance(a: (f64, f64), b: (f64, f64)) -> f64 {
+    (a.0 - b.0).hypot(a.1 - b.1)
+}
+
+#[test]
+fn the_autonomy_button_sets_the_agents_mode_and_the_robot_explores() {
+    let mut s = start();
+    let before = s.truth();
+    s.harness.get_by_label("Autonomy: left wall").click();
+    let left = Mode::Autonomy(Strategy::WallFollowLeft);
+    assert!(
+        s.run_until(Duration::from_secs(3), |s| s.app().robots[0].mode()
+            == Some(left)),
+        "the agent did not report left-wall autonomy: {:?}",
+        s.app().robots[0].mirror.control
+    );
+    assert!(s.app().robots[0].we_control(), "the click took control");
+    assert!(
+        s.run_until(Duration::from_secs(8), |s| distance(s.truth(), before)
+            > 0.3),
+        "the robot did not move on its own: {:?}",
+        s.robot.latest_step()
+    );
+}
+
+#[test]
+fn a_held_drive_key_moves_the_robot_and_its_release_stops_it() {
+    let mut s = start();
+    let before = s.truth();
+    s.harness.key_down(Key::W);
+    s.run_for(Duration::from_millis(2000));
+    let step = s.robot.latest_step().unwrap();
+    let moved = s.truth().0 - before.0;
+    assert!(
+        moved > 0.2,
+        "W held 2 s moved the robot {moved:.3} m forward"
+    );
+    assert!(step.asked.linear > 0.0 && step.hold.is_none(), "{step:?}");
+    assert_eq!(s.app().robots[0].mode(), Some(Mode::Teleop));
+    s.harness.key_up(Key::W);
+    // The release sends a stop at once: the robot is asked for nothing well before the 300 ms
+    // deadman would have run out.
+    let released = Instant::now();
+    assert!(
+        s.run_until(Duration::from_secs(1), |s| s
+            .robot
+            .latest_step()
+            .is_some_and(|st| st.asked.linear == 0.0 && st.asked.angular == 0.0)),
+        "the robot was still asked to move after the key was released"
+    );
+    let stopped_in = released.elapsed();
+    let step = s.robot.latest_step().unwrap();
+    assert_ne!(
+        step.hold,
+        Some(Hold::Deadman),
+        "stopped by the release, not the deadman"
+    );
+    assert!(stopped_in < Duration::from_millis(300), "{stopped_in:?}");
+    // And it stays where it stopped.
+    s.run_for(Duration::from_millis(700));
+    let resting = s.truth();
+    s.run_for(Duration::from_millis(500));
+    assert!(distance(s.truth(), resting) < 0.01);
+}
+
+#[test]
+fn a_victim_marked_on_the_map_becomes_the_agents_landmark_at_that_place() {
+    let mut s = start();
+    s.harness.get_by_label("Mark victim on map").click();
+    s.run_for(Duration::from_millis(100));
+    let rect = s.app().map.rect;
+    let click = rect.center() + egui::vec2(120.0, -60.0);
+    let expected = s.app().map.to_map(click);
+    // Stop following first so the view does not move between the click and the check.
+    s.harness.state_mut().map.follow = false;
+    s.run_for(Duration::from_millis(60));
+    let expected_now = s.app().map.to_map(click);
+    assert!((expected_now[0] - expected[0]).abs() < 0.1);
+    for pressed in [true, false] {
+        s.harness.event(egui::Event::PointerMoved(click));
+        s.harness.event(egui::Event::PointerButton {
+            pos: click,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: Default::default(),
+        });
+        s.harness.step();
+    }
+    assert!(
+        s.run_until(Duration::from_secs(3), |s| !s.app().robots[0]
+            .mirror
+            .landmarks
+            .is_empty()),
+        "no landmark came back from the agent"
+    );
+    let landmarks = &s.app().robots[0].mirror.landmarks;
+    assert_eq!(landmarks.len(), 1);
+    let l = landmarks.values().next().unwrap();
+    assert_eq!(l.kind, LandmarkKind::Victim);
+    assert_eq!(l.author, "test operator");
+    let metres_per_px = 1.0 / f64::from(s.app().map.scale);
+    let error = (l.position.x - expected_now[0]).hypot(l.position.y - expected_now[1]);
+    assert!(
+        error <= metres_per_px,
+        "landmark at ({:.3}, {:.3}), clicked ({:.3}, {:.3})",
+        l.position.x,
+        l.position.y,
+        expected_now[0],
+        expected_now[1]
+    );
+}
+
+#[test]
+fn the_e_stop_button_and_the_space_bar_stop_the_robot() {
+    let mut s = start();
+    s.harness.key_down(Key::W);
+    assert!(
+        s.run_until(Duration::from_secs(3), |s| s
+            .robot
+            .latest_step()
+            .is_some_and(|st| st.commanded.linear > 0.05)),
+        "the robot never drove"
+    );
+    s.harness.get_by_label("E-STOP (space)").click();
+    assert!(
+        s.run_until(Duration::from_secs(1), |s| s
+            .robot
+            .latest_step()
+            .is_some_and(
+                |st| st.hold == Some(Hold::EStop) && st.commanded.linear == 0.0
+            )),
+        "the e-stop did not stop the motors: {:?}",
+        s.robot.latest_step()
+    );
+    s.harness.key_up(Key::W);
+    assert!(s.run_until(Duration::from_secs(2), |s| {
+        s.app().robots[0]
+            .mirror
+            .control
+            .as_ref()
+            .is_some_and(|c| c.estop_latched)
+    }));
+    // Released, and driven again: then the space bar stops it.
+    s.harness.get_by_label("Release e-stop").click();
+    assert!(s.run_until(Duration::from_secs(2), |s| {
+        !s.app().robots[0]
+            .mirror
+            .control
+            .as_ref()
+            .is_some_and(|c| c.estop_latched)
+    }));
+    s.harness.key_down(Key::W);
+    assert!(
+        s.run_until(Duration::from_secs(3), |s| s
+            .robot
+            .latest_step()
+            .is_some_and(|st| st.commanded.linear > 0.05)),
+        "the robot never drove again after the release"
+    );
+    s.harness.key_press(Key::Space);
+    assert!(
+        s.run_until(Duration::from_secs(1), |s| s
+            .robot
+            .latest_step()
+            .is_some_and(|st| st.hold == Some(Hold::EStop))),
+        "the space bar did not latch the e-stop"
+    );
+    s.harness.key_up(Key::W);
+}

@@ -1,0 +1,102 @@
+//! Offline review as the operator uses it: a recorded session opened in the window, played with
+//! the timeline's buttons, and scrubbed back.
+
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use proto::geometry::{Point3, Pose2};
+use proto::messages::{AgentMessage, Landmark, LandmarkKind, PoseUpdate, VictimState};
+use station::app::StationApp;
+use station::review::session::{self, SessionRecorder};
+use station::review::timeline::Timeline;
+use std::time::{Duration, Instant};
+
+/// 60 s of a robot driving along x at 0.5 m/s, posing at 20 Hz, and finding a victim at 20 s.
+fn record(path: &std::path::Path) {
+    let recorder = SessionRecorder::create(path).unwrap();
+    recorder.add_robot(0, "recorded robot");
+    for i in 0..1200u64 {
+        let t = i as f64 * 0.05;
+        recorder.record(
+            0,
+            t,
+            &AgentMessage::Pose(PoseUpdate {
+                seq: i,
+                stamp: t,
+                pose: Pose2 {
+                    x: 0.5 * t,
+                    y: 0.0,
+                    theta: 0.0,
+                },
+                covariance: [0.0; 9],
+                sent_wall_time: 0.0,
+            }),
+        );
+        if i == 400 {
+            recorder.record(
+                0,
+                t,
+                &AgentMessage::Landmark(Landmark {
+                    id: 1,
+                    revision: 1,
+                    kind: LandmarkKind::Victim,
+                    position: Point3 {
+                        x: 10.0,
+                        y: 1.0,
+                        z: 0.0,
+                    },
+                    victim_state: VictimState::Unknown,
+                    note: String::new(),
+                    author: "agent".into(),
+                    created: t,
+                }),
+            );
+        }
+    }
+    recorder.finish().unwrap();
+}
+
+#[test]
+fn a_recorded_session_plays_with_the_timeline_and_scrubs_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("session.mcap");
+    record(&path);
+    let timeline = Timeline::new(session::read(&path).unwrap());
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1200.0, 760.0))
+        .build_eframe(|cc| StationApp::review(cc.wgpu_render_state.as_ref(), timeline, "session"));
+    h.step();
+    let x = |h: &Harness<StationApp>| h.state().robots[0].mirror.pose.unwrap().pose.x;
+    assert_eq!(x(&h), 0.0, "the review opens at the start");
+    assert!(h.state().robots[0].mirror.landmarks.is_empty());
+    h.get_by_label("16x").click();
+    h.get_by_label("Play").click();
+    // Play for about 1.6 s of wall clock: about 26 s of session at 16x.
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_millis(1600) {
+        h.step();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let played = h.state().review.as_ref().unwrap().playback.time;
+    assert!(played > 20.0 && played < 40.0, "played to {played:.1} s");
+    assert!(
+        (x(&h) - 0.5 * played).abs() < 0.1,
+        "pose {} at {played}",
+        x(&h)
+    );
+    assert_eq!(
+        h.state().robots[0].mirror.landmarks.len(),
+        1,
+        "the victim found at 20 s is there"
+    );
+    h.get_by_label("Pause").click();
+    h.step();
+    // Scrubbed back before the victim was found: it is gone, and the robot is where it was.
+    h.state_mut().review_seek(12.0);
+    h.step();
+    assert!(h.state().robots[0].mirror.landmarks.is_empty());
+    assert!((x(&h) - 6.0).abs() < 0.03, "{}", x(&h));
+    assert!(
+        h.state().robots[0].mirror.path.len() < 130,
+        "the path is that of the first 12 s"
+    );
+}
