@@ -120,6 +120,14 @@ impl StationApp {
             cursors.push(cursor);
         }
         let mut app = Self::new(render_state, robots);
+        if let Some(scene) = &mut app.scene {
+            // Decoded ahead, a frame's budget at a time, so that seeking never waits for images.
+            for r in 0..app.robots.len() {
+                for keyframe in timeline.keyframes(r) {
+                    scene.preload(r, keyframe);
+                }
+            }
+        }
         app.review = Some(Review {
             timeline,
             playback: Playback {

@@ -171,3 +171,101 @@ mod tests {
         }
     }
 }
+
+/// What `bench-seek` times.
+#[derive(clap::Args, Debug)]
+pub struct SeekOptions {
+    /// A session recorded with `station --record`.
+    session: std::path::PathBuf,
+    /// Play the session this many times end to end, as one session (a 5-minute recording
+    /// repeated 6 times is a 30-minute one).
+    #[arg(long, default_value_t = 6)]
+    repeat: usize,
+    /// Seeks timed, to moments spread over the whole session.
+    #[arg(long, default_value_t = 200)]
+    seeks: usize,
+}
+
+/// Indexes a session and times seeks anywhere in it; prints medians and the worst.
+pub fn seek(options: &SeekOptions) -> Result<()> {
+    use station::review::session::{self, Session};
+    use station::review::timeline::Timeline;
+    let once = session::read(&options.session)?;
+    let span = once
+        .robots
+        .iter()
+        .filter_map(|r| r.messages.last())
+        .map(|(t, _)| *t)
+        .fold(0.0, f64::max);
+    let mut long = Session::default();
+    for (index, robot) in once.robots.iter().enumerate() {
+        long.robots.push(session::RecordedRobot {
+            name: robot.name.clone(),
+            messages: Vec::new(),
+        });
+        for k in 0..options.repeat.max(1) {
+            let shift = k as f64 * (span + 1.0);
+            long.robots[index].messages.extend(
+                robot
+                    .messages
+                    .iter()
+                    .map(|(t, m)| (t + shift, relabel(m, k as u64))),
+            );
+        }
+    }
+    let messages: usize = long.robots.iter().map(|r| r.messages.len()).sum();
+    let started = Instant::now();
+    let timeline = Timeline::new(long);
+    let index_s = started.elapsed().as_secs_f64();
+    let (start, end) = timeline.span();
+    println!(
+        "session: {:.1} min, {messages} messages, {} snapshots, indexed in {index_s:.2} s",
+        (end - start) / 60.0,
+        timeline.snapshots()
+    );
+    let mut times = Vec::with_capacity(options.seeks);
+    for i in 0..options.seeks {
+        // Spread over the session, in a scrambled order (never the previous moment's cache).
+        let at = start + (end - start) * ((i * 7919) % options.seeks) as f64 / options.seeks as f64;
+        let t = Instant::now();
+        for robot in 0..timeline.names().len() {
+            let (mirror, _) = timeline.seek(robot, at);
+            std::hint::black_box(&mirror);
+        }
+        times.push(t.elapsed().as_secs_f64() * 1000.0);
+    }
+    let worst = times.iter().copied().fold(0.0, f64::max);
+    println!(
+        "seek anywhere: median {:.2} ms, worst {worst:.2} ms ({} seeks)",
+        median(&mut times),
+        options.seeks
+    );
+    Ok(())
+}
+
+/// A message of the `k`-th repetition: keyframes and landmarks get ids of their own, so each
+/// repetition adds to the session as a longer run would.
+fn relabel(message: &proto::messages::AgentMessage, k: u64) -> proto::messages::AgentMessage {
+    use proto::messages::AgentMessage;
+    let offset = k << 32;
+    match message {
+        AgentMessage::Keyframe(kf) => {
+            let mut kf = kf.clone();
+            kf.header.id += offset;
+            AgentMessage::Keyframe(kf)
+        }
+        AgentMessage::KeyframePoses(p) => {
+            let mut p = p.clone();
+            for (id, _) in &mut p.poses {
+                *id += offset;
+            }
+            AgentMessage::KeyframePoses(p)
+        }
+        AgentMessage::Landmark(l) => {
+            let mut l = l.clone();
+            l.id += offset;
+            AgentMessage::Landmark(l)
+        }
+        other => other.clone(),
+    }
+}

@@ -98,6 +98,9 @@ enum Command {
     /// Time frames of the 3D view's point splats (1, 5 and 20 million points by default) on the
     /// first GPU adapter found (software ones too); prints medians.
     BenchRender(bench::BenchOptions),
+    /// Time seeks anywhere in a long session (a recorded one played several times end to
+    /// end); prints the median and the worst.
+    BenchSeek(bench::SeekOptions),
 }
 
 fn main() -> ExitCode {
@@ -115,8 +118,13 @@ fn main() -> ExitCode {
             }
         };
     }
-    if let Some(Command::BenchRender(options)) = &cli.command {
-        return match bench::run(options) {
+    let bench = match &cli.command {
+        Some(Command::BenchRender(options)) => Some(bench::run(options)),
+        Some(Command::BenchSeek(options)) => Some(bench::seek(options)),
+        _ => None,
+    };
+    if let Some(result) = bench {
+        return match result {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e:#}");

@@ -78,6 +78,16 @@ impl Session {
         false
     }
 
+    /// Holds W until the motors turn; says whether they did within 3 s.
+    fn drive_forward(&mut self) -> bool {
+        self.harness.key_down(Key::W);
+        self.run_until(Duration::from_secs(3), |s| {
+            s.robot
+                .latest_step()
+                .is_some_and(|st| st.commanded.linear > 0.05)
+        })
+    }
+
     fn truth(&self) -> (f64, f64) {
         let step = self.robot.latest_step().expect("the robot runs");
         (step.truth.x, step.truth.y)
@@ -203,14 +213,7 @@ fn a_victim_marked_on_the_map_becomes_the_agents_landmark_at_that_place() {
 #[test]
 fn the_e_stop_button_and_the_space_bar_stop_the_robot() {
     let mut s = start();
-    s.harness.key_down(Key::W);
-    assert!(
-        s.run_until(Duration::from_secs(3), |s| s
-            .robot
-            .latest_step()
-            .is_some_and(|st| st.commanded.linear > 0.05)),
-        "the robot never drove"
-    );
+    assert!(s.drive_forward(), "the robot never drove");
     s.harness.get_by_label("E-STOP (space)").click();
     assert!(
         s.run_until(Duration::from_secs(1), |s| s
@@ -239,12 +242,8 @@ fn the_e_stop_button_and_the_space_bar_stop_the_robot() {
             .as_ref()
             .is_some_and(|c| c.estop_latched)
     }));
-    s.harness.key_down(Key::W);
     assert!(
-        s.run_until(Duration::from_secs(3), |s| s
-            .robot
-            .latest_step()
-            .is_some_and(|st| st.commanded.linear > 0.05)),
+        s.drive_forward(),
         "the robot never drove again after the release"
     );
     s.harness.key_press(Key::Space);

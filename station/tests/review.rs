@@ -4,13 +4,16 @@
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use proto::geometry::{Point3, Pose2};
+use proto::keyframe::{Intrinsics, Keyframe, KeyframeHeader};
 use proto::messages::{AgentMessage, Landmark, LandmarkKind, PoseUpdate, VictimState};
 use station::app::StationApp;
+use station::render::cloud::camera_looking_along_x;
 use station::review::session::{self, SessionRecorder};
 use station::review::timeline::Timeline;
 use std::time::{Duration, Instant};
 
-/// 60 s of a robot driving along x at 0.5 m/s, posing at 20 Hz, and finding a victim at 20 s.
+/// 60 s of a robot driving along x at 0.5 m/s, posing at 20 Hz, finding a victim at 20 s and
+/// taking a keyframe at 30 s.
 fn record(path: &std::path::Path) {
     let recorder = SessionRecorder::create(path).unwrap();
     recorder.add_robot(0, "recorded robot");
@@ -31,6 +34,27 @@ fn record(path: &std::path::Path) {
                 sent_wall_time: 0.0,
             }),
         );
+        if i == 600 {
+            // At 30 s, a keyframe.
+            let (w, h) = (32u32, 24u32);
+            let header = KeyframeHeader {
+                id: 9,
+                stamp: t,
+                camera_pose: camera_looking_along_x([0.5 * t, 0.0, 0.5]),
+                intrinsics: Intrinsics {
+                    fx: 30.0,
+                    fy: 30.0,
+                    cx: 15.5,
+                    cy: 11.5,
+                    width: w,
+                    height: h,
+                },
+                depth_scale: 0.001,
+            };
+            let n = (w * h) as usize;
+            let keyframe = Keyframe::pack(header, &vec![2000; n], &vec![128; 3 * n], 90).unwrap();
+            recorder.record(0, t, &AgentMessage::Keyframe(Box::new(keyframe)));
+        }
         if i == 400 {
             recorder.record(
                 0,
@@ -61,11 +85,30 @@ fn a_recorded_session_plays_with_the_timeline_and_scrubs_back() {
     let path = dir.path().join("session.mcap");
     record(&path);
     let timeline = Timeline::new(session::read(&path).unwrap());
+    if let Err(e) = station::render::gpu::headless_device() {
+        panic!("the review test draws its 3D view and needs a GPU adapter: {e}");
+    }
     let mut h = Harness::builder()
         .with_size(egui::vec2(1200.0, 760.0))
+        .wgpu()
         .build_eframe(|cc| StationApp::review(cc.wgpu_render_state.as_ref(), timeline, "session"));
     h.step();
     let x = |h: &Harness<StationApp>| h.state().robots[0].mirror.pose.unwrap().pose.x;
+    let shown = |h: &Harness<StationApp>| {
+        h.state()
+            .scene
+            .as_ref()
+            .unwrap()
+            .renderer
+            .visible_point_count()
+    };
+    let held = |h: &Harness<StationApp>| h.state().scene.as_ref().unwrap().renderer.point_count();
+    assert_eq!(
+        held(&h),
+        32 * 24,
+        "the session's keyframe is uploaded ahead"
+    );
+    assert_eq!(shown(&h), 0, "and hidden before its time");
     assert_eq!(x(&h), 0.0, "the review opens at the start");
     assert!(h.state().robots[0].mirror.landmarks.is_empty());
     h.get_by_label("16x").click();
@@ -90,6 +133,11 @@ fn a_recorded_session_plays_with_the_timeline_and_scrubs_back() {
     );
     h.get_by_label("Pause").click();
     h.step();
+    // On to 45 s: the keyframe taken at 30 s shows, uploaded once.
+    h.state_mut().review_seek(45.0);
+    h.step();
+    assert_eq!(shown(&h), 32 * 24);
+    assert_eq!(held(&h), 32 * 24);
     // Scrubbed back before the victim was found: it is gone, and the robot is where it was.
     h.state_mut().review_seek(12.0);
     h.step();

@@ -4,8 +4,7 @@
 //! `UPDATE_SNAPSHOTS=1 cargo test -p station --test views` writes them anew.
 
 use egui_kittest::{Harness, SnapshotOptions};
-use glam::{Mat3, Quat, Vec3};
-use proto::geometry::{Point3, Pose2, Pose3};
+use proto::geometry::{Point3, Pose2};
 use proto::keyframe::{Intrinsics, Keyframe, KeyframeHeader};
 use proto::messages::{
     AgentMessage, ControlState, Landmark, LandmarkKind, MapInfo, Mode, PlanUpdate, PoseUpdate,
@@ -13,6 +12,7 @@ use proto::messages::{
 };
 use proto::tiles::{MapTile, TILE_SIDE, TileKey, map_hash, quantise};
 use station::app::{Layout, StationApp};
+use station::render::cloud::camera_looking_along_x;
 use station::robot::{ROBOT_COLOURS, Robot};
 use station::state::Mirror;
 
@@ -71,14 +71,10 @@ fn keyframe() -> Keyframe {
             }
         }
     }
-    let q = Quat::from_mat3(&Mat3::from_cols(-Vec3::Y, -Vec3::Z, Vec3::X));
     let header = KeyframeHeader {
         id: 1,
         stamp: 10.0,
-        camera_pose: Pose3 {
-            translation: [0.0, 0.0, 0.5],
-            rotation: [q.x, q.y, q.z, q.w].map(f64::from),
-        },
+        camera_pose: camera_looking_along_x([0.0, 0.0, 0.5]),
         intrinsics: k,
         depth_scale: 0.001,
     };

@@ -9,10 +9,11 @@ use crate::link::LinkEvent;
 use crate::sense::{Imu, LaserScan, Odometry, RgbdFrame, Twist};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc;
-use std::thread::JoinHandle;
+
+pub mod mcap_file;
+
+pub use mcap_file::{ChunkedWriter, for_each_message};
 
 /// One recorded item.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -140,117 +141,37 @@ pub enum RecordingError {
     },
 }
 
-enum Item {
-    Record(f64, Vec<u8>, &'static str),
-    Finish,
-}
-
 /// Writes a recording on its own thread.
 pub struct Recorder {
-    tx: mpsc::SyncSender<Item>,
-    thread: Option<JoinHandle<Result<(), RecordingError>>>,
-    path: PathBuf,
+    writer: ChunkedWriter,
 }
 
 impl Recorder {
     /// Starts recording into `path` (replacing it).
     pub fn create(path: &Path) -> Result<Self, RecordingError> {
-        let file_error = |reason: String| RecordingError::File {
-            path: path.to_path_buf(),
-            reason,
-        };
-        let file = std::fs::File::create(path).map_err(|e| file_error(e.to_string()))?;
-        let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .profile("usar-robot")
-            .create(BufWriter::new(file))
-            .map_err(|e| file_error(e.to_string()))?;
-        let mut channels = BTreeMap::new();
-        for topic in TOPICS {
-            let id = writer
-                .add_channel(0, topic, "bincode", &BTreeMap::new())
-                .map_err(|e| file_error(e.to_string()))?;
-            channels.insert(topic, id);
+        // A recorder that falls 4096 records behind slows the robot's loop rather than losing
+        // data.
+        let writer = ChunkedWriter::create(path, "usar-robot", 4096)?;
+        for (key, topic) in TOPICS.iter().enumerate() {
+            writer.add_channel(key, topic, BTreeMap::new());
         }
-        // Bounded: a recorder that falls behind slows the robot's loop rather than losing data.
-        let (tx, rx) = mpsc::sync_channel::<Item>(4096);
-        let owned = path.to_path_buf();
-        let thread = std::thread::Builder::new()
-            .name("recorder".into())
-            .spawn(move || {
-                let error = |e: mcap::McapError| RecordingError::File {
-                    path: owned.clone(),
-                    reason: e.to_string(),
-                };
-                let mut sequence = 0u32;
-                let mut chunk_start = f64::NEG_INFINITY;
-                while let Ok(item) = rx.recv() {
-                    let (time, bytes, topic) = match item {
-                        Item::Record(time, bytes, topic) => (time, bytes, topic),
-                        Item::Finish => break,
-                    };
-                    if time - chunk_start >= 1.0 {
-                        // Close the chunk: what is written survives a crash from here on.
-                        writer.flush().map_err(error)?;
-                        chunk_start = time;
-                    }
-                    sequence += 1;
-                    let nanos = (time.max(0.0) * 1e9) as u64;
-                    writer
-                        .write_to_known_channel(
-                            &mcap::records::MessageHeader {
-                                channel_id: channels[topic],
-                                sequence,
-                                log_time: nanos,
-                                publish_time: nanos,
-                            },
-                            &bytes,
-                        )
-                        .map_err(error)?;
-                }
-                writer.finish().map_err(error)?;
-                Ok(())
-            })
-            .map_err(|e| file_error(e.to_string()))?;
-        Ok(Self {
-            tx,
-            thread: Some(thread),
-            path: path.to_path_buf(),
-        })
+        Ok(Self { writer })
     }
 
     /// Records one item at robot time `time` (s).
     pub fn record(&self, time: f64, record: &Record) {
         if let Ok(bytes) = proto::codec::encode(record) {
-            // A recorder thread that died has reported why; the robot goes on.
-            let _ = self.tx.send(Item::Record(time, bytes, record.topic()));
+            let key = TOPICS
+                .iter()
+                .position(|t| *t == record.topic())
+                .unwrap_or(0);
+            self.writer.write(key, time, bytes);
         }
     }
 
     /// Closes the recording, writing its index.
-    pub fn finish(mut self) -> Result<(), RecordingError> {
-        self.close()
-    }
-
-    fn close(&mut self) -> Result<(), RecordingError> {
-        let _ = self.tx.send(Item::Finish);
-        match self.thread.take() {
-            Some(t) => t.join().unwrap_or_else(|_| {
-                Err(RecordingError::File {
-                    path: self.path.clone(),
-                    reason: "the recorder thread panicked".into(),
-                })
-            }),
-            None => Ok(()),
-        }
-    }
-}
-
-impl Drop for Recorder {
-    fn drop(&mut self) {
-        if let Err(e) = self.close() {
-            eprintln!("recording: {e}");
-        }
+    pub fn finish(self) -> Result<(), RecordingError> {
+        self.writer.finish()
     }
 }
 
@@ -323,33 +244,8 @@ pub fn read(path: &Path) -> Result<Recovered, RecordingError> {
 /// Recovers what a crash left: every message before the first damaged record. A message that
 /// decodes wrongly inside an intact chunk is an error.
 pub fn for_each(path: &Path, mut take: impl FnMut(f64, Record)) -> Result<Extent, RecordingError> {
-    let bytes = std::fs::read(path).map_err(|e| RecordingError::File {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    })?;
-    if !bytes.starts_with(mcap::MAGIC) {
-        return Err(RecordingError::File {
-            path: path.to_path_buf(),
-            reason: "not an MCAP recording (it does not start with the MCAP magic)".into(),
-        });
-    }
-    // A crashed recorder leaves no end magic; a chunk whose CRC fails is where damage starts.
-    let options = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
-    let stream = mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| {
-        RecordingError::File {
-            path: path.to_path_buf(),
-            reason: format!("not an MCAP recording: {e}"),
-        }
-    })?;
     let mut extent = Extent::default();
-    for message in stream {
-        let message = match message {
-            Ok(m) => m,
-            Err(e) => {
-                extent.damage = Some(e.to_string());
-                break;
-            }
-        };
+    extent.damage = for_each_message(path, |message| {
         let record: Record =
             proto::codec::decode(&message.data).map_err(|e| RecordingError::Malformed {
                 path: path.to_path_buf(),
@@ -361,6 +257,7 @@ pub fn for_each(path: &Path, mut take: impl FnMut(f64, Record)) -> Result<Extent
         extent.records += 1;
         extent.span = Some((extent.span.map_or(time, |s| s.0), time));
         take(time, record);
-    }
+        Ok(())
+    })?;
     Ok(extent)
 }

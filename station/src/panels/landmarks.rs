@@ -234,21 +234,16 @@ fn details(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::{Mat3, Quat};
-    use proto::geometry::Pose3;
+    use crate::render::cloud::camera_looking_along_x;
     use proto::keyframe::{Intrinsics, KeyframeHeader};
 
     #[test]
     fn a_keyframe_sees_what_is_ahead_of_its_camera_near_enough_and_in_its_field() {
         let (width, height) = (64u32, 48u32);
-        let q = Quat::from_mat3(&Mat3::from_cols(-Vec3::Y, -Vec3::Z, Vec3::X));
         let header = KeyframeHeader {
             id: 1,
             stamp: 0.0,
-            camera_pose: Pose3 {
-                translation: [0.0, 0.0, 0.5],
-                rotation: [q.x, q.y, q.z, q.w].map(f64::from),
-            },
+            camera_pose: camera_looking_along_x([0.0, 0.0, 0.5]),
             intrinsics: Intrinsics {
                 fx: 50.0,
                 fy: 50.0,

@@ -14,6 +14,16 @@ pub fn pose_matrix(pose: &Pose3) -> Mat4 {
     Mat4::from_rotation_translation(rotation, Vec3::from_array(t))
 }
 
+/// The pose of a level camera at `translation` looking along map +x: its optical z along x, its
+/// x along −y and its y along −z.
+pub fn camera_looking_along_x(translation: [f64; 3]) -> Pose3 {
+    let q = Quat::from_mat3(&glam::Mat3::from_cols(-Vec3::Y, -Vec3::Z, Vec3::X));
+    Pose3 {
+        translation,
+        rotation: [q.x, q.y, q.z, q.w].map(f64::from),
+    }
+}
+
 /// Depth returns nearer than this are the camera's own housing or noise (m).
 const MIN_RANGE: f32 = 0.1;
 
@@ -65,16 +75,10 @@ mod tests {
         let mut depth = vec![2000u16; (width * height) as usize];
         depth[0] = 0;
         let colour = vec![200u8; (3 * width * height) as usize];
-        // Optical z along map x, optical x along map −y, optical y along map −z; camera 0.5 m up.
-        let rotation = glam::Mat3::from_cols(-Vec3::Y, -Vec3::Z, Vec3::X);
-        let q = Quat::from_mat3(&rotation);
         let header = KeyframeHeader {
             id: 1,
             stamp: 0.0,
-            camera_pose: Pose3 {
-                translation: [1.0, 0.0, 0.5],
-                rotation: [q.x, q.y, q.z, q.w].map(f64::from),
-            },
+            camera_pose: camera_looking_along_x([1.0, 0.0, 0.5]),
             intrinsics,
             depth_scale: 0.001,
         };

@@ -80,6 +80,8 @@ struct GpuCloud {
     pose: Mat4,
     /// Bounding sphere in the cloud's own frame: centre and radius (m).
     bounds: (Vec3, f32),
+    /// Drawn (a review keeps the clouds of keyframes not taken yet at the moment shown, hidden).
+    visible: bool,
 }
 
 /// A cloud is drawn a pixel per point when its nearest point's splat would be smaller than
@@ -368,6 +370,7 @@ impl SceneRenderer {
                 bind,
                 pose,
                 bounds: bounding_sphere(points),
+                visible: true,
             },
         );
     }
@@ -382,6 +385,13 @@ impl SceneRenderer {
             };
             self.queue
                 .write_buffer(&cloud.model, 0, bytemuck::bytes_of(&uniform));
+        }
+    }
+
+    /// Shows or hides a cloud.
+    pub fn set_cloud_visible(&mut self, id: u64, visible: bool) {
+        if let Some(cloud) = self.clouds.get_mut(&id) {
+            cloud.visible = visible;
         }
     }
 
@@ -403,6 +413,15 @@ impl SceneRenderer {
     /// Points held on the GPU, over all clouds.
     pub fn point_count(&self) -> u64 {
         self.clouds.values().map(|c| u64::from(c.count)).sum()
+    }
+
+    /// Points of the clouds shown.
+    pub fn visible_point_count(&self) -> u64 {
+        self.clouds
+            .values()
+            .filter(|c| c.visible)
+            .map(|c| u64::from(c.count))
+            .sum()
     }
 
     /// Bytes of point data held on the GPU.
@@ -542,6 +561,7 @@ impl SceneRenderer {
             let (near, far): (Vec<&GpuCloud>, Vec<&GpuCloud>) = self
                 .clouds
                 .values()
+                .filter(|cloud| cloud.visible)
                 .filter(|cloud| {
                     let centre = cloud.pose.transform_point3(cloud.bounds.0);
                     !lod || !outside(&planes, centre, cloud.bounds.1)

@@ -3,163 +3,47 @@
 //! at most the last second). `station --record S.mcap` writes one; `station --open S.mcap`
 //! reviews it.
 
+pub use agent::record::RecordingError as SessionError;
+use agent::record::{ChunkedWriter, for_each_message};
 use proto::messages::AgentMessage;
 use std::collections::BTreeMap;
-use std::io::BufWriter;
-use std::path::{Path, PathBuf};
-use std::sync::mpsc;
-use std::thread::JoinHandle;
-
-/// What went wrong with a session recording.
-#[derive(Debug, thiserror::Error)]
-pub enum SessionError {
-    /// The file cannot be made, written or read, or is not a session.
-    #[error("{path}: {reason}")]
-    File {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        reason: String,
-    },
-    /// A message in an intact part of the file does not decode.
-    #[error("{path}: message {sequence} of {topic} is malformed: {reason}")]
-    Malformed {
-        /// The file.
-        path: PathBuf,
-        /// Its sequence number.
-        sequence: u32,
-        /// Its channel.
-        topic: String,
-        /// What the decoder said.
-        reason: String,
-    },
-}
+use std::path::Path;
 
 const PROFILE: &str = "usar-station-session";
 /// Channel metadata key of the robot's name.
 const NAME: &str = "robot_name";
 
-enum Item {
-    Robot(usize, String),
-    Message(usize, f64, Vec<u8>),
-    Finish,
-}
-
 /// Writes a session on its own thread: the UI never waits for the disk.
 pub struct SessionRecorder {
-    tx: mpsc::SyncSender<Item>,
-    thread: Option<JoinHandle<Result<(), SessionError>>>,
-    path: PathBuf,
+    writer: ChunkedWriter,
 }
 
 impl SessionRecorder {
     /// Starts a recording at `path` (replacing it).
     pub fn create(path: &Path) -> Result<Self, SessionError> {
-        let error = |reason: String| SessionError::File {
-            path: path.to_path_buf(),
-            reason,
-        };
-        let file = std::fs::File::create(path).map_err(|e| error(e.to_string()))?;
-        let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .profile(PROFILE)
-            .create(BufWriter::new(file))
-            .map_err(|e| error(e.to_string()))?;
-        // Bounded: a disk that falls far behind slows the UI rather than dropping messages.
-        let (tx, rx) = mpsc::sync_channel::<Item>(8192);
-        let owned = path.to_path_buf();
-        let thread = std::thread::Builder::new()
-            .name("session recorder".into())
-            .spawn(move || {
-                let error = |e: mcap::McapError| SessionError::File {
-                    path: owned.clone(),
-                    reason: e.to_string(),
-                };
-                let mut channels = BTreeMap::new();
-                let mut sequence = 0u32;
-                let mut chunk_start = f64::NEG_INFINITY;
-                while let Ok(item) = rx.recv() {
-                    match item {
-                        Item::Robot(index, name) => {
-                            let metadata = BTreeMap::from([(NAME.to_string(), name)]);
-                            let id = writer
-                                .add_channel(0, &format!("/robot/{index}"), "bincode", &metadata)
-                                .map_err(error)?;
-                            channels.insert(index, id);
-                        }
-                        Item::Message(index, time, bytes) => {
-                            let Some(&channel_id) = channels.get(&index) else {
-                                continue;
-                            };
-                            if time - chunk_start >= 1.0 {
-                                writer.flush().map_err(error)?;
-                                chunk_start = time;
-                            }
-                            sequence += 1;
-                            let nanos = (time.max(0.0) * 1e9) as u64;
-                            writer
-                                .write_to_known_channel(
-                                    &mcap::records::MessageHeader {
-                                        channel_id,
-                                        sequence,
-                                        log_time: nanos,
-                                        publish_time: nanos,
-                                    },
-                                    &bytes,
-                                )
-                                .map_err(error)?;
-                        }
-                        Item::Finish => break,
-                    }
-                }
-                writer.finish().map_err(error)?;
-                Ok(())
-            })
-            .map_err(|e| error(e.to_string()))?;
+        // A disk that falls 8192 messages behind slows the UI rather than dropping messages.
         Ok(Self {
-            tx,
-            thread: Some(thread),
-            path: path.to_path_buf(),
+            writer: ChunkedWriter::create(path, PROFILE, 8192)?,
         })
     }
 
     /// Names robot `index` (before its first message).
     pub fn add_robot(&self, index: usize, name: &str) {
-        let _ = self.tx.send(Item::Robot(index, name.to_string()));
+        let metadata = BTreeMap::from([(NAME.to_string(), name.to_string())]);
+        self.writer
+            .add_channel(index, &format!("/robot/{index}"), metadata);
     }
 
     /// Records a message from robot `index` that arrived `time` s into the session.
     pub fn record(&self, index: usize, time: f64, message: &AgentMessage) {
         if let Ok(bytes) = proto::codec::encode(message) {
-            // A recorder thread that died has said why when it is finished; the UI goes on.
-            let _ = self.tx.send(Item::Message(index, time, bytes));
+            self.writer.write(index, time, bytes);
         }
     }
 
     /// Closes the recording, writing its index.
-    pub fn finish(mut self) -> Result<(), SessionError> {
-        self.close()
-    }
-
-    fn close(&mut self) -> Result<(), SessionError> {
-        let _ = self.tx.send(Item::Finish);
-        match self.thread.take() {
-            Some(t) => t.join().unwrap_or_else(|_| {
-                Err(SessionError::File {
-                    path: self.path.clone(),
-                    reason: "the recorder thread panicked".into(),
-                })
-            }),
-            None => Ok(()),
-        }
-    }
-}
-
-impl Drop for SessionRecorder {
-    fn drop(&mut self) {
-        if let Err(e) = self.close() {
-            eprintln!("session recording: {e}");
-        }
+    pub fn finish(self) -> Result<(), SessionError> {
+        self.writer.finish()
     }
 }
 
@@ -185,38 +69,19 @@ pub struct Session {
 /// Reads a session, recovering what a crash left: every message before the first damaged
 /// chunk.
 pub fn read(path: &Path) -> Result<Session, SessionError> {
-    let file_error = |reason: String| SessionError::File {
-        path: path.to_path_buf(),
-        reason,
-    };
-    let bytes = std::fs::read(path).map_err(|e| file_error(e.to_string()))?;
-    if !bytes.starts_with(mcap::MAGIC) {
-        return Err(file_error(
-            "not an MCAP recording (it does not start with the MCAP magic)".into(),
-        ));
-    }
-    let options = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
-    let stream = mcap::MessageStream::new_with_options(&bytes, options)
-        .map_err(|e| file_error(format!("not an MCAP recording: {e}")))?;
     let mut session = Session::default();
-    for message in stream {
-        let message = match message {
-            Ok(m) => m,
-            Err(e) => {
-                session.damage = Some(e.to_string());
-                break;
-            }
-        };
+    session.damage = for_each_message(path, |message| {
         let topic = &message.channel.topic;
         let index: usize = topic
             .strip_prefix("/robot/")
             .and_then(|i| i.parse().ok())
             .filter(|&i| i < 64)
-            .ok_or_else(|| {
-                file_error(format!(
+            .ok_or_else(|| SessionError::File {
+                path: path.to_path_buf(),
+                reason: format!(
                     "channel {topic:?} is not a robot's: this is not a station session (an \
                      agent's recording is reviewed with `agent replay`)"
-                ))
+                ),
             })?;
         let decoded: AgentMessage =
             proto::codec::decode(&message.data).map_err(|e| SessionError::Malformed {
@@ -240,7 +105,8 @@ pub fn read(path: &Path) -> Result<Session, SessionError> {
         robot
             .messages
             .push((message.log_time as f64 * 1e-9, decoded));
-    }
+        Ok(())
+    })?;
     Ok(session)
 }
 
@@ -308,7 +174,7 @@ mod tests {
         let other = dir.path().join("agent.mcap");
         {
             let file = std::fs::File::create(&other).unwrap();
-            let mut w = mcap::Writer::new(BufWriter::new(file)).unwrap();
+            let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).unwrap();
             let ch = w
                 .add_channel(0, "/sensors", "bincode", &BTreeMap::new())
                 .unwrap();

@@ -116,6 +116,18 @@ impl Timeline {
         self.robots.iter().map(|r| r.name.clone()).collect()
     }
 
+    /// Every keyframe robot `robot` sent in the session, as first sent.
+    pub fn keyframes(&self, robot: usize) -> Vec<std::sync::Arc<proto::keyframe::Keyframe>> {
+        self.robots[robot]
+            .messages
+            .iter()
+            .filter_map(|(_, m)| match m {
+                AgentMessage::Keyframe(k) => Some(std::sync::Arc::new((**k).clone())),
+                _ => None,
+            })
+            .collect()
+    }
+
     /// Snapshots held, over all robots.
     pub fn snapshots(&self) -> usize {
         self.robots.iter().map(|r| r.snapshots.len()).sum()

@@ -11,11 +11,17 @@ use crate::views::map2d::{ROBOT_LENGTH, ROBOT_WIDTH, landmark_colour};
 use egui::{Align2, Color32, FontId, Rect, Sense, pos2, vec2};
 use glam::{Vec2, Vec3};
 use proto::geometry::Pose3;
-use std::collections::HashMap;
+use proto::keyframe::Keyframe;
+use std::collections::{HashMap, VecDeque};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Splat radius (m): about the spacing of a 320-pixel frame's points at 2 m.
 const POINT_RADIUS: f32 = 0.006;
+
+/// De-projecting keyframes (decoding their images) stops for the frame after this long; the
+/// rest wait for the next frames, so a burst of keyframes never stalls the window.
+const UPLOAD_BUDGET: Duration = Duration::from_millis(25);
 
 /// The map mesh is rebuilt at most this often: walls change slowly, and a rebuild is the whole
 /// map.
@@ -37,6 +43,8 @@ pub struct SceneView {
     map_built: Option<Instant>,
     /// Keyframes that failed to decode: (robot, id) with why.
     pub bad_keyframes: Vec<(usize, u64, String)>,
+    /// Keyframes to upload ahead of being shown (a review's), by robot.
+    preload: VecDeque<(usize, Arc<Keyframe>)>,
 }
 
 /// A cloud's id on the GPU: the robot's index above the keyframe's own id.
@@ -61,44 +69,84 @@ impl SceneView {
             map_hashes: Vec::new(),
             map_built: None,
             bad_keyframes: Vec::new(),
+            preload: VecDeque::new(),
         }
+    }
+
+    /// Uploads `keyframe` of robot `robot` when there is time, hidden until its robot's mirror
+    /// holds it: a review seeks without decoding images.
+    pub fn preload(&mut self, robot: usize, keyframe: Arc<Keyframe>) {
+        self.preload.push_back((robot, keyframe));
+    }
+
+    /// Keyframes still waiting to be uploaded ahead.
+    pub fn preload_pending(&self) -> usize {
+        self.preload.len()
+    }
+
+    /// Uploads a keyframe's cloud unless it is held or failed before; says whether it did work.
+    fn upload(&mut self, robot: usize, keyframe: &Keyframe) -> bool {
+        let key = cloud_key(robot, keyframe.header.id);
+        if self.renderer.has_cloud(key)
+            || self
+                .bad_keyframes
+                .iter()
+                .any(|b| b.0 == robot && b.1 == keyframe.header.id)
+        {
+            return false;
+        }
+        let pose = keyframe.header.camera_pose;
+        match deproject(keyframe, 1) {
+            Ok(points) => {
+                self.renderer.set_cloud(key, &points, pose_matrix(&pose));
+                self.poses.insert(key, pose);
+            }
+            Err(e) => self
+                .bad_keyframes
+                .push((robot, keyframe.header.id, e.to_string())),
+        }
+        true
     }
 
     /// Brings the GPU up to date with the robots' mirrors: new keyframes uploaded once, moved
     /// keyframes re-posed, the map mesh rebuilt when the map changed, overlays every frame.
     pub fn sync(&mut self, robots: &[Robot]) {
-        // Clouds of keyframes no mirror holds (a review seeking back before them) go.
-        let gone: Vec<u64> = self
-            .renderer
-            .cloud_ids()
-            .filter(|key| {
-                let (r, id) = ((key >> 48) as usize, key & ((1 << 48) - 1));
-                robots
-                    .get(r)
-                    .is_none_or(|robot| !robot.mirror.keyframes.contains_key(&id))
-            })
-            .collect();
-        for key in gone {
-            self.renderer.remove_cloud(key);
-            self.poses.remove(&key);
+        let started = Instant::now();
+        // Clouds of keyframes no mirror holds (a review before they were taken) are hidden, and
+        // shown again, without decoding anything, when the mirror holds them once more.
+        let ids: Vec<u64> = self.renderer.cloud_ids().collect();
+        for key in ids {
+            let (r, id) = ((key >> 48) as usize, key & ((1 << 48) - 1));
+            let held = robots
+                .get(r)
+                .is_some_and(|robot| robot.mirror.keyframes.contains_key(&id));
+            self.renderer.set_cloud_visible(key, held);
         }
         for (r, robot) in robots.iter().enumerate() {
             for (id, keyframe) in &robot.mirror.keyframes {
                 let key = cloud_key(r, *id);
-                let pose = keyframe.header.camera_pose;
                 if !self.renderer.has_cloud(key) {
-                    if self.bad_keyframes.iter().any(|b| b.0 == r && b.1 == *id) {
-                        continue;
+                    if started.elapsed() < UPLOAD_BUDGET && self.upload(r, keyframe) {
+                        self.renderer.set_cloud_visible(key, true);
                     }
-                    match deproject(keyframe, 1) {
-                        Ok(points) => self.renderer.set_cloud(key, &points, pose_matrix(&pose)),
-                        Err(e) => self.bad_keyframes.push((r, *id, e.to_string())),
-                    }
-                    self.poses.insert(key, pose);
-                } else if self.poses.get(&key) != Some(&pose) {
+                    continue;
+                }
+                let pose = keyframe.header.camera_pose;
+                if self.poses.get(&key) != Some(&pose) {
                     self.renderer.set_cloud_pose(key, pose_matrix(&pose));
                     self.poses.insert(key, pose);
                 }
+            }
+        }
+        while started.elapsed() < UPLOAD_BUDGET
+            && let Some((r, keyframe)) = self.preload.pop_front()
+        {
+            let key = cloud_key(r, keyframe.header.id);
+            if self.upload(r, &keyframe) {
+                let held = robots
+                    .get(r)
+                    .is_some_and(|robot| robot.mirror.keyframes.contains_key(&keyframe.header.id));
+                self.renderer.set_cloud_visible(key, held);
             }
         }
         let hashes: Vec<u64> = robots.iter().map(|r| r.mirror.map_hash()).collect();
@@ -253,7 +301,7 @@ impl SceneView {
                 }
             }
         }
-        let points = self.renderer.point_count();
+        let points = self.renderer.visible_point_count();
         painter.text(
             rect.left_bottom() + vec2(8.0, -8.0),
             Align2::LEFT_BOTTOM,
@@ -264,7 +312,8 @@ impl SceneView {
                     .map(|r| r.mirror.keyframes.len())
                     .sum::<usize>(),
                 points as f64 / 1e6,
-                self.renderer.point_bytes() as f64 / 1e6
+                (points * std::mem::size_of::<crate::render::gpu::PointVertex>() as u64) as f64
+                    / 1e6
             ),
             FontId::proportional(13.0),
             Color32::from_gray(220),
