@@ -53,8 +53,12 @@ pub struct DemoOptions {
     pub cameras: bool,
 }
 
-/// Starts the robot and connects to it as `station_name`.
-pub fn start(options: &DemoOptions, station_name: &str) -> Result<(DemoRobot, StationLink)> {
+/// Starts the robot and connects to it as `station_name`; gives the robot, the link and how to
+/// make the link again.
+pub fn start(
+    options: &DemoOptions,
+    station_name: &str,
+) -> Result<(DemoRobot, StationLink, ConnectConfig)> {
     let dir = tempfile::tempdir().context("cannot make a folder for the demo's identities")?;
     let station = Identity::generate(station_name)?;
     let agent_identity = Identity::generate("demo robot")?;
@@ -108,7 +112,7 @@ pub fn start(options: &DemoOptions, station_name: &str) -> Result<(DemoRobot, St
         thread: Some(thread),
         _dir: dir,
     };
-    let station_link = StationLink::connect(ConnectConfig {
+    let config = ConnectConfig {
         agent: link.local_addr(),
         identity: station,
         name: station_name.to_string(),
@@ -117,6 +121,7 @@ pub fn start(options: &DemoOptions, station_name: &str) -> Result<(DemoRobot, St
         connect_timeout: 5.0,
         holdings: proto::messages::Holdings::default(),
         protocol_version: proto::PROTOCOL_VERSION,
-    })?;
-    Ok((robot, station_link))
+    };
+    let station_link = StationLink::connect(config.clone())?;
+    Ok((robot, station_link, config))
 }

@@ -243,6 +243,11 @@ impl StationLink {
         self.incoming.recv_timeout(timeout).ok()
     }
 
+    /// Closes the link with `reason` (the agent sees the station leave at once).
+    pub fn close(&self, reason: &str) {
+        self.connection.close(1u32.into(), reason.as_bytes());
+    }
+
     /// Why the link is gone, once it is.
     pub fn closed(&self) -> Option<String> {
         if let Some(reason) = self.connection.close_reason() {

@@ -216,7 +216,7 @@ fn window(cli: &Cli) -> anyhow::Result<()> {
     }
     let mut links = Vec::new();
     let demo = if cli.demo {
-        let (robot, link) = station::demo::start(
+        let (robot, link, config) = station::demo::start(
             &station::demo::DemoOptions {
                 world: cli.world.clone(),
                 seed: cli.seed,
@@ -225,7 +225,7 @@ fn window(cli: &Cli) -> anyhow::Result<()> {
             },
             &cli.name,
         )?;
-        links.push(link);
+        links.push((link, config));
         Some(robot)
     } else {
         None
@@ -242,7 +242,9 @@ fn window(cli: &Cli) -> anyhow::Result<()> {
     let mut robots: Vec<Robot> = links
         .into_iter()
         .enumerate()
-        .map(|(i, link)| Robot::live(link, ROBOT_COLOURS[i % ROBOT_COLOURS.len()]))
+        .map(|(i, (link, config))| {
+            Robot::reconnecting(link, config, ROBOT_COLOURS[i % ROBOT_COLOURS.len()])
+        })
         .collect();
     if let Some(strategy) = strategy {
         for robot in &mut robots {
@@ -328,8 +330,9 @@ impl eframe::App for ExitReporter {
     }
 }
 
-/// Connects to the robot at `addr` as the identity in --identity.
-fn connect(cli: &Cli, addr: SocketAddr) -> anyhow::Result<StationLink> {
+/// Connects to the robot at `addr` as the identity in --identity; gives the link and how to
+/// make it again.
+fn connect(cli: &Cli, addr: SocketAddr) -> anyhow::Result<(StationLink, ConnectConfig)> {
     let dir = cli
         .identity
         .as_ref()
@@ -347,7 +350,7 @@ fn connect(cli: &Cli, addr: SocketAddr) -> anyhow::Result<StationLink> {
         ),
         None => known_agent(dir, addr)?,
     };
-    let link = match StationLink::connect(ConnectConfig {
+    let config = ConnectConfig {
         agent: addr,
         identity,
         name: cli.name.clone(),
@@ -356,7 +359,8 @@ fn connect(cli: &Cli, addr: SocketAddr) -> anyhow::Result<StationLink> {
         connect_timeout: 5.0,
         holdings: proto::messages::Holdings::default(),
         protocol_version: proto::PROTOCOL_VERSION,
-    }) {
+    };
+    let link = match StationLink::connect(config.clone()) {
         Ok(link) => link,
         Err(e @ (ConnectError::Refused(_) | ConnectError::Incompatible(_))) => {
             anyhow::bail!("{e}")
@@ -378,7 +382,7 @@ fn connect(cli: &Cli, addr: SocketAddr) -> anyhow::Result<StationLink> {
         );
     }
     println!("connected to robot \"{}\" at {addr}", link.robot_name);
-    Ok(link)
+    Ok((link, config))
 }
 
 fn headless(cli: &Cli) -> anyhow::Result<()> {
@@ -391,7 +395,7 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
         Some(text) => Some(script::parse(text)?),
         None => None,
     };
-    let mut link = connect(cli, addr)?;
+    let (mut link, _) = connect(cli, addr)?;
     let mut mirror = Mirror::default();
     let start = Instant::now();
     if segments.is_some() {

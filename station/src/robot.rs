@@ -1,12 +1,13 @@
 //! One robot as the station holds it: its link, the mirror of what it said, and the few things
 //! the station remembers about what it asked of it.
 
-use crate::link::StationLink;
+use crate::link::{ConnectConfig, StationLink};
 use crate::render::tiles::TileTextures;
 use crate::state::Mirror;
 use egui::Color32;
 use proto::messages::{CommandBody, Mode};
 use std::collections::VecDeque;
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// Colours of robots, in the order they join: distinct on the dark map and on the floor.
@@ -70,7 +71,19 @@ pub struct Robot {
     control_requested: Option<Instant>,
     /// Commands sent (all kinds).
     pub commands_sent: u64,
+    /// How to reach the robot again when the link drops.
+    reconnect: Option<ConnectConfig>,
+    /// A reconnection under way, and when the last one started.
+    attempt: Option<mpsc::Receiver<Result<StationLink, String>>>,
+    last_attempt: Option<Instant>,
+    /// Why the last reconnection failed.
+    reconnect_error: Option<String>,
+    /// Links made again after a loss.
+    pub reconnections: u64,
 }
+
+/// Seconds between tries to reach a robot whose link dropped.
+const RECONNECT_PERIOD: Duration = Duration::from_secs(2);
 
 impl Robot {
     /// A robot over a live link.
@@ -95,11 +108,86 @@ impl Robot {
             requested_mode: None,
             control_requested: None,
             commands_sent: 0,
+            reconnect: None,
+            attempt: None,
+            last_attempt: None,
+            reconnect_error: None,
+            reconnections: 0,
+        }
+    }
+
+    /// A robot over a live link that is made again, with what the station holds (so only the
+    /// rest is sent), whenever it drops.
+    pub fn reconnecting(link: StationLink, config: ConnectConfig, colour: Color32) -> Self {
+        let pinned = Some(link.agent_fingerprint);
+        Self {
+            reconnect: Some(ConnectConfig {
+                agent_pin: pinned,
+                ..config
+            }),
+            ..Self::live(link, colour)
+        }
+    }
+
+    /// Tries to reach the robot again while its link is down, one try at a time on a thread of
+    /// its own (a try may take the connect timeout); takes a new link when one is made.
+    fn keep_linked(&mut self) {
+        let Some(config) = &self.reconnect else {
+            return;
+        };
+        if let Some(attempt) = &self.attempt {
+            match attempt.try_recv() {
+                Ok(Ok(link)) => {
+                    self.link = Some(link);
+                    self.closed = None;
+                    self.reconnect_error = None;
+                    self.requested_mode = None;
+                    self.control_requested = None;
+                    self.reconnections += 1;
+                    self.attempt = None;
+                }
+                Ok(Err(e)) => {
+                    self.reconnect_error = Some(e);
+                    self.attempt = None;
+                }
+                Err(mpsc::TryRecvError::Empty) => {}
+                Err(mpsc::TryRecvError::Disconnected) => self.attempt = None,
+            }
+            return;
+        }
+        if self.closed.is_none()
+            || self
+                .last_attempt
+                .is_some_and(|t| t.elapsed() < RECONNECT_PERIOD)
+        {
+            return;
+        }
+        let config = ConnectConfig {
+            holdings: self.mirror.holdings(),
+            ..config.clone()
+        };
+        let (tx, rx) = mpsc::channel();
+        let started = std::thread::Builder::new()
+            .name("reconnect".into())
+            .spawn(move || {
+                let _ = tx.send(StationLink::connect(config).map_err(|e| e.to_string()));
+            });
+        if started.is_ok() {
+            self.attempt = Some(rx);
+            self.last_attempt = Some(Instant::now());
+        }
+    }
+
+    /// Drops the link as if it were lost (for tests of what follows).
+    pub fn drop_link(&self, reason: &str) {
+        if let Some(link) = &self.link {
+            link.close(reason);
         }
     }
 
     /// Takes in what arrived on the link, handing each message to `record` first.
     pub fn pump(&mut self, mut record: impl FnMut(&proto::messages::AgentMessage)) {
+        self.keep_linked();
         let Some(link) = &mut self.link else {
             return;
         };
@@ -126,7 +214,11 @@ impl Robot {
     pub fn link_state(&self) -> String {
         match (&self.link, &self.closed) {
             (None, _) => "offline".into(),
-            (Some(_), Some(reason)) => format!("link lost: {reason}"),
+            (Some(_), Some(reason)) => match (&self.reconnect, &self.reconnect_error) {
+                (Some(_), Some(e)) => format!("link lost ({reason}); reconnecting: {e}"),
+                (Some(_), None) => format!("link lost ({reason}); reconnecting"),
+                (None, _) => format!("link lost: {reason}"),
+            },
             (Some(_), None) => "connected".into(),
         }
     }

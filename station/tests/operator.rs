@@ -32,13 +32,13 @@ fn start() -> Session {
         record: None,
         cameras: false,
     };
-    let (robot, link) = demo::start(&options, "test operator").expect("demo robot starts");
+    let (robot, link, config) = demo::start(&options, "test operator").expect("demo robot starts");
     let harness = Harness::builder()
         .with_size(egui::vec2(1280.0, 800.0))
         .build_eframe(move |cc| {
             StationApp::new(
                 cc.wgpu_render_state.as_ref(),
-                vec![Robot::live(link, ROBOT_COLOURS[0])],
+                vec![Robot::reconnecting(link, config, ROBOT_COLOURS[0])],
             )
         });
     let mut session = Session {
@@ -254,5 +254,46 @@ fn the_e_stop_button_and_the_space_bar_stop_the_robot() {
             .is_some_and(|st| st.hold == Some(Hold::EStop))),
         "the space bar did not latch the e-stop"
     );
+    s.harness.key_up(Key::W);
+}
+
+#[test]
+fn a_dropped_link_is_made_again_and_the_robot_driven_again() {
+    let mut s = start();
+    // Map tiles and a landmark held before the loss.
+    s.harness.get_by_label("Mark victim on map").click();
+    s.run_for(Duration::from_millis(100));
+    let click = s.app().map.rect.center() + egui::vec2(80.0, 40.0);
+    for pressed in [true, false] {
+        s.harness.event(egui::Event::PointerMoved(click));
+        s.harness.event(egui::Event::PointerButton {
+            pos: click,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: Default::default(),
+        });
+        s.harness.step();
+    }
+    assert!(s.run_until(Duration::from_secs(3), |s| {
+        let m = &s.app().robots[0].mirror;
+        !m.landmarks.is_empty() && !m.tiles.is_empty()
+    }));
+    s.harness.state().robots[0].drop_link("test: radio lost");
+    assert!(
+        s.run_until(Duration::from_secs(2), |s| !s.app().robots[0].is_live()),
+        "the loss was not seen"
+    );
+    assert!(s.app().robots[0].link_state().contains("reconnecting"));
+    assert!(
+        s.run_until(Duration::from_secs(8), |s| s.app().robots[0].is_live()),
+        "not reconnected: {}",
+        s.app().robots[0].link_state()
+    );
+    assert_eq!(s.app().robots[0].reconnections, 1);
+    // What it held is kept: one landmark, not two.
+    s.run_for(Duration::from_millis(500));
+    assert_eq!(s.app().robots[0].mirror.landmarks.len(), 1);
+    // And it drives again: a held key takes control back.
+    assert!(s.drive_forward(), "no driving after the reconnection");
     s.harness.key_up(Key::W);
 }
