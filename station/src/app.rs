@@ -335,6 +335,7 @@ impl StationApp {
                     &self.robots,
                     self.selected,
                     &mut self.map.tool,
+                    self.review.is_none(),
                     &mut actions,
                 );
             });

@@ -297,3 +297,84 @@ fn a_dropped_link_is_made_again_and_the_robot_driven_again() {
     assert!(s.drive_forward(), "no driving after the reconnection");
     s.harness.key_up(Key::W);
 }
+
+#[test]
+fn two_robots_show_in_their_own_colours_and_the_e_stop_stops_both() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("room.toml");
+    std::fs::write(&world, ROOM).unwrap();
+    let mut robots = Vec::new();
+    let mut demos = Vec::new();
+    for (i, seed) in [3u64, 4].into_iter().enumerate() {
+        let options = DemoOptions {
+            world: world.display().to_string(),
+            seed,
+            record: None,
+            cameras: false,
+        };
+        let (robot, link, config) = demo::start(&options, "test operator").unwrap();
+        demos.push(robot);
+        robots.push(Robot::reconnecting(link, config, ROBOT_COLOURS[i]));
+    }
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1400.0, 800.0))
+        .build_eframe(move |cc| StationApp::new(cc.wgpu_render_state.as_ref(), robots));
+    let run = |h: &mut Harness<StationApp>, time: Duration, done: &dyn Fn(&StationApp) -> bool| {
+        let end = Instant::now() + time;
+        while Instant::now() < end {
+            h.step();
+            if done(h.state()) {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        false
+    };
+    assert!(run(&mut harness, Duration::from_secs(3), &|app| app
+        .robots
+        .iter()
+        .all(|r| r.mirror.control.is_some() && r.mirror.pose.is_some())));
+    assert_ne!(
+        harness.state().robots[0].colour,
+        harness.state().robots[1].colour
+    );
+    // Both set exploring, each from its own button in the drive panel after selecting it.
+    for i in 0..2 {
+        harness
+            .state_mut()
+            .act(station::panels::Action::Activate(i));
+        harness.step();
+        harness.get_by_label("Autonomy: right wall").click();
+        harness.step();
+    }
+    let right = Mode::Autonomy(Strategy::WallFollowRight);
+    assert!(
+        run(&mut harness, Duration::from_secs(3), &|app| app
+            .robots
+            .iter()
+            .all(|r| r.mode() == Some(right))),
+        "both robots explore"
+    );
+    // Each has driven at some moment (one may be turning on the spot when the other drives).
+    let drove = [std::cell::Cell::new(false), std::cell::Cell::new(false)];
+    assert!(
+        run(&mut harness, Duration::from_secs(8), &|_| {
+            for (d, flag) in demos.iter().zip(&drove) {
+                if d.latest_step().is_some_and(|s| s.commanded.linear > 0.05) {
+                    flag.set(true);
+                }
+            }
+            drove.iter().all(std::cell::Cell::get)
+        }),
+        "both robots drive on their own"
+    );
+    harness.get_by_label("E-STOP (space)").click();
+    assert!(
+        run(&mut harness, Duration::from_secs(2), &|_| demos.iter().all(
+            |d| d
+                .latest_step()
+                .is_some_and(|s| s.hold == Some(Hold::EStop) && s.commanded.linear == 0.0)
+        )),
+        "the e-stop stops both"
+    );
+}

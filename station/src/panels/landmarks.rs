@@ -70,21 +70,24 @@ fn state_name(state: VictimState) -> &'static str {
     }
 }
 
-/// Draws the panel.
+/// Draws the panel; `editable` false (a review) shows the landmarks without the means to change
+/// them.
 pub fn show(
     ui: &mut egui::Ui,
     panel: &mut LandmarkPanel,
     robots: &[Robot],
     selected: Option<(usize, u64)>,
     tool: &mut MapTool,
+    editable: bool,
     actions: &mut Vec<Action>,
 ) {
     ui.heading("Victims and landmarks");
     let marking = *tool == MapTool::MarkVictim;
-    if ui
-        .selectable_label(marking, "Mark victim on map")
-        .on_hover_text("then click the map where the victim is")
-        .clicked()
+    if editable
+        && ui
+            .selectable_label(marking, "Mark victim on map")
+            .on_hover_text("then click the map where the victim is")
+            .clicked()
     {
         *tool = if marking {
             MapTool::Select
@@ -123,15 +126,19 @@ pub fn show(
     ui.separator();
     egui::ScrollArea::vertical()
         .id_salt("landmark details")
-        .show(ui, |ui| details(ui, panel, robots, selected, actions));
+        .show(ui, |ui| {
+            details(ui, panel, robots, selected, editable, actions)
+        });
 }
 
-/// The selected landmark: its state, note, edits and the keyframes that show it.
+/// The selected landmark: its state, note, edits (if `editable`) and the keyframes that show
+/// it.
 fn details(
     ui: &mut egui::Ui,
     panel: &mut LandmarkPanel,
     robots: &[Robot],
     selected: Option<(usize, u64)>,
+    editable: bool,
     actions: &mut Vec<Action>,
 ) {
     let Some((r, id)) = selected else {
@@ -160,6 +167,48 @@ fn details(
         l.author,
         l.created
     ));
+    if l.kind == LandmarkKind::Victim && !editable {
+        ui.label(format!("state: {}", state_name(l.victim_state)));
+    } else if l.kind == LandmarkKind::Victim {
+        ui.horizontal_wrapped(|ui| {
+            for state in [
+                VictimState::Unknown,
+                VictimState::Conscious,
+                VictimState::Unconscious,
+                VictimState::Deceased,
+            ] {
+                if ui
+                    .selectable_label(l.victim_state == state, state_name(state))
+                    .clicked()
+                {
+                    actions.push(edit(LandmarkChange::VictimState(state)));
+                }
+            }
+        });
+    }
+    if editable {
+        let draft = match &mut panel.draft {
+            Some((key, text)) if *key == (r, id) => text,
+            other => {
+                *other = Some(((r, id), l.note.clone()));
+                &mut other.as_mut().expect("just set").1
+            }
+        };
+        ui.add(egui::TextEdit::multiline(draft).hint_text("note"));
+        ui.horizontal(|ui| {
+            if ui
+                .add_enabled(*draft != l.note, egui::Button::new("Save note"))
+                .clicked()
+            {
+                actions.push(edit(LandmarkChange::Note(draft.clone())));
+            }
+            if ui.button("Delete").clicked() {
+                actions.push(edit(LandmarkChange::Remove));
+            }
+        });
+    } else if !l.note.is_empty() {
+        ui.label(format!("note: {}", l.note));
+    }
     let robot = &robots[r];
     let showing = keyframes_showing(robot.mirror.keyframes.values().map(|k| &**k), l);
     if !showing.is_empty() {
@@ -193,42 +242,6 @@ fn details(
             }
         }
     }
-    if l.kind == LandmarkKind::Victim {
-        ui.horizontal_wrapped(|ui| {
-            for state in [
-                VictimState::Unknown,
-                VictimState::Conscious,
-                VictimState::Unconscious,
-                VictimState::Deceased,
-            ] {
-                if ui
-                    .selectable_label(l.victim_state == state, state_name(state))
-                    .clicked()
-                {
-                    actions.push(edit(LandmarkChange::VictimState(state)));
-                }
-            }
-        });
-    }
-    let draft = match &mut panel.draft {
-        Some((key, text)) if *key == (r, id) => text,
-        other => {
-            *other = Some(((r, id), l.note.clone()));
-            &mut other.as_mut().expect("just set").1
-        }
-    };
-    ui.add(egui::TextEdit::multiline(draft).hint_text("note"));
-    ui.horizontal(|ui| {
-        if ui
-            .add_enabled(*draft != l.note, egui::Button::new("Save note"))
-            .clicked()
-        {
-            actions.push(edit(LandmarkChange::Note(draft.clone())));
-        }
-        if ui.button("Delete").clicked() {
-            actions.push(edit(LandmarkChange::Remove));
-        }
-    });
 }
 
 #[cfg(test)]
