@@ -88,6 +88,21 @@ impl Session {
         })
     }
 
+    /// Clicks the map `offset` points from its centre, as a mouse would.
+    fn click_map(&mut self, offset: egui::Vec2) {
+        let click = self.app().map.rect.center() + offset;
+        for pressed in [true, false] {
+            self.harness.event(egui::Event::PointerMoved(click));
+            self.harness.event(egui::Event::PointerButton {
+                pos: click,
+                button: egui::PointerButton::Primary,
+                pressed,
+                modifiers: Default::default(),
+            });
+            self.harness.step();
+        }
+    }
+
     fn truth(&self) -> (f64, f64) {
         let step = self.robot.latest_step().expect("the robot runs");
         (step.truth.x, step.truth.y)
@@ -176,16 +191,7 @@ fn a_victim_marked_on_the_map_becomes_the_agents_landmark_at_that_place() {
     s.run_for(Duration::from_millis(60));
     let expected_now = s.app().map.to_map(click);
     assert!((expected_now[0] - expected[0]).abs() < 0.1);
-    for pressed in [true, false] {
-        s.harness.event(egui::Event::PointerMoved(click));
-        s.harness.event(egui::Event::PointerButton {
-            pos: click,
-            button: egui::PointerButton::Primary,
-            pressed,
-            modifiers: Default::default(),
-        });
-        s.harness.step();
-    }
+    s.click_map(click - rect.center());
     assert!(
         s.run_until(Duration::from_secs(3), |s| !s.app().robots[0]
             .mirror
@@ -263,17 +269,7 @@ fn a_dropped_link_is_made_again_and_the_robot_driven_again() {
     // Map tiles and a landmark held before the loss.
     s.harness.get_by_label("Mark victim on map").click();
     s.run_for(Duration::from_millis(100));
-    let click = s.app().map.rect.center() + egui::vec2(80.0, 40.0);
-    for pressed in [true, false] {
-        s.harness.event(egui::Event::PointerMoved(click));
-        s.harness.event(egui::Event::PointerButton {
-            pos: click,
-            button: egui::PointerButton::Primary,
-            pressed,
-            modifiers: Default::default(),
-        });
-        s.harness.step();
-    }
+    s.click_map(egui::vec2(80.0, 40.0));
     assert!(s.run_until(Duration::from_secs(3), |s| {
         let m = &s.app().robots[0].mirror;
         !m.landmarks.is_empty() && !m.tiles.is_empty()
