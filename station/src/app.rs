@@ -261,7 +261,9 @@ impl StationApp {
                 }
                 None => robot.pump(|_| {}),
             }
-            robot.tiles.sync(&ctx, &robot.mirror.tiles);
+            robot
+                .tiles
+                .sync(&ctx, &robot.mirror.tiles, robot.mirror.map_revision);
         }
         self.active = self.active.min(self.robots.len().saturating_sub(1));
         let mut actions = Vec::new();

@@ -29,6 +29,9 @@ pub struct Mirror {
     pub tiles: HashMap<TileKey, (u64, Arc<[i8]>)>,
     /// The agent's latest word on its map.
     pub map_info: Option<MapInfo>,
+    /// Tiles taken in so far: changes whenever the map held does, so views redraw the map only
+    /// then (the same number always means the same map, a review's seeks included).
+    pub map_revision: u64,
     /// Tiles that failed their checks (corrupt, wrong hash), dropped.
     pub bad_tiles: u64,
     /// Landmarks by id.
@@ -113,11 +116,18 @@ impl Mirror {
                 match tile.unpack() {
                     Ok(cells) => {
                         self.tiles.insert(tile.key, (tile.hash, cells.into()));
+                        self.map_revision += 1;
                     }
                     Err(_) => self.bad_tiles += 1,
                 }
             }
-            AgentMessage::MapInfo(info) => self.map_info = Some(info),
+            AgentMessage::MapInfo(info) => {
+                // The map's geometry is part of what views draw (tiles come before it).
+                if self.map_info != Some(info) {
+                    self.map_revision += 1;
+                }
+                self.map_info = Some(info);
+            }
             // An older revision never replaces a newer one.
             AgentMessage::Landmark(l)
                 if self

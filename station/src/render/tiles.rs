@@ -40,11 +40,23 @@ pub struct TileTextures {
     textures: HashMap<TileKey, (u64, TextureHandle)>,
     /// Tile uploads so far (a tile uploaded again when it changed counts again).
     pub uploads: u64,
+    /// The map revision last synced: the tiles are looked at again only when it changes.
+    synced: Option<u64>,
 }
 
 impl TileTextures {
-    /// Uploads the tiles whose hash differs from the one uploaded, drops those gone.
-    pub fn sync(&mut self, ctx: &egui::Context, tiles: &HashMap<TileKey, (u64, Arc<[i8]>)>) {
+    /// Uploads the tiles whose hash differs from the one uploaded, drops those gone; nothing to
+    /// do while the map's `revision` ([`crate::state::Mirror::map_revision`]) stays the same.
+    pub fn sync(
+        &mut self,
+        ctx: &egui::Context,
+        tiles: &HashMap<TileKey, (u64, Arc<[i8]>)>,
+        revision: u64,
+    ) {
+        if self.synced == Some(revision) {
+            return;
+        }
+        self.synced = Some(revision);
         self.textures.retain(|k, _| tiles.contains_key(k));
         for (key, (hash, cells)) in tiles {
             match self.textures.get_mut(key) {
@@ -96,15 +108,16 @@ mod tests {
         for x in 0..3 {
             tiles.insert(TileKey { x, y: 0 }, (x as u64, cells.clone().into()));
         }
-        textures.sync(&ctx, &tiles);
+        textures.sync(&ctx, &tiles, 1);
         assert_eq!(textures.uploads, 3);
-        textures.sync(&ctx, &tiles);
+        // Looked at again (a new revision), nothing changed: nothing uploaded.
+        textures.sync(&ctx, &tiles, 2);
         assert_eq!(textures.uploads, 3);
         tiles.get_mut(&TileKey { x: 1, y: 0 }).unwrap().0 = 99;
-        textures.sync(&ctx, &tiles);
+        textures.sync(&ctx, &tiles, 3);
         assert_eq!(textures.uploads, 4);
         tiles.remove(&TileKey { x: 2, y: 0 });
-        textures.sync(&ctx, &tiles);
+        textures.sync(&ctx, &tiles, 4);
         assert_eq!(textures.iter().count(), 2);
     }
 }

@@ -39,7 +39,8 @@ pub struct SceneView {
     pub follow: bool,
     /// Each cloud's pose as last uploaded.
     poses: HashMap<u64, Pose3>,
-    map_hashes: Vec<u64>,
+    /// Each robot's map revision the map mesh was built from.
+    map_revisions: Vec<u64>,
     map_built: Option<Instant>,
     /// Keyframes that failed to decode: (robot, id) with why.
     pub bad_keyframes: Vec<(usize, u64, String)>,
@@ -50,6 +51,11 @@ pub struct SceneView {
 /// A cloud's id on the GPU: the robot's index above the keyframe's own id.
 fn cloud_key(robot: usize, keyframe: u64) -> u64 {
     ((robot as u64) << 48) | (keyframe & ((1 << 48) - 1))
+}
+
+/// The robot and keyframe of a cloud's id ([`cloud_key`]).
+fn cloud_owner(key: u64) -> (usize, u64) {
+    ((key >> 48) as usize, key & ((1 << 48) - 1))
 }
 
 fn rgba(c: Color32, alpha: u8) -> [u8; 4] {
@@ -66,7 +72,7 @@ impl SceneView {
             camera: OrbitCamera::default(),
             follow: true,
             poses: HashMap::new(),
-            map_hashes: Vec::new(),
+            map_revisions: Vec::new(),
             map_built: None,
             bad_keyframes: Vec::new(),
             preload: VecDeque::new(),
@@ -116,7 +122,7 @@ impl SceneView {
         // shown again, without decoding anything, when the mirror holds them once more.
         let ids: Vec<u64> = self.renderer.cloud_ids().collect();
         for key in ids {
-            let (r, id) = ((key >> 48) as usize, key & ((1 << 48) - 1));
+            let (r, id) = cloud_owner(key);
             let held = robots
                 .get(r)
                 .is_some_and(|robot| robot.mirror.keyframes.contains_key(&id));
@@ -149,8 +155,8 @@ impl SceneView {
                 self.renderer.set_cloud_visible(key, held);
             }
         }
-        let hashes: Vec<u64> = robots.iter().map(|r| r.mirror.map_hash()).collect();
-        if hashes != self.map_hashes
+        let revisions: Vec<u64> = robots.iter().map(|r| r.mirror.map_revision).collect();
+        if revisions != self.map_revisions
             && self
                 .map_built
                 .is_none_or(|t| t.elapsed() >= MAP_MESH_PERIOD)
@@ -162,7 +168,7 @@ impl SceneView {
                 }
             }
             self.renderer.set_mesh("map", MeshKind::Opaque, &mesh);
-            self.map_hashes = hashes;
+            self.map_revisions = revisions;
             self.map_built = Some(Instant::now());
         }
         let (mut solid, mut lines, mut glass): (Vec<MeshVertex>, Vec<MeshVertex>, Vec<MeshVertex>) =
