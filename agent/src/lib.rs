@@ -7,6 +7,7 @@ pub mod explore;
 pub mod geom;
 pub mod link;
 pub mod record;
+pub mod recon;
 pub mod rng;
 pub mod runtime;
 pub mod sense;

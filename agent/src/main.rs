@@ -180,6 +180,42 @@ enum Command {
         #[arg(long)]
         imu: Option<PathBuf>,
     },
+    /// Fuse RGB-D frames with their poses into a coloured cloud (PLY) and named planes (JSON):
+    /// ICP against overlapping frames and the floor, planar segmentation, labels with gravity.
+    /// The simulator's frames (`agent sim --out D`, then `--frames D/rgbd`) are placed by the
+    /// robot's pose and the arm's encoders and scored against ground truth.
+    Recon {
+        /// The folder of frames.
+        #[arg(long)]
+        frames: PathBuf,
+        /// Its layout.
+        #[arg(long, value_enum, default_value = "tum")]
+        format: agent::recon::frames::Layout,
+        /// Camera intrinsics fx,fy,cx,cy (px), where the folder does not give them.
+        #[arg(long, value_delimiter = ',', num_args = 1)]
+        intrinsics: Option<Vec<f64>>,
+        /// Depth units per metre (TUM: 5000, slambook: 1000), where the folder does not say.
+        #[arg(long)]
+        depth_scale: Option<f64>,
+        /// The coloured cloud (PLY); the planes go beside it as `<stem>_planes.ply`.
+        #[arg(long)]
+        ply: Option<PathBuf>,
+        /// The planes (JSON list: normal, offset, hull, area_m2, label, ...).
+        #[arg(long)]
+        planes: Option<PathBuf>,
+        /// The segmentation over each image (PNG; later frames as `<stem>-N.png`).
+        #[arg(long)]
+        png: Option<PathBuf>,
+        /// Voxel size of the exported cloud (m).
+        #[arg(long, default_value_t = 0.01)]
+        voxel: f64,
+        /// Use at most this many frames, evenly spread.
+        #[arg(long)]
+        max_frames: Option<usize>,
+        /// Place frames by their poses only, without ICP.
+        #[arg(long)]
+        no_icp: bool,
+    },
     /// Score a trajectory: against benchmark relations, or a simulator's true trajectory.
     Eval {
         /// The trajectory (`timestamp x y theta`).
@@ -343,6 +379,47 @@ fn main() -> ExitCode {
                         println!("replay           DIFFERS from the recording");
                         ExitCode::FAILURE
                     }
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Recon {
+            frames,
+            format,
+            intrinsics,
+            depth_scale,
+            ply,
+            planes,
+            png,
+            voxel,
+            max_frames,
+            no_icp,
+        } => {
+            if intrinsics.as_ref().is_some_and(|v| v.len() != 4) {
+                eprintln!("error: --intrinsics takes four numbers: fx,fy,cx,cy");
+                return ExitCode::FAILURE;
+            }
+            let options = agent::runtime::reconstruct::ReconOptions {
+                frames,
+                load: agent::recon::frames::LoadOptions {
+                    layout: format,
+                    intrinsics: intrinsics.map(|v| [v[0], v[1], v[2], v[3]]),
+                    depth_scale,
+                    max_frames,
+                },
+                ply,
+                planes,
+                png,
+                voxel,
+                no_icp,
+            };
+            match agent::runtime::reconstruct::run(&options) {
+                Ok(summary) => {
+                    print!("{summary}");
+                    ExitCode::SUCCESS
                 }
                 Err(e) => {
                     eprintln!("error: {e:#}");

@@ -9,6 +9,7 @@ pub mod live;
 pub mod mapping;
 pub mod offline_slam;
 pub mod perception;
+pub mod reconstruct;
 pub mod replay;
 pub mod serve;
 pub mod sim_recording;

@@ -1,0 +1,597 @@
+//! RGB-D frame sets on disk, with the camera pose each frame is placed by:
+//! - TUM RGB-D layout: `rgb.txt`, `depth.txt`, `groundtruth.txt` (poses interpolated to each
+//!   depth frame's time), 16-bit depth PNGs; a folder with just one colour and one depth PNG
+//!   is one frame at the origin.
+//! - The simulator's recordings add `robot.txt`, `arm.txt` and `arm.toml`: frames are then
+//!   placed as on the robot, by its pose and the arm's kinematics from the joint encoders, and
+//!   `groundtruth.txt` (the true camera) with `surface/` and `surfaces.txt` is ground truth.
+//! - slambook layout: `color_N.png`, `depth_N.pgm` (16-bit), `pose.txt` (`tx ty tz qx qy qz qw`
+//!   per frame, camera to world).
+
+use crate::geom::Pose3;
+use crate::sense::CameraIntrinsics;
+use crate::sense::sim::arm::ArmConfig;
+use anyhow::{Context, Result, anyhow, bail};
+use glam::{DQuat, DVec3};
+use std::fs;
+use std::path::{Path, PathBuf};
+
+/// How a frame folder is laid out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Layout {
+    /// TUM RGB-D benchmark (and the simulator's recordings).
+    Tum,
+    /// gaoxiang12/slambook `joinMap` frames.
+    Slambook,
+}
+
+/// What to read a frame set with.
+#[derive(Clone, Debug)]
+pub struct LoadOptions {
+    /// Layout.
+    pub layout: Layout,
+    /// fx, fy, cx, cy (px), where the folder does not say.
+    pub intrinsics: Option<[f64; 4]>,
+    /// Depth units per metre, where the folder does not say.
+    pub depth_scale: Option<f64>,
+    /// Read at most this many frames (evenly spread), if set.
+    pub max_frames: Option<usize>,
+}
+
+/// One RGB-D frame and where it is placed.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// File name of its depth image, to name it in messages.
+    pub name: String,
+    /// Time (s).
+    pub time: f64,
+    /// Intrinsics.
+    pub intrinsics: CameraIntrinsics,
+    /// Depth (m), row-major, 0 = none.
+    pub depth: Vec<f32>,
+    /// Colour, row-major.
+    pub rgb: Vec<[u8; 3]>,
+    /// Camera optical frame in the world, as placed (before any refinement).
+    pub camera: Pose3,
+    /// The robot's base in the world, where frames come from a robot.
+    pub robot: Option<Pose3>,
+    /// Ground truth, where the simulator recorded it.
+    pub truth: Option<FrameTruth>,
+}
+
+/// What the simulator knows of a frame.
+#[derive(Clone, Debug)]
+pub struct FrameTruth {
+    /// The true camera pose.
+    pub camera: Pose3,
+    /// Per pixel: the surface it shows (0 = nothing).
+    pub surfaces: Vec<u16>,
+}
+
+/// A surface of the simulated world: `n·p + d = 0`, and what it belongs to.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrueSurface {
+    /// Unit normal.
+    pub normal: DVec3,
+    /// Offset d.
+    pub d: f64,
+    /// Owner as written (`floor`, `wall:3`, `ramp:0`, ...).
+    pub owner: String,
+}
+
+/// A frame set.
+#[derive(Clone, Debug)]
+pub struct FrameSet {
+    /// Frames in time order.
+    pub frames: Vec<Frame>,
+    /// The world's up direction, where known (a robot's IMU); otherwise found from the floor.
+    pub up: Option<DVec3>,
+    /// True surfaces by id, where the simulator wrote them.
+    pub surfaces: Option<std::collections::HashMap<u16, TrueSurface>>,
+    /// How frames are placed, in words.
+    pub placement: String,
+}
+
+/// Reads the frame set in `dir`.
+pub fn load(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
+    if !dir.is_dir() {
+        bail!("{} is not a folder of RGB-D frames", dir.display());
+    }
+    let mut set = match options.layout {
+        Layout::Tum => load_tum(dir, options)?,
+        Layout::Slambook => load_slambook(dir, options)?,
+    };
+    if set.frames.is_empty() {
+        bail!("{}: no frames", dir.display());
+    }
+    if let Some(max) = options.max_frames
+        && max > 0
+        && set.frames.len() > max
+    {
+        let n = set.frames.len();
+        set.frames = (0..max)
+            .map(|i| set.frames[i * n / max].clone())
+            .collect();
+    }
+    Ok(set)
+}
+
+fn read_text(path: &Path) -> Result<String> {
+    fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
+}
+
+/// Lines that are not comments or blank, with their line numbers.
+fn data_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.trim()))
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
+}
+
+fn numbers(line: &str, count: usize, path: &Path, number: usize) -> Result<Vec<f64>> {
+    let values: Vec<f64> = line
+        .split_whitespace()
+        .take(count)
+        .map(|t| {
+            t.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| anyhow!("{}:{number}: '{t}' is not a number", path.display()))
+        })
+        .collect::<Result<_>>()?;
+    if values.len() < count {
+        bail!(
+            "{}:{number}: expected {count} numbers, found {}",
+            path.display(),
+            values.len()
+        );
+    }
+    Ok(values)
+}
+
+fn pose_from(values: &[f64], path: &Path, number: usize) -> Result<Pose3> {
+    let q = DQuat::from_xyzw(values[3], values[4], values[5], values[6]);
+    if (q.length() - 1.0).abs() > 0.01 {
+        bail!(
+            "{}:{number}: the rotation is not a unit quaternion (length {:.3})",
+            path.display(),
+            q.length()
+        );
+    }
+    Ok(Pose3 {
+        translation: DVec3::new(values[0], values[1], values[2]),
+        rotation: q.normalize(),
+    })
+}
+
+/// `timestamp value...` lines, sorted by time.
+fn timed<T>(
+    path: &Path,
+    mut parse: impl FnMut(&str, usize) -> Result<T>,
+) -> Result<Vec<(f64, T)>> {
+    let text = read_text(path)?;
+    let mut out = Vec::new();
+    for (number, line) in data_lines(&text) {
+        let (stamp, rest) = line.split_once(char::is_whitespace).unwrap_or((line, ""));
+        let time: f64 = stamp.parse().ok().filter(|t: &f64| t.is_finite()).ok_or_else(|| {
+            anyhow!("{}:{number}: '{stamp}' is not a timestamp", path.display())
+        })?;
+        out.push((time, parse(rest.trim(), number)?));
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(out)
+}
+
+/// The pose at `time`, interpolated between the two nearest (translation linearly, rotation
+/// by slerp); None outside the poses' span by more than `slack` seconds.
+fn pose_at(poses: &[(f64, Pose3)], time: f64, slack: f64) -> Option<Pose3> {
+    let after = poses.partition_point(|(t, _)| *t < time);
+    if after == 0 {
+        return poses
+            .first()
+            .filter(|(t, _)| t - time <= slack)
+            .map(|(_, p)| *p);
+    }
+    if after == poses.len() {
+        return poses
+            .last()
+            .filter(|(t, _)| time - t <= slack)
+            .map(|(_, p)| *p);
+    }
+    let (t0, a) = poses[after - 1];
+    let (t1, b) = poses[after];
+    let s = if t1 > t0 { (time - t0) / (t1 - t0) } else { 0.0 };
+    Some(Pose3 {
+        translation: a.translation.lerp(b.translation, s),
+        rotation: a.rotation.slerp(b.rotation, s).normalize(),
+    })
+}
+
+/// The entry nearest in time to `time`, if within `slack` seconds.
+fn nearest<'a, T>(list: &'a [(f64, T)], time: f64, slack: f64) -> Option<&'a T> {
+    let i = list.partition_point(|(t, _)| *t < time);
+    [i.checked_sub(1), Some(i)]
+        .into_iter()
+        .flatten()
+        .filter_map(|j| list.get(j))
+        .filter(|(t, _)| (t - time).abs() <= slack)
+        .min_by(|a, b| (a.0 - time).abs().total_cmp(&(b.0 - time).abs()))
+        .map(|(_, v)| v)
+}
+
+fn read_rgb(path: &Path) -> Result<(u32, u32, Vec<[u8; 3]>)> {
+    let image = image::open(path)
+        .with_context(|| format!("cannot read the colour image {}", path.display()))?
+        .to_rgb8();
+    let (w, h) = image.dimensions();
+    Ok((w, h, image.pixels().map(|p| p.0).collect()))
+}
+
+/// A 16-bit depth image in metres.
+fn read_depth(path: &Path, scale: f64) -> Result<(u32, u32, Vec<f32>)> {
+    let image = image::open(path)
+        .with_context(|| format!("cannot read the depth image {}", path.display()))?;
+    let image = match image {
+        image::DynamicImage::ImageLuma16(i) => i,
+        other => bail!(
+            "{}: a depth image must be 16-bit grey, this one is {:?}",
+            path.display(),
+            other.color()
+        ),
+    };
+    let (w, h) = image.dimensions();
+    let depth = image
+        .pixels()
+        .map(|p| {
+            if p.0[0] == 0 {
+                0.0
+            } else {
+                (f64::from(p.0[0]) / scale) as f32
+            }
+        })
+        .collect();
+    Ok((w, h, depth))
+}
+
+fn intrinsics_for(options: &LoadOptions, w: u32, h: u32, source: &str) -> Result<CameraIntrinsics> {
+    match options.intrinsics {
+        Some([fx, fy, cx, cy]) => {
+            if !(fx > 0.0 && fy > 0.0) {
+                bail!("--intrinsics: the focal lengths must be positive");
+            }
+            Ok(CameraIntrinsics {
+                width: w,
+                height: h,
+                fx,
+                fy,
+                cx,
+                cy,
+            })
+        }
+        None => {
+            eprintln!(
+                "{source}: no intrinsics given (--intrinsics fx,fy,cx,cy): using the Kinect's nominal ones"
+            );
+            Ok(CameraIntrinsics::kinect(w, h))
+        }
+    }
+}
+
+/// `fx fy cx cy width height depth_scale` as the simulator writes it.
+fn read_intrinsics_file(path: &Path) -> Result<(CameraIntrinsics, f64)> {
+    let text = read_text(path)?;
+    let (number, line) = data_lines(&text)
+        .next()
+        .ok_or_else(|| anyhow!("{}: no intrinsics line", path.display()))?;
+    let v = numbers(line, 7, path, number)?;
+    Ok((
+        CameraIntrinsics {
+            fx: v[0],
+            fy: v[1],
+            cx: v[2],
+            cy: v[3],
+            width: v[4] as u32,
+            height: v[5] as u32,
+        },
+        v[6],
+    ))
+}
+
+fn check_size(frame: &Frame, k: &CameraIntrinsics) -> Result<()> {
+    if frame.depth.len() != k.pixel_count() || frame.rgb.len() != k.pixel_count() {
+        bail!(
+            "{}: colour and depth images differ in size, or differ from {}×{}",
+            frame.name,
+            k.width,
+            k.height
+        );
+    }
+    Ok(())
+}
+
+fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
+    let rgb_index = dir.join("rgb.txt");
+    if !rgb_index.exists() {
+        return load_single_pair(dir, options);
+    }
+    let listed = |path: &Path| timed(path, |rest, _| Ok(PathBuf::from(rest)));
+    let colours = listed(&rgb_index)?;
+    let depths = listed(&dir.join("depth.txt"))?;
+    let pose_lines = |path: &Path| {
+        timed(path, |rest, number| {
+            let v = numbers(rest, 7, path, number)?;
+            pose_from(&v, path, number)
+        })
+    };
+    let groundtruth = dir.join("groundtruth.txt");
+    let cameras = if groundtruth.exists() {
+        pose_lines(&groundtruth)?
+    } else {
+        Vec::new()
+    };
+    let file_intrinsics = dir.join("intrinsics.txt");
+    let (given, file_scale) = if file_intrinsics.exists() {
+        let (k, s) = read_intrinsics_file(&file_intrinsics)?;
+        (Some(k), Some(s))
+    } else {
+        (None, None)
+    };
+    let scale = options
+        .depth_scale
+        .or(file_scale)
+        .unwrap_or(crate::sense::tum::DEPTH_SCALE);
+    // The simulator's robot layout: frames placed by the robot and the arm, as on the robot.
+    let robot_file = dir.join("robot.txt");
+    let arm_file = dir.join("arm.txt");
+    let arm_config = dir.join("arm.toml");
+    let robot_layout = robot_file.exists() && arm_file.exists() && arm_config.exists();
+    let (robots, arms, arm) = if robot_layout {
+        let arm: ArmConfig = toml::from_str(&read_text(&arm_config)?)
+            .with_context(|| format!("{} is not an arm description", arm_config.display()))?;
+        let arms = timed(&arm_file, |rest, number| {
+            let v = numbers(rest, 4, &arm_file, number)?;
+            Ok([v[0], v[1], v[2], v[3]])
+        })?;
+        (pose_lines(&robot_file)?, arms, Some(arm))
+    } else {
+        (Vec::new(), Vec::new(), None)
+    };
+    let surface_index = dir.join("surface.txt");
+    let surface_list = if robot_layout && surface_index.exists() {
+        listed(&surface_index)?
+    } else {
+        Vec::new()
+    };
+    let surfaces = if robot_layout && dir.join("surfaces.txt").exists() {
+        Some(read_surfaces(&dir.join("surfaces.txt"))?)
+    } else {
+        None
+    };
+    let mut frames = Vec::new();
+    for (time, depth_file) in &depths {
+        let Some(colour_file) = nearest(&colours, *time, 0.02) else {
+            continue;
+        };
+        let name = depth_file.display().to_string();
+        let (w, h, depth) = read_depth(&dir.join(depth_file), scale)?;
+        let (_, _, rgb) = read_rgb(&dir.join(colour_file))?;
+        let k = match given {
+            Some(k) => k,
+            None => intrinsics_for(options, w, h, &dir.display().to_string())?,
+        };
+        let true_camera = pose_at(&cameras, *time, 0.05);
+        let (camera, robot, truth) = match &arm {
+            Some(arm) => {
+                let robot = *nearest(&robots, *time, 1e-3)
+                    .ok_or_else(|| anyhow!("{name}: no robot pose in robot.txt at {time}"))?;
+                let joints = *nearest(&arms, *time, 1e-3)
+                    .ok_or_else(|| anyhow!("{name}: no arm reading in arm.txt at {time}"))?;
+                let camera = robot.compose(&arm.camera_in_base(joints));
+                let truth = match (true_camera, nearest(&surface_list, *time, 1e-3)) {
+                    (Some(c), Some(file)) => Some(FrameTruth {
+                        camera: c,
+                        surfaces: read_surface_ids(&dir.join(file))?,
+                    }),
+                    _ => None,
+                };
+                (camera, Some(robot), truth)
+            }
+            None => match true_camera {
+                Some(c) => (c, None, None),
+                None if cameras.is_empty() => (Pose3::IDENTITY, None, None),
+                None => continue,
+            },
+        };
+        let frame = Frame {
+            name,
+            time: *time,
+            intrinsics: k,
+            depth,
+            rgb,
+            camera,
+            robot,
+            truth,
+        };
+        check_size(&frame, &k)?;
+        frames.push(frame);
+    }
+    let placement = if robot_layout {
+        "robot pose (robot.txt) ∘ arm kinematics from the joint encoders (arm.txt, arm.toml)"
+    } else if cameras.is_empty() {
+        "no poses: every frame at the origin"
+    } else {
+        "camera poses of groundtruth.txt, interpolated to each depth frame"
+    };
+    Ok(FrameSet {
+        frames,
+        up: robot_layout.then_some(DVec3::Z),
+        surfaces,
+        placement: placement.to_string(),
+    })
+}
+
+/// A folder with one colour and one depth PNG (depth's name says "depth"): one frame.
+fn load_single_pair(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
+    let mut pngs: Vec<PathBuf> = fs::read_dir(dir)
+        .with_context(|| format!("cannot list {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
+        .collect();
+    pngs.sort();
+    let is_depth = |p: &PathBuf| {
+        p.file_name()
+            .is_some_and(|n| n.to_string_lossy().to_lowercase().contains("depth"))
+    };
+    let depths: Vec<&PathBuf> = pngs.iter().filter(|p| is_depth(p)).collect();
+    let colours: Vec<&PathBuf> = pngs.iter().filter(|p| !is_depth(p)).collect();
+    if depths.len() != 1 || colours.len() != 1 {
+        bail!(
+            "{}: not a TUM folder (no rgb.txt), and not one colour PNG with one depth PNG \
+             (found {} depth and {} other PNGs)",
+            dir.display(),
+            depths.len(),
+            colours.len()
+        );
+    }
+    let scale = options
+        .depth_scale
+        .unwrap_or(crate::sense::tum::DEPTH_SCALE);
+    let (w, h, depth) = read_depth(depths[0], scale)?;
+    let (_, _, rgb) = read_rgb(colours[0])?;
+    let k = intrinsics_for(options, w, h, &dir.display().to_string())?;
+    let frame = Frame {
+        name: depths[0].display().to_string(),
+        time: 0.0,
+        intrinsics: k,
+        depth,
+        rgb,
+        camera: Pose3::IDENTITY,
+        robot: None,
+        truth: None,
+    };
+    check_size(&frame, &k)?;
+    Ok(FrameSet {
+        frames: vec![frame],
+        up: None,
+        surfaces: None,
+        placement: "one frame, at the origin".to_string(),
+    })
+}
+
+fn load_slambook(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
+    let pose_file = dir.join("pose.txt");
+    let text = read_text(&pose_file)?;
+    let scale = options.depth_scale.unwrap_or(1000.0);
+    let mut frames = Vec::new();
+    for (index, (number, line)) in data_lines(&text).enumerate() {
+        let v = numbers(line, 7, &pose_file, number)?;
+        let camera = pose_from(&v, &pose_file, number)?;
+        let n = index + 1;
+        let depth_path = dir.join(format!("depth_{n}.pgm"));
+        let (w, h, depth) = read_depth(&depth_path, scale)?;
+        let (_, _, rgb) = read_rgb(&dir.join(format!("color_{n}.png")))?;
+        let k = intrinsics_for(options, w, h, &dir.display().to_string())?;
+        let frame = Frame {
+            name: depth_path.display().to_string(),
+            time: index as f64,
+            intrinsics: k,
+            depth,
+            rgb,
+            camera,
+            robot: None,
+            truth: None,
+        };
+        check_size(&frame, &k)?;
+        frames.push(frame);
+    }
+    Ok(FrameSet {
+        frames,
+        up: None,
+        surfaces: None,
+        placement: "camera poses of pose.txt".to_string(),
+    })
+}
+
+fn read_surface_ids(path: &Path) -> Result<Vec<u16>> {
+    let image = image::open(path)
+        .with_context(|| format!("cannot read the surface image {}", path.display()))?;
+    match image {
+        image::DynamicImage::ImageLuma16(i) => Ok(i.into_raw()),
+        _ => bail!("{}: surface ids must be a 16-bit grey PNG", path.display()),
+    }
+}
+
+fn read_surfaces(path: &Path) -> Result<std::collections::HashMap<u16, TrueSurface>> {
+    let text = read_text(path)?;
+    let mut out = std::collections::HashMap::new();
+    for (number, line) in data_lines(&text) {
+        let mut parts = line.split_whitespace();
+        let id: u16 = parts
+            .next()
+            .and_then(|t| t.parse().ok())
+            .ok_or_else(|| anyhow!("{}:{number}: no surface id", path.display()))?;
+        let owner = parts
+            .next()
+            .ok_or_else(|| anyhow!("{}:{number}: no owner", path.display()))?
+            .to_string();
+        let rest: Vec<&str> = parts.collect();
+        let v = numbers(&rest.join(" "), 4, path, number)?;
+        out.insert(
+            id,
+            TrueSurface {
+                normal: DVec3::new(v[0], v[1], v[2]),
+                d: v[3],
+                owner,
+            },
+        );
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn poses_are_interpolated_to_the_frame_and_not_made_up_beyond_the_poses() {
+        let a = Pose3::from_xyz_rpy(0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let b = Pose3::from_xyz_rpy(2.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+        let poses = vec![(10.0, a), (12.0, b)];
+        let mid = pose_at(&poses, 11.0, 0.05).unwrap();
+        assert!((mid.translation.x - 1.0).abs() < 1e-12);
+        assert!((mid.roll_pitch_yaw().2 - 0.5).abs() < 1e-9);
+        assert!(pose_at(&poses, 12.5, 0.05).is_none());
+        assert!(pose_at(&poses, 12.01, 0.05).is_some());
+    }
+
+    #[test]
+    fn a_malformed_pose_line_is_named_with_its_file_and_line() {
+        let dir = tempfile::tempdir().unwrap();
+        fs::write(dir.path().join("pose.txt"), "0 0 0 0 0 0 1\n1 2 x 0 0 0 1\n").unwrap();
+        let err = load(
+            dir.path(),
+            &LoadOptions {
+                layout: Layout::Slambook,
+                intrinsics: None,
+                depth_scale: None,
+                max_frames: None,
+            },
+        )
+        .unwrap_err();
+        // The first frame's images are missing: that is named first.
+        assert!(format!("{err:#}").contains("depth_1.pgm"), "{err:#}");
+        fs::write(dir.path().join("pose.txt"), "1 2 x 0 0 0 1\n").unwrap();
+        let err = load(
+            dir.path(),
+            &LoadOptions {
+                layout: Layout::Slambook,
+                intrinsics: None,
+                depth_scale: None,
+                max_frames: None,
+            },
+        )
+        .unwrap_err();
+        let text = format!("{err:#}");
+        assert!(text.contains("pose.txt:1") && text.contains("'x'"), "{text}");
+    }
+}

@@ -1,0 +1,352 @@
+//! The reconstruction: keyframes in the world, each refined by ICP against the keyframes before
+//! it that overlap it, the floor and the laser map; their planes merged across keyframes in the
+//! world frame and named with gravity.
+
+use super::classify::{ClassifyConfig, Classified, PlaneLabel, Staircase, classify, find_floor};
+use super::cloud::{OrganisedCloud, VoxelCloud, normals};
+use super::hull::{plane_hull, polygon_area_3d};
+use super::icp::{Alignment, IcpConfig, KeyframeSurface, MapWalls, Surfaces, align};
+use super::segment::{Segment, SegmentConfig, Segmentation, segment};
+use crate::geom::Pose3;
+use crate::sense::CameraIntrinsics;
+use crate::slam::grid::OccupancyGrid;
+use glam::{DVec3, Vec3};
+
+/// Reconstruction parameters.
+#[derive(Clone, Debug, Default)]
+pub struct ReconConfig {
+    /// Plane segmentation.
+    pub segment: SegmentConfig,
+    /// ICP.
+    pub icp: IcpConfig,
+    /// Naming planes.
+    pub classify: ClassifyConfig,
+}
+
+/// Earlier keyframes a new one is aligned against, at most.
+const REFERENCES: usize = 3;
+/// A keyframe overlaps another if their cameras are this near (m) ...
+const OVERLAP_DISTANCE: f64 = 3.0;
+/// ... and look within this angle of each other (rad).
+const OVERLAP_ANGLE: f64 = 1.2;
+
+/// One keyframe of the reconstruction.
+pub struct ReconKeyframe {
+    /// Its id.
+    pub id: u64,
+    /// Intrinsics.
+    pub intrinsics: CameraIntrinsics,
+    /// Cloud in its camera frame.
+    pub cloud: OrganisedCloud,
+    /// Normals in its camera frame.
+    pub normals: Vec<Vec3>,
+    /// Colour per pixel.
+    pub rgb: Vec<[u8; 3]>,
+    /// Where the robot and arm placed it.
+    pub placed: Pose3,
+    /// Where ICP put it.
+    pub camera: Pose3,
+    /// Its planes (camera frame).
+    pub segmentation: Segmentation,
+    /// What ICP did.
+    pub alignment: Option<Alignment>,
+}
+
+impl ReconKeyframe {
+    /// Its planes in the world.
+    pub fn world_planes(&self) -> Vec<Segment> {
+        self.segmentation
+            .planes
+            .iter()
+            .map(|p| p.transformed(&self.camera))
+            .collect()
+    }
+}
+
+/// A plane of the world, merged from the keyframes that saw it.
+#[derive(Clone, Debug)]
+pub struct WorldPlane {
+    /// The merged plane.
+    pub plane: Segment,
+    /// Keyframes that saw it.
+    pub keyframes: Vec<u64>,
+    /// Its label and measurements.
+    pub class: Classified,
+}
+
+/// The keyframes so far.
+#[derive(Default)]
+pub struct Reconstruction {
+    config: ReconConfig,
+    keyframes: Vec<ReconKeyframe>,
+    /// Gravity's up and the floor's height along it, once known.
+    floor: Option<(DVec3, f64)>,
+}
+
+impl Reconstruction {
+    /// An empty reconstruction; `floor` is up and the floor's height where known (a robot on its
+    /// map's ground: +z and 0), otherwise found from the first keyframes.
+    pub fn new(config: ReconConfig, floor: Option<(DVec3, f64)>) -> Self {
+        Self {
+            config,
+            keyframes: Vec::new(),
+            floor,
+        }
+    }
+
+    /// The keyframes.
+    pub fn keyframes(&self) -> &[ReconKeyframe] {
+        &self.keyframes
+    }
+
+    /// Up and the floor's height, if known.
+    pub fn floor(&self) -> Option<(DVec3, f64)> {
+        self.floor
+    }
+
+    /// Sets up and the floor (found from data by [`estimate_floor`]).
+    pub fn set_floor(&mut self, floor: (DVec3, f64)) {
+        self.floor = Some(floor);
+    }
+
+    /// Segments a frame without adding it (to find the floor from data first).
+    pub fn segment_frame(
+        &self,
+        depth: &[f32],
+        rgb: &[[u8; 3]],
+        k: &CameraIntrinsics,
+    ) -> (OrganisedCloud, Segmentation) {
+        let cloud = OrganisedCloud::from_depth(depth, k);
+        let s = segment(&cloud, rgb, k, &self.config.segment);
+        (cloud, s)
+    }
+
+    /// Adds a keyframe placed at `placed` (camera optical frame in the world): segments it and
+    /// aligns it with ICP (when `refine`) against earlier keyframes, the floor and `map`.
+    pub fn add(
+        &mut self,
+        id: u64,
+        depth: &[f32],
+        rgb: &[[u8; 3]],
+        k: &CameraIntrinsics,
+        placed: Pose3,
+        map: Option<&OccupancyGrid>,
+        refine: bool,
+    ) -> &ReconKeyframe {
+        let (cloud, segmentation) = self.segment_frame(depth, rgb, k);
+        let normals = normals(&cloud, 2);
+        let alignment = refine.then(|| {
+            let references = self.references(&placed);
+            let surfaces = Surfaces {
+                keyframes: references
+                    .iter()
+                    .map(|&i| {
+                        let r = &self.keyframes[i];
+                        KeyframeSurface {
+                            cloud: &r.cloud,
+                            normals: &r.normals,
+                            intrinsics: &r.intrinsics,
+                            camera: r.camera,
+                        }
+                    })
+                    .collect(),
+                floor: self.floor,
+                walls: map.map(|map| MapWalls {
+                    map,
+                    occupied: 1.0,
+                    heights: (0.1, 2.0),
+                }),
+            };
+            align(&cloud, &normals, placed, &surfaces, &self.config.icp)
+        });
+        let camera = alignment.as_ref().map_or(placed, |a| a.camera);
+        self.keyframes.push(ReconKeyframe {
+            id,
+            intrinsics: *k,
+            cloud,
+            normals,
+            rgb: rgb.to_vec(),
+            placed,
+            camera,
+            segmentation,
+            alignment,
+        });
+        self.keyframes.last().expect("just pushed")
+    }
+
+    /// Earlier keyframes that overlap a camera at `camera`, nearest first.
+    fn references(&self, camera: &Pose3) -> Vec<usize> {
+        let axis = camera.transform_vector(DVec3::Z);
+        let mut near: Vec<(f64, usize)> = self
+            .keyframes
+            .iter()
+            .enumerate()
+            .filter_map(|(i, k)| {
+                let d = k.camera.translation.distance(camera.translation);
+                let angle = k.camera.transform_vector(DVec3::Z).angle_between(axis);
+                (d < OVERLAP_DISTANCE && angle < OVERLAP_ANGLE).then_some((d + angle, i))
+            })
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
+        near.into_iter().take(REFERENCES).map(|(_, i)| i).collect()
+    }
+
+    /// Every keyframe's planes merged in the world and named.
+    pub fn world_planes(&self) -> (Vec<WorldPlane>, Vec<Staircase>) {
+        let mut merged: Vec<(Segment, Vec<u64>)> = Vec::new();
+        for k in &self.keyframes {
+            for p in k.world_planes() {
+                match merged.iter_mut().find(|(m, _)| same_plane(m, &p)) {
+                    Some((m, ids)) => {
+                        *m = merge(m, &p);
+                        if !ids.contains(&k.id) {
+                            ids.push(k.id);
+                        }
+                    }
+                    None => merged.push((p, vec![k.id])),
+                }
+            }
+        }
+        merged.sort_by(|a, b| b.0.area.total_cmp(&a.0.area));
+        let planes: Vec<Segment> = merged.iter().map(|(p, _)| p.clone()).collect();
+        let (up, floor) = self.floor.unwrap_or_else(|| {
+            estimate_floor(&planes, &self.camera_ups(), &self.config.classify)
+                .unwrap_or((DVec3::Z, 0.0))
+        });
+        let (classes, stairs) = classify(&planes, up, floor, &self.config.classify);
+        let planes = merged
+            .into_iter()
+            .zip(classes)
+            .map(|((plane, keyframes), class)| WorldPlane {
+                plane,
+                keyframes,
+                class,
+            })
+            .collect();
+        (planes, stairs)
+    }
+
+    /// Each keyframe's camera "up" (−y of the optical frame) and position, in the world.
+    pub fn camera_ups(&self) -> Vec<(DVec3, DVec3)> {
+        self.keyframes
+            .iter()
+            .map(|k| (k.camera.transform_vector(DVec3::NEG_Y), k.camera.translation))
+            .collect()
+    }
+
+    /// The coloured cloud of every keyframe as refined, one point per `voxel` metres.
+    pub fn cloud(&self, voxel: f64) -> VoxelCloud {
+        let mut cloud = VoxelCloud::new(voxel);
+        for k in &self.keyframes {
+            cloud.add_cloud(&k.cloud, &k.rgb, &k.camera);
+        }
+        cloud
+    }
+
+    /// Labels of one keyframe's planes (world frame), with the world's floor.
+    pub fn keyframe_labels(&self, index: usize) -> Vec<PlaneLabel> {
+        let planes = self.keyframes[index].world_planes();
+        let (up, floor) = self.floor.unwrap_or((DVec3::Z, 0.0));
+        classify(&planes, up, floor, &self.config.classify)
+            .0
+            .into_iter()
+            .map(|c| c.label)
+            .collect()
+    }
+}
+
+/// Whether two world planes are one: parallel within 10°, within the noise of each other along
+/// the normal, and touching.
+fn same_plane(a: &Segment, b: &Segment) -> bool {
+    if a.normal.dot(b.normal) < 10f64.to_radians().cos() {
+        return false;
+    }
+    let gap = 0.03 + 2.0 * (a.rms + b.rms);
+    if (a.normal.dot(b.centroid) - a.offset).abs() > gap
+        || (b.normal.dot(a.centroid) - b.offset).abs() > gap
+    {
+        return false;
+    }
+    // Touching: a hull corner of one within reach of the other's hull.
+    let reach = 0.15;
+    let near = |x: &Segment, y: &Segment| {
+        x.hull
+            .iter()
+            .any(|p| y.hull.iter().any(|q| p.distance(*q) < reach) || inside(y, *p, reach))
+    };
+    near(a, b) || near(b, a)
+}
+
+/// Whether `p` lies within the convex hull of `plane`, grown by `margin` (m).
+fn inside(plane: &Segment, p: DVec3, margin: f64) -> bool {
+    let n = plane.hull.len();
+    if n < 3 {
+        return false;
+    }
+    (0..n).all(|i| {
+        let a = plane.hull[i];
+        let b = plane.hull[(i + 1) % n];
+        // The hull runs anticlockwise about its normal: inside is to the left of each edge.
+        let edge = b - a;
+        let left = plane.normal.cross(edge).normalize_or_zero();
+        (p - a).dot(left) >= -margin
+    })
+}
+
+fn merge(a: &Segment, b: &Segment) -> Segment {
+    let (wa, wb) = (a.pixels as f64, b.pixels as f64);
+    let normal = (a.normal * wa + b.normal * wb).normalize();
+    let centroid = (a.centroid * wa + b.centroid * wb) / (wa + wb);
+    let corners: Vec<DVec3> = a.hull.iter().chain(&b.hull).copied().collect();
+    let hull = plane_hull(&corners, centroid, normal);
+    let area = (a.area + b.area).min(polygon_area_3d(&hull)).max(a.area.max(b.area));
+    let colour = std::array::from_fn(|i| {
+        ((f64::from(a.colour[i]) * wa + f64::from(b.colour[i]) * wb) / (wa + wb)) as u8
+    });
+    Segment {
+        normal,
+        offset: normal.dot(centroid),
+        centroid,
+        pixels: a.pixels + b.pixels,
+        rms: (a.rms * wa + b.rms * wb) / (wa + wb),
+        hull,
+        area,
+        colour,
+    }
+}
+
+/// Up and the floor's height from planes alone, for frames without an IMU: the cameras are held
+/// about upright, so the floor is the largest plane facing within 35° of the cameras' mean up
+/// and below all of them; its normal is up.
+pub fn estimate_floor(
+    planes: &[Segment],
+    cameras: &[(DVec3, DVec3)],
+    config: &ClassifyConfig,
+) -> Option<(DVec3, f64)> {
+    let prior = cameras.iter().map(|(up, _)| *up).sum::<DVec3>().normalize_or_zero();
+    if prior == DVec3::ZERO {
+        return None;
+    }
+    let floor = planes
+        .iter()
+        .filter(|p| {
+            let up = if p.normal.dot(prior) < 0.0 {
+                -p.normal
+            } else {
+                p.normal
+            };
+            up.dot(prior) > 35f64.to_radians().cos()
+                && cameras
+                    .iter()
+                    .all(|(_, c)| c.dot(up) - p.centroid.dot(up) > 0.2)
+        })
+        .max_by(|a, b| a.area.total_cmp(&b.area))?;
+    let up = if floor.normal.dot(prior) < 0.0 {
+        -floor.normal
+    } else {
+        floor.normal
+    };
+    // The lowest large horizontal plane with that up is the floor (a table may be larger).
+    let height = find_floor(planes, up, config).unwrap_or(floor.centroid.dot(up));
+    Some((up, height))
+}

@@ -1,0 +1,481 @@
+//! Point-to-plane ICP (Chen & Medioni; linearised as in Low 2004, ALGORITHMS.md §6.2) of one
+//! keyframe against what is already known: earlier keyframes (projective association into
+//! their organised clouds), the floor plane (it fixes height, roll and pitch), and the walls of
+//! the 2D laser map (they fix x, y and yaw). Directions the correspondences do not constrain
+//! (one plane, a corridor) are found from the normal matrix's eigenvalues and left alone.
+
+use super::cloud::OrganisedCloud;
+use crate::geom::Pose3;
+use crate::sense::CameraIntrinsics;
+use crate::slam::grid::OccupancyGrid;
+use glam::{DQuat, DVec2, DVec3, Vec3};
+use nalgebra::{Matrix6, SymmetricEigen, Vector6};
+
+/// ICP parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IcpConfig {
+    /// Iterations at most.
+    pub max_iterations: usize,
+    /// Pairs farther apart than this are not pairs (m), at the first iteration.
+    pub distance_gate: f64,
+    /// ... shrinking to this by the last (m).
+    pub final_gate: f64,
+    /// Pairs whose normals differ more than this are not pairs (rad).
+    pub normal_gate: f64,
+    /// Every n-th pixel of the source, along rows and columns.
+    pub stride: usize,
+    /// Residuals beyond this weigh less (Huber, m).
+    pub huber: f64,
+    /// A direction whose eigenvalue is below this share of the largest is unconstrained.
+    pub degenerate_ratio: f64,
+    /// Stop when the update is below this (m, rad).
+    pub tolerance: f64,
+    /// Fewest pairs to move at all.
+    pub min_pairs: usize,
+}
+
+impl Default for IcpConfig {
+    fn default() -> Self {
+        Self {
+            max_iterations: 30,
+            distance_gate: 0.10,
+            final_gate: 0.04,
+            normal_gate: 20f64.to_radians(),
+            stride: 4,
+            huber: 0.02,
+            degenerate_ratio: 2e-3,
+            tolerance: 1e-5,
+            min_pairs: 100,
+        }
+    }
+}
+
+/// An earlier keyframe, as a surface to align to.
+pub struct KeyframeSurface<'a> {
+    /// Its cloud (its camera frame).
+    pub cloud: &'a OrganisedCloud,
+    /// Its normals (its camera frame).
+    pub normals: &'a [Vec3],
+    /// Its intrinsics.
+    pub intrinsics: &'a CameraIntrinsics,
+    /// Its camera in the world.
+    pub camera: Pose3,
+}
+
+/// The walls of the 2D laser map, for points on vertical surfaces at heights the laser sees.
+pub struct MapWalls<'a> {
+    /// The map.
+    pub map: &'a OccupancyGrid,
+    /// Log-odds above which a cell is a wall.
+    pub occupied: f32,
+    /// Heights (m) between which a vertical surface is taken to be what the laser saw.
+    pub heights: (f64, f64),
+}
+
+/// What the source keyframe is aligned against.
+#[derive(Default)]
+pub struct Surfaces<'a> {
+    /// Earlier keyframes.
+    pub keyframes: Vec<KeyframeSurface<'a>>,
+    /// The floor: up and its height along up.
+    pub floor: Option<(DVec3, f64)>,
+    /// The laser map's walls.
+    pub walls: Option<MapWalls<'a>>,
+}
+
+/// What an alignment did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Alignment {
+    /// The refined camera pose.
+    pub camera: Pose3,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Pairs at the last iteration.
+    pub pairs: usize,
+    /// Mean point-to-plane distance of the pairs at the first iteration (m).
+    pub residual_before: f64,
+    /// ... and at the last (m).
+    pub residual_after: f64,
+    /// Directions (of six) the pairs constrained.
+    pub constrained: usize,
+}
+
+struct Pair {
+    source: DVec3,
+    target: DVec3,
+    normal: DVec3,
+}
+
+fn rotation_from(omega: DVec3) -> DQuat {
+    let angle = omega.length();
+    if angle < 1e-15 {
+        DQuat::IDENTITY
+    } else {
+        DQuat::from_axis_angle(omega / angle, angle)
+    }
+}
+
+/// Aligns the keyframe `cloud` (its camera frame, normals `normals`), placed at `initial`,
+/// to `surfaces`.
+pub fn align(
+    cloud: &OrganisedCloud,
+    normals: &[Vec3],
+    initial: Pose3,
+    surfaces: &Surfaces,
+    config: &IcpConfig,
+) -> Alignment {
+    let stride = config.stride.max(1);
+    let samples: Vec<(DVec3, DVec3)> = (0..cloud.height)
+        .step_by(stride)
+        .flat_map(|v| (0..cloud.width).step_by(stride).map(move |u| v * cloud.width + u))
+        .filter(|&i| cloud.points[i].is_finite() && normals[i].is_finite())
+        .map(|i| (cloud.points[i].as_dvec3(), normals[i].as_dvec3()))
+        .collect();
+    let mut pose = initial;
+    let mut result = Alignment {
+        camera: initial,
+        iterations: 0,
+        pairs: 0,
+        residual_before: f64::NAN,
+        residual_after: f64::NAN,
+        constrained: 0,
+    };
+    let cos_normal = config.normal_gate.cos();
+    for iteration in 0..config.max_iterations {
+        let t = if config.max_iterations > 1 {
+            iteration as f64 / (config.max_iterations - 1) as f64
+        } else {
+            1.0
+        };
+        let gate = config.distance_gate + (config.final_gate - config.distance_gate) * t.min(1.0);
+        let pairs = associate(&samples, &pose, surfaces, gate, cos_normal);
+        let residual = mean_residual(&pairs);
+        if iteration == 0 {
+            result.residual_before = residual;
+        }
+        result.residual_after = residual;
+        result.pairs = pairs.len();
+        result.iterations = iteration + 1;
+        if pairs.len() < config.min_pairs {
+            break;
+        }
+        let Some((step, constrained)) = solve(&pairs, config) else {
+            break;
+        };
+        result.constrained = constrained;
+        // The step turns about the pairs' centroid, then shifts.
+        let centre = pairs.iter().map(|p| p.source).sum::<DVec3>() / pairs.len() as f64;
+        let rotation = rotation_from(DVec3::new(step[0], step[1], step[2]));
+        let shift = DVec3::new(step[3], step[4], step[5]);
+        let increment = Pose3 {
+            translation: centre + shift - rotation * centre,
+            rotation,
+        };
+        pose = increment.compose(&pose);
+        let size = DVec3::new(step[0], step[1], step[2])
+            .length()
+            .max(shift.length());
+        if size < config.tolerance {
+            break;
+        }
+    }
+    result.camera = pose;
+    result
+}
+
+fn mean_residual(pairs: &[Pair]) -> f64 {
+    if pairs.is_empty() {
+        return f64::NAN;
+    }
+    pairs
+        .iter()
+        .map(|p| (p.source - p.target).dot(p.normal).abs())
+        .sum::<f64>()
+        / pairs.len() as f64
+}
+
+/// Pairs of the samples (placed by `pose`) with the surfaces, in the world frame.
+fn associate(
+    samples: &[(DVec3, DVec3)],
+    pose: &Pose3,
+    surfaces: &Surfaces,
+    gate: f64,
+    cos_normal: f64,
+) -> Vec<Pair> {
+    let mut pairs = Vec::with_capacity(samples.len());
+    let to_keyframes: Vec<Pose3> = surfaces
+        .keyframes
+        .iter()
+        .map(|k| k.camera.inverse())
+        .collect();
+    for &(p, n) in samples {
+        let world = pose.transform_point(p);
+        let normal = pose.transform_vector(n);
+        // The nearest keyframe pair, if any.
+        let mut best: Option<Pair> = None;
+        let mut best_distance = gate;
+        for (k, to_k) in surfaces.keyframes.iter().zip(&to_keyframes) {
+            let q = to_k.transform_point(world);
+            if q.z <= 0.1 {
+                continue;
+            }
+            let ki = k.intrinsics;
+            let u = (q.x / q.z * ki.fx + ki.cx).round();
+            let v = (q.y / q.z * ki.fy + ki.cy).round();
+            if u < 0.0 || v < 0.0 || u >= f64::from(ki.width) || v >= f64::from(ki.height) {
+                continue;
+            }
+            let i = v as usize * k.cloud.width + u as usize;
+            let (target, target_normal) = (k.cloud.points[i], k.normals[i]);
+            if !target.is_finite() || !target_normal.is_finite() {
+                continue;
+            }
+            let target = k.camera.transform_point(target.as_dvec3());
+            let target_normal = k.camera.transform_vector(target_normal.as_dvec3());
+            let distance = world.distance(target);
+            if distance < best_distance && normal.dot(target_normal) >= cos_normal {
+                best_distance = distance;
+                best = Some(Pair {
+                    source: world,
+                    target,
+                    normal: target_normal,
+                });
+            }
+        }
+        if let Some(pair) = best {
+            pairs.push(pair);
+            continue;
+        }
+        if let Some((up, height)) = surfaces.floor {
+            let off = world.dot(up) - height;
+            if off.abs() < gate && normal.dot(up) >= cos_normal {
+                pairs.push(Pair {
+                    source: world,
+                    target: world - up * off,
+                    normal: up,
+                });
+                continue;
+            }
+        }
+        if let Some(walls) = &surfaces.walls
+            && let Some(pair) = wall_pair(walls, world, normal, gate, cos_normal)
+        {
+            pairs.push(pair);
+        }
+    }
+    pairs
+}
+
+/// A point on a vertical surface paired with the nearest wall cell of the laser map, the
+/// wall's normal taken as the point's own, level.
+fn wall_pair(
+    walls: &MapWalls,
+    world: DVec3,
+    normal: DVec3,
+    gate: f64,
+    cos_normal: f64,
+) -> Option<Pair> {
+    if !(walls.heights.0..=walls.heights.1).contains(&world.z) {
+        return None;
+    }
+    let level = DVec3::new(normal.x, normal.y, 0.0);
+    if level.length() < cos_normal {
+        return None;
+    }
+    let level = level.normalize();
+    let resolution = walls.map.resolution();
+    let reach = (gate / resolution).ceil() as i32;
+    let centre = walls.map.cell_of(world.truncate());
+    let mut best: Option<(f64, DVec2)> = None;
+    for dy in -reach..=reach {
+        for dx in -reach..=reach {
+            let c = (centre.0 + dx, centre.1 + dy);
+            if walls.map.log_odds(c) < walls.occupied {
+                continue;
+            }
+            let q = walls.map.center_of(c);
+            let d = q.distance(world.truncate());
+            if d < gate && best.is_none_or(|(b, _)| d < b) {
+                best = Some((d, q));
+            }
+        }
+    }
+    let (_, q) = best?;
+    Some(Pair {
+        source: world,
+        target: q.extend(world.z),
+        normal: level,
+    })
+}
+
+/// The least-squares step (ω, t) about the pairs' centroid, in the constrained directions
+/// only; and how many directions those are.
+fn solve(pairs: &[Pair], config: &IcpConfig) -> Option<(Vector6<f64>, usize)> {
+    let centre = pairs.iter().map(|p| p.source).sum::<DVec3>() / pairs.len() as f64;
+    let mut h = Matrix6::<f64>::zeros();
+    let mut g = Vector6::<f64>::zeros();
+    for p in pairs {
+        let s = p.source - centre;
+        let c = s.cross(p.normal);
+        let a = Vector6::new(c.x, c.y, c.z, p.normal.x, p.normal.y, p.normal.z);
+        let b = p.normal.dot(p.target - p.source);
+        let w = if b.abs() <= config.huber {
+            1.0
+        } else {
+            config.huber / b.abs()
+        };
+        h += a * a.transpose() * w;
+        g += a * (b * w);
+    }
+    let eigen = SymmetricEigen::new(h);
+    let largest = eigen.eigenvalues.iter().copied().fold(0.0, f64::max);
+    if largest <= 0.0 || !largest.is_finite() {
+        return None;
+    }
+    let mut step = Vector6::zeros();
+    let mut constrained = 0;
+    for k in 0..6 {
+        let value = eigen.eigenvalues[k];
+        if value > largest * config.degenerate_ratio {
+            let v = eigen.eigenvectors.column(k);
+            step += v * (v.dot(&g) / value);
+            constrained += 1;
+        }
+    }
+    Some((step, constrained))
+}
+
+/// The mean point-to-plane distance (m) between a keyframe placed at `pose` and a surface, over
+/// the pairs found within `gate` metres, and how many there were.
+pub fn overlap_residual(
+    cloud: &OrganisedCloud,
+    normals: &[Vec3],
+    pose: &Pose3,
+    surface: KeyframeSurface,
+    gate: f64,
+    stride: usize,
+) -> (f64, usize) {
+    let samples: Vec<(DVec3, DVec3)> = (0..cloud.height)
+        .step_by(stride.max(1))
+        .flat_map(|v| (0..cloud.width).step_by(stride.max(1)).map(move |u| v * cloud.width + u))
+        .filter(|&i| cloud.points[i].is_finite() && normals[i].is_finite())
+        .map(|i| (cloud.points[i].as_dvec3(), normals[i].as_dvec3()))
+        .collect();
+    let surfaces = Surfaces {
+        keyframes: vec![surface],
+        floor: None,
+        walls: None,
+    };
+    let pairs = associate(
+        &samples,
+        pose,
+        &surfaces,
+        gate,
+        IcpConfig::default().normal_gate.cos(),
+    );
+    (mean_residual(&pairs), pairs.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::cloud::normals as normals_of;
+    use super::*;
+
+    /// A corner of a room (floor and two walls) seen from a camera at `camera`.
+    fn corner_view(camera: &Pose3, k: &CameraIntrinsics) -> OrganisedCloud {
+        let planes = [
+            (DVec3::Z, 0.0),
+            (DVec3::NEG_X, -3.0),
+            (DVec3::NEG_Y, -2.0),
+            (DVec3::Y, -2.0),
+        ];
+        let mut depth = vec![0.0f32; k.pixel_count()];
+        for v in 0..k.height as usize {
+            for u in 0..k.width as usize {
+                let ray_cam = DVec3::new(
+                    (u as f64 - k.cx) / k.fx,
+                    (v as f64 - k.cy) / k.fy,
+                    1.0,
+                );
+                let origin = camera.translation;
+                let ray = camera.transform_vector(ray_cam);
+                let mut best = f64::INFINITY;
+                for (n, d) in planes {
+                    // n·p = d
+                    let denom = n.dot(ray);
+                    if denom.abs() > 1e-9 {
+                        let t = (d - n.dot(origin)) / denom;
+                        if t > 0.0 && t < best {
+                            best = t;
+                        }
+                    }
+                }
+                if best.is_finite() && best < 8.0 {
+                    depth[v * k.width as usize + u] = best as f32;
+                }
+            }
+        }
+        OrganisedCloud::from_depth(&depth, k)
+    }
+
+    fn looking_along_x(x: f64, y: f64, z: f64, yaw: f64, pitch: f64) -> Pose3 {
+        // Optical frame: z forward, x right, y down.
+        let base = Pose3::from_xyz_rpy(x, y, z, 0.0, pitch, yaw);
+        let optical = Pose3::from_parts(
+            DVec3::ZERO,
+            glam::DMat3::from_cols(DVec3::NEG_Y, DVec3::NEG_Z, DVec3::X),
+        );
+        base.compose(&optical)
+    }
+
+    #[test]
+    fn a_misplaced_view_of_a_corner_is_put_back_and_a_lone_floor_moves_only_what_it_fixes() {
+        let k = CameraIntrinsics::kinect(160, 120);
+        let first = looking_along_x(0.0, 0.0, 1.0, 0.5, 0.35);
+        let second = looking_along_x(0.3, 0.2, 1.0, 0.6, 0.35);
+        let a = corner_view(&first, &k);
+        let b = corner_view(&second, &k);
+        let (na, nb) = (normals_of(&a, 1), normals_of(&b, 1));
+        let error = Pose3::from_xyz_rpy(0.04, -0.03, 0.02, 0.01, -0.015, 0.02);
+        let initial = error.compose(&second);
+        let surfaces = Surfaces {
+            keyframes: vec![KeyframeSurface {
+                cloud: &a,
+                normals: &na,
+                intrinsics: &k,
+                camera: first,
+            }],
+            floor: None,
+            walls: None,
+        };
+        let config = IcpConfig {
+            stride: 2,
+            ..IcpConfig::default()
+        };
+        let result = align(&b, &nb, initial, &surfaces, &config);
+        let moved = result.camera.translation.distance(second.translation);
+        let turned = result.camera.rotation.angle_between(second.rotation);
+        assert!(moved < 0.003, "{moved} m off: {result:?}");
+        assert!(turned < 0.1f64.to_radians(), "{turned} rad off");
+        assert!(result.residual_after < result.residual_before / 5.0, "{result:?}");
+        assert_eq!(result.constrained, 6);
+
+        // The floor alone fixes height, roll and pitch, and leaves x, y and yaw as they were.
+        let floor_only = Surfaces {
+            keyframes: vec![],
+            floor: Some((DVec3::Z, 0.0)),
+            walls: None,
+        };
+        let result = align(&b, &nb, initial, &floor_only, &config);
+        assert_eq!(result.constrained, 3, "{result:?}");
+        let placed = result.camera.transform_point(DVec3::new(0.0, 0.0, 2.0));
+        let true_point = second.transform_point(DVec3::new(0.0, 0.0, 2.0));
+        let initial_point = initial.transform_point(DVec3::new(0.0, 0.0, 2.0));
+        assert!((placed.z - true_point.z).abs() < 0.003, "height fixed");
+        let level = |p: DVec3| p.truncate();
+        assert!(
+            level(placed).distance(level(initial_point)) < 0.03,
+            "x and y stay about where they were"
+        );
+    }
+}

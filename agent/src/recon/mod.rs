@@ -1,0 +1,14 @@
+//! Virtual reconstruction: RGB-D keyframes placed in the map by the robot's pose and the arm's
+//! kinematics, refined by ICP against earlier keyframes, the floor and the laser map, cut into
+//! planes, and the planes named (floor, wall, step, ramp, ...). ALGORITHMS.md §6–7.
+
+pub mod cloud;
+pub mod hull;
+pub mod segment;
+pub mod stats;
+pub mod classify;
+pub mod frames;
+pub mod icp;
+pub mod fuse;
+pub mod ply;
+pub mod truth;
