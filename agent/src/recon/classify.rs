@@ -162,7 +162,10 @@ pub fn classify(
                     (PlaneLabel::Horizontal, None, None)
                 }
             } else if t > config.vertical_tilt {
-                if vertical_extent >= config.wall_height || horizontal_extent >= config.wall_width
+                // A plane running out of the top of the view is taller than seen.
+                if vertical_extent >= config.wall_height
+                    || horizontal_extent >= config.wall_width
+                    || (p.reaches_top && high > config.max_step)
                 {
                     (PlaneLabel::Wall, None, None)
                 } else {
@@ -323,6 +326,7 @@ mod tests {
             ],
             area: size * size,
             colour: [0; 3],
+            reaches_top: false,
         }
     }
 
@@ -343,6 +347,7 @@ mod tests {
             ],
             area: width * (top - bottom),
             colour: [0; 3],
+            reaches_top: false,
         }
     }
 
@@ -367,7 +372,12 @@ mod tests {
         for k in 0..3 {
             let x = 5.0 + 0.28 * k as f64;
             planes.push(horizontal(x, 0.17 * (k + 1) as f64, 0.26));
-            planes.push(vertical(x - 0.14, 0.26, 0.17 * k as f64, 0.17 * (k + 1) as f64));
+            planes.push(vertical(
+                x - 0.14,
+                0.26,
+                0.17 * k as f64,
+                0.17 * (k + 1) as f64,
+            ));
         }
         let up = DVec3::Z;
         let config = ClassifyConfig::default();

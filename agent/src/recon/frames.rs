@@ -109,9 +109,7 @@ pub fn load(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         && set.frames.len() > max
     {
         let n = set.frames.len();
-        set.frames = (0..max)
-            .map(|i| set.frames[i * n / max].clone())
-            .collect();
+        set.frames = (0..max).map(|i| set.frames[i * n / max].clone()).collect();
     }
     Ok(set)
 }
@@ -165,17 +163,16 @@ fn pose_from(values: &[f64], path: &Path, number: usize) -> Result<Pose3> {
 }
 
 /// `timestamp value...` lines, sorted by time.
-fn timed<T>(
-    path: &Path,
-    mut parse: impl FnMut(&str, usize) -> Result<T>,
-) -> Result<Vec<(f64, T)>> {
+fn timed<T>(path: &Path, mut parse: impl FnMut(&str, usize) -> Result<T>) -> Result<Vec<(f64, T)>> {
     let text = read_text(path)?;
     let mut out = Vec::new();
     for (number, line) in data_lines(&text) {
         let (stamp, rest) = line.split_once(char::is_whitespace).unwrap_or((line, ""));
-        let time: f64 = stamp.parse().ok().filter(|t: &f64| t.is_finite()).ok_or_else(|| {
-            anyhow!("{}:{number}: '{stamp}' is not a timestamp", path.display())
-        })?;
+        let time: f64 = stamp
+            .parse()
+            .ok()
+            .filter(|t: &f64| t.is_finite())
+            .ok_or_else(|| anyhow!("{}:{number}: '{stamp}' is not a timestamp", path.display()))?;
         out.push((time, parse(rest.trim(), number)?));
     }
     out.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -200,7 +197,11 @@ fn pose_at(poses: &[(f64, Pose3)], time: f64, slack: f64) -> Option<Pose3> {
     }
     let (t0, a) = poses[after - 1];
     let (t1, b) = poses[after];
-    let s = if t1 > t0 { (time - t0) / (t1 - t0) } else { 0.0 };
+    let s = if t1 > t0 {
+        (time - t0) / (t1 - t0)
+    } else {
+        0.0
+    };
     Some(Pose3 {
         translation: a.translation.lerp(b.translation, s),
         rotation: a.rotation.slerp(b.rotation, s).normalize(),
@@ -208,7 +209,7 @@ fn pose_at(poses: &[(f64, Pose3)], time: f64, slack: f64) -> Option<Pose3> {
 }
 
 /// The entry nearest in time to `time`, if within `slack` seconds.
-fn nearest<'a, T>(list: &'a [(f64, T)], time: f64, slack: f64) -> Option<&'a T> {
+fn nearest<T>(list: &[(f64, T)], time: f64, slack: f64) -> Option<&T> {
     let i = list.partition_point(|(t, _)| *t < time);
     [i.checked_sub(1), Some(i)]
         .into_iter()
@@ -567,7 +568,11 @@ mod tests {
     #[test]
     fn a_malformed_pose_line_is_named_with_its_file_and_line() {
         let dir = tempfile::tempdir().unwrap();
-        fs::write(dir.path().join("pose.txt"), "0 0 0 0 0 0 1\n1 2 x 0 0 0 1\n").unwrap();
+        fs::write(
+            dir.path().join("pose.txt"),
+            "0 0 0 0 0 0 1\n1 2 x 0 0 0 1\n",
+        )
+        .unwrap();
         let err = load(
             dir.path(),
             &LoadOptions {
@@ -592,6 +597,9 @@ mod tests {
         )
         .unwrap_err();
         let text = format!("{err:#}");
-        assert!(text.contains("pose.txt:1") && text.contains("'x'"), "{text}");
+        assert!(
+            text.contains("pose.txt:1") && text.contains("'x'"),
+            "{text}"
+        );
     }
 }

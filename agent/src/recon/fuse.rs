@@ -2,7 +2,7 @@
 //! it that overlap it, the floor and the laser map; their planes merged across keyframes in the
 //! world frame and named with gravity.
 
-use super::classify::{ClassifyConfig, Classified, PlaneLabel, Staircase, classify, find_floor};
+use super::classify::{Classified, ClassifyConfig, PlaneLabel, Staircase, classify, find_floor};
 use super::cloud::{OrganisedCloud, VoxelCloud, normals};
 use super::hull::{plane_hull, polygon_area_3d};
 use super::icp::{Alignment, IcpConfig, KeyframeSurface, MapWalls, Surfaces, align};
@@ -21,6 +21,18 @@ pub struct ReconConfig {
     pub icp: IcpConfig,
     /// Naming planes.
     pub classify: ClassifyConfig,
+}
+
+/// One RGB-D frame to add, and where the robot and arm place it.
+pub struct FrameInput<'a> {
+    /// Depth (m), row-major, 0 = none.
+    pub depth: &'a [f32],
+    /// Colour, row-major.
+    pub rgb: &'a [[u8; 3]],
+    /// Intrinsics.
+    pub intrinsics: &'a CameraIntrinsics,
+    /// Camera optical frame in the world.
+    pub placed: Pose3,
 }
 
 /// Earlier keyframes a new one is aligned against, at most.
@@ -126,15 +138,21 @@ impl Reconstruction {
     pub fn add(
         &mut self,
         id: u64,
-        depth: &[f32],
-        rgb: &[[u8; 3]],
-        k: &CameraIntrinsics,
-        placed: Pose3,
+        frame: FrameInput,
         map: Option<&OccupancyGrid>,
         refine: bool,
     ) -> &ReconKeyframe {
+        let FrameInput {
+            depth,
+            rgb,
+            intrinsics: k,
+            placed,
+        } = frame;
         let (cloud, segmentation) = self.segment_frame(depth, rgb, k);
-        let normals = normals(&cloud, 2);
+        let normals = plane_normals(&cloud, &segmentation);
+        let on_floor = self
+            .floor
+            .map(|floor| floor_pixels(&segmentation, &placed, floor));
         let alignment = refine.then(|| {
             let references = self.references(&placed);
             let surfaces = Surfaces {
@@ -157,7 +175,14 @@ impl Reconstruction {
                     heights: (0.1, 2.0),
                 }),
             };
-            align(&cloud, &normals, placed, &surfaces, &self.config.icp)
+            align(
+                &cloud,
+                &normals,
+                on_floor.as_deref(),
+                placed,
+                &surfaces,
+                &self.config.icp,
+            )
         });
         let camera = alignment.as_ref().map_or(placed, |a| a.camera);
         self.keyframes.push(ReconKeyframe {
@@ -230,7 +255,12 @@ impl Reconstruction {
     pub fn camera_ups(&self) -> Vec<(DVec3, DVec3)> {
         self.keyframes
             .iter()
-            .map(|k| (k.camera.transform_vector(DVec3::NEG_Y), k.camera.translation))
+            .map(|k| {
+                (
+                    k.camera.transform_vector(DVec3::NEG_Y),
+                    k.camera.translation,
+                )
+            })
             .collect()
     }
 
@@ -253,6 +283,40 @@ impl Reconstruction {
             .map(|c| c.label)
             .collect()
     }
+}
+
+/// Normals for ICP: a plane's own for its pixels (fitted to thousands of points, so free of the
+/// sensor's per-pixel noise), the local one elsewhere, over a span wide enough to average it.
+pub fn plane_normals(cloud: &OrganisedCloud, segmentation: &Segmentation) -> Vec<Vec3> {
+    let mut out = normals(cloud, 4);
+    for (n, &l) in out.iter_mut().zip(&segmentation.labels) {
+        if l > 0 {
+            *n = segmentation.planes[l as usize - 1].normal.as_vec3();
+        }
+    }
+    out
+}
+
+/// Pixels of the frame's planes that lie level and at the floor's height as placed.
+fn floor_pixels(
+    segmentation: &Segmentation,
+    placed: &Pose3,
+    (up, height): (DVec3, f64),
+) -> Vec<bool> {
+    let floor: Vec<bool> = segmentation
+        .planes
+        .iter()
+        .map(|p| {
+            let w = p.transformed(placed);
+            w.normal.dot(up) > 10f64.to_radians().cos()
+                && (w.centroid.dot(up) - height).abs() < 0.03
+        })
+        .collect();
+    segmentation
+        .labels
+        .iter()
+        .map(|&l| l > 0 && floor[l as usize - 1])
+        .collect()
 }
 
 /// Whether two world planes are one: parallel within 10°, within the noise of each other along
@@ -299,7 +363,9 @@ fn merge(a: &Segment, b: &Segment) -> Segment {
     let centroid = (a.centroid * wa + b.centroid * wb) / (wa + wb);
     let corners: Vec<DVec3> = a.hull.iter().chain(&b.hull).copied().collect();
     let hull = plane_hull(&corners, centroid, normal);
-    let area = (a.area + b.area).min(polygon_area_3d(&hull)).max(a.area.max(b.area));
+    let area = (a.area + b.area)
+        .min(polygon_area_3d(&hull))
+        .max(a.area.max(b.area));
     let colour = std::array::from_fn(|i| {
         ((f64::from(a.colour[i]) * wa + f64::from(b.colour[i]) * wb) / (wa + wb)) as u8
     });
@@ -312,6 +378,7 @@ fn merge(a: &Segment, b: &Segment) -> Segment {
         hull,
         area,
         colour,
+        reaches_top: a.reaches_top || b.reaches_top,
     }
 }
 
@@ -323,7 +390,11 @@ pub fn estimate_floor(
     cameras: &[(DVec3, DVec3)],
     config: &ClassifyConfig,
 ) -> Option<(DVec3, f64)> {
-    let prior = cameras.iter().map(|(up, _)| *up).sum::<DVec3>().normalize_or_zero();
+    let prior = cameras
+        .iter()
+        .map(|(up, _)| *up)
+        .sum::<DVec3>()
+        .normalize_or_zero();
     if prior == DVec3::ZERO {
         return None;
     }

@@ -100,10 +100,29 @@ pub struct Alignment {
     pub constrained: usize,
 }
 
+struct Sample {
+    point: DVec3,
+    normal: DVec3,
+    floor: bool,
+}
+
 struct Pair {
     source: DVec3,
     target: DVec3,
     normal: DVec3,
+    /// 1/σ² of the pair's depth noise, relative to a point 1 m away.
+    weight: f64,
+}
+
+/// Depth noise σ(z) = k·z² (Kinect, §6.1) with a floor for the rest of the chain (m).
+fn depth_sigma(z: f64) -> f64 {
+    1.6e-3 * z * z + 2e-3
+}
+
+/// The weight of a pair whose points lie `za` and `zb` metres from their cameras.
+fn noise_weight(za: f64, zb: f64) -> f64 {
+    let unit = 2.0 * depth_sigma(1.0).powi(2);
+    unit / (depth_sigma(za).powi(2) + depth_sigma(zb).powi(2))
 }
 
 fn rotation_from(omega: DVec3) -> DQuat {
@@ -116,20 +135,30 @@ fn rotation_from(omega: DVec3) -> DQuat {
 }
 
 /// Aligns the keyframe `cloud` (its camera frame, normals `normals`), placed at `initial`,
-/// to `surfaces`.
+/// to `surfaces`. Only pixels in `on_floor` (all, if None) are paired with the floor: a ramp's
+/// foot or a low step near the floor must not be pulled onto it.
 pub fn align(
     cloud: &OrganisedCloud,
     normals: &[Vec3],
+    on_floor: Option<&[bool]>,
     initial: Pose3,
     surfaces: &Surfaces,
     config: &IcpConfig,
 ) -> Alignment {
     let stride = config.stride.max(1);
-    let samples: Vec<(DVec3, DVec3)> = (0..cloud.height)
+    let samples: Vec<Sample> = (0..cloud.height)
         .step_by(stride)
-        .flat_map(|v| (0..cloud.width).step_by(stride).map(move |u| v * cloud.width + u))
+        .flat_map(|v| {
+            (0..cloud.width)
+                .step_by(stride)
+                .map(move |u| v * cloud.width + u)
+        })
         .filter(|&i| cloud.points[i].is_finite() && normals[i].is_finite())
-        .map(|i| (cloud.points[i].as_dvec3(), normals[i].as_dvec3()))
+        .map(|i| Sample {
+            point: cloud.points[i].as_dvec3(),
+            normal: normals[i].as_dvec3(),
+            floor: on_floor.is_none_or(|f| f[i]),
+        })
         .collect();
     let mut pose = initial;
     let mut result = Alignment {
@@ -196,7 +225,7 @@ fn mean_residual(pairs: &[Pair]) -> f64 {
 
 /// Pairs of the samples (placed by `pose`) with the surfaces, in the world frame.
 fn associate(
-    samples: &[(DVec3, DVec3)],
+    samples: &[Sample],
     pose: &Pose3,
     surfaces: &Surfaces,
     gate: f64,
@@ -208,9 +237,9 @@ fn associate(
         .iter()
         .map(|k| k.camera.inverse())
         .collect();
-    for &(p, n) in samples {
-        let world = pose.transform_point(p);
-        let normal = pose.transform_vector(n);
+    for sample in samples {
+        let world = pose.transform_point(sample.point);
+        let normal = pose.transform_vector(sample.normal);
         // The nearest keyframe pair, if any.
         let mut best: Option<Pair> = None;
         let mut best_distance = gate;
@@ -239,6 +268,7 @@ fn associate(
                     source: world,
                     target,
                     normal: target_normal,
+                    weight: noise_weight(sample.point.z, q.z),
                 });
             }
         }
@@ -246,20 +276,24 @@ fn associate(
             pairs.push(pair);
             continue;
         }
-        if let Some((up, height)) = surfaces.floor {
+        if let Some((up, height)) = surfaces.floor
+            && sample.floor
+        {
             let off = world.dot(up) - height;
             if off.abs() < gate && normal.dot(up) >= cos_normal {
                 pairs.push(Pair {
                     source: world,
                     target: world - up * off,
                     normal: up,
+                    weight: noise_weight(sample.point.z, sample.point.z),
                 });
                 continue;
             }
         }
         if let Some(walls) = &surfaces.walls
-            && let Some(pair) = wall_pair(walls, world, normal, gate, cos_normal)
+            && let Some(mut pair) = wall_pair(walls, world, normal, gate, cos_normal)
         {
+            pair.weight = noise_weight(sample.point.z, sample.point.z);
             pairs.push(pair);
         }
     }
@@ -305,6 +339,7 @@ fn wall_pair(
         source: world,
         target: q.extend(world.z),
         normal: level,
+        weight: 1.0,
     })
 }
 
@@ -319,11 +354,12 @@ fn solve(pairs: &[Pair], config: &IcpConfig) -> Option<(Vector6<f64>, usize)> {
         let c = s.cross(p.normal);
         let a = Vector6::new(c.x, c.y, c.z, p.normal.x, p.normal.y, p.normal.z);
         let b = p.normal.dot(p.target - p.source);
-        let w = if b.abs() <= config.huber {
+        let robust = if b.abs() <= config.huber {
             1.0
         } else {
             config.huber / b.abs()
         };
+        let w = robust * p.weight;
         h += a * a.transpose() * w;
         g += a * (b * w);
     }
@@ -355,11 +391,19 @@ pub fn overlap_residual(
     gate: f64,
     stride: usize,
 ) -> (f64, usize) {
-    let samples: Vec<(DVec3, DVec3)> = (0..cloud.height)
+    let samples: Vec<Sample> = (0..cloud.height)
         .step_by(stride.max(1))
-        .flat_map(|v| (0..cloud.width).step_by(stride.max(1)).map(move |u| v * cloud.width + u))
+        .flat_map(|v| {
+            (0..cloud.width)
+                .step_by(stride.max(1))
+                .map(move |u| v * cloud.width + u)
+        })
         .filter(|&i| cloud.points[i].is_finite() && normals[i].is_finite())
-        .map(|i| (cloud.points[i].as_dvec3(), normals[i].as_dvec3()))
+        .map(|i| Sample {
+            point: cloud.points[i].as_dvec3(),
+            normal: normals[i].as_dvec3(),
+            floor: false,
+        })
         .collect();
     let surfaces = Surfaces {
         keyframes: vec![surface],
@@ -392,11 +436,7 @@ mod tests {
         let mut depth = vec![0.0f32; k.pixel_count()];
         for v in 0..k.height as usize {
             for u in 0..k.width as usize {
-                let ray_cam = DVec3::new(
-                    (u as f64 - k.cx) / k.fx,
-                    (v as f64 - k.cy) / k.fy,
-                    1.0,
-                );
+                let ray_cam = DVec3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
                 let origin = camera.translation;
                 let ray = camera.transform_vector(ray_cam);
                 let mut best = f64::INFINITY;
@@ -452,12 +492,15 @@ mod tests {
             stride: 2,
             ..IcpConfig::default()
         };
-        let result = align(&b, &nb, initial, &surfaces, &config);
+        let result = align(&b, &nb, None, initial, &surfaces, &config);
         let moved = result.camera.translation.distance(second.translation);
         let turned = result.camera.rotation.angle_between(second.rotation);
         assert!(moved < 0.003, "{moved} m off: {result:?}");
         assert!(turned < 0.1f64.to_radians(), "{turned} rad off");
-        assert!(result.residual_after < result.residual_before / 5.0, "{result:?}");
+        assert!(
+            result.residual_after < result.residual_before / 5.0,
+            "{result:?}"
+        );
         assert_eq!(result.constrained, 6);
 
         // The floor alone fixes height, roll and pitch, and leaves x, y and yaw as they were.
@@ -466,7 +509,7 @@ mod tests {
             floor: Some((DVec3::Z, 0.0)),
             walls: None,
         };
-        let result = align(&b, &nb, initial, &floor_only, &config);
+        let result = align(&b, &nb, None, initial, &floor_only, &config);
         assert_eq!(result.constrained, 3, "{result:?}");
         let placed = result.camera.transform_point(DVec3::new(0.0, 0.0, 2.0));
         let true_point = second.transform_point(DVec3::new(0.0, 0.0, 2.0));

@@ -106,12 +106,7 @@ mod tests {
         assert_eq!(vertices[0].get("red"), Some(&Property::UChar(255)));
 
         let mesh = dir.path().join("planes.ply");
-        let square = vec![
-            DVec3::ZERO,
-            DVec3::X,
-            DVec3::new(1.0, 1.0, 0.0),
-            DVec3::Y,
-        ];
+        let square = vec![DVec3::ZERO, DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::Y];
         write_polygons(&mesh, &[(square, [0, 200, 0])]).unwrap();
         let ply = parser
             .read_ply(&mut std::io::BufReader::new(File::open(&mesh).unwrap()))

@@ -97,6 +97,8 @@ pub struct Segment {
     pub area: f64,
     /// Mean colour of the inliers.
     pub colour: [u8; 3],
+    /// Whether it runs out of the top of the image (it is taller than seen).
+    pub reaches_top: bool,
 }
 
 impl Segment {
@@ -291,14 +293,16 @@ pub fn segment(
             if p == NONE {
                 continue;
             }
-            let interior = [(0i64, 1i64), (0, -1), (1, 0), (-1, 0)].iter().all(|&(dx, dy)| {
-                let (nx, ny) = (bx as i64 + dx, by as i64 + dy);
-                nx < 0
-                    || ny < 0
-                    || nx >= bw as i64
-                    || ny >= bh as i64
-                    || block_plane[ny as usize * bw + nx as usize] == p
-            });
+            let interior = [(0i64, 1i64), (0, -1), (1, 0), (-1, 0)]
+                .iter()
+                .all(|&(dx, dy)| {
+                    let (nx, ny) = (bx as i64 + dx, by as i64 + dy);
+                    nx < 0
+                        || ny < 0
+                        || nx >= bw as i64
+                        || ny >= bh as i64
+                        || block_plane[ny as usize * bw + nx as usize] == p
+                });
             if interior {
                 for v in by * b..(by + 1) * b {
                     labels[v * w + bx * b..v * w + (bx + 1) * b].fill(p);
@@ -319,35 +323,27 @@ pub fn segment(
         }
     }
     let mut order: Vec<usize> = (0..fits.len())
-        .filter(|&p| stats[p].count >= min_pixels)
+        .filter(|&p| stats[p].count >= min_pixels && stats[p].fit().is_some())
         .collect();
     order.sort_by(|&a, &b| stats[b].count.total_cmp(&stats[a].count));
+    order.truncate(u16::MAX as usize - 1);
     let mut relabel = vec![0u16; fits.len()];
     for (new, &old) in order.iter().enumerate() {
-        relabel[old] = (new + 1).min(u16::MAX as usize) as u16;
+        relabel[old] = (new + 1) as u16;
     }
     let labels: Vec<u16> = labels
         .iter()
         .map(|&l| if l == NONE { 0 } else { relabel[l as usize] })
         .collect();
-    let planes = order
+    let fitted: Vec<(PlaneFit, f64, [u8; 3])> = order
         .iter()
-        .enumerate()
-        .filter_map(|(new, &old)| {
-            let fit = stats[old].fit()?;
+        .map(|&old| {
             let count = stats[old].count;
-            let colour = colours[old].map(|s| (s as f64 / count) as u8);
-            Some(describe(
-                cloud,
-                &labels,
-                (new + 1) as u16,
-                fit,
-                count as usize,
-                colour,
-                k,
-            ))
+            let fit = stats[old].fit().expect("kept planes have a fit");
+            (fit, count, colours[old].map(|s| (s as f64 / count) as u8))
         })
         .collect();
+    let planes = describe(cloud, &labels, &fitted, k);
     Segmentation { planes, labels }
 }
 
@@ -442,39 +438,44 @@ fn grow(cloud: &OrganisedCloud, labels: &mut [u32], fits: &[PlaneFit], config: &
     }
 }
 
-/// The plane labelled `label`: oriented to face the camera, its hull from its border pixels,
-/// its area from its pixels' footprints.
+/// The planes labelled 1, 2, ... in one pass over the image: each oriented to face the
+/// camera, its hull from its border pixels, its area from its pixels' footprints.
 fn describe(
     cloud: &OrganisedCloud,
     labels: &[u16],
-    label: u16,
-    fit: PlaneFit,
-    pixels: usize,
-    colour: [u8; 3],
+    fitted: &[(PlaneFit, f64, [u8; 3])],
     k: &CameraIntrinsics,
-) -> Segment {
+) -> Vec<Segment> {
     let (w, h) = (cloud.width, cloud.height);
-    // The camera sits at the origin: the normal points from the plane towards it.
-    let normal = if fit.normal.dot(fit.centroid) > 0.0 {
-        -fit.normal
-    } else {
-        fit.normal
-    };
-    let n32 = normal.as_vec3();
+    // The camera sits at the origin: each normal points from its plane towards it.
+    let normals: Vec<DVec3> = fitted
+        .iter()
+        .map(|(fit, _, _)| {
+            if fit.normal.dot(fit.centroid) > 0.0 {
+                -fit.normal
+            } else {
+                fit.normal
+            }
+        })
+        .collect();
+    let n32: Vec<Vec3> = normals.iter().map(|n| n.as_vec3()).collect();
     let pixel_area = 1.0 / (k.fx * k.fy);
-    let mut area = 0.0;
-    let mut border = Vec::new();
+    let mut area = vec![0.0; fitted.len()];
+    let mut border: Vec<Vec<DVec3>> = vec![Vec::new(); fitted.len()];
+    let mut top = vec![false; fitted.len()];
     for v in 0..h {
         for u in 0..w {
             let i = v * w + u;
-            if labels[i] != label {
+            let label = labels[i];
+            if label == 0 {
                 continue;
             }
+            let plane = label as usize - 1;
             let p = cloud.points[i];
             // A pixel's footprint on the plane: z³ / (fx·fy·|n·p|), the incidence capped.
             let z = f64::from(p.z);
-            let incidence = f64::from(n32.dot(p).abs()).max(0.1 * f64::from(p.length()));
-            area += z * z * z * pixel_area / incidence;
+            let incidence = f64::from(n32[plane].dot(p).abs()).max(0.1 * f64::from(p.length()));
+            area[plane] += z * z * z * pixel_area / incidence;
             let edge = u == 0
                 || v == 0
                 || u + 1 == w
@@ -484,21 +485,29 @@ fn describe(
                 || labels[i - w] != label
                 || labels[i + w] != label;
             if edge {
-                border.push(p.as_dvec3());
+                border[plane].push(p.as_dvec3());
+            }
+            // The top rows: the plane goes on above the view.
+            if v < 3 {
+                top[plane] = true;
             }
         }
     }
-    let hull = plane_hull(&border, fit.centroid, normal);
-    Segment {
-        normal,
-        offset: normal.dot(fit.centroid),
-        centroid: fit.centroid,
-        pixels,
-        rms: fit.mse.sqrt(),
-        hull,
-        area,
-        colour,
-    }
+    fitted
+        .iter()
+        .enumerate()
+        .map(|(plane, (fit, count, colour))| Segment {
+            normal: normals[plane],
+            offset: normals[plane].dot(fit.centroid),
+            centroid: fit.centroid,
+            pixels: *count as usize,
+            rms: fit.mse.sqrt(),
+            hull: plane_hull(&border[plane], fit.centroid, normals[plane]),
+            area: area[plane],
+            colour: *colour,
+            reaches_top: top[plane],
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -557,7 +566,10 @@ mod tests {
         assert!((front.hull_area() - 0.24).abs() < 0.04);
         // Nearly every pixel is on one of the three planes.
         let labelled = s.labels.iter().filter(|&&l| l > 0).count();
-        assert!(labelled as f64 > 0.97 * k.pixel_count() as f64, "{labelled}");
+        assert!(
+            labelled as f64 > 0.97 * k.pixel_count() as f64,
+            "{labelled}"
+        );
     }
 
     #[test]

@@ -23,6 +23,14 @@ pub struct TruthReport {
     pub distance_before: f64,
     /// ... and after ICP (m).
     pub distance_after: f64,
+    /// Mean distance of the camera from its true position, as placed (m) ...
+    pub camera_before: f64,
+    /// ... and after ICP (m).
+    pub camera_after: f64,
+    /// Mean angle of the camera from its true orientation, as placed (rad) ...
+    pub turn_before: f64,
+    /// ... and after ICP (rad).
+    pub turn_after: f64,
     /// True planes larger than [`RECALL_AREA`] in view, summed over keyframes.
     pub true_planes: usize,
     /// Of those, the ones that one found plane covers at least half of.
@@ -94,6 +102,22 @@ pub fn evaluate(reconstruction: &Reconstruction, set: &FrameSet) -> Option<Truth
             continue;
         };
         report.keyframes += 1;
+        report.camera_before += keyframe
+            .placed
+            .translation
+            .distance(truth.camera.translation);
+        report.camera_after += keyframe
+            .camera
+            .translation
+            .distance(truth.camera.translation);
+        report.turn_before += keyframe
+            .placed
+            .rotation
+            .angle_between(truth.camera.rotation);
+        report.turn_after += keyframe
+            .camera
+            .rotation
+            .angle_between(truth.camera.rotation);
         let k = &keyframe.intrinsics;
         let to_camera = truth.camera.inverse();
         // Per true surface: valid pixels, area, and how many each found plane has of them.
@@ -164,6 +188,11 @@ pub fn evaluate(reconstruction: &Reconstruction, set: &FrameSet) -> Option<Truth
             }
         }
     }
+    let n = report.keyframes.max(1) as f64;
+    report.camera_before /= n;
+    report.camera_after /= n;
+    report.turn_before /= n;
+    report.turn_after /= n;
     if report.points > 0 {
         report.distance_before = before / report.points as f64;
         report.distance_after = after / report.points as f64;
@@ -172,7 +201,7 @@ pub fn evaluate(reconstruction: &Reconstruction, set: &FrameSet) -> Option<Truth
         .into_iter()
         .map(|((t, f), n)| (t.name().to_string(), f.name().to_string(), n))
         .collect();
-    confusions.sort_by(|a, b| b.2.cmp(&a.2));
+    confusions.sort_by_key(|c| std::cmp::Reverse(c.2));
     report.confusions = confusions;
     Some(report)
 }

@@ -2,9 +2,8 @@
 //! set of named planes, and, for the simulator's frames, scores it against ground truth.
 
 use crate::recon::classify::PlaneLabel;
-use crate::recon::cloud::normals;
-use crate::recon::frames::{FrameSet, LoadOptions, load};
-use crate::recon::fuse::{ReconConfig, Reconstruction, WorldPlane, estimate_floor};
+use crate::recon::frames::{LoadOptions, load};
+use crate::recon::fuse::{FrameInput, ReconConfig, Reconstruction, WorldPlane, estimate_floor};
 use crate::recon::icp::{KeyframeSurface, overlap_residual};
 use crate::recon::ply;
 use crate::recon::truth::{TruthReport, evaluate};
@@ -137,6 +136,14 @@ impl fmt::Display for ReconSummary {
             )?;
             writeln!(
                 f,
+                "camera pose error: {:.1} mm, {:.2}° as placed; {:.1} mm, {:.2}° after ICP",
+                t.camera_before * 1000.0,
+                t.turn_before.to_degrees(),
+                t.camera_after * 1000.0,
+                t.turn_after.to_degrees()
+            )?;
+            writeln!(
+                f,
                 "recall of true planes over {} m²: {}/{} = {:.1} %",
                 crate::recon::truth::RECALL_AREA,
                 t.recalled,
@@ -199,10 +206,12 @@ pub fn run(options: &ReconOptions) -> Result<ReconSummary> {
         let t = Instant::now();
         reconstruction.add(
             i as u64 + 1,
-            &frame.depth,
-            &frame.rgb,
-            &frame.intrinsics,
-            frame.camera,
+            FrameInput {
+                depth: &frame.depth,
+                rgb: &frame.rgb,
+                intrinsics: &frame.intrinsics,
+                placed: frame.camera,
+            },
             None,
             !options.no_icp,
         );
@@ -222,7 +231,7 @@ pub fn run(options: &ReconOptions) -> Result<ReconSummary> {
     if let Some(path) = &options.png {
         for (i, k) in reconstruction.keyframes().iter().enumerate() {
             let out = numbered(path, i);
-            segmentation_picture(k, &set, i)
+            segmentation_picture(k)
                 .save(&out)
                 .with_context(|| format!("cannot write {}", out.display()))?;
         }
@@ -268,10 +277,11 @@ fn overlaps(r: &Reconstruction) -> (Option<f64>, Option<f64>, usize) {
                 intrinsics: &b.intrinsics,
                 camera,
             };
-            let n = normals(&a.cloud, 2);
-            let (placed, count) = overlap_residual(&a.cloud, &n, &a.placed, surface(b.placed), 0.1, 4);
+            let n = &a.normals;
+            let (placed, count) =
+                overlap_residual(&a.cloud, n, &a.placed, surface(b.placed), 0.1, 4);
             let (refined, count_after) =
-                overlap_residual(&a.cloud, &n, &a.camera, surface(b.camera), 0.1, 4);
+                overlap_residual(&a.cloud, n, &a.camera, surface(b.camera), 0.1, 4);
             // Frames that share less than a few hundred pairs do not overlap.
             if count >= 300 && count_after >= 300 {
                 before += placed;
@@ -359,11 +369,7 @@ fn write_planes(path: &Path, planes: &[WorldPlane]) -> Result<()> {
 
 /// The frame's colour image with each plane's pixels tinted by a colour of its own, its
 /// outline drawn over it.
-fn segmentation_picture(
-    k: &crate::recon::fuse::ReconKeyframe,
-    _set: &FrameSet,
-    _index: usize,
-) -> image::RgbImage {
+fn segmentation_picture(k: &crate::recon::fuse::ReconKeyframe) -> image::RgbImage {
     let (w, h) = (k.cloud.width, k.cloud.height);
     let labels = &k.segmentation.labels;
     let palette = |l: u16| -> [u8; 3] {
@@ -381,14 +387,16 @@ fn segmentation_picture(
             let grey = ((u16::from(base[0]) + u16::from(base[1]) + u16::from(base[2])) / 6) as u8;
             return image::Rgb([grey, grey, grey]);
         }
-        let edge = [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)].iter().any(|&(du, dv)| {
-            let (x, y) = (u as i64 + du, v as i64 + dv);
-            x < 0
-                || y < 0
-                || x >= w as i64
-                || y >= h as i64
-                || labels[y as usize * w + x as usize] != l
-        });
+        let edge = [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)]
+            .iter()
+            .any(|&(du, dv)| {
+                let (x, y) = (u as i64 + du, v as i64 + dv);
+                x < 0
+                    || y < 0
+                    || x >= w as i64
+                    || y >= h as i64
+                    || labels[y as usize * w + x as usize] != l
+            });
         let c = palette(l);
         if edge {
             return image::Rgb([255, 255, 255]);
