@@ -11,7 +11,7 @@ use proto::geometry::Point3;
 use proto::identity::Identity;
 use proto::messages::{
     AckResult, CommandBody, Holdings, LandmarkChange, LandmarkEdit, LandmarkKind, LandmarkMark,
-    Mode, Teleop, VictimState,
+    Mode, PlaneLabel, Teleop, VictimState,
 };
 use station::link::{ConnectConfig, ConnectError, StationLink};
 use station::state::Mirror;
@@ -526,9 +526,26 @@ fn scan_here_stops_the_robot_and_sends_a_keyframe_placed_by_its_pose() {
         "camera at {x} {y} {z}, robot at {:?}, arm reach {nominal:?}",
         scan_step.estimate
     );
+    // The keyframe is cut into planes named with gravity: the floor it was taken over is one,
+    // level at the map's ground.
+    let id = kf.header.id;
+    let waited = Instant::now();
+    while !mirror.planes.contains_key(&id) && waited.elapsed() < Duration::from_secs(30) {
+        gather(&link, &mut mirror, Duration::from_millis(200));
+    }
+    let planes = mirror.planes.get(&id).expect("the keyframe's planes came");
+    let floor = planes
+        .planes
+        .iter()
+        .find(|p| p.label == PlaneLabel::Floor)
+        .unwrap_or_else(|| panic!("no floor among {:?}", planes.planes));
+    assert!(
+        floor.normal[2] > 0.99 && floor.offset.abs() < 0.03,
+        "{floor:?}"
+    );
     // A station that comes back holding it is not sent it again; one holding nothing is.
     let holdings = mirror.holdings();
-    assert_eq!(holdings.keyframes, vec![kf.header.id]);
+    assert_eq!(holdings.keyframes, vec![id]);
     drop(link);
     let back = agent
         .connect_holding(&station_id, "operator", holdings)

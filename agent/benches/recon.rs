@@ -23,6 +23,8 @@ fn frames(folder: &str, layout: Layout, intrinsics: [f64; 4]) -> agent::recon::f
             intrinsics: Some(intrinsics),
             depth_scale: None,
             max_frames: None,
+            robot_trajectory: None,
+            robot_error: None,
         },
     )
     .unwrap_or_else(|e| {

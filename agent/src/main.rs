@@ -215,6 +215,22 @@ enum Command {
         /// Place frames by their poses only, without ICP.
         #[arg(long)]
         no_icp: bool,
+        /// Simulated frames: take the robot's x, y and heading from this SLAM trajectory
+        /// (`agent slam --trajectory`) instead of the true ones.
+        #[arg(long)]
+        robot_trajectory: Option<PathBuf>,
+        /// A 2D laser map (map_server YAML, as `agent slam --map` writes it) whose walls ICP
+        /// aligns the frames to.
+        #[arg(long)]
+        map: Option<PathBuf>,
+        /// Simulated frames: align to the 2D map made from the recording's scans at their true
+        /// poses (`../laser.clf`, `../truth.txt`), as a SLAM map without distortion.
+        #[arg(long, conflicts_with = "map")]
+        true_map: bool,
+        /// Simulated frames: add an error to each frame's robot pose (σ of x and y in metres,
+        /// σ of the heading in degrees), to see what ICP puts right.
+        #[arg(long, value_delimiter = ',', num_args = 1)]
+        robot_error: Option<Vec<f64>>,
     },
     /// Score a trajectory: against benchmark relations, or a simulator's true trajectory.
     Eval {
@@ -397,7 +413,15 @@ fn main() -> ExitCode {
             voxel,
             max_frames,
             no_icp,
+            robot_trajectory,
+            map,
+            true_map,
+            robot_error,
         } => {
+            if robot_error.as_ref().is_some_and(|v| v.len() != 2) {
+                eprintln!("error: --robot-error takes two numbers: metres,degrees");
+                return ExitCode::FAILURE;
+            }
             if intrinsics.as_ref().is_some_and(|v| v.len() != 4) {
                 eprintln!("error: --intrinsics takes four numbers: fx,fy,cx,cy");
                 return ExitCode::FAILURE;
@@ -409,12 +433,16 @@ fn main() -> ExitCode {
                     intrinsics: intrinsics.map(|v| [v[0], v[1], v[2], v[3]]),
                     depth_scale,
                     max_frames,
+                    robot_trajectory,
+                    robot_error: robot_error.map(|v| (v[0], v[1].to_radians())),
                 },
                 ply,
                 planes,
                 png,
                 voxel,
                 no_icp,
+                map,
+                true_map,
             };
             match agent::runtime::reconstruct::run(&options) {
                 Ok(summary) => {

@@ -32,12 +32,16 @@ fn recon(frames: &Path, layout: Layout, intrinsics: [f64; 4], out: &Path) -> Vec
             intrinsics: Some(intrinsics),
             depth_scale: None,
             max_frames: None,
+            robot_trajectory: None,
+            robot_error: None,
         },
         ply: Some(out.join("cloud.ply")),
         planes: Some(out.join("planes.json")),
         png: Some(out.join("planes.png")),
         voxel: 0.01,
         no_icp: false,
+        map: None,
+        true_map: false,
     };
     let summary = run(&options).expect("the frames reconstruct");
     println!("{summary}");
@@ -144,12 +148,16 @@ fn simulated_arena_frames_are_scored_against_the_true_surfaces() {
             intrinsics: None,
             depth_scale: None,
             max_frames: None,
+            robot_trajectory: None,
+            robot_error: None,
         },
         ply: None,
         planes: None,
         png: None,
         voxel: 0.02,
         no_icp: false,
+        map: None,
+        true_map: false,
     })
     .expect("the simulated frames reconstruct");
     println!("{summary}");

@@ -279,6 +279,69 @@ pub struct Plane {
     pub colour: [u8; 3],
     /// Points supporting it.
     pub points: u32,
+    /// What it is.
+    pub label: PlaneLabel,
+    /// A ramp's slope (rad), or a step's height above the floor (m).
+    pub measure: Option<f64>,
+}
+
+/// What a plane is, judged with gravity.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlaneLabel {
+    /// The floor the robot drives on.
+    Floor,
+    /// A wall.
+    Wall,
+    /// A table top or another horizontal surface too high to be a step.
+    Horizontal,
+    /// A step: a horizontal surface a robot could climb, or a riser of a staircase.
+    Step,
+    /// A ramp.
+    Ramp,
+    /// The side of a box or another object on the floor.
+    BoxSide,
+    /// Anything else.
+    Other,
+}
+
+impl PlaneLabel {
+    /// Every label, for tallies.
+    pub const ALL: [PlaneLabel; 7] = [
+        Self::Floor,
+        Self::Wall,
+        Self::Horizontal,
+        Self::Step,
+        Self::Ramp,
+        Self::BoxSide,
+        Self::Other,
+    ];
+
+    /// The colour it is drawn in, the same in the station and in exported meshes.
+    pub fn colour(self) -> [u8; 3] {
+        match self {
+            Self::Floor => [90, 160, 90],
+            Self::Wall => [200, 190, 170],
+            Self::Horizontal => [70, 120, 220],
+            Self::Step => [240, 170, 30],
+            Self::Ramp => [220, 60, 200],
+            Self::BoxSide => [200, 80, 60],
+            Self::Other => [130, 130, 130],
+        }
+    }
+
+    /// The label's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Floor => "floor",
+            Self::Wall => "wall",
+            Self::Horizontal => "horizontal",
+            Self::Step => "step",
+            Self::Ramp => "ramp",
+            Self::BoxSide => "box_side",
+            Self::Other => "other",
+        }
+    }
 }
 
 /// What a landmark is.

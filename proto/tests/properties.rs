@@ -9,8 +9,8 @@ use proto::keyframe::{Intrinsics, Keyframe, KeyframeHeader};
 use proto::messages::{
     Ack, AckResult, AgentMessage, AutonomyState, Command, CommandBody, ControlState, Event,
     Holdings, KeyframePoses, Landmark, LandmarkChange, LandmarkEdit, LandmarkKind, LandmarkMark,
-    LocalGrid, MapInfo, Mode, PathUpdate, PlanUpdate, Plane, PlaneSet, PoseUpdate, Severity,
-    StationMessage, Telemetry, Teleop, VictimState,
+    LocalGrid, MapInfo, Mode, PathUpdate, PlanUpdate, Plane, PlaneLabel, PlaneSet, PoseUpdate,
+    Severity, StationMessage, Telemetry, Teleop, VictimState,
 };
 use proto::tiles::{MapTile, TILE_CELLS, TileKey};
 
@@ -202,7 +202,8 @@ fn agent_message() -> impl Strategy<Value = AgentMessage> {
                     real(),
                     prop::collection::vec(point3(), 0..8),
                     any::<[u8; 3]>(),
-                    any::<u32>()
+                    any::<u32>(),
+                    (0..PlaneLabel::ALL.len(), prop::option::of(real()))
                 ),
                 0..5
             )
@@ -211,13 +212,17 @@ fn agent_message() -> impl Strategy<Value = AgentMessage> {
                 keyframe,
                 planes: planes
                     .into_iter()
-                    .map(|(normal, offset, outline, colour, points)| Plane {
-                        normal,
-                        offset,
-                        outline,
-                        colour,
-                        points
-                    })
+                    .map(
+                        |(normal, offset, outline, colour, points, (label, measure))| Plane {
+                            normal,
+                            offset,
+                            outline,
+                            colour,
+                            points,
+                            label: PlaneLabel::ALL[label],
+                            measure,
+                        }
+                    )
                     .collect()
             })),
         (

@@ -6,51 +6,7 @@ use super::segment::Segment;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-/// What a plane is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PlaneLabel {
-    /// The floor the robot drives on.
-    Floor,
-    /// A wall.
-    Wall,
-    /// A table top or another horizontal surface too high to be a step.
-    Horizontal,
-    /// A step: a horizontal surface a robot could climb, or a riser of a staircase.
-    Step,
-    /// A ramp.
-    Ramp,
-    /// The side of a box or another object on the floor.
-    BoxSide,
-    /// Anything else.
-    Other,
-}
-
-impl PlaneLabel {
-    /// Every label, for tallies.
-    pub const ALL: [PlaneLabel; 7] = [
-        Self::Floor,
-        Self::Wall,
-        Self::Horizontal,
-        Self::Step,
-        Self::Ramp,
-        Self::BoxSide,
-        Self::Other,
-    ];
-
-    /// The label's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Floor => "floor",
-            Self::Wall => "wall",
-            Self::Horizontal => "horizontal",
-            Self::Step => "step",
-            Self::Ramp => "ramp",
-            Self::BoxSide => "box_side",
-            Self::Other => "other",
-        }
-    }
-}
+pub use proto::messages::PlaneLabel;
 
 /// Thresholds of the classification (m, rad).
 #[derive(Clone, Debug, PartialEq)]

@@ -36,6 +36,14 @@ pub struct LoadOptions {
     pub depth_scale: Option<f64>,
     /// Read at most this many frames (evenly spread), if set.
     pub max_frames: Option<usize>,
+    /// For the simulator's frames: the robot's x, y and heading from this SLAM trajectory
+    /// (`timestamp x y theta`, as `agent slam --trajectory` writes it) instead of the true ones,
+    /// as on the robot; fitted to `../truth.txt` by the rigid motion that fits best.
+    pub robot_trajectory: Option<PathBuf>,
+    /// For the simulator's frames: an error added to each frame's robot pose, drawn afresh per
+    /// frame (standard deviations of x and y in metres, of the heading in radians), to see what
+    /// ICP puts right; seeded, so runs repeat.
+    pub robot_error: Option<(f64, f64)>,
 }
 
 /// One RGB-D frame and where it is placed.
@@ -90,6 +98,8 @@ pub struct FrameSet {
     pub surfaces: Option<std::collections::HashMap<u16, TrueSurface>>,
     /// How frames are placed, in words.
     pub placement: String,
+    /// The SLAM map's frame in the frames' world, where a SLAM trajectory places them.
+    pub map_frame: Option<crate::geom::Pose2>,
 }
 
 /// Reads the frame set in `dir`.
@@ -346,6 +356,15 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
     let arm_file = dir.join("arm.txt");
     let arm_config = dir.join("arm.toml");
     let robot_layout = robot_file.exists() && arm_file.exists() && arm_config.exists();
+    // With a SLAM trajectory: its map frame in the world, from the first scan's true pose.
+    let slam = match (&options.robot_trajectory, robot_layout) {
+        (Some(path), true) => Some(slam_in_world(path, dir)?),
+        (Some(_), false) => bail!(
+            "{}: a robot trajectory places only the simulator's frames (robot.txt, arm.txt, arm.toml)",
+            dir.display()
+        ),
+        _ => None,
+    };
     let (robots, arms, arm) = if robot_layout {
         let arm: ArmConfig = toml::from_str(&read_text(&arm_config)?)
             .with_context(|| format!("{} is not an arm description", arm_config.display()))?;
@@ -369,6 +388,7 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         None
     };
     let mut frames = Vec::new();
+    let mut rng = crate::rng::Rng::new(1, "robot pose error");
     for (time, depth_file) in &depths {
         let Some(colour_file) = nearest(&colours, *time, 0.02) else {
             continue;
@@ -383,8 +403,31 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         let true_camera = pose_at(&cameras, *time, 0.05);
         let (camera, robot, truth) = match &arm {
             Some(arm) => {
-                let robot = *nearest(&robots, *time, 1e-3)
+                let mut robot = *nearest(&robots, *time, 1e-3)
                     .ok_or_else(|| anyhow!("{name}: no robot pose in robot.txt at {time}"))?;
+                if let Some((frame, trajectory)) = &slam {
+                    // x, y and heading from SLAM; height, roll and pitch as the IMU and
+                    // terrain give them.
+                    let p = nearest(trajectory, *time, 0.1).ok_or_else(|| {
+                        anyhow!("{name}: the SLAM trajectory has no pose near {time}")
+                    })?;
+                    let p = frame.compose(p);
+                    let (roll, pitch, _) = robot.roll_pitch_yaw();
+                    robot =
+                        Pose3::from_xyz_rpy(p.x, p.y, robot.translation.z, roll, pitch, p.theta);
+                }
+                if let Some((metres, radians)) = options.robot_error {
+                    let (roll, pitch, yaw) = robot.roll_pitch_yaw();
+                    let t = robot.translation;
+                    robot = Pose3::from_xyz_rpy(
+                        t.x + rng.normal(metres),
+                        t.y + rng.normal(metres),
+                        t.z,
+                        roll,
+                        pitch,
+                        yaw + rng.normal(radians),
+                    );
+                }
                 let joints = *nearest(&arms, *time, 1e-3)
                     .ok_or_else(|| anyhow!("{name}: no arm reading in arm.txt at {time}"))?;
                 let camera = robot.compose(&arm.camera_in_base(joints));
@@ -416,7 +459,9 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         check_size(&frame, &k)?;
         frames.push(frame);
     }
-    let placement = if robot_layout {
+    let placement = if slam.is_some() {
+        "SLAM robot pose (x, y, heading) with the true height, roll and pitch ∘ arm kinematics from the joint encoders"
+    } else if robot_layout {
         "robot pose (robot.txt) ∘ arm kinematics from the joint encoders (arm.txt, arm.toml)"
     } else if cameras.is_empty() {
         "no poses: every frame at the origin"
@@ -428,7 +473,54 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         up: robot_layout.then_some(DVec3::Z),
         surfaces,
         placement: placement.to_string(),
+        map_frame: slam.map(|(frame, _)| frame),
     })
+}
+
+/// A SLAM trajectory and its map frame in the world: the rigid motion that best fits the
+/// trajectory to the true one of `../truth.txt` (least squares over the positions, as for the
+/// absolute trajectory error), so that what remains is SLAM's own distortion.
+fn slam_in_world(
+    path: &Path,
+    dir: &Path,
+) -> Result<(crate::geom::Pose2, Vec<(f64, crate::geom::Pose2)>)> {
+    use crate::geom::Pose2;
+    use glam::DVec2;
+    let planar = |file: &Path| {
+        timed(file, |rest, number| {
+            let v = numbers(rest, 3, file, number)?;
+            Ok(Pose2::new(v[0], v[1], v[2]))
+        })
+    };
+    let trajectory = planar(path)?;
+    let truth_file = dir
+        .parent()
+        .map(|p| p.join("truth.txt"))
+        .ok_or_else(|| anyhow!("{}: no folder above it for truth.txt", dir.display()))?;
+    let truth = planar(&truth_file)?;
+    let pairs: Vec<(DVec2, DVec2)> = truth
+        .iter()
+        .filter_map(|(t, b)| nearest(&trajectory, *t, 0.02).map(|a| (a.position(), b.position())))
+        .collect();
+    if pairs.len() < 2 {
+        bail!(
+            "{} and {} share fewer than two times",
+            path.display(),
+            truth_file.display()
+        );
+    }
+    let n = pairs.len() as f64;
+    let ca = pairs.iter().map(|(a, _)| *a).sum::<DVec2>() / n;
+    let cb = pairs.iter().map(|(_, b)| *b).sum::<DVec2>() / n;
+    let (mut cross, mut dot) = (0.0, 0.0);
+    for (a, b) in &pairs {
+        let (a, b) = (*a - ca, *b - cb);
+        cross += a.perp_dot(b);
+        dot += a.dot(b);
+    }
+    let angle = cross.atan2(dot);
+    let t = cb - DVec2::from_angle(angle).rotate(ca);
+    Ok((Pose2::new(t.x, t.y, angle), trajectory))
 }
 
 /// A folder with one colour and one depth PNG (depth's name says "depth"): one frame.
@@ -476,6 +568,7 @@ fn load_single_pair(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         up: None,
         surfaces: None,
         placement: "one frame, at the origin".to_string(),
+        map_frame: None,
     })
 }
 
@@ -510,6 +603,7 @@ fn load_slambook(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         up: None,
         surfaces: None,
         placement: "camera poses of pose.txt".to_string(),
+        map_frame: None,
     })
 }
 
@@ -580,6 +674,8 @@ mod tests {
                 intrinsics: None,
                 depth_scale: None,
                 max_frames: None,
+                robot_trajectory: None,
+                robot_error: None,
             },
         )
         .unwrap_err();
@@ -593,6 +689,8 @@ mod tests {
                 intrinsics: None,
                 depth_scale: None,
                 max_frames: None,
+                robot_trajectory: None,
+                robot_error: None,
             },
         )
         .unwrap_err();

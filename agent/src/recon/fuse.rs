@@ -7,7 +7,7 @@ use super::cloud::{OrganisedCloud, VoxelCloud, normals};
 use super::hull::{plane_hull, polygon_area_3d};
 use super::icp::{Alignment, IcpConfig, KeyframeSurface, MapWalls, Surfaces, align};
 use super::segment::{Segment, SegmentConfig, Segmentation, segment};
-use crate::geom::Pose3;
+use crate::geom::{Pose2, Pose3};
 use crate::sense::CameraIntrinsics;
 use crate::slam::grid::OccupancyGrid;
 use glam::{DVec3, Vec3};
@@ -139,7 +139,7 @@ impl Reconstruction {
         &mut self,
         id: u64,
         frame: FrameInput,
-        map: Option<&OccupancyGrid>,
+        map: Option<(&OccupancyGrid, Pose2)>,
         refine: bool,
     ) -> &ReconKeyframe {
         let FrameInput {
@@ -169,8 +169,9 @@ impl Reconstruction {
                     })
                     .collect(),
                 floor: self.floor,
-                walls: map.map(|map| MapWalls {
+                walls: map.map(|(map, frame)| MapWalls {
                     map,
+                    frame,
                     occupied: 1.0,
                     heights: (0.1, 2.0),
                 }),
@@ -199,6 +200,43 @@ impl Reconstruction {
         self.keyframes.last().expect("just pushed")
     }
 
+    /// Moves keyframe `id` to `camera` (SLAM corrected the robot's pose it was taken at).
+    pub fn move_keyframe(&mut self, id: u64, camera: Pose3) -> Option<&ReconKeyframe> {
+        let k = self.keyframes.iter_mut().find(|k| k.id == id)?;
+        k.camera = camera;
+        Some(k)
+    }
+
+    /// Keyframe `id`.
+    pub fn keyframe(&self, id: u64) -> Option<&ReconKeyframe> {
+        self.keyframes.iter().find(|k| k.id == id)
+    }
+
+    /// Keeps the pixels of the newest `count` keyframes only (about 8 MB each at 640 × 480):
+    /// older ones keep their pose and planes, and are no longer aligned against.
+    pub fn keep_clouds(&mut self, count: usize) {
+        let n = self.keyframes.len();
+        for k in self.keyframes.iter_mut().take(n.saturating_sub(count)) {
+            if !k.cloud.points.is_empty() {
+                k.cloud.points = Vec::new();
+                k.normals = Vec::new();
+                k.rgb = Vec::new();
+                k.segmentation.labels = Vec::new();
+            }
+        }
+    }
+
+    /// One keyframe's planes in the world, named with the floor.
+    pub fn keyframe_planes(&self, id: u64) -> Vec<(Segment, Classified)> {
+        let Some(k) = self.keyframe(id) else {
+            return Vec::new();
+        };
+        let planes = k.world_planes();
+        let (up, floor) = self.floor.unwrap_or((DVec3::Z, 0.0));
+        let (classes, _) = classify(&planes, up, floor, &self.config.classify);
+        planes.into_iter().zip(classes).collect()
+    }
+
     /// Earlier keyframes that overlap a camera at `camera`, nearest first.
     fn references(&self, camera: &Pose3) -> Vec<usize> {
         let axis = camera.transform_vector(DVec3::Z);
@@ -206,6 +244,7 @@ impl Reconstruction {
             .keyframes
             .iter()
             .enumerate()
+            .filter(|(_, k)| !k.cloud.points.is_empty())
             .filter_map(|(i, k)| {
                 let d = k.camera.translation.distance(camera.translation);
                 let angle = k.camera.transform_vector(DVec3::Z).angle_between(axis);
@@ -267,7 +306,7 @@ impl Reconstruction {
     /// The coloured cloud of every keyframe as refined, one point per `voxel` metres.
     pub fn cloud(&self, voxel: f64) -> VoxelCloud {
         let mut cloud = VoxelCloud::new(voxel);
-        for k in &self.keyframes {
+        for k in self.keyframes.iter().filter(|k| !k.cloud.points.is_empty()) {
             cloud.add_cloud(&k.cloud, &k.rgb, &k.camera);
         }
         cloud

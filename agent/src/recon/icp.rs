@@ -66,6 +66,8 @@ pub struct KeyframeSurface<'a> {
 pub struct MapWalls<'a> {
     /// The map.
     pub map: &'a OccupancyGrid,
+    /// The map's frame in the frame ICP works in.
+    pub frame: crate::geom::Pose2,
     /// Log-odds above which a cell is a wall.
     pub occupied: f32,
     /// Heights (m) between which a vertical surface is taken to be what the laser saw.
@@ -240,6 +242,21 @@ fn associate(
     for sample in samples {
         let world = pose.transform_point(sample.point);
         let normal = pose.transform_vector(sample.normal);
+        // The floor is known exactly: its own pixels pair with it before any keyframe.
+        if let Some((up, height)) = surfaces.floor
+            && sample.floor
+        {
+            let off = world.dot(up) - height;
+            if off.abs() < gate && normal.dot(up) >= cos_normal {
+                pairs.push(Pair {
+                    source: world,
+                    target: world - up * off,
+                    normal: up,
+                    weight: noise_weight(sample.point.z, sample.point.z),
+                });
+                continue;
+            }
+        }
         // The nearest keyframe pair, if any.
         let mut best: Option<Pair> = None;
         let mut best_distance = gate;
@@ -276,24 +293,14 @@ fn associate(
             pairs.push(pair);
             continue;
         }
-        if let Some((up, height)) = surfaces.floor
-            && sample.floor
-        {
-            let off = world.dot(up) - height;
-            if off.abs() < gate && normal.dot(up) >= cos_normal {
-                pairs.push(Pair {
-                    source: world,
-                    target: world - up * off,
-                    normal: up,
-                    weight: noise_weight(sample.point.z, sample.point.z),
-                });
-                continue;
-            }
-        }
         if let Some(walls) = &surfaces.walls
             && let Some(mut pair) = wall_pair(walls, world, normal, gate, cos_normal)
         {
-            pair.weight = noise_weight(sample.point.z, sample.point.z);
+            // A wall is known to within its cells (σ of half a cell), far less well than a
+            // keyframe's or the floor's points.
+            let map_sigma = walls.map.resolution() / 2.0;
+            let unit = 2.0 * depth_sigma(1.0).powi(2);
+            pair.weight = unit / (depth_sigma(sample.point.z).powi(2) + map_sigma * map_sigma);
             pairs.push(pair);
         }
     }
@@ -317,9 +324,11 @@ fn wall_pair(
         return None;
     }
     let level = level.normalize();
+    let to_map = walls.frame.inverse();
+    let at = to_map.transform_point(world.truncate());
     let resolution = walls.map.resolution();
     let reach = (gate / resolution).ceil() as i32;
-    let centre = walls.map.cell_of(world.truncate());
+    let centre = walls.map.cell_of(at);
     let mut best: Option<(f64, DVec2)> = None;
     for dy in -reach..=reach {
         for dx in -reach..=reach {
@@ -328,16 +337,35 @@ fn wall_pair(
                 continue;
             }
             let q = walls.map.center_of(c);
-            let d = q.distance(world.truncate());
+            let d = q.distance(at);
             if d < gate && best.is_none_or(|(b, _)| d < b) {
                 best = Some((d, q));
             }
         }
     }
-    let (_, q) = best?;
+    let (_, nearest) = best?;
+    // The wall's surface is where its hits fell, inside the cells: the centroid of the occupied
+    // cells round the nearest one (weighed by their evidence) sits on it, where a cell's centre
+    // would be up to half a cell off and pull the keyframe onto the grid. Only cells within a
+    // cell of the point across the wall count: a thin wall's far face is not this one.
+    let around = walls.map.cell_of(nearest);
+    let across = DVec2::from_angle(-walls.frame.theta).rotate(level.truncate());
+    let (mut sum, mut weight) = (DVec2::ZERO, 0.0);
+    for dy in -2..=2 {
+        for dx in -2..=2 {
+            let c = (around.0 + dx, around.1 + dy);
+            let l = walls.map.log_odds(c);
+            if l >= walls.occupied && (walls.map.center_of(c) - at).dot(across).abs() <= resolution
+            {
+                sum += walls.map.center_of(c) * f64::from(l);
+                weight += f64::from(l);
+            }
+        }
+    }
+    let q = sum / weight;
     Some(Pair {
         source: world,
-        target: q.extend(world.z),
+        target: walls.frame.transform_point(q).extend(world.z),
         normal: level,
         weight: 1.0,
     })
@@ -520,5 +548,50 @@ mod tests {
             level(placed).distance(level(initial_point)) < 0.03,
             "x and y stay about where they were"
         );
+    }
+
+    #[test]
+    fn the_laser_maps_walls_put_back_x_y_and_heading() {
+        let k = CameraIntrinsics::kinect(160, 120);
+        let truth = looking_along_x(0.3, 0.2, 1.0, 0.6, 0.35);
+        let cloud = corner_view(&truth, &k);
+        let normals = normals_of(&cloud, 1);
+        // The walls as a laser would map them: the cells their faces lie in.
+        let mut map = OccupancyGrid::new(0.05);
+        let mut mark = |p: DVec2| {
+            let c = map.cell_of(p);
+            map.add(c, 3.0, 5.0);
+        };
+        // Hits scatter a centimetre about each face, into the cells on both sides of it.
+        for i in -80..=80 {
+            let along = f64::from(i) * 0.025;
+            let scatter = if i % 2 == 0 { 0.01 } else { -0.01 };
+            mark(DVec2::new(3.0 + scatter, along));
+            if along < 3.0 {
+                mark(DVec2::new(along, 2.0 + scatter));
+                mark(DVec2::new(along, -2.0 - scatter));
+            }
+        }
+        let error = Pose3::from_xyz_rpy(0.04, -0.03, 0.0, 0.0, 0.0, 0.02);
+        let initial = error.compose(&truth);
+        let surfaces = Surfaces {
+            keyframes: vec![],
+            floor: Some((DVec3::Z, 0.0)),
+            walls: Some(MapWalls {
+                map: &map,
+                frame: crate::geom::Pose2::default(),
+                occupied: 1.0,
+                heights: (0.1, 2.0),
+            }),
+        };
+        let config = IcpConfig {
+            stride: 2,
+            ..IcpConfig::default()
+        };
+        let result = align(&cloud, &normals, None, initial, &surfaces, &config);
+        let moved = result.camera.translation.distance(truth.translation);
+        let turned = result.camera.rotation.angle_between(truth.rotation);
+        assert!(moved < 0.01, "{moved} m off: {result:?}");
+        assert!(turned < 0.3f64.to_radians(), "{turned} rad off");
     }
 }

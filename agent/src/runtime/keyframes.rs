@@ -6,7 +6,7 @@ use crate::geom::{Pose2, Pose3};
 use crate::sense::RgbdFrame;
 use proto::geometry;
 use proto::keyframe::{Intrinsics, Keyframe, KeyframeError, KeyframeHeader};
-use proto::messages::{AgentMessage, KeyframePoses};
+use proto::messages::{AgentMessage, KeyframePoses, PlaneSet};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
 /// A keyframe's robot pose must move this far (m) before stations are sent its new pose.
@@ -118,6 +118,25 @@ impl KeyframeStore {
         (!poses.is_empty()).then_some(AgentMessage::KeyframePoses(KeyframePoses { poses }))
     }
 
+    /// Takes ICP's refinement of keyframe `id`: the camera's pose on the robot that puts the
+    /// keyframe where it fits the map and the keyframes before it. The keyframe's new camera
+    /// pose for every station, if it moved noticeably.
+    pub fn refine(&mut self, id: u64, camera_in_base: Pose3) -> Option<AgentMessage> {
+        let s = self.frames.get_mut(&id)?;
+        let before = s.keyframe.header.camera_pose;
+        s.camera_in_base = camera_in_base;
+        let after = camera_pose(s.robot, camera_in_base);
+        s.keyframe.header.camera_pose = after;
+        let (a, b): (Pose3, Pose3) = (before.into(), after.into());
+        let moved = a.translation.distance(b.translation) > MOVED_DISTANCE / 10.0
+            || a.rotation.angle_between(b.rotation) > MOVED_ANGLE / 10.0;
+        moved.then(|| {
+            AgentMessage::KeyframePoses(KeyframePoses {
+                poses: vec![(id, after)],
+            })
+        })
+    }
+
     /// A station joined holding keyframes `held`; returns the current poses of those it holds
     /// (they may have moved while it was away).
     pub fn joined(&mut self, station: StationId, held: &[u64]) -> Option<AgentMessage> {
@@ -155,6 +174,63 @@ impl KeyframeStore {
     pub fn sent(&mut self, station: StationId, id: u64) {
         if let Some(held) = self.held.get_mut(&station) {
             held.insert(id);
+        }
+    }
+}
+
+/// The plane sets of the keyframes, as sent: each station is due the sets it has not had in
+/// their latest form (a set is sent again when SLAM moves its keyframe).
+#[derive(Default)]
+pub struct PlaneStore {
+    sets: BTreeMap<u64, (u64, PlaneSet)>,
+    revision: u64,
+    sent: HashMap<StationId, HashMap<u64, u64>>,
+}
+
+impl PlaneStore {
+    /// Keeps the latest planes of a keyframe.
+    pub fn put(&mut self, set: PlaneSet) {
+        self.revision += 1;
+        self.sets.insert(set.keyframe, (self.revision, set));
+    }
+
+    /// Sets kept.
+    pub fn len(&self) -> usize {
+        self.sets.len()
+    }
+
+    /// Whether none is.
+    pub fn is_empty(&self) -> bool {
+        self.sets.is_empty()
+    }
+
+    /// A station joined (or resynced): it is due every set.
+    pub fn joined(&mut self, station: StationId) {
+        self.sent.insert(station, HashMap::new());
+    }
+
+    /// A station left.
+    pub fn left(&mut self, station: StationId) {
+        self.sent.remove(&station);
+    }
+
+    /// The sets `station` lacks in their latest form, with their revisions, oldest keyframe
+    /// first.
+    pub fn due(&self, station: StationId) -> Vec<(u64, &PlaneSet)> {
+        let Some(sent) = self.sent.get(&station) else {
+            return Vec::new();
+        };
+        self.sets
+            .values()
+            .filter(|(revision, set)| sent.get(&set.keyframe) != Some(revision))
+            .map(|(revision, set)| (*revision, set))
+            .collect()
+    }
+
+    /// The set of `keyframe` at `revision` is on its way to `station`.
+    pub fn sent(&mut self, station: StationId, keyframe: u64, revision: u64) {
+        if let Some(sent) = self.sent.get_mut(&station) {
+            sent.insert(keyframe, revision);
         }
     }
 }
@@ -209,6 +285,52 @@ mod tests {
         assert_eq!(back.poses, vec![(1, expected)]);
         let due: Vec<u64> = store.due(6).iter().map(|k| k.header.id).collect();
         assert_eq!(due, vec![2, 3]);
+    }
+
+    #[test]
+    fn a_refined_mount_moves_the_keyframe_and_plane_sets_go_again_when_renewed() {
+        let arm = Pose3::from_xyz_rpy(0.1, 0.0, 0.5, 0.0, 0.0, 0.0);
+        let mut store = KeyframeStore::default();
+        let k = pack(1, &frame(), Pose2::new(1.0, 0.0, 0.0), arm).unwrap();
+        store.add(k, arm, Pose2::new(1.0, 0.0, 0.0));
+        assert!(store.refine(1, arm).is_none(), "no change, no message");
+        let refined = Pose3::from_xyz_rpy(0.1, 0.01, 0.49, 0.0, 0.01, 0.0);
+        let Some(AgentMessage::KeyframePoses(p)) = store.refine(1, refined) else {
+            panic!("a refined mount moves the keyframe");
+        };
+        assert_eq!(
+            p.poses,
+            vec![(1, camera_pose(Pose2::new(1.0, 0.0, 0.0), refined))]
+        );
+        // A later SLAM correction keeps the refined mount.
+        let Some(AgentMessage::KeyframePoses(p)) = store.replace(&[(1, Pose2::new(2.0, 0.0, 0.0))])
+        else {
+            panic!("moved a metre");
+        };
+        assert_eq!(
+            p.poses[0].1,
+            camera_pose(Pose2::new(2.0, 0.0, 0.0), refined)
+        );
+
+        let mut planes = PlaneStore::default();
+        let set = |keyframe| PlaneSet {
+            keyframe,
+            planes: Vec::new(),
+        };
+        planes.put(set(1));
+        assert!(planes.due(7).is_empty(), "unknown stations are due nothing");
+        planes.joined(7);
+        let due: Vec<(u64, u64)> = planes
+            .due(7)
+            .iter()
+            .map(|(r, s)| (*r, s.keyframe))
+            .collect();
+        assert_eq!(due, vec![(1, 1)]);
+        planes.sent(7, 1, 1);
+        assert!(planes.due(7).is_empty());
+        planes.put(set(1));
+        planes.put(set(2));
+        assert_eq!(planes.due(7).len(), 2, "the renewed set and the new one");
     }
 
     #[test]

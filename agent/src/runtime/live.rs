@@ -11,20 +11,24 @@ use crate::explore::gaze::aim;
 use crate::geom::Pose2;
 use crate::link::map_sync::MapSync;
 use crate::link::{Link, LinkEvent};
+use crate::recon::fuse::ReconConfig;
 use crate::record::{Record, Recorder};
 use crate::runtime::autonomy::{AutonomyStage, scan_points};
-use crate::runtime::keyframes::{self as keyframe, KeyframeStore};
+use crate::runtime::keyframes::{self as keyframe, KeyframeStore, PlaneStore};
 use crate::runtime::landmarks::LandmarkStore;
 use crate::runtime::mapping::{Estimate, MappingThread, TrackedScan};
 use crate::runtime::perception::Perception;
+use crate::runtime::reconstruction::{
+    FromReconstruction, KeyframeJob, ReconstructionThread, ToReconstruction,
+};
 use crate::sense::SensorEvent;
 use crate::sense::sim::Simulator;
 use crate::slam::fastslam::FastSlamConfig;
 use crate::slam::grid::TILE;
 use crate::track::{Tracker, TrackerConfig};
 use proto::messages::{
-    Ack, AckResult, AgentMessage, CommandBody, ControlState, Event, MapInfo, Mode, PoseUpdate,
-    Severity, Telemetry, Teleop,
+    Ack, AckResult, AgentMessage, CommandBody, ControlState, Event, MapInfo, Mode, PlaneSet,
+    PoseUpdate, Severity, Telemetry, Teleop,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -190,6 +194,8 @@ pub fn run(
     let mut arbiter = Arbiter::new(settings.arbiter.clone());
     let mut tracker = Tracker::new(settings.tracker.clone());
     let mut mapping = MappingThread::start(settings.fastslam.clone());
+    let reconstruction = ReconstructionThread::start(ReconConfig::default());
+    let mut reconstruction_failed = false;
     let laser_position = sim.laser().config().position;
     let mount = Pose2::new(laser_position[0], laser_position[1], 0.0);
     let mut surroundings = Surroundings::default();
@@ -281,6 +287,13 @@ pub fn run(
                     if let Some(moved) = stores.keyframes.replace(&e.keyframes) {
                         link.broadcast(&moved);
                     }
+                    if !e.keyframes.is_empty()
+                        && reconstruction
+                            .send(ToReconstruction::Moved(e.keyframes.clone()))
+                            .is_err()
+                    {
+                        reconstruction_lost(link, &mut reconstruction_failed, now);
+                    }
                     here.estimate = Some(e);
                 }
             }
@@ -366,6 +379,19 @@ pub fn run(
                                 },
                             );
                             stores.keyframes.add(k, camera_in_base, robot);
+                            let job = KeyframeJob {
+                                id: keyframes,
+                                frame: (**frame).clone(),
+                                robot,
+                                camera_in_base,
+                                map: here.estimate.as_ref().map(|e| e.map.clone()),
+                            };
+                            if reconstruction
+                                .send(ToReconstruction::Keyframe(Box::new(job)))
+                                .is_err()
+                            {
+                                reconstruction_lost(link, &mut reconstruction_failed, now);
+                            }
                         }
                         Err(e) => link.broadcast(&AgentMessage::Event(Event {
                             stamp: now,
@@ -406,7 +432,29 @@ pub fn run(
                 }
             }
         }
+        match reconstruction.results() {
+            Ok(results) => {
+                for result in results {
+                    match result {
+                        FromReconstruction::Refined {
+                            id,
+                            camera_in_base,
+                            planes,
+                            ..
+                        } => {
+                            if let Some(moved) = stores.keyframes.refine(id, camera_in_base) {
+                                link.broadcast(&moved);
+                            }
+                            stores.planes.put(planes);
+                        }
+                        FromReconstruction::Planes(planes) => stores.planes.put(planes),
+                    }
+                }
+            }
+            Err(_) => reconstruction_lost(link, &mut reconstruction_failed, now),
+        }
         offer_keyframes(link, &mut stores.keyframes);
+        offer_planes(link, &mut stores.planes);
         let map = here.estimate.as_ref().map(|e| &e.map);
         let mode = arbiter.mode();
         if let Some(decision) = autonomy.step(now, mode, here.map_pose(), map, &obstacles, |m| {
@@ -562,6 +610,7 @@ struct Stores {
     map: MapSync,
     landmarks: LandmarkStore,
     keyframes: KeyframeStore,
+    planes: PlaneStore,
 }
 
 impl Stores {
@@ -574,6 +623,42 @@ impl Stores {
         }
         if let Some(poses) = self.keyframes.joined(station, &holdings.keyframes) {
             link.send(station, &poses);
+        }
+        self.planes.joined(station);
+    }
+}
+
+/// Says once that the reconstruction stage stopped: keyframes go on, unrefined and without
+/// planes; nothing that moves the robot depends on it.
+fn reconstruction_lost(link: &Link, said: &mut bool, now: f64) {
+    if !*said {
+        *said = true;
+        link.broadcast(&AgentMessage::Event(Event {
+            stamp: now,
+            severity: Severity::Error,
+            text: "the reconstruction stage stopped: keyframes are no longer refined or cut into planes".into(),
+        }));
+    }
+}
+
+/// Offers each station the plane sets it lacks in their latest form, as far as its map queue
+/// has room.
+fn offer_planes(link: &Link, store: &mut PlaneStore) {
+    if store.is_empty() {
+        return;
+    }
+    for (station, _) in link.stations() {
+        let due: Vec<(u64, PlaneSet)> = store
+            .due(station)
+            .into_iter()
+            .map(|(revision, set)| (revision, set.clone()))
+            .collect();
+        for (revision, set) in due {
+            let keyframe = set.keyframe;
+            if !link.offer(station, &AgentMessage::Planes(set)) {
+                break;
+            }
+            store.sent(station, keyframe, revision);
         }
     }
 }
@@ -739,6 +824,7 @@ fn handle_link_event(
         LinkEvent::Disconnected { station } => {
             stores.map.left(station);
             stores.keyframes.left(station);
+            stores.planes.left(station);
             let controlled = arbiter.controller().is_some_and(|(id, _)| id == station);
             arbiter.disconnected(station);
             if controlled {

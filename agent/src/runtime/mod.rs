@@ -10,6 +10,7 @@ pub mod mapping;
 pub mod offline_slam;
 pub mod perception;
 pub mod reconstruct;
+pub mod reconstruction;
 pub mod replay;
 pub mod serve;
 pub mod sim_recording;

@@ -31,6 +31,12 @@ pub struct ReconOptions {
     pub voxel: f64,
     /// Skip ICP (placement by the given poses only).
     pub no_icp: bool,
+    /// A 2D laser map (map_server YAML) whose walls ICP aligns to, in the SLAM trajectory's
+    /// frame (or the frames' world, without one).
+    pub map: Option<PathBuf>,
+    /// For the simulator's frames: the 2D map made from the recording's scans at their true
+    /// poses (`../laser.clf`, `../truth.txt`), an undistorted SLAM map.
+    pub true_map: bool,
 }
 
 /// One plane as written to the planes file.
@@ -197,6 +203,16 @@ pub fn run(options: &ReconOptions) -> Result<ReconSummary> {
             eprintln!("no floor found in the frames: up is taken as the world's +z");
         }
     }
+    let map = match &options.map {
+        Some(path) => {
+            let m = crate::sense::sim::world::read_map_server(path)
+                .with_context(|| format!("cannot read the map {}", path.display()))?;
+            Some(crate::slam::grid::OccupancyGrid::from_map_server(&m, 3.0))
+        }
+        None if options.true_map => Some(map_from_truth(&options.frames)?),
+        None => None,
+    };
+    let map_frame = set.map_frame.unwrap_or_default();
     let mut segment_seconds = Vec::new();
     let mut icp_seconds = Vec::new();
     for (i, frame) in set.frames.iter().enumerate() {
@@ -212,7 +228,7 @@ pub fn run(options: &ReconOptions) -> Result<ReconSummary> {
                 intrinsics: &frame.intrinsics,
                 placed: frame.camera,
             },
-            None,
+            map.as_ref().map(|m| (m, map_frame)),
             !options.no_icp,
         );
         // The add segments again: only the rest is ICP.
@@ -262,6 +278,62 @@ pub fn run(options: &ReconOptions) -> Result<ReconSummary> {
         segment_seconds: median(segment_seconds),
         icp_seconds: median(icp_seconds),
     })
+}
+
+/// The occupancy grid of a simulated recording's scans, each laid in at its true pose.
+fn map_from_truth(frames: &Path) -> Result<crate::slam::grid::OccupancyGrid> {
+    use crate::sense::carmen::{CarmenReader, CarmenRecord};
+    let dir = frames
+        .parent()
+        .context("the frames folder has no folder above it")?;
+    let log = dir.join("laser.clf");
+    let truth_file = dir.join("truth.txt");
+    let text = std::fs::read_to_string(&truth_file)
+        .with_context(|| format!("cannot read {}", truth_file.display()))?;
+    let mut truth: Vec<(f64, crate::geom::Pose2)> = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(|t| t.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{}:{}: not numbers", truth_file.display(), i + 1))?;
+        if v.len() < 4 {
+            anyhow::bail!("{}:{}: expected t x y theta", truth_file.display(), i + 1);
+        }
+        truth.push((v[0], crate::geom::Pose2::new(v[1], v[2], v[3])));
+    }
+    let file =
+        std::fs::File::open(&log).with_context(|| format!("cannot read {}", log.display()))?;
+    let reader = CarmenReader::new(std::io::BufReader::new(file), &log.display().to_string());
+    let mut grid = crate::slam::grid::OccupancyGrid::new(0.05);
+    let model = crate::slam::grid::LogOdds::default();
+    let mut next = 0;
+    for record in reader {
+        let record = record.map_err(|e| anyhow::anyhow!("{e}"))?;
+        if let CarmenRecord::Laser(l) = record {
+            // truth.txt has one line per scan, in the same order and with the same times.
+            while next < truth.len() && truth[next].0 < l.scan.time - 1e-6 {
+                next += 1;
+            }
+            let Some((t, pose)) = truth.get(next) else {
+                break;
+            };
+            if (t - l.scan.time).abs() < 1e-3 {
+                crate::slam::fastslam::integrate_scan(
+                    &mut grid,
+                    &l.scan,
+                    pose.compose(&l.mount),
+                    l.scan.range_max,
+                    &model,
+                );
+            }
+        }
+    }
+    Ok(grid)
 }
 
 /// Mean residual between each keyframe and the earlier ones it overlaps, as placed and as
@@ -323,23 +395,10 @@ fn numbered(path: &Path, index: usize) -> PathBuf {
     path.with_file_name(format!("{stem}-{}.{ext}", index + 1))
 }
 
-/// A colour per label, for the plane mesh and pictures.
-pub fn label_colour(label: PlaneLabel) -> [u8; 3] {
-    match label {
-        PlaneLabel::Floor => [90, 160, 90],
-        PlaneLabel::Wall => [200, 190, 170],
-        PlaneLabel::Horizontal => [70, 120, 220],
-        PlaneLabel::Step => [240, 170, 30],
-        PlaneLabel::Ramp => [220, 60, 200],
-        PlaneLabel::BoxSide => [200, 80, 60],
-        PlaneLabel::Other => [130, 130, 130],
-    }
-}
-
 fn plane_polygons(planes: &[WorldPlane]) -> Vec<(Vec<DVec3>, [u8; 3])> {
     planes
         .iter()
-        .map(|p| (p.plane.hull.clone(), label_colour(p.class.label)))
+        .map(|p| (p.plane.hull.clone(), p.class.label.colour()))
         .collect()
 }
 

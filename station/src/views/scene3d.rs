@@ -214,7 +214,8 @@ impl SceneView {
                         .iter()
                         .map(|p| Vec3::new(p.x as f32, p.y as f32, p.z as f32))
                         .collect();
-                    let c = plane.colour;
+                    // Coloured by what it is: floor, wall, step, ramp...
+                    let c = plane.label.colour();
                     meshes::polygon(&mut glass, &outline, [c[0], c[1], c[2], 110]);
                 }
             }

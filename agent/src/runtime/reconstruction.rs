@@ -1,0 +1,248 @@
+//! The reconstruction stage of the live robot, on its own thread (a keyframe takes tens of
+//! milliseconds to segment and align): keyframes go in placed by the robot's pose and the arm,
+//! each is aligned by ICP to the keyframes before it, the floor and the SLAM map, and cut into
+//! named planes. Out come the refined camera mount (so the keyframe follows later SLAM
+//! corrections with its refinement kept) and the planes for the stations; when SLAM moves a
+//! keyframe, its planes come out again where it now is.
+
+use crate::geom::{Pose2, Pose3};
+use crate::recon::fuse::{FrameInput, ReconConfig, Reconstruction};
+use crate::recon::icp::Alignment;
+use crate::runtime::keyframes::camera_pose;
+use crate::sense::RgbdFrame;
+use crate::slam::grid::OccupancyGrid;
+use glam::DVec3;
+use proto::geometry::Point3;
+use proto::messages::{Plane, PlaneLabel, PlaneSet};
+use std::collections::HashMap;
+use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+/// Keyframes whose pixels are kept for aligning new ones against (about 8 MB each).
+const KEPT_CLOUDS: usize = 24;
+/// A keyframe moved by SLAM this far (m) or this much (rad) has its planes sent again.
+const MOVED: (f64, f64) = (0.01, 0.0035);
+
+/// A keyframe for the stage.
+pub struct KeyframeJob {
+    /// Its id.
+    pub id: u64,
+    /// The frame.
+    pub frame: RgbdFrame,
+    /// The robot's pose in the map when it was taken.
+    pub robot: Pose2,
+    /// The camera on the robot, from the arm's encoders.
+    pub camera_in_base: Pose3,
+    /// The SLAM map then (tiles shared), for aligning to its walls.
+    pub map: Option<OccupancyGrid>,
+}
+
+/// What the control loop hands the stage.
+pub enum ToReconstruction {
+    /// A new keyframe.
+    Keyframe(Box<KeyframeJob>),
+    /// SLAM's robot poses of the keyframes now.
+    Moved(Vec<(u64, Pose2)>),
+}
+
+/// What the stage hands back.
+#[derive(Debug)]
+pub enum FromReconstruction {
+    /// A new keyframe done.
+    Refined {
+        /// Its id.
+        id: u64,
+        /// The camera's pose on the robot that makes it fit.
+        camera_in_base: Pose3,
+        /// Its planes in the map.
+        planes: PlaneSet,
+        /// What ICP did.
+        alignment: Option<Alignment>,
+        /// Seconds it took.
+        seconds: f64,
+    },
+    /// A keyframe's planes where SLAM has now put it.
+    Planes(PlaneSet),
+}
+
+/// The stage itself (run by the thread; callable directly in tests).
+pub struct ReconstructionStage {
+    reconstruction: Reconstruction,
+    /// Per keyframe: the robot pose it is placed from and the refined mount.
+    placed: HashMap<u64, (Pose2, Pose3)>,
+}
+
+fn base(robot: Pose2) -> Pose3 {
+    Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, 0.0, 0.0, robot.theta)
+}
+
+impl ReconstructionStage {
+    /// A stage for a robot on its map's ground: up is +z and the floor is at z = 0.
+    pub fn new(config: ReconConfig) -> Self {
+        Self {
+            reconstruction: Reconstruction::new(config, Some((DVec3::Z, 0.0))),
+            placed: HashMap::new(),
+        }
+    }
+
+    /// Takes one input; what it gives.
+    pub fn take(&mut self, input: ToReconstruction) -> Vec<FromReconstruction> {
+        match input {
+            ToReconstruction::Keyframe(job) => {
+                let t = Instant::now();
+                let placed: Pose3 = camera_pose(job.robot, job.camera_in_base).into();
+                let f = &job.frame;
+                let k = self.reconstruction.add(
+                    job.id,
+                    FrameInput {
+                        depth: &f.depth,
+                        rgb: &f.rgb,
+                        intrinsics: &f.intrinsics,
+                        placed,
+                    },
+                    // The map's walls stay out for now: at 5 cm cells they pull a keyframe about a
+                    // centimetre off (measured on the simulator), more than the arm's errors.
+                    None,
+                    true,
+                );
+                let alignment = k.alignment.clone();
+                let camera_in_base = base(job.robot).inverse().compose(&k.camera);
+                self.placed.insert(job.id, (job.robot, camera_in_base));
+                self.reconstruction.keep_clouds(KEPT_CLOUDS);
+                vec![FromReconstruction::Refined {
+                    id: job.id,
+                    camera_in_base,
+                    planes: self.plane_set(job.id),
+                    alignment,
+                    seconds: t.elapsed().as_secs_f64(),
+                }]
+            }
+            ToReconstruction::Moved(poses) => {
+                let mut out = Vec::new();
+                for (id, robot) in poses {
+                    let Some((was, mount)) = self.placed.get(&id).copied() else {
+                        continue;
+                    };
+                    let moved = was.position().distance(robot.position()) > MOVED.0
+                        || crate::geom::normalize_angle(was.theta - robot.theta).abs() > MOVED.1;
+                    if !moved {
+                        continue;
+                    }
+                    self.placed.insert(id, (robot, mount));
+                    self.reconstruction
+                        .move_keyframe(id, base(robot).compose(&mount));
+                    out.push(FromReconstruction::Planes(self.plane_set(id)));
+                }
+                out
+            }
+        }
+    }
+
+    /// Keyframe `id`'s planes, in the map frame, for the stations.
+    fn plane_set(&self, id: u64) -> PlaneSet {
+        PlaneSet {
+            keyframe: id,
+            planes: self
+                .reconstruction
+                .keyframe_planes(id)
+                .into_iter()
+                .map(|(p, c)| Plane {
+                    normal: p.normal.to_array(),
+                    offset: p.offset,
+                    outline: p
+                        .hull
+                        .iter()
+                        .map(|q| Point3 {
+                            x: q.x,
+                            y: q.y,
+                            z: q.z,
+                        })
+                        .collect(),
+                    colour: p.colour,
+                    points: p.pixels as u32,
+                    label: c.label,
+                    measure: match c.label {
+                        PlaneLabel::Ramp => c.slope,
+                        PlaneLabel::Step => c.step_height,
+                        _ => None,
+                    },
+                })
+                .collect(),
+        }
+    }
+}
+
+/// The stage has stopped (it panicked): keyframes go on unrefined.
+#[derive(Debug, thiserror::Error)]
+#[error("the reconstruction thread has stopped")]
+pub struct ReconstructionStopped;
+
+/// The stage's thread, as the control loop sees it.
+pub struct ReconstructionThread {
+    to: Option<Sender<ToReconstruction>>,
+    from: Receiver<FromReconstruction>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl ReconstructionThread {
+    /// Starts the thread.
+    pub fn start(config: ReconConfig) -> Self {
+        let (to, inputs) = mpsc::channel::<ToReconstruction>();
+        let (out, from) = mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("reconstruction".into())
+            .spawn(move || {
+                let mut stage = ReconstructionStage::new(config);
+                for input in inputs {
+                    for result in stage.take(input) {
+                        if out.send(result).is_err() {
+                            return;
+                        }
+                    }
+                }
+            })
+            .expect("the system can start a thread");
+        Self {
+            to: Some(to),
+            from,
+            thread: Some(thread),
+        }
+    }
+
+    /// Hands over an input (keyframes are few: the queue is unbounded).
+    pub fn send(&self, input: ToReconstruction) -> Result<(), ReconstructionStopped> {
+        self.to
+            .as_ref()
+            .ok_or(ReconstructionStopped)?
+            .send(input)
+            .map_err(|_| ReconstructionStopped)
+    }
+
+    /// What came out since the last call.
+    pub fn results(&self) -> Result<Vec<FromReconstruction>, ReconstructionStopped> {
+        let mut out = Vec::new();
+        loop {
+            match self.from.try_recv() {
+                Ok(r) => out.push(r),
+                Err(TryRecvError::Empty) => return Ok(out),
+                Err(TryRecvError::Disconnected) => {
+                    return if out.is_empty() {
+                        Err(ReconstructionStopped)
+                    } else {
+                        Ok(out)
+                    };
+                }
+            }
+        }
+    }
+}
+
+impl Drop for ReconstructionThread {
+    fn drop(&mut self) {
+        self.to = None;
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
