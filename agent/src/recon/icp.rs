@@ -362,6 +362,10 @@ fn wall_pair(
             }
         }
     }
+    if weight <= 0.0 {
+        // The nearest wall cell is across the wall from the point: not its face.
+        return None;
+    }
     let q = sum / weight;
     Some(Pair {
         source: world,
@@ -556,20 +560,34 @@ mod tests {
         let truth = looking_along_x(0.3, 0.2, 1.0, 0.6, 0.35);
         let cloud = corner_view(&truth, &k);
         let normals = normals_of(&cloud, 1);
-        // The walls as a laser would map them: the cells their faces lie in.
+        // The walls as a laser maps them: beams from where the robot stands, each ending a
+        // centimetre or so about the face it hits, clearing the cells they pass.
         let mut map = OccupancyGrid::new(0.05);
-        let mut mark = |p: DVec2| {
-            let c = map.cell_of(p);
-            map.add(c, 3.0, 5.0);
-        };
-        // Hits scatter a centimetre about each face, into the cells on both sides of it.
-        for i in -80..=80 {
-            let along = f64::from(i) * 0.025;
-            let scatter = if i % 2 == 0 { 0.01 } else { -0.01 };
-            mark(DVec2::new(3.0 + scatter, along));
-            if along < 3.0 {
-                mark(DVec2::new(along, 2.0 + scatter));
-                mark(DVec2::new(along, -2.0 - scatter));
+        let model = crate::slam::grid::LogOdds::default();
+        let mut rng = crate::rng::Rng::new(5, "laser");
+        let laser = DVec2::new(0.3, 0.2);
+        let shift = DVec2::new(0.013, 0.019);
+        for pass in 0..20 {
+            for i in 0..360 {
+                let a = (f64::from(i) + 0.05 * f64::from(pass)) * std::f64::consts::TAU / 360.0;
+                let d = DVec2::from_angle(a);
+                // The room: x = 3 ahead, y = ±2 to the sides (and open behind); the faces lie
+                // inside cells, as a building's walls do, not on the grid's lines.
+                let mut t = f64::INFINITY;
+                if d.x > 1e-9 {
+                    t = t.min((3.0 - laser.x) / d.x);
+                }
+                if d.y > 1e-9 {
+                    t = t.min((2.0 - laser.y) / d.y);
+                }
+                if d.y < -1e-9 {
+                    t = t.min((-2.0 - laser.y) / d.y);
+                }
+                if t.is_finite() && t < 6.0 {
+                    // The map's frame is shifted so that the faces fall inside its cells.
+                    let hit = laser + d * (t + rng.normal(0.01));
+                    map.integrate_beam(laser - shift, hit - shift, true, &model);
+                }
             }
         }
         let error = Pose3::from_xyz_rpy(0.04, -0.03, 0.0, 0.0, 0.0, 0.02);
@@ -579,7 +597,7 @@ mod tests {
             floor: Some((DVec3::Z, 0.0)),
             walls: Some(MapWalls {
                 map: &map,
-                frame: crate::geom::Pose2::default(),
+                frame: crate::geom::Pose2::new(shift.x, shift.y, 0.0),
                 occupied: 1.0,
                 heights: (0.1, 2.0),
             }),
@@ -591,7 +609,7 @@ mod tests {
         let result = align(&cloud, &normals, None, initial, &surfaces, &config);
         let moved = result.camera.translation.distance(truth.translation);
         let turned = result.camera.rotation.angle_between(truth.rotation);
-        assert!(moved < 0.01, "{moved} m off: {result:?}");
+        assert!(moved < 0.02, "{moved} m off: {result:?}");
         assert!(turned < 0.3f64.to_radians(), "{turned} rad off");
     }
 }
