@@ -630,6 +630,9 @@ fn a_victim_the_thermal_camera_sees_becomes_the_agents_landmark_and_replays_alik
     let mut link = agent.connect(&operator, "operator").unwrap();
     let mut mirror = Mirror::default();
     take_teleop(&mut link, &mut mirror);
+    // The victim is in view from the start: a scan here takes a keyframe that shows it.
+    link.send(CommandBody::ScanHere);
+    gather(&link, &mut mirror, Duration::from_secs(2));
     let seq = link.send(CommandBody::SetMode(Mode::Autonomy(
         proto::messages::Strategy::WallFollowLeft,
     )));
@@ -657,6 +660,17 @@ fn a_victim_the_thermal_camera_sees_becomes_the_agents_landmark_and_replays_alik
     // Roll and pitch come from the IMU: on the flat floor, about nothing.
     let attitude = mirror.telemetry.as_ref().expect("telemetry").roll_pitch;
     assert!(attitude.iter().all(|a| a.abs() < 0.05), "{attitude:?}");
+    // The keyframe taken with the victim in view is its evidence, and the station holds it.
+    let id = found[0].id;
+    let shown = |m: &Mirror| {
+        let evidence = &m.landmarks[&id].evidence;
+        !evidence.is_empty() && evidence.iter().all(|k| m.keyframes.contains_key(k))
+    };
+    let waited = Instant::now();
+    while !shown(&mirror) && waited.elapsed() < Duration::from_secs(30) {
+        gather(&link, &mut mirror, Duration::from_millis(300));
+    }
+    assert!(shown(&mirror), "{:?}", mirror.landmarks[&id]);
     drop(link);
     agent.stop();
     // The recording holds what the cameras showed: a replay without the frames sees the same

@@ -387,6 +387,8 @@ pub struct Landmark {
     pub author: String,
     /// When it was first marked (s, robot clock).
     pub created: f64,
+    /// Keyframes that show it: their image and cloud are its evidence.
+    pub evidence: Vec<u64>,
 }
 
 /// A station marks a new landmark.

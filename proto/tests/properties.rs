@@ -233,10 +233,11 @@ fn agent_message() -> impl Strategy<Value = AgentMessage> {
             victim_state(),
             text(),
             text(),
-            real()
+            real(),
+            prop::collection::vec(any::<u64>(), 0..4)
         )
             .prop_map(
-                |(id, revision, kind, position, victim_state, note, author, created)| {
+                |(id, revision, kind, position, victim_state, note, author, created, evidence)| {
                     AgentMessage::Landmark(Landmark {
                         id,
                         revision,
@@ -246,6 +247,7 @@ fn agent_message() -> impl Strategy<Value = AgentMessage> {
                         note,
                         author,
                         created,
+                        evidence,
                     })
                 }
             ),

@@ -72,6 +72,7 @@ fn record(path: &std::path::Path) {
                     note: String::new(),
                     author: "agent".into(),
                     created: t,
+                    evidence: Vec::new(),
                 }),
             );
         }

@@ -154,6 +154,7 @@ fn scene() -> Mirror {
             note: "under table".into(),
             author: "agent".into(),
             created: 4.0,
+            evidence: Vec::new(),
         }),
         40,
         0.0,

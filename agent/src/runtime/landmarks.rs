@@ -55,6 +55,7 @@ impl LandmarkStore {
             note: mark.note.clone(),
             author: author.to_string(),
             created: now,
+            evidence: Vec::new(),
         };
         self.live.insert(landmark.id, landmark.clone());
         Ok(AgentMessage::Landmark(landmark))
@@ -152,12 +153,46 @@ impl LandmarkStore {
     pub fn landmarks(&self) -> impl Iterator<Item = &Landmark> {
         self.live.values()
     }
+
+    /// Keyframe `keyframe` shows landmark `id`: it joins the landmark's evidence; the message to
+    /// send everyone, if that is news.
+    pub fn add_evidence(&mut self, id: u64, keyframe: u64) -> Option<AgentMessage> {
+        if self.live.get(&id)?.evidence.contains(&keyframe) {
+            return None;
+        }
+        let revision = self.next_revision();
+        let landmark = self.live.get_mut(&id).expect("checked above");
+        landmark.evidence.push(keyframe);
+        landmark.revision = revision;
+        Some(AgentMessage::Landmark(landmark.clone()))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use proto::messages::{LandmarkKind, VictimState};
+
+    #[test]
+    fn a_keyframe_that_shows_a_victim_becomes_its_evidence_once() {
+        let mut store = LandmarkStore::default();
+        let Some(AgentMessage::Landmark(v)) = store.victim_found([1.0, 2.0], 309.0, 5.0) else {
+            panic!("a victim is marked");
+        };
+        let Some(AgentMessage::Landmark(with)) = store.add_evidence(v.id, 7) else {
+            panic!("new evidence is news");
+        };
+        assert_eq!(with.evidence, vec![7]);
+        assert!(
+            with.revision > v.revision,
+            "a new revision, for stations to take it"
+        );
+        assert!(
+            store.add_evidence(v.id, 7).is_none(),
+            "the same keyframe twice is not news"
+        );
+        assert!(store.add_evidence(99, 7).is_none(), "no such landmark");
+    }
 
     fn victim(note: &str) -> LandmarkMark {
         LandmarkMark {

@@ -8,7 +8,7 @@ use crate::control::safety::{self, SafetyConfig, Surroundings};
 use crate::control::{Hold, Twist};
 use crate::explore::explorer::ExplorerConfig;
 use crate::explore::gaze::aim;
-use crate::geom::Pose2;
+use crate::geom::{Pose2, Pose3};
 use crate::link::map_sync::MapSync;
 use crate::link::{Link, LinkEvent};
 use crate::recon::fuse::ReconConfig;
@@ -21,8 +21,8 @@ use crate::runtime::perception::Perception;
 use crate::runtime::reconstruction::{
     FromReconstruction, KeyframeJob, ReconstructionThread, ToReconstruction,
 };
-use crate::sense::SensorEvent;
 use crate::sense::sim::Simulator;
+use crate::sense::{RgbdFrame, SensorEvent};
 use crate::slam::fastslam::FastSlamConfig;
 use crate::slam::grid::TILE;
 use crate::track::{Tracker, TrackerConfig};
@@ -426,6 +426,16 @@ pub fn run(
                     victims_seen(&mut stores.landmarks, &victims, now, arbiter.mode(), |m| {
                         link.broadcast(&m)
                     });
+                // A keyframe is the evidence of the victims it shows, those just found included.
+                if keyframe {
+                    let camera: Pose3 =
+                        keyframe::camera_pose(here.map_pose(), camera_in_base).into();
+                    for id in victims_in_view(&stores.landmarks, frame, &camera) {
+                        if let Some(news) = stores.landmarks.add_evidence(id, keyframes) {
+                            link.broadcast(&news);
+                        }
+                    }
+                }
                 // A victim seen in a keyframe is in it already.
                 if stop && !keyframe {
                     scan.asked(now, &settings.safety, &settings.arbiter);
@@ -626,6 +636,37 @@ impl Stores {
         }
         self.planes.joined(station);
     }
+}
+
+/// Victims this far from the camera (m) are too small in its image to be evidence.
+const EVIDENCE_RANGE: f64 = 6.0;
+
+/// The victims a frame taken by `camera` (optical frame, map) shows: in its view, within
+/// [`EVIDENCE_RANGE`], and not behind what its depth image saw there.
+fn victims_in_view(landmarks: &LandmarkStore, frame: &RgbdFrame, camera: &Pose3) -> Vec<u64> {
+    let k = &frame.intrinsics;
+    let to_camera = camera.inverse();
+    landmarks
+        .landmarks()
+        .filter(|l| l.kind == proto::messages::LandmarkKind::Victim)
+        .filter(|l| {
+            // A victim lies on the floor: look at a point a little above it.
+            let p = glam::DVec3::new(l.position.x, l.position.y, l.position.z + 0.15);
+            let q = to_camera.transform_point(p);
+            if !(0.3..EVIDENCE_RANGE).contains(&q.z) {
+                return false;
+            }
+            let u = q.x / q.z * k.fx + k.cx;
+            let v = q.y / q.z * k.fy + k.cy;
+            if u < 0.0 || v < 0.0 || u >= f64::from(k.width) || v >= f64::from(k.height) {
+                return false;
+            }
+            let seen = f64::from(frame.depth[v as usize * k.width as usize + u as usize]);
+            // No reading there, or one at or beyond the victim: nothing stands in between.
+            seen <= 0.0 || seen >= q.z - 0.5
+        })
+        .map(|l| l.id)
+        .collect()
 }
 
 /// Says once that the reconstruction stage stopped: keyframes go on, unrefined and without

@@ -44,6 +44,13 @@ fn keyframes_showing<'a>(
     keyframes: impl Iterator<Item = &'a Keyframe>,
     landmark: &Landmark,
 ) -> Vec<&'a Keyframe> {
+    // The agent's own evidence (checked against each keyframe's depth) comes first; a landmark
+    // an operator marked has none, and the keyframes whose camera had it in view show it.
+    if !landmark.evidence.is_empty() {
+        return keyframes
+            .filter(|k| landmark.evidence.contains(&k.header.id))
+            .collect();
+    }
     let at = Vec3::new(
         landmark.position.x as f32,
         landmark.position.y as f32,
