@@ -19,12 +19,8 @@ fn frames(folder: &str, layout: Layout, intrinsics: [f64; 4]) -> agent::recon::f
     load(
         &dir,
         &LoadOptions {
-            layout,
             intrinsics: Some(intrinsics),
-            depth_scale: None,
-            max_frames: None,
-            robot_trajectory: None,
-            robot_error: None,
+            ..LoadOptions::new(layout)
         },
     )
     .unwrap_or_else(|e| {

@@ -28,12 +28,8 @@ fn recon(frames: &Path, layout: Layout, intrinsics: [f64; 4], out: &Path) -> Vec
     let options = ReconOptions {
         frames: frames.to_path_buf(),
         load: LoadOptions {
-            layout,
             intrinsics: Some(intrinsics),
-            depth_scale: None,
-            max_frames: None,
-            robot_trajectory: None,
-            robot_error: None,
+            ..LoadOptions::new(layout)
         },
         ply: Some(out.join("cloud.ply")),
         planes: Some(out.join("planes.json")),
@@ -143,14 +139,7 @@ fn simulated_arena_frames_are_scored_against_the_true_surfaces() {
     .expect("the simulator records");
     let summary = run(&ReconOptions {
         frames: out.path().join("rgbd"),
-        load: LoadOptions {
-            layout: Layout::Tum,
-            intrinsics: None,
-            depth_scale: None,
-            max_frames: None,
-            robot_trajectory: None,
-            robot_error: None,
-        },
+        load: LoadOptions::new(Layout::Tum),
         ply: None,
         planes: None,
         png: None,

@@ -46,6 +46,20 @@ pub struct LoadOptions {
     pub robot_error: Option<(f64, f64)>,
 }
 
+impl LoadOptions {
+    /// Reading `layout` with what the folder says, every frame, as recorded.
+    pub fn new(layout: Layout) -> Self {
+        Self {
+            layout,
+            intrinsics: None,
+            depth_scale: None,
+            max_frames: None,
+            robot_trajectory: None,
+            robot_error: None,
+        }
+    }
+}
+
 /// One RGB-D frame and where it is placed.
 #[derive(Clone, Debug)]
 pub struct Frame {
@@ -667,33 +681,11 @@ mod tests {
             "0 0 0 0 0 0 1\n1 2 x 0 0 0 1\n",
         )
         .unwrap();
-        let err = load(
-            dir.path(),
-            &LoadOptions {
-                layout: Layout::Slambook,
-                intrinsics: None,
-                depth_scale: None,
-                max_frames: None,
-                robot_trajectory: None,
-                robot_error: None,
-            },
-        )
-        .unwrap_err();
+        let err = load(dir.path(), &LoadOptions::new(Layout::Slambook)).unwrap_err();
         // The first frame's images are missing: that is named first.
         assert!(format!("{err:#}").contains("depth_1.pgm"), "{err:#}");
         fs::write(dir.path().join("pose.txt"), "1 2 x 0 0 0 1\n").unwrap();
-        let err = load(
-            dir.path(),
-            &LoadOptions {
-                layout: Layout::Slambook,
-                intrinsics: None,
-                depth_scale: None,
-                max_frames: None,
-                robot_trajectory: None,
-                robot_error: None,
-            },
-        )
-        .unwrap_err();
+        let err = load(dir.path(), &LoadOptions::new(Layout::Slambook)).unwrap_err();
         let text = format!("{err:#}");
         assert!(
             text.contains("pose.txt:1") && text.contains("'x'"),

@@ -233,19 +233,19 @@ impl MappingThread {
 
     /// The estimates that arrived since the last call, oldest first.
     pub fn estimates(&self) -> Result<Vec<Estimate>, MappingStopped> {
-        let mut out = Vec::new();
-        loop {
-            match self.from.try_recv() {
-                Ok(e) => out.push(e),
-                Err(TryRecvError::Empty) => return Ok(out),
-                Err(TryRecvError::Disconnected) => {
-                    return if out.is_empty() {
-                        Err(MappingStopped)
-                    } else {
-                        Ok(out)
-                    };
-                }
-            }
+        drain(&self.from).ok_or(MappingStopped)
+    }
+}
+
+/// What a stage's thread sent since the last call, oldest first; None once the thread has
+/// stopped and nothing it sent is left.
+pub(crate) fn drain<T>(from: &Receiver<T>) -> Option<Vec<T>> {
+    let mut out = Vec::new();
+    loop {
+        match from.try_recv() {
+            Ok(item) => out.push(item),
+            Err(TryRecvError::Empty) => return Some(out),
+            Err(TryRecvError::Disconnected) => return (!out.is_empty()).then_some(out),
         }
     }
 }

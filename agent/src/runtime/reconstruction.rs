@@ -9,13 +9,14 @@ use crate::geom::{Pose2, Pose3};
 use crate::recon::fuse::{FrameInput, ReconConfig, Reconstruction};
 use crate::recon::icp::Alignment;
 use crate::runtime::keyframes::camera_pose;
+use crate::runtime::mapping::drain;
 use crate::sense::RgbdFrame;
 use crate::slam::grid::OccupancyGrid;
 use glam::DVec3;
 use proto::geometry::Point3;
 use proto::messages::{Plane, PlaneLabel, PlaneSet};
 use std::collections::HashMap;
-use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::sync::mpsc::{self, Receiver, Sender};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
@@ -221,20 +222,7 @@ impl ReconstructionThread {
 
     /// What came out since the last call.
     pub fn results(&self) -> Result<Vec<FromReconstruction>, ReconstructionStopped> {
-        let mut out = Vec::new();
-        loop {
-            match self.from.try_recv() {
-                Ok(r) => out.push(r),
-                Err(TryRecvError::Empty) => return Ok(out),
-                Err(TryRecvError::Disconnected) => {
-                    return if out.is_empty() {
-                        Err(ReconstructionStopped)
-                    } else {
-                        Ok(out)
-                    };
-                }
-            }
-        }
+        drain(&self.from).ok_or(ReconstructionStopped)
     }
 }
 
