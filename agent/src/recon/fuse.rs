@@ -2,7 +2,7 @@
 //! it that overlap it, the floor and the laser map; their planes merged across keyframes in the
 //! world frame and named with gravity.
 
-use super::classify::{Classified, ClassifyConfig, PlaneLabel, Staircase, classify, find_floor};
+use super::classify::{Classified, ClassifyConfig, Staircase, classify, find_floor};
 use super::cloud::{OrganisedCloud, VoxelCloud, normals};
 use super::hull::{plane_hull, polygon_area_3d};
 use super::icp::{Alignment, IcpConfig, KeyframeSurface, MapWalls, Surfaces, align};
@@ -62,6 +62,10 @@ pub struct ReconKeyframe {
     pub segmentation: Segmentation,
     /// What ICP did.
     pub alignment: Option<Alignment>,
+    /// Seconds spent segmenting it (back-projection included) ...
+    pub segment_seconds: f64,
+    /// ... and aligning it.
+    pub icp_seconds: f64,
 }
 
 impl ReconKeyframe {
@@ -148,11 +152,14 @@ impl Reconstruction {
             intrinsics: k,
             placed,
         } = frame;
+        let started = std::time::Instant::now();
         let (cloud, segmentation) = self.segment_frame(depth, rgb, k);
+        let segment_seconds = started.elapsed().as_secs_f64();
         let normals = plane_normals(&cloud, &segmentation);
         let on_floor = self
             .floor
             .map(|floor| floor_pixels(&segmentation, &placed, floor));
+        let aligning = std::time::Instant::now();
         let alignment = refine.then(|| {
             let references = self.references(&placed);
             let surfaces = Surfaces {
@@ -185,6 +192,7 @@ impl Reconstruction {
                 &self.config.icp,
             )
         });
+        let icp_seconds = aligning.elapsed().as_secs_f64();
         let camera = alignment.as_ref().map_or(placed, |a| a.camera);
         self.keyframes.push(ReconKeyframe {
             id,
@@ -196,6 +204,8 @@ impl Reconstruction {
             camera,
             segmentation,
             alignment,
+            segment_seconds,
+            icp_seconds,
         });
         self.keyframes.last().expect("just pushed")
     }
@@ -310,17 +320,6 @@ impl Reconstruction {
             cloud.add_cloud(&k.cloud, &k.rgb, &k.camera);
         }
         cloud
-    }
-
-    /// Labels of one keyframe's planes (world frame), with the world's floor.
-    pub fn keyframe_labels(&self, index: usize) -> Vec<PlaneLabel> {
-        let planes = self.keyframes[index].world_planes();
-        let (up, floor) = self.floor.unwrap_or((DVec3::Z, 0.0));
-        classify(&planes, up, floor, &self.config.classify)
-            .0
-            .into_iter()
-            .map(|c| c.label)
-            .collect()
     }
 }
 

@@ -102,6 +102,31 @@ pub struct Alignment {
     pub constrained: usize,
 }
 
+/// Every `stride`-th pixel along rows and columns that has a point and a normal; `floor` says
+/// which pixel index may pair with the floor.
+fn samples(
+    cloud: &OrganisedCloud,
+    normals: &[Vec3],
+    stride: usize,
+    floor: impl Fn(usize) -> bool,
+) -> Vec<Sample> {
+    let stride = stride.max(1);
+    (0..cloud.height)
+        .step_by(stride)
+        .flat_map(|v| {
+            (0..cloud.width)
+                .step_by(stride)
+                .map(move |u| v * cloud.width + u)
+        })
+        .filter(|&i| cloud.points[i].is_finite() && normals[i].is_finite())
+        .map(|i| Sample {
+            point: cloud.points[i].as_dvec3(),
+            normal: normals[i].as_dvec3(),
+            floor: floor(i),
+        })
+        .collect()
+}
+
 struct Sample {
     point: DVec3,
     normal: DVec3,
@@ -147,21 +172,9 @@ pub fn align(
     surfaces: &Surfaces,
     config: &IcpConfig,
 ) -> Alignment {
-    let stride = config.stride.max(1);
-    let samples: Vec<Sample> = (0..cloud.height)
-        .step_by(stride)
-        .flat_map(|v| {
-            (0..cloud.width)
-                .step_by(stride)
-                .map(move |u| v * cloud.width + u)
-        })
-        .filter(|&i| cloud.points[i].is_finite() && normals[i].is_finite())
-        .map(|i| Sample {
-            point: cloud.points[i].as_dvec3(),
-            normal: normals[i].as_dvec3(),
-            floor: on_floor.is_none_or(|f| f[i]),
-        })
-        .collect();
+    let samples = samples(cloud, normals, config.stride, |i| {
+        on_floor.is_none_or(|f| f[i])
+    });
     let mut pose = initial;
     let mut result = Alignment {
         camera: initial,
@@ -423,20 +436,7 @@ pub fn overlap_residual(
     gate: f64,
     stride: usize,
 ) -> (f64, usize) {
-    let samples: Vec<Sample> = (0..cloud.height)
-        .step_by(stride.max(1))
-        .flat_map(|v| {
-            (0..cloud.width)
-                .step_by(stride.max(1))
-                .map(move |u| v * cloud.width + u)
-        })
-        .filter(|&i| cloud.points[i].is_finite() && normals[i].is_finite())
-        .map(|i| Sample {
-            point: cloud.points[i].as_dvec3(),
-            normal: normals[i].as_dvec3(),
-            floor: false,
-        })
-        .collect();
+    let samples = samples(cloud, normals, stride, |_| false);
     let surfaces = Surfaces {
         keyframes: vec![surface],
         floor: None,

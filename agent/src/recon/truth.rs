@@ -92,12 +92,7 @@ pub fn evaluate(reconstruction: &Reconstruction, set: &FrameSet) -> Option<Truth
     let mut report = TruthReport::default();
     let (mut before, mut after) = (0.0, 0.0);
     let mut confusions: HashMap<(PlaneLabel, PlaneLabel), usize> = HashMap::new();
-    for (index, (keyframe, frame)) in reconstruction
-        .keyframes()
-        .iter()
-        .zip(&set.frames)
-        .enumerate()
-    {
+    for (keyframe, frame) in reconstruction.keyframes().iter().zip(&set.frames) {
         let Some(truth) = &frame.truth else {
             continue;
         };
@@ -159,7 +154,11 @@ pub fn evaluate(reconstruction: &Reconstruction, set: &FrameSet) -> Option<Truth
                 report.recalled += 1;
             }
         }
-        let labels = reconstruction.keyframe_labels(index);
+        let labels: Vec<PlaneLabel> = reconstruction
+            .keyframe_planes(keyframe.id)
+            .into_iter()
+            .map(|(_, c)| c.label)
+            .collect();
         for (plane_index, found_label) in labels.iter().enumerate() {
             let label = (plane_index + 1) as u16;
             let mut under: HashMap<u16, usize> = HashMap::new();

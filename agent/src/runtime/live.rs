@@ -384,7 +384,6 @@ pub fn run(
                                 frame: (**frame).clone(),
                                 robot,
                                 camera_in_base,
-                                map: here.estimate.as_ref().map(|e| e.map.clone()),
                             };
                             if reconstruction
                                 .send(ToReconstruction::Keyframe(Box::new(job)))

@@ -12,7 +12,6 @@ use glam::DVec3;
 use serde::Serialize;
 use std::fmt;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// What to do.
 #[derive(Clone, Debug)]
@@ -216,11 +215,7 @@ pub fn run(options: &ReconOptions) -> Result<ReconSummary> {
     let mut segment_seconds = Vec::new();
     let mut icp_seconds = Vec::new();
     for (i, frame) in set.frames.iter().enumerate() {
-        let t = Instant::now();
-        let _ = reconstruction.segment_frame(&frame.depth, &frame.rgb, &frame.intrinsics);
-        segment_seconds.push(t.elapsed().as_secs_f64());
-        let t = Instant::now();
-        reconstruction.add(
+        let k = reconstruction.add(
             i as u64 + 1,
             FrameInput {
                 depth: &frame.depth,
@@ -231,8 +226,8 @@ pub fn run(options: &ReconOptions) -> Result<ReconSummary> {
             map.as_ref().map(|m| (m, map_frame)),
             !options.no_icp,
         );
-        // The add segments again: only the rest is ICP.
-        icp_seconds.push((t.elapsed().as_secs_f64() - segment_seconds[i]).max(0.0));
+        segment_seconds.push(k.segment_seconds);
+        icp_seconds.push(k.icp_seconds);
     }
     let (overlap_before, overlap_after, overlap_pairs) = overlaps(&reconstruction);
     let (planes, stairs) = reconstruction.world_planes();

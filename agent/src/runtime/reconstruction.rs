@@ -11,7 +11,6 @@ use crate::recon::icp::Alignment;
 use crate::runtime::keyframes::camera_pose;
 use crate::runtime::mapping::drain;
 use crate::sense::RgbdFrame;
-use crate::slam::grid::OccupancyGrid;
 use glam::DVec3;
 use proto::geometry::Point3;
 use proto::messages::{Plane, PlaneLabel, PlaneSet};
@@ -35,8 +34,6 @@ pub struct KeyframeJob {
     pub robot: Pose2,
     /// The camera on the robot, from the arm's encoders.
     pub camera_in_base: Pose3,
-    /// The SLAM map then (tiles shared), for aligning to its walls.
-    pub map: Option<OccupancyGrid>,
 }
 
 /// What the control loop hands the stage.
