@@ -4,6 +4,7 @@
 pub mod control;
 pub mod eval;
 pub mod explore;
+pub mod export;
 pub mod geom;
 pub mod link;
 pub mod recon;

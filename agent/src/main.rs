@@ -70,6 +70,43 @@ enum Command {
         #[arg(long)]
         settings: Option<PathBuf>,
     },
+    /// Write a run's hand-in files from its recording: the map as a GeoTIFF (RoboCup styling,
+    /// path and numbered victims), the victim report (HTML or CSV, with images and map crops),
+    /// the coloured cloud and its planes (PLY), the map (map_server), the trajectory, and an
+    /// MCAP that Foxglove opens as it is.
+    Export {
+        /// The recording (`agent serve --record`).
+        recording: PathBuf,
+        /// The settings it was recorded with (`agent serve --settings`).
+        #[arg(long)]
+        settings: Option<PathBuf>,
+        /// Every hand-in file into this folder (map.tif, victims.html, victims.csv, cloud.ply,
+        /// map.yaml, trajectory.txt, foxglove.mcap).
+        #[arg(long)]
+        hand_in: Option<PathBuf>,
+        /// The map as a GeoTIFF.
+        #[arg(long)]
+        geotiff: Option<PathBuf>,
+        /// A victim report: REPORT.html or REPORT.csv (may be given twice); images go in
+        /// REPORT_files/.
+        #[arg(long)]
+        victims: Vec<PathBuf>,
+        /// The coloured cloud (PLY); its planes as a mesh beside it (`<stem>_planes.ply`).
+        #[arg(long)]
+        ply: Option<PathBuf>,
+        /// Voxel size of the cloud (m).
+        #[arg(long, default_value_t = 0.02)]
+        voxel: f64,
+        /// The map as map_server YAML (PGM beside it).
+        #[arg(long)]
+        map: Option<PathBuf>,
+        /// The trajectory (`timestamp x y theta`, map frame).
+        #[arg(long)]
+        trajectory: Option<PathBuf>,
+        /// The run for Foxglove (MCAP with Foxglove's well-known schemas).
+        #[arg(long)]
+        foxglove: Option<PathBuf>,
+    },
     /// Explore a simulated world autonomously, in lockstep (faster than real time), and report
     /// how well it was covered.
     Explore {
@@ -374,6 +411,57 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Command::Export {
+            recording,
+            settings,
+            hand_in,
+            geotiff,
+            victims,
+            ply,
+            voxel,
+            map,
+            trajectory,
+            foxglove,
+        } => {
+            use agent::runtime::export::{ExportOptions, run};
+            let mut options = match &hand_in {
+                Some(folder) => ExportOptions::hand_in(&recording, folder),
+                None => ExportOptions {
+                    recording: recording.clone(),
+                    ..ExportOptions::default()
+                },
+            };
+            options.settings = settings;
+            options.voxel = voxel;
+            options.geotiff = geotiff.or(options.geotiff);
+            options.victims.extend(victims);
+            options.ply = ply.or(options.ply);
+            options.map = map.or(options.map);
+            options.trajectory = trajectory.or(options.trajectory);
+            options.foxglove = foxglove.or(options.foxglove);
+            let nothing = options.geotiff.is_none()
+                && options.victims.is_empty()
+                && options.ply.is_none()
+                && options.map.is_none()
+                && options.trajectory.is_none()
+                && options.foxglove.is_none();
+            if nothing {
+                eprintln!(
+                    "error: nothing to export: give --hand-in DIR, or one of --geotiff, --victims, --ply, --map, --trajectory, --foxglove"
+                );
+                return ExitCode::FAILURE;
+            }
+            match run(&options) {
+                Ok(summary) => {
+                    println!("{summary}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::Replay {
             recording,
             settings,

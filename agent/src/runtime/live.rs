@@ -642,7 +642,7 @@ const EVIDENCE_RANGE: f64 = 6.0;
 
 /// The victims a frame taken by `camera` (optical frame, map) shows: in its view, within
 /// [`EVIDENCE_RANGE`], and not behind what its depth image saw there.
-fn victims_in_view(landmarks: &LandmarkStore, frame: &RgbdFrame, camera: &Pose3) -> Vec<u64> {
+pub fn victims_in_view(landmarks: &LandmarkStore, frame: &RgbdFrame, camera: &Pose3) -> Vec<u64> {
     let k = &frame.intrinsics;
     let to_camera = camera.inverse();
     landmarks

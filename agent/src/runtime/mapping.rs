@@ -120,25 +120,53 @@ impl Mapper {
             return None;
         }
         self.updates_seen = Some(updates);
-        let scans: Vec<(usize, Pose2)> = self.keyframes.iter().map(|k| (k.1, k.2)).collect();
-        let placed = self
-            .filter
-            .best_poses_at(&scans, |k| self.tracker_at_scan(k));
         Some(Estimate {
             index: s.index,
             time: s.scan.time,
             pose: self.filter.best_pose(),
             tracker: s.tracker,
             map: self.filter.best_map().clone(),
-            keyframes: self
-                .keyframes
-                .iter()
-                .zip(placed)
-                .map(|(k, pose)| (k.0, pose.unwrap_or(k.2)))
-                .collect(),
+            keyframes: self.keyframe_poses(),
             updates,
             real_time_factor: (s.scan.time - first) / self.busy_seconds.max(1e-9),
         })
+    }
+
+    /// Each keyframe's robot pose in the map, as the best particle has it now (the tracker's,
+    /// for one taken before the first update).
+    pub fn keyframe_poses(&self) -> Vec<(u64, Pose2)> {
+        let scans: Vec<(usize, Pose2)> = self.keyframes.iter().map(|k| (k.1, k.2)).collect();
+        let placed = self
+            .filter
+            .best_poses_at(&scans, |k| self.tracker_at_scan(k));
+        self.keyframes
+            .iter()
+            .zip(placed)
+            .map(|(k, pose)| (k.0, pose.unwrap_or(k.2)))
+            .collect()
+    }
+
+    /// The best particle's pose at every scan it took (scan index, pose), as it has the path
+    /// now: the trajectory after every correction, not the poses as they were sent.
+    pub fn trajectory(&self) -> Vec<(usize, Pose2)> {
+        let placed = self
+            .filter
+            .best_poses_at(&self.tracker_at, |k| self.tracker_at_scan(k));
+        self.tracker_at
+            .iter()
+            .zip(placed)
+            .filter_map(|(&(index, _), pose)| Some((index, pose?)))
+            .collect()
+    }
+
+    /// Filter updates so far.
+    pub fn updates(&self) -> usize {
+        self.filter.updates()
+    }
+
+    /// The best particle's map now.
+    pub fn map(&self) -> &OccupancyGrid {
+        self.filter.best_map()
     }
 
     fn tracker_at_scan(&self, index: usize) -> Option<Pose2> {

@@ -3,6 +3,7 @@
 
 pub mod autonomy;
 pub mod exploration;
+pub mod export;
 pub mod keyframes;
 pub mod landmarks;
 pub mod live;

@@ -367,7 +367,7 @@ fn overlaps(r: &Reconstruction) -> (Option<f64>, Option<f64>, usize) {
     )
 }
 
-fn planes_path(ply: &Path) -> PathBuf {
+pub(crate) fn planes_path(ply: &Path) -> PathBuf {
     let stem = ply
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -390,7 +390,7 @@ fn numbered(path: &Path, index: usize) -> PathBuf {
     path.with_file_name(format!("{stem}-{}.{ext}", index + 1))
 }
 
-fn plane_polygons(planes: &[WorldPlane]) -> Vec<(Vec<DVec3>, [u8; 3])> {
+pub(crate) fn plane_polygons(planes: &[WorldPlane]) -> Vec<(Vec<DVec3>, [u8; 3])> {
     planes
         .iter()
         .map(|p| (p.plane.hull.clone(), p.class.label.colour()))

@@ -4,7 +4,7 @@
 
 use super::autonomy::{AutonomyStage, scan_points};
 use super::keyframes as keyframe;
-use super::live::{LiveSettings, ScanHere, decide, motor_command, victims_seen};
+use super::live::{LiveSettings, ScanHere, decide, motor_command, victims_in_view, victims_seen};
 use super::mapping::{Estimate, Mapper, ToMapping, TrackedScan};
 use super::perception::Perception;
 use crate::control::Twist;
@@ -15,9 +15,11 @@ use crate::link::LinkEvent;
 use crate::link::map_sync::MapSync;
 use crate::record::{self, Record};
 use crate::runtime::landmarks::LandmarkStore;
-use crate::sense::RgbdFrame;
+use crate::sense::{LaserScan, RgbdFrame};
+use crate::slam::grid::OccupancyGrid;
 use crate::track::Tracker;
 use anyhow::Result;
+use proto::messages::Landmark;
 use proto::messages::{AckResult, CommandBody};
 use std::collections::{HashMap, VecDeque};
 use std::path::Path;
@@ -116,8 +118,55 @@ struct Outputs {
     keyframes: Vec<(u64, proto::geometry::Pose3)>,
 }
 
+/// A laser scan of the run, as the robot took it.
+#[derive(Clone, Debug)]
+pub struct MissionScan {
+    /// The scan.
+    pub scan: LaserScan,
+    /// The laser's pose on the robot.
+    pub mount: Pose2,
+    /// The tracker's pose after it (odometry frame).
+    pub tracker: Pose2,
+}
+
+/// A keyframe of the run, placed where the final SLAM estimate has it.
+#[derive(Clone, Debug)]
+pub struct MissionKeyframe {
+    /// Its id.
+    pub id: u64,
+    /// The frame as the camera gave it.
+    pub frame: Box<RgbdFrame>,
+    /// The camera on the robot (from the arm's joints).
+    pub camera_in_base: Pose3,
+    /// The robot's pose in the map when it was taken, as the final estimate has it.
+    pub robot: Pose2,
+}
+
+/// What a run ended with, as the robot's pipeline gives it again from the recording: the
+/// material of the hand-in files.
+#[derive(Clone, Debug, Default)]
+pub struct Mission {
+    /// The final SLAM map (None: the filter never updated).
+    pub map: Option<OccupancyGrid>,
+    /// The robot's path in the map, (time, pose) per scan SLAM took, after every correction.
+    pub trajectory: Vec<(f64, Pose2)>,
+    /// Every scan, in order.
+    pub scans: Vec<MissionScan>,
+    /// The landmarks as the operators and the robot left them (victims with their evidence).
+    pub landmarks: Vec<Landmark>,
+    /// The keyframes ("scan here" and stop-and-scan).
+    pub keyframes: Vec<MissionKeyframe>,
+    /// Robot time of the last record (s).
+    pub end_time: f64,
+}
+
 /// Replays `path` with `settings` (those the recording was made with).
 pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
+    rerun(path, settings).map(|(report, _)| report)
+}
+
+/// Replays `path` with `settings`, and keeps what the run ended with.
+pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Mission)> {
     let mut tracker = Tracker::new(settings.tracker.clone());
     let mut mapper = Mapper::new(settings.fastslam.clone());
     let mut arbiter = Arbiter::new(settings.arbiter.clone());
@@ -143,7 +192,12 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
     let mut obstacles = Vec::new();
     // The latest keyframe taken: its id, frame and camera on the robot, and the tracker then.
     let mut taken: Option<(u64, Box<RgbdFrame>, Pose3, Pose2)> = None;
-    let extent = record::for_each(path, |_, r| {
+    let mut mission = Mission::default();
+    // Each scan's time by its index, for the final trajectory.
+    let mut scan_times: Vec<f64> = Vec::new();
+    let mut keyframes: Vec<(u64, Box<RgbdFrame>, Pose3)> = Vec::new();
+    let extent = record::for_each(path, |time, r| {
+        mission.end_time = mission.end_time.max(time);
         let r = &r;
         let now = match r {
             Record::Session { control_period: p } => {
@@ -209,6 +263,12 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                     if let Ok(k) = keyframe::pack(taken_id, &frame, robot, camera_in_base) {
                         replayed.keyframes.push((taken_id, k.header.camera_pose));
                     }
+                    // A keyframe is the evidence of the victims it shows, as on the robot.
+                    let camera: Pose3 = keyframe::camera_pose(robot, camera_in_base).into();
+                    for id in victims_in_view(&landmarks, &frame, &camera) {
+                        landmarks.add_evidence(id, taken_id);
+                    }
+                    keyframes.push((taken_id, frame, camera_in_base));
                 }
                 return;
             }
@@ -248,6 +308,12 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
                 surroundings = Surroundings::from_scan(laser, *mount, settings.safety.min_range);
                 let update = tracker.track(laser, *mount, None, None);
                 tracker_pose = update.pose;
+                scan_times.push(laser.time);
+                mission.scans.push(MissionScan {
+                    scan: laser.clone(),
+                    mount: *mount,
+                    tracker: update.pose,
+                });
                 replayed.poses.push(update.pose);
                 let increment = match carried.take() {
                     Some(c) => c.compose(&update.increment),
@@ -317,12 +383,34 @@ pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
         replayed.poses.truncate(recorded.poses.len());
         replayed.motors.truncate(recorded.motors.len());
     }
-    Ok(ReplayReport {
+    if mapper.updates() > 0 {
+        mission.map = Some(mapper.map().clone());
+    }
+    mission.trajectory = mapper
+        .trajectory()
+        .into_iter()
+        .filter_map(|(index, pose)| Some((*scan_times.get(index)?, pose)))
+        .collect();
+    let placed: HashMap<u64, Pose2> = mapper.keyframe_poses().into_iter().collect();
+    mission.keyframes = keyframes
+        .into_iter()
+        .filter_map(|(id, frame, camera_in_base)| {
+            Some(MissionKeyframe {
+                id,
+                frame,
+                camera_in_base,
+                robot: *placed.get(&id)?,
+            })
+        })
+        .collect();
+    mission.landmarks = landmarks.landmarks().cloned().collect();
+    let report = ReplayReport {
         recording: extent.summary(),
         poses: Compared::of(&recorded.poses, &replayed.poses),
         motors: Compared::of(&recorded.motors, &replayed.motors),
         slam: Compared::of(&recorded.slam, &replayed.slam),
         maps: Compared::of(&recorded.maps, &replayed.maps),
         keyframes: Compared::of(&recorded.keyframes, &replayed.keyframes),
-    })
+    };
+    Ok((report, mission))
 }

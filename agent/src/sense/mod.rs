@@ -6,6 +6,7 @@
 
 pub mod carmen;
 pub mod imu_log;
+pub mod ros2;
 pub mod sim;
 pub mod tum;
 
