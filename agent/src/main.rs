@@ -5,6 +5,22 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// `x,y,yaw` in metres, metres and degrees.
+fn parse_mount(text: &str) -> Result<agent::geom::Pose2, String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let numbers: Result<Vec<f64>, _> = parts.iter().map(|p| p.parse::<f64>()).collect();
+    match numbers {
+        Ok(n) if n.len() == 3 && n.iter().all(|v| v.is_finite()) => Ok(agent::geom::Pose2 {
+            x: n[0],
+            y: n[1],
+            theta: n[2].to_radians(),
+        }),
+        _ => Err(format!(
+            "{text:?}: give x,y,yaw as three numbers (m, m, degrees), e.g. 0.2,0,0"
+        )),
+    }
+}
+
 #[derive(Parser)]
 #[command(name = "agent", version, about = "The rescue robot's onboard program")]
 struct Cli {
@@ -216,6 +232,16 @@ enum Command {
         /// tilted beyond `[tracker] tilt_limit` are dropped.
         #[arg(long)]
         imu: Option<PathBuf>,
+        /// A ROS 2 bag (MCAP, CDR): its `sensor_msgs/msg/LaserScan` topic.
+        #[arg(long, default_value = "/scan")]
+        scan_topic: String,
+        /// A ROS 2 bag: its `nav_msgs/msg/Odometry` topic, used as the tracker's motion prior.
+        #[arg(long)]
+        odom_topic: Option<String>,
+        /// A ROS 2 bag: the laser's mount on the robot `x,y,yaw` (m, m, degrees), where the
+        /// bag's `/tf_static` does not give it.
+        #[arg(long, value_parser = parse_mount)]
+        laser_mount: Option<agent::geom::Pose2>,
     },
     /// Fuse RGB-D frames with their poses into a coloured cloud (PLY) and named planes (JSON):
     /// ICP against overlapping frames and the floor, planar segmentation, labels with gravity.
@@ -305,6 +331,9 @@ fn main() -> ExitCode {
             prior_map,
             localize,
             imu,
+            scan_topic,
+            odom_topic,
+            laser_mount,
         } => {
             let mut config = match config {
                 Some(path) => match agent::runtime::offline_slam::SlamConfig::load(&path) {
@@ -338,6 +367,9 @@ fn main() -> ExitCode {
                 trajectory,
                 map,
                 progress: true,
+                scan_topic,
+                odom_topic,
+                laser_mount,
             };
             match agent::runtime::offline_slam::run(&options) {
                 Ok(summary) => {

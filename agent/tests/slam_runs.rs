@@ -124,6 +124,9 @@ fn slam_options(log: PathBuf, dir: &Path, tracker_only: bool) -> SlamOptions {
         prior_map: None,
         localize: false,
         imu: None,
+        scan_topic: "/scan".into(),
+        odom_topic: None,
+        laser_mount: None,
     }
 }
 

@@ -73,6 +73,80 @@ pub struct SlamOptions {
     pub localize: bool,
     /// IMU log giving each scan's roll and pitch, for dropping tilted scans.
     pub imu: Option<PathBuf>,
+    /// For a ROS 2 bag (MCAP): the `sensor_msgs/msg/LaserScan` topic.
+    pub scan_topic: String,
+    /// For a ROS 2 bag: the `nav_msgs/msg/Odometry` topic, used as the tracker's motion prior.
+    pub odom_topic: Option<String>,
+    /// For a ROS 2 bag: the laser's mount on the robot, overriding `/tf_static`.
+    pub laser_mount: Option<Pose2>,
+}
+
+impl SlamOptions {
+    /// Options for `log` with everything else at its default: the trajectory to `trajectory`.
+    pub fn new(log: PathBuf, trajectory: PathBuf) -> Self {
+        Self {
+            log,
+            tracker_only: false,
+            odometry: false,
+            tracker: crate::track::TrackerKind::OgMbicp,
+            particles: FastSlamConfig::default().particles,
+            threads: 0,
+            skip_bad_lines: false,
+            trajectory,
+            map: None,
+            progress: false,
+            config: SlamConfig::default(),
+            max_scans: None,
+            prior_map: None,
+            localize: false,
+            imu: None,
+            scan_topic: "/scan".into(),
+            odom_topic: None,
+            laser_mount: None,
+        }
+    }
+}
+
+/// Whether `path` is an MCAP file (a ROS 2 bag) rather than a CARMEN log.
+fn is_mcap(path: &std::path::Path) -> bool {
+    let mut magic = [0u8; 8];
+    File::open(path)
+        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
+        .is_ok_and(|()| magic == *mcap::MAGIC)
+}
+
+/// A ROS 2 bag's scans and odometry as log records; says where the laser's mount came from.
+fn bag_records(options: &SlamOptions) -> Result<Vec<CarmenRecord>> {
+    use crate::sense::ros2::{bag, laser_log};
+    let bag = bag::read_bag(
+        &options.log,
+        &options.scan_topic,
+        options.odom_topic.as_deref(),
+    )?;
+    anyhow::ensure!(
+        !bag.scans.is_empty(),
+        "{}: the topic {} holds no scans",
+        options.log.display(),
+        options.scan_topic
+    );
+    let log = laser_log::laser_log(&bag, options.laser_mount);
+    eprintln!(
+        "{}: {} scans on {}, {} odometry messages; laser mount ({:.3} m, {:.3} m, {:.1}°) from {}{}",
+        options.log.display(),
+        bag.scans.len(),
+        options.scan_topic,
+        bag.odometry.len(),
+        log.mount.x,
+        log.mount.y,
+        log.mount.theta.to_degrees(),
+        log.mount_source,
+        if log.upside_down {
+            "; mounted upside down, sweep reversed"
+        } else {
+            ""
+        }
+    );
+    Ok(log.records)
 }
 
 /// Figures of a run.
@@ -176,8 +250,18 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     );
     let input = BufReader::new(progress.wrap_read(file));
     let mut reader = CarmenReader::new(input, &name).skip_bad_lines(options.skip_bad_lines);
+    let bag = if is_mcap(&options.log) {
+        Some(bag_records(options)?)
+    } else {
+        None
+    };
+    let records: Box<dyn Iterator<Item = Result<CarmenRecord>> + '_> = match bag {
+        Some(records) => Box::new(records.into_iter().map(Ok)),
+        None => Box::new(reader.by_ref().map(|r| r.map_err(anyhow::Error::from))),
+    };
     let tracker_config = TrackerConfig {
-        use_odometry: options.odometry,
+        // A bag's odometry topic is there to be used.
+        use_odometry: options.odometry || options.odom_topic.is_some(),
         kind: options.tracker,
         ..options.config.tracker.clone()
     };
@@ -228,7 +312,7 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     let (mut first_time, mut last_time) = (None, 0.0);
     let mut last_odometry: Option<Pose2> = None;
     let mut imu = options.imu.as_deref().map(ImuLog::open).transpose()?;
-    for record in reader.by_ref() {
+    for record in records {
         if options.max_scans.is_some_and(|n| stamps.len() >= n) {
             break;
         }

@@ -12,7 +12,12 @@ use mcap::records::Record;
 use thiserror::Error;
 
 use super::cdr::CdrError;
-use super::msgs::{LASER_SCAN, LaserScan, ODOMETRY, Odometry};
+use super::msgs::{
+    LASER_SCAN, LaserScan, ODOMETRY, Odometry, TF_MESSAGE, TfMessage, TransformStamped,
+};
+
+/// The topic of the fixed transforms between the robot's frames.
+pub const TF_STATIC: &str = "/tf_static";
 
 /// One decoded message with the time the recorder logged it.
 #[derive(Debug, Clone, PartialEq)]
@@ -30,6 +35,8 @@ pub struct Ros2Bag {
     pub scans: Vec<BagMessage<LaserScan>>,
     /// Messages of the odometry topic, empty when none was asked for.
     pub odometry: Vec<BagMessage<Odometry>>,
+    /// The transforms of `/tf_static` (the sensors' mounts), when the bag has them.
+    pub static_transforms: Vec<TransformStamped>,
 }
 
 /// Why a bag could not be read: the file, and what is wrong with it.
@@ -106,6 +113,7 @@ pub enum BagErrorKind {
 enum Want {
     Scan,
     Odom,
+    StaticTf,
 }
 
 fn seconds(ns: u64) -> f64 {
@@ -138,6 +146,7 @@ fn check_channel(
     let expected = match want {
         Want::Scan => LASER_SCAN,
         Want::Odom => ODOMETRY,
+        Want::StaticTf => TF_MESSAGE,
     };
     let topic = c.topic.clone();
     let (found, encoding) = schema.map_or(("no schema", ""), |(n, e)| (n.as_str(), e.as_str()));
@@ -182,7 +191,7 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
     let mut schemas: HashMap<u16, (String, String)> = HashMap::new();
     let mut channels: BTreeMap<u16, (String, u16)> = BTreeMap::new();
     let mut wanted: HashMap<u16, Want> = HashMap::new();
-    let (mut scans, mut odometry) = (Vec::new(), Vec::new());
+    let (mut scans, mut odometry, mut static_transforms) = (Vec::new(), Vec::new(), Vec::new());
     for record in reader {
         let record = record.map_err(|e| corrupt(e, messages, last_ns))?;
         match record {
@@ -199,6 +208,11 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
                     Some(Want::Scan)
                 } else if Some(c.topic.as_str()) == odom {
                     Some(Want::Odom)
+                } else if c.topic == TF_STATIC {
+                    // Optional: a /tf_static of another make is passed over, not an error.
+                    check_channel(&c, schema, Want::StaticTf)
+                        .is_ok()
+                        .then_some(Want::StaticTf)
                 } else {
                     None
                 };
@@ -227,6 +241,8 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
                     Want::Odom => {
                         odometry.push((h.log_time, Odometry::decode(&data).map_err(decode_err)?))
                     }
+                    Want::StaticTf => static_transforms
+                        .extend(TfMessage::decode(&data).map_err(decode_err)?.transforms),
                 }
             }
             _ => {}
@@ -268,6 +284,7 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
     Ok(Ros2Bag {
         scans: sorted(scans),
         odometry: sorted(odometry),
+        static_transforms,
     })
 }
 

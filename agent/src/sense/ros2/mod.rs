@@ -3,4 +3,5 @@
 
 pub mod bag;
 pub mod cdr;
+pub mod laser_log;
 pub mod msgs;

@@ -10,6 +10,41 @@ use super::cdr::{CdrError, CdrReader, CdrWriter};
 pub const LASER_SCAN: &str = "sensor_msgs/msg/LaserScan";
 /// Schema name of `nav_msgs/msg/Odometry` in a ROS 2 bag.
 pub const ODOMETRY: &str = "nav_msgs/msg/Odometry";
+/// Schema name of `tf2_msgs/msg/TFMessage` (`/tf`, `/tf_static`) in a ROS 2 bag.
+pub const TF_MESSAGE: &str = "tf2_msgs/msg/TFMessage";
+
+/// Schema data for [`TF_MESSAGE`].
+pub const TF_MESSAGE_DEFINITION: &str = "\
+geometry_msgs/TransformStamped[] transforms
+================================================================================
+MSG: geometry_msgs/TransformStamped
+std_msgs/Header header
+string child_frame_id
+Transform transform
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+================================================================================
+MSG: geometry_msgs/Transform
+Vector3 translation
+Quaternion rotation
+================================================================================
+MSG: geometry_msgs/Vector3
+float64 x
+float64 y
+float64 z
+================================================================================
+MSG: geometry_msgs/Quaternion
+float64 x 0
+float64 y 0
+float64 z 0
+float64 w 1
+";
 
 // The definitions below are the public .msg files with comments dropped, each dependency
 // appended after a line of 80 '=' and "MSG: pkg/Type", as rosbag2 stores them.
@@ -279,6 +314,60 @@ impl Odometry {
         }
         for a in [&t.twist.linear[..], &t.twist.angular, &t.covariance] {
             w.f64_array(a);
+        }
+        w.into_bytes()
+    }
+}
+
+/// `geometry_msgs/msg/TransformStamped`: where `child_frame_id` lies in `header.frame_id`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TransformStamped {
+    /// Stamp and the parent frame.
+    pub header: Header,
+    /// The child frame.
+    pub child_frame_id: String,
+    /// Translation x, y, z (m) of the child in the parent.
+    pub translation: [f64; 3],
+    /// Rotation x, y, z, w of the child in the parent.
+    pub rotation: [f64; 4],
+}
+
+/// `tf2_msgs/msg/TFMessage`: a batch of transforms.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TfMessage {
+    /// The transforms.
+    pub transforms: Vec<TransformStamped>,
+}
+
+impl TfMessage {
+    /// Decodes a CDR payload; errors name the field, e.g. `TFMessage.transforms`.
+    pub fn decode(data: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(data)?;
+        Self::read(&mut r).map_err(|e| e.in_type("TFMessage"))
+    }
+    fn read(r: &mut CdrReader) -> Result<Self, CdrError> {
+        // A transform takes at least its stamp, two string lengths and seven doubles.
+        let n = r.sequence_len("transforms", "TransformStamped", 4 + 4 + 4 + 4 + 56)?;
+        let mut transforms = Vec::with_capacity(n);
+        for _ in 0..n {
+            transforms.push(TransformStamped {
+                header: Header::read(r)?,
+                child_frame_id: r.string("transforms.child_frame_id")?,
+                translation: r.f64_array("transforms.transform.translation")?,
+                rotation: r.f64_array("transforms.transform.rotation")?,
+            });
+        }
+        Ok(Self { transforms })
+    }
+    /// Encodes as little-endian CDR.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut w = CdrWriter::new();
+        w.sequence_len(self.transforms.len());
+        for t in &self.transforms {
+            t.header.write(&mut w);
+            w.string(&t.child_frame_id);
+            w.f64_array(&t.translation);
+            w.f64_array(&t.rotation);
         }
         w.into_bytes()
     }

@@ -1,0 +1,319 @@
+//! A team's ROS 2 bag through our SLAM: a simulated run written as a ROS 2 bag would be
+//! (MCAP, CDR `sensor_msgs/msg/LaserScan`, `nav_msgs/msg/Odometry` and `/tf_static`, from the
+//! public message definitions) reads as the very scans of that run's laser log, also with the
+//! laser mounted upside down, and SLAM on it follows the truth; wrong topics are clear errors.
+
+use agent::eval::{absolute_error, read_trajectory};
+use agent::geom::Pose2;
+use agent::runtime::offline_slam::{SlamConfig, SlamOptions, run};
+use agent::runtime::sim_recording::{SimRunOptions, record};
+use agent::sense::carmen::{CarmenReader, CarmenRecord};
+use agent::sense::ros2::laser_log::laser_log;
+use agent::sense::ros2::msgs::{
+    self, Header, LASER_SCAN, LASER_SCAN_DEFINITION, ODOMETRY, ODOMETRY_DEFINITION, TF_MESSAGE,
+    TF_MESSAGE_DEFINITION, Time, TransformStamped,
+};
+use glam::DQuat;
+use std::collections::BTreeMap;
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn sim_log(dir: &Path) -> PathBuf {
+    record(&SimRunOptions {
+        world: "maze".to_string(),
+        config: None,
+        duration: 20.0,
+        seed: 11,
+        out: dir.to_path_buf(),
+        realtime: false,
+        rgbd_every: Some(0.0),
+        progress: false,
+    })
+    .unwrap();
+    dir.join("laser.clf")
+}
+
+fn stamp(t: f64) -> Time {
+    let nanos = (t * 1e9).round() as i64;
+    Time {
+        sec: (nanos / 1_000_000_000) as i32,
+        nanosec: (nanos % 1_000_000_000) as u32,
+    }
+}
+
+/// The laser log written as a ROS 2 bag: the laser in frame `laser`, its mount in
+/// `/tf_static`, odometry from the scans' odometry poses; upside down, the laser's own
+/// bearings run the other way, as such a driver reports them.
+fn write_bag(log: &Path, bag: &Path, upside_down: bool) -> usize {
+    let text = std::fs::File::open(log).unwrap();
+    let records: Vec<CarmenRecord> = CarmenReader::new(BufReader::new(text), "laser.clf")
+        .map(Result::unwrap)
+        .collect();
+    let mut writer = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(std::io::BufWriter::new(std::fs::File::create(bag).unwrap()))
+        .unwrap();
+    let scan_schema = writer
+        .add_schema(LASER_SCAN, "ros2msg", LASER_SCAN_DEFINITION.as_bytes())
+        .unwrap();
+    let odom_schema = writer
+        .add_schema(ODOMETRY, "ros2msg", ODOMETRY_DEFINITION.as_bytes())
+        .unwrap();
+    let tf_schema = writer
+        .add_schema(TF_MESSAGE, "ros2msg", TF_MESSAGE_DEFINITION.as_bytes())
+        .unwrap();
+    let imu_schema = writer
+        .add_schema("sensor_msgs/msg/Imu", "ros2msg", b"std_msgs/Header header")
+        .unwrap();
+    let none = BTreeMap::new();
+    let scan_channel = writer
+        .add_channel(scan_schema, "/scan", "cdr", &none)
+        .unwrap();
+    let odom_channel = writer
+        .add_channel(odom_schema, "/odom", "cdr", &none)
+        .unwrap();
+    let tf_channel = writer
+        .add_channel(tf_schema, "/tf_static", "cdr", &none)
+        .unwrap();
+    writer
+        .add_channel(imu_schema, "/imu", "cdr", &none)
+        .unwrap();
+    let mut sequence = 0;
+    let mut put = |writer: &mut mcap::Writer<_>, channel_id, t: f64, data: Vec<u8>| {
+        sequence += 1;
+        let nanos = (t * 1e9).round() as u64;
+        writer
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id,
+                    sequence,
+                    log_time: nanos,
+                    publish_time: nanos,
+                },
+                &data,
+            )
+            .unwrap();
+    };
+    let mut scans = 0;
+    let mut mounted = false;
+    for r in &records {
+        let CarmenRecord::Laser(l) = r else { continue };
+        let t = l.scan.time;
+        if !mounted {
+            mounted = true;
+            let yaw = DQuat::from_rotation_z(l.mount.theta);
+            let rotation = if upside_down {
+                yaw * DQuat::from_rotation_x(std::f64::consts::PI)
+            } else {
+                yaw
+            };
+            let tf = msgs::TfMessage {
+                transforms: vec![TransformStamped {
+                    header: Header {
+                        stamp: stamp(t),
+                        frame_id: "base_link".into(),
+                    },
+                    child_frame_id: "laser".into(),
+                    translation: [l.mount.x, l.mount.y, 0.3],
+                    rotation: rotation.to_array(),
+                }],
+            };
+            put(&mut writer, tf_channel, t, tf.encode());
+        }
+        let n = l.scan.ranges.len();
+        let mut ranges: Vec<f32> = (0..n)
+            .map(|i| {
+                if l.scan.is_valid(i) {
+                    l.scan.ranges[i]
+                } else {
+                    f32::INFINITY
+                }
+            })
+            .collect();
+        let last = l.scan.bearing(n - 1);
+        let (angle_min, angle_max) = if upside_down {
+            ranges.reverse();
+            (-last, -l.scan.angle_min)
+        } else {
+            (l.scan.angle_min, last)
+        };
+        let scan = msgs::LaserScan {
+            header: Header {
+                stamp: stamp(t),
+                frame_id: "laser".into(),
+            },
+            angle_min: angle_min as f32,
+            angle_max: angle_max as f32,
+            angle_increment: l.scan.angle_increment as f32,
+            time_increment: 0.0,
+            scan_time: 0.025,
+            range_min: l.scan.range_min as f32,
+            range_max: l.scan.range_max as f32,
+            ranges,
+            intensities: vec![],
+        };
+        put(&mut writer, scan_channel, t, scan.encode());
+        let q = DQuat::from_rotation_z(l.odometry.theta);
+        let odometry = msgs::Odometry {
+            header: Header {
+                stamp: stamp(t),
+                frame_id: "odom".into(),
+            },
+            child_frame_id: "base_link".into(),
+            pose: msgs::PoseWithCovariance {
+                pose: msgs::Pose {
+                    position: [l.odometry.x, l.odometry.y, 0.0],
+                    orientation: q.to_array(),
+                },
+                covariance: [0.0; 36],
+            },
+            twist: msgs::TwistWithCovariance {
+                twist: msgs::Twist::default(),
+                covariance: [0.0; 36],
+            },
+        };
+        put(&mut writer, odom_channel, t, odometry.encode());
+        scans += 1;
+    }
+    writer.finish().unwrap();
+    scans
+}
+
+fn options(log: PathBuf, trajectory: PathBuf) -> SlamOptions {
+    let mut config = SlamConfig::default();
+    config.tracker.beam_step = 3;
+    SlamOptions {
+        particles: 10,
+        threads: 2,
+        config,
+        ..SlamOptions::new(log, trajectory)
+    }
+}
+
+/// Each valid beam of a scan as (bearing on the robot, range), in sweep order.
+fn beams(scan: &agent::sense::LaserScan, mount: Pose2) -> Vec<(f64, f32)> {
+    (0..scan.ranges.len())
+        .filter(|&i| scan.is_valid(i))
+        .map(|i| (mount.theta + scan.bearing(i), scan.ranges[i]))
+        .collect()
+}
+
+#[test]
+fn a_ros2_bag_reads_as_its_laser_log_and_slam_follows_the_truth_on_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = sim_log(dir.path());
+    let text = std::fs::File::open(&log).unwrap();
+    let logged: Vec<_> = CarmenReader::new(BufReader::new(text), "laser.clf")
+        .filter_map(|r| match r.unwrap() {
+            CarmenRecord::Laser(l) => Some(l),
+            _ => None,
+        })
+        .collect();
+    let truth = read_trajectory(&dir.path().join("truth.txt")).unwrap();
+    for upside_down in [false, true] {
+        let bag = dir.path().join(format!("run-{upside_down}.mcap"));
+        let scans = write_bag(&log, &bag, upside_down);
+        let read = agent::sense::ros2::bag::read_bag(&bag, "/scan", Some("/odom")).unwrap();
+        let converted = laser_log(&read, None);
+        assert_eq!(converted.upside_down, upside_down);
+        let lasers: Vec<_> = converted
+            .records
+            .iter()
+            .filter_map(|r| match r {
+                CarmenRecord::Laser(l) => Some(l),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(lasers.len(), logged.len());
+        for (ours, theirs) in lasers.iter().zip(&logged) {
+            assert!((ours.scan.time - theirs.scan.time).abs() < 1e-6);
+            assert!(ours.mount.position().distance(theirs.mount.position()) < 1e-9);
+            let (a, b) = (
+                beams(&ours.scan, ours.mount),
+                beams(&theirs.scan, theirs.mount),
+            );
+            assert_eq!(a.len(), b.len(), "valid beams at {}", ours.scan.time);
+            for ((bearing_a, range_a), (bearing_b, range_b)) in a.iter().zip(&b) {
+                assert!(
+                    (bearing_a - bearing_b).abs() < 1e-5,
+                    "{bearing_a} vs {bearing_b}"
+                );
+                assert_eq!(range_a, range_b);
+            }
+        }
+        let odometry = converted
+            .records
+            .iter()
+            .filter(|r| matches!(r, CarmenRecord::Odometry(_)))
+            .count();
+        assert_eq!(odometry, scans);
+        let trajectory = dir.path().join(format!("from_bag-{upside_down}.txt"));
+        let summary = run(&options(bag, trajectory.clone())).unwrap();
+        assert_eq!(summary.scans, scans);
+        let (error, matched) =
+            absolute_error(&read_trajectory(&trajectory).unwrap(), &truth).unwrap();
+        assert_eq!(matched, truth.poses.len());
+        assert!(error.mean < 0.15, "upside down {upside_down}: {error:?}");
+    }
+}
+
+#[test]
+fn agent_slam_reads_a_bag_with_odometry_and_names_a_wrong_topic() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = sim_log(dir.path());
+    let bag = dir.path().join("run.mcap");
+    write_bag(&log, &bag, false);
+    let agent = env!("CARGO_BIN_EXE_agent");
+    let trajectory = dir.path().join("t.txt");
+    let out = Command::new(agent)
+        .arg("slam")
+        .arg(&bag)
+        .args([
+            "--scan-topic",
+            "/scan",
+            "--odom-topic",
+            "/odom",
+            "--particles",
+            "10",
+        ])
+        .arg("--trajectory")
+        .arg(&trajectory)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("laser mount") && stderr.contains("/tf_static: laser in base_link"),
+        "{stderr}"
+    );
+    let truth = read_trajectory(&dir.path().join("truth.txt")).unwrap();
+    let estimate = read_trajectory(&trajectory).unwrap();
+    let (error, matched) = absolute_error(&estimate, &truth).unwrap();
+    assert_eq!(matched, truth.poses.len());
+    assert!(error.mean < 0.15, "{error:?}");
+    for (topic, wanted) in [
+        (
+            "/imu",
+            "/imu carries sensor_msgs/msg/Imu, expected sensor_msgs/msg/LaserScan",
+        ),
+        (
+            "/scans",
+            "no topic /scans; the bag has: /imu (sensor_msgs/msg/Imu), /odom",
+        ),
+    ] {
+        let out = Command::new(agent)
+            .arg("slam")
+            .arg(&bag)
+            .args(["--scan-topic", topic, "--trajectory"])
+            .arg(dir.path().join("never.txt"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(
+            stderr.contains(wanted) && stderr.contains("run.mcap"),
+            "{stderr}"
+        );
+    }
+}
