@@ -671,6 +671,24 @@ fn a_victim_the_thermal_camera_sees_becomes_the_agents_landmark_and_replays_alik
         gather(&link, &mut mirror, Duration::from_millis(300));
     }
     assert!(shown(&mirror), "{:?}", mirror.landmarks[&id]);
+    // The operator judges the victim and notes what the rescuers must know.
+    let note = "trapped under a beam, \"responds\" to voice";
+    let revision = mirror.landmarks[&id].revision;
+    link.send(CommandBody::EditLandmark(LandmarkEdit {
+        id,
+        base_revision: revision,
+        change: LandmarkChange::VictimState(VictimState::Conscious),
+    }));
+    gather(&link, &mut mirror, Duration::from_millis(400));
+    let revision = mirror.landmarks[&id].revision;
+    link.send(CommandBody::EditLandmark(LandmarkEdit {
+        id,
+        base_revision: revision,
+        change: LandmarkChange::Note(note.into()),
+    }));
+    gather(&link, &mut mirror, Duration::from_millis(400));
+    assert_eq!(mirror.landmarks[&id].note, note);
+    let victim = mirror.landmarks[&id].clone();
     drop(link);
     agent.stop();
     // The recording holds what the cameras showed: a replay without the frames sees the same
@@ -679,4 +697,146 @@ fn a_victim_the_thermal_camera_sees_becomes_the_agents_landmark_and_replays_alik
         agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
     assert!(replay.identical(), "{replay}");
     assert!(replay.motors.recorded > 10, "{replay}");
+    hand_in_files_show_the_victim(&agent.recording, &victim);
+}
+
+/// The hand-in files of a run that found `victim`: each opens, and each shows it.
+fn hand_in_files_show_the_victim(recording: &std::path::Path, victim: &proto::messages::Landmark) {
+    use agent::runtime::export::{ExportOptions, run};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("hand-in");
+    let summary = run(&ExportOptions::hand_in(recording, &out)).unwrap();
+    println!("{summary}");
+    assert_eq!(summary.victims, 1);
+    // The GeoTIFF, read back with a TIFF parser: size, georeferencing and the victim's marker.
+    let file = std::fs::File::open(out.join("map.tif")).unwrap();
+    let mut tiff = tiff::decoder::Decoder::new(std::io::BufReader::new(file)).unwrap();
+    let (width, height) = tiff.dimensions().unwrap();
+    assert!(width > 100 && height > 100, "{width}×{height}");
+    let doubles = |tiff: &mut tiff::decoder::Decoder<_>, tag| {
+        tiff.get_tag_f64_vec(tiff::tags::Tag::Unknown(tag)).unwrap()
+    };
+    let scale = doubles(&mut tiff, 33550);
+    let tie = doubles(&mut tiff, 33922);
+    assert_eq!(scale.len(), 3);
+    assert!(
+        scale[0] > 0.0 && scale[0] <= 0.05 && scale[0] == scale[1],
+        "{scale:?}"
+    );
+    assert_eq!(&tie[..3], &[0.0, 0.0, 0.0]);
+    let keys = tiff
+        .get_tag_u16_vec(tiff::tags::Tag::Unknown(34735))
+        .unwrap();
+    assert!(
+        keys.chunks(4).skip(1).any(|k| k == [3076, 0, 1, 9001]),
+        "linear units in metres: {keys:?}"
+    );
+    // The room is 10 m across, the robot started at its centre.
+    assert!(
+        tie[3] <= -5.0 && tie[4] >= 5.0,
+        "top-left corner ({}, {})",
+        tie[3],
+        tie[4]
+    );
+    assert!(tie[3] + f64::from(width) * scale[0] >= 5.0);
+    let tiff::decoder::DecodingResult::U8(pixels) = tiff.read_image().unwrap() else {
+        panic!("8-bit RGB expected")
+    };
+    let colour = |x: f64, y: f64| {
+        let column = ((x - tie[3]) / scale[0]) as usize;
+        let row = ((tie[4] - y) / scale[1]) as usize;
+        let i = (row * width as usize + column) * 3;
+        [pixels[i], pixels[i + 1], pixels[i + 2]]
+    };
+    let style = agent::export::map_picture::MapStyle::default();
+    let (vx, vy) = (victim.position.x, victim.position.y);
+    assert_eq!(colour(vx + 0.2, vy), style.victim, "the victim's marker");
+    assert_eq!(colour(vx, vy - 0.2), style.victim, "the victim's marker");
+    let number_pixels = (-10..=10)
+        .flat_map(|i| (-10..=10).map(move |j| (f64::from(i) * 0.01, f64::from(j) * 0.01)))
+        .filter(|(dx, dy)| colour(vx + dx, vy + dy) == style.victim_number)
+        .count();
+    assert!(number_pixels > 10, "the victim's number on its marker");
+    assert_eq!(colour(0.0, 4.98), style.occupied, "the room's wall");
+    // Most of the room was seen free, all round it lies the unknown checkerboard.
+    let inside =
+        (-45..45).flat_map(|i| (-45..45).map(move |j| (f64::from(i) * 0.1, f64::from(j) * 0.1)));
+    let free = inside
+        .clone()
+        .filter(|&(x, y)| colour(x, y) == style.free)
+        .count();
+    assert!(free > inside.count() / 2, "{free} free of 8100");
+    assert!(style.unknown.contains(&colour(tie[3] + 0.1, tie[4] - 0.1)));
+    gdal_reads(&out.join("map.tif"), scale[0], tie[3], tie[4]);
+    // The report, in both forms, with its images on disc.
+    let csv = std::fs::read_to_string(out.join("victims.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    assert!(rows[1].starts_with(&format!("{},", victim.id)), "{csv}");
+    assert!(rows[1].contains(",conscious,"), "{csv}");
+    assert!(
+        rows[1].contains("\"trapped under a beam, \"\"responds\"\" to voice\""),
+        "{csv}"
+    );
+    let html = std::fs::read_to_string(out.join("victims.html")).unwrap();
+    assert!(html.contains("trapped under a beam, &quot;responds&quot; to voice"));
+    let images: Vec<&str> = html
+        .split("src=\"")
+        .skip(1)
+        .map(|s| s.split('"').next().unwrap())
+        .collect();
+    assert!(images.len() >= 2, "a map crop and a keyframe: {images:?}");
+    for image in images {
+        let picture = image::open(out.join(image)).unwrap();
+        assert!(picture.width() > 50, "{image}");
+    }
+    // The cloud and its planes, the map, the trajectory, the Foxglove file.
+    let cloud = std::fs::read(out.join("cloud.ply")).unwrap();
+    assert!(cloud.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
+    assert!(out.join("cloud_planes.ply").exists());
+    assert!(out.join("map.yaml").exists() && out.join("map.pgm").exists());
+    let trajectory = std::fs::read_to_string(out.join("trajectory.txt")).unwrap();
+    assert!(trajectory.lines().count() > 20);
+    let bytes = std::fs::read(out.join("foxglove.mcap")).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let victims = summary
+        .channels
+        .values()
+        .find(|c| c.topic == "/victims")
+        .unwrap();
+    assert_eq!(
+        victims.schema.as_ref().unwrap().name,
+        "foxglove.SceneUpdate"
+    );
+    assert_eq!(
+        summary.stats.as_ref().unwrap().channel_message_counts[&victims.id],
+        1
+    );
+}
+
+/// Where GDAL is installed (CI installs gdal-bin), gdalinfo reads the scale and origin.
+fn gdal_reads(path: &std::path::Path, pixel: f64, x0: f64, y0: f64) {
+    match std::process::Command::new("gdalinfo").arg(path).output() {
+        Ok(out) => {
+            let text = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "{text}");
+            assert!(
+                text.contains(&format!("Origin = ({x0:.15},{y0:.15})")),
+                "{text}"
+            );
+            assert!(
+                text.contains(&format!("Pixel Size = ({pixel:.15},-{pixel:.15})")),
+                "{text}"
+            );
+        }
+        Err(e) => {
+            eprintln!(
+                "*** gdalinfo not found ({e}): install gdal-bin to check the GeoTIFF with GDAL ***"
+            );
+            assert!(
+                std::env::var_os("REQUIRE_GDAL").is_none(),
+                "REQUIRE_GDAL is set but gdalinfo cannot run: {e}"
+            );
+        }
+    }
 }

@@ -6,6 +6,7 @@ use crate::panels::landmarks::{self, LandmarkPanel};
 use crate::panels::teleop::{self, TeleopState};
 use crate::panels::timeline::{self, Playback};
 use crate::panels::{Action, top_bar};
+use crate::review::hand_in::{self, ExportJob};
 use crate::review::session::SessionRecorder;
 use crate::review::timeline::{Cursor, Timeline};
 use crate::robot::{ROBOT_COLOURS, Robot};
@@ -49,6 +50,8 @@ pub struct Review {
     last_frame: Option<Instant>,
     /// The file.
     pub name: String,
+    /// The latest export of hand-in files, if one was asked for.
+    pub export: Option<ExportJob>,
 }
 
 /// The station app.
@@ -138,6 +141,7 @@ impl StationApp {
             cursors,
             last_frame: None,
             name: name.to_string(),
+            export: None,
         });
         app
     }
@@ -293,6 +297,17 @@ impl StationApp {
                     span,
                     review.timeline.damage.as_deref(),
                 );
+                let robot = self.robots.get(self.active);
+                if let Some(robot) = robot
+                    && export_bar(ui, review.export.as_ref())
+                {
+                    let session = PathBuf::from(&review.name);
+                    let mut folder = hand_in::folder_for(&session);
+                    if self.robots.len() > 1 {
+                        folder.as_mut_os_string().push(format!("-{}", robot.name));
+                    }
+                    review.export = Some(ExportJob::start(robot.mirror.clone(), session, folder));
+                }
             });
             if review.playback.time != before.time {
                 let time = review.playback.time;
@@ -452,4 +467,36 @@ impl eframe::App for StationApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.frame(ui);
     }
+}
+
+/// The export button and what the last export came to; whether it was clicked.
+fn export_bar(ui: &mut egui::Ui, job: Option<&ExportJob>) -> bool {
+    let outcome = job.map(ExportJob::outcome);
+    let running = matches!(outcome, Some(None));
+    ui.horizontal(|ui| {
+        let clicked = ui
+            .add_enabled(!running, egui::Button::new("Export hand-in files"))
+            .on_hover_text(
+                "the map (GeoTIFF, map_server), the victim report (HTML, CSV) and the cloud (PLY) \
+                 of the active robot as shown now, into a folder beside the session",
+            )
+            .clicked();
+        match outcome {
+            Some(None) => {
+                ui.spinner();
+                ui.label("exporting…");
+            }
+            Some(Some(Ok(text))) => {
+                ui.label(egui::RichText::new(text).color(egui::Color32::LIGHT_GREEN));
+            }
+            Some(Some(Err(why))) => {
+                ui.label(
+                    egui::RichText::new(format!("export failed: {why}")).color(egui::Color32::RED),
+                );
+            }
+            None => {}
+        }
+        clicked
+    })
+    .inner
 }

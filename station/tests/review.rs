@@ -149,3 +149,76 @@ fn a_recorded_session_plays_with_the_timeline_and_scrubs_back() {
         "the path is that of the first 12 s"
     );
 }
+
+#[test]
+fn the_export_button_writes_the_hand_in_files_of_the_moment_shown() {
+    use proto::messages::MapInfo;
+    use proto::tiles::{MapTile, TILE_CELLS, TILE_SIDE, TileKey, content_hash, quantise};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("session.mcap");
+    record(&path);
+    // A map over the robot's drive: one tile of free cells with an occupied row at y ≈ 2 m.
+    let mut session = session::read(&path).unwrap();
+    let mut cells = vec![quantise(-2.0); TILE_CELLS];
+    for x in 0..TILE_SIDE {
+        cells[40 * TILE_SIDE + x] = quantise(3.0);
+    }
+    let tile = MapTile::pack(TileKey { x: 3, y: 0 }, 1, &cells).unwrap();
+    assert_eq!(tile.hash, content_hash(&cells));
+    let robot = &mut session.robots[0];
+    robot.messages.insert(
+        0,
+        (
+            0.0,
+            AgentMessage::MapInfo(MapInfo {
+                resolution: 0.05,
+                tile_side: TILE_SIDE as u32,
+                tiles: 1,
+                map_hash: 0,
+            }),
+        ),
+    );
+    robot.messages.insert(1, (0.0, AgentMessage::MapTile(tile)));
+    let timeline = Timeline::new(session);
+    let name = path.display().to_string();
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1200.0, 760.0))
+        .build_eframe(|cc| StationApp::review(cc.wgpu_render_state.as_ref(), timeline, &name));
+    h.state_mut().review_seek(45.0);
+    h.step();
+    h.get_by_label("Export hand-in files").click();
+    let start = Instant::now();
+    let outcome = loop {
+        h.step();
+        let job = h.state().review.as_ref().unwrap().export.clone();
+        if let Some(outcome) = job.and_then(|j| j.outcome()) {
+            break outcome;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the export never ended"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let said = outcome.unwrap();
+    let folder = dir.path().join("session-hand-in");
+    assert!(said.contains("session-hand-in"), "{said}");
+    h.step();
+    h.get_by_label(&said);
+    // The victim found at 20 s, as the review shows it at 45 s, in the report and on the map.
+    let csv = std::fs::read_to_string(folder.join("victims.csv")).unwrap();
+    assert!(
+        csv.lines().nth(1).unwrap().starts_with("1,10.000,1.000,"),
+        "{csv}"
+    );
+    let tif = std::fs::read(folder.join("map.tif")).unwrap();
+    assert!(tif.starts_with(b"II*\0"));
+    let yaml = std::fs::read_to_string(folder.join("map.yaml")).unwrap();
+    assert!(yaml.contains("resolution: 0.05"), "{yaml}");
+    let pgm = image::open(folder.join("map.pgm")).unwrap().to_luma8();
+    assert_eq!(pgm.dimensions(), (64, 64), "the one tile");
+    assert_eq!(pgm.get_pixel(5, 63 - 40).0[0], 0, "the occupied row");
+    assert_eq!(pgm.get_pixel(5, 10).0[0], 254, "free");
+    let ply = std::fs::read(folder.join("cloud.ply")).unwrap();
+    assert!(ply.starts_with(b"ply\n"));
+}

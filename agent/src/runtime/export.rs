@@ -152,9 +152,27 @@ pub fn fuse(mission: &Mission, voxel: f64) -> (VoxelCloud, Reconstruction) {
     (cloud, reconstruction)
 }
 
-/// Runs the export.
+/// Runs the export: replays the recording, then writes the files.
 pub fn run(options: &ExportOptions) -> Result<ExportSummary> {
-    // Wrong names fail before the replay, not after it.
+    check(options)?;
+    let settings = match &options.settings {
+        Some(path) => LiveSettings::load(path)?,
+        None => LiveSettings::default(),
+    };
+    let (replay, mission) = rerun(&options.recording, &settings)
+        .with_context(|| format!("cannot replay {}", options.recording.display()))?;
+    let title = format!("Victims of {}", options.recording.display());
+    let written = write(&mission, options, &title)?;
+    Ok(ExportSummary {
+        replay,
+        victims: victims::victims(&mission.landmarks).len(),
+        keyframes: mission.keyframes.len(),
+        written,
+    })
+}
+
+/// Checks what can be checked before the (long) replay: names and numbers.
+pub fn check(options: &ExportOptions) -> Result<()> {
     for path in &options.victims {
         report_kind(path)?;
     }
@@ -163,21 +181,26 @@ pub fn run(options: &ExportOptions) -> Result<ExportSummary> {
         "--voxel {}: the voxel size must be a positive number of metres",
         options.voxel
     );
-    let settings = match &options.settings {
-        Some(path) => LiveSettings::load(path)?,
-        None => LiveSettings::default(),
-    };
-    let (replay, mission) = rerun(&options.recording, &settings)
-        .with_context(|| format!("cannot replay {}", options.recording.display()))?;
+    Ok(())
+}
+
+/// Writes the files `options` asks for from `mission` (the recording and settings of
+/// `options` are not read); each file written, with what it holds.
+pub fn write(
+    mission: &Mission,
+    options: &ExportOptions,
+    title: &str,
+) -> Result<Vec<(PathBuf, String)>> {
+    check(options)?;
+    let source = options.recording.display();
     let mut written = Vec::new();
     let needs_map = options.geotiff.is_some() || options.map.is_some();
     if needs_map && mission.map.is_none() {
         bail!(
-            "{}: SLAM never updated its map in this recording (too short, or no scans): there is no map to export",
-            options.recording.display()
+            "{source}: SLAM never updated its map (too short, or no scans): there is no map to export"
         );
     }
-    let picture = picture(&mission);
+    let picture = picture(mission);
     if let (Some(path), Some(picture)) = (&options.geotiff, &picture) {
         create_parent(path)?;
         let bytes = geotiff::encode(&picture.geo_raster())
@@ -195,7 +218,6 @@ pub fn run(options: &ExportOptions) -> Result<ExportSummary> {
             ),
         ));
     }
-    let victim_count = victims::victims(&mission.landmarks).len();
     for path in &options.victims {
         create_parent(path)?;
         let entries = victims::write_images(
@@ -205,10 +227,7 @@ pub fn run(options: &ExportOptions) -> Result<ExportSummary> {
             picture.as_ref(),
         )?;
         let text = match report_kind(path)? {
-            "html" => victims::html(
-                &format!("Victims of {}", options.recording.display()),
-                &entries,
-            ),
+            "html" => victims::html(title, &entries),
             _ => victims::csv(&entries),
         };
         std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
@@ -247,7 +266,7 @@ pub fn run(options: &ExportOptions) -> Result<ExportSummary> {
     }
     if let Some(path) = &options.ply {
         create_parent(path)?;
-        let (cloud, reconstruction) = fuse(&mission, options.voxel);
+        let (cloud, reconstruction) = fuse(mission, options.voxel);
         let (planes, _) = reconstruction.world_planes();
         ply::write_points(path, &cloud.points())?;
         let planes_file = planes_path(path);
@@ -264,7 +283,7 @@ pub fn run(options: &ExportOptions) -> Result<ExportSummary> {
     }
     if let Some(path) = &options.foxglove {
         create_parent(path)?;
-        let messages = foxglove::write(&mission, path)?;
+        let messages = foxglove::write(mission, path)?;
         written.push((
             path.clone(),
             format!(
@@ -273,10 +292,5 @@ pub fn run(options: &ExportOptions) -> Result<ExportSummary> {
             ),
         ));
     }
-    Ok(ExportSummary {
-        replay,
-        victims: victim_count,
-        keyframes: mission.keyframes.len(),
-        written,
-    })
+    Ok(written)
 }
