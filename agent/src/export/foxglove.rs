@@ -208,7 +208,8 @@ pub fn write(mission: &Mission, path: &Path) -> Result<usize> {
         let ranges: Vec<Value> = (0..scan.ranges.len())
             .map(|i| {
                 if scan.is_valid(i) {
-                    json!(scan.ranges[i])
+                    // To the millimetre: below any laser's noise, and half the JSON.
+                    json!((f64::from(scan.ranges[i]) * 1000.0).round() / 1000.0)
                 } else {
                     // No return: JSON has no NaN.
                     Value::Null
