@@ -60,6 +60,7 @@ fn bench(c: &mut Criterion) {
                 }],
                 floor: None,
                 walls: None,
+                scan: None,
             };
             black_box(align(&cloud_b, &normals_b, None, b.camera, &surfaces, &icp))
         })

@@ -294,6 +294,10 @@ enum Command {
         /// σ of the heading in degrees), to see what ICP puts right.
         #[arg(long, value_delimiter = ',', num_args = 1)]
         robot_error: Option<Vec<f64>>,
+        /// Simulated frames: leave out the laser scan taken with each frame (by default ICP
+        /// aligns the frame's walls to it).
+        #[arg(long)]
+        no_scans: bool,
     },
     /// Score a trajectory: against benchmark relations, or a simulator's true trajectory.
     Eval {
@@ -537,6 +541,7 @@ fn main() -> ExitCode {
             map,
             true_map,
             robot_error,
+            no_scans,
         } => {
             if robot_error.as_ref().is_some_and(|v| v.len() != 2) {
                 eprintln!("error: --robot-error takes two numbers: metres,degrees");
@@ -555,6 +560,7 @@ fn main() -> ExitCode {
                     max_frames,
                     robot_trajectory,
                     robot_error: robot_error.map(|v| (v[0], v[1].to_radians())),
+                    laser_scans: !no_scans,
                 },
                 ply,
                 planes,

@@ -157,6 +157,10 @@ fn simulated_arena_frames_are_scored_against_the_true_surfaces() {
     let truth = summary.truth.expect("simulated frames carry ground truth");
     assert!(truth.keyframes >= 8, "{} keyframes", truth.keyframes);
     assert!(truth.distance_after < 0.02, "{truth:?}");
+    // ICP against the floor and the scan taken with each frame brings the points nearer the
+    // true surfaces than the arm's encoders put them, though never nearer than the depth's noise.
+    assert!(truth.distance_after < truth.distance_before, "{truth:?}");
+    assert!(truth.distance_floor < truth.distance_after, "{truth:?}");
     assert!(truth.recall() >= 0.75, "{truth:?}");
     assert!(truth.label_accuracy() >= 0.75, "{truth:?}");
 }

@@ -428,6 +428,7 @@ mod tests {
                 frame: Box::new(frame),
                 camera_in_base: Pose3::from_xyz_rpy(0.0, 0.0, 0.5, 0.0, 0.0, 0.0),
                 robot: pose(0.5),
+                scan: None,
             }],
             end_time: 1.0,
         }

@@ -8,9 +8,9 @@
 //! - slambook layout: `color_N.png`, `depth_N.pgm` (16-bit), `pose.txt` (`tx ty tz qx qy qz qw`
 //!   per frame, camera to world).
 
-use crate::geom::Pose3;
-use crate::sense::CameraIntrinsics;
+use crate::geom::{Pose2, Pose3};
 use crate::sense::sim::arm::ArmConfig;
+use crate::sense::{CameraIntrinsics, LaserScan};
 use anyhow::{Context, Result, anyhow, bail};
 use glam::{DQuat, DVec3};
 use std::fs;
@@ -44,6 +44,9 @@ pub struct LoadOptions {
     /// frame (standard deviations of x and y in metres, of the heading in radians), to see what
     /// ICP puts right; seeded, so runs repeat.
     pub robot_error: Option<(f64, f64)>,
+    /// For the simulator's frames: give each frame the laser scan taken with it
+    /// (`../laser.clf`), placed by the same robot pose.
+    pub laser_scans: bool,
 }
 
 impl LoadOptions {
@@ -56,6 +59,7 @@ impl LoadOptions {
             max_frames: None,
             robot_trajectory: None,
             robot_error: None,
+            laser_scans: true,
         }
     }
 }
@@ -79,6 +83,9 @@ pub struct Frame {
     pub robot: Option<Pose3>,
     /// Ground truth, where the simulator recorded it.
     pub truth: Option<FrameTruth>,
+    /// The laser scan nearest the frame in time, and the laser's pose in the world then, placed
+    /// by the frame's own robot pose (moved by the robot's motion between the two).
+    pub laser: Option<(LaserScan, Pose2)>,
 }
 
 /// What the simulator knows of a frame.
@@ -401,6 +408,11 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
     } else {
         None
     };
+    let scans = if robot_layout && options.laser_scans {
+        read_scans(dir)?
+    } else {
+        Vec::new()
+    };
     let mut frames = Vec::new();
     let mut rng = crate::rng::Rng::new(1, "robot pose error");
     for (time, depth_file) in &depths {
@@ -415,6 +427,7 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
             None => intrinsics_for(options, w, h, &dir.display().to_string())?,
         };
         let true_camera = pose_at(&cameras, *time, 0.05);
+        let mut laser = None;
         let (camera, robot, truth) = match &arm {
             Some(arm) => {
                 let mut robot = *nearest(&robots, *time, 1e-3)
@@ -445,6 +458,17 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
                 let joints = *nearest(&arms, *time, 1e-3)
                     .ok_or_else(|| anyhow!("{name}: no arm reading in arm.txt at {time}"))?;
                 let camera = robot.compose(&arm.camera_in_base(joints));
+                let true_robot = nearest(&robots, *time, 1e-3).map(|r| r.to_pose2());
+                laser = match (nearest(&scans, *time, SCAN_SLACK), true_robot) {
+                    (Some((scan, mount, true_pose)), Some(true_robot)) => {
+                        // The robot's true motion from the frame to the scan, from the frame's
+                        // placed pose: the scan shares the frame's pose error.
+                        let moved = true_robot.inverse().compose(true_pose);
+                        let laser = robot.to_pose2().compose(&moved).compose(mount);
+                        Some((scan.clone(), laser))
+                    }
+                    _ => None,
+                };
                 let truth = match (true_camera, nearest(&surface_list, *time, 1e-3)) {
                     (Some(c), Some(file)) => Some(FrameTruth {
                         camera: c,
@@ -469,6 +493,7 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
             camera,
             robot,
             truth,
+            laser,
         };
         check_size(&frame, &k)?;
         frames.push(frame);
@@ -489,6 +514,40 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         placement: placement.to_string(),
         map_frame: slam.map(|(frame, _)| frame),
     })
+}
+
+/// A scan, the laser's mount, and the robot's true pose when it was taken.
+type TimedScan = (LaserScan, Pose2, Pose2);
+
+/// A scan this far (s) from a frame is not the one taken with it.
+const SCAN_SLACK: f64 = 0.05;
+
+/// The scans of the recording the frames folder belongs to (`../laser.clf`), each with the
+/// laser's mount and the robot's true pose then (`../truth.txt`, one line per scan); none where
+/// there is no log.
+fn read_scans(dir: &Path) -> Result<Vec<(f64, TimedScan)>> {
+    use crate::sense::carmen::{CarmenReader, CarmenRecord};
+    let Some(parent) = dir.parent() else {
+        return Ok(Vec::new());
+    };
+    let (log, truth_file) = (parent.join("laser.clf"), parent.join("truth.txt"));
+    if !log.exists() || !truth_file.exists() {
+        return Ok(Vec::new());
+    }
+    let truth = timed(&truth_file, |rest, number| {
+        let v = numbers(rest, 3, &truth_file, number)?;
+        Ok(Pose2::new(v[0], v[1], v[2]))
+    })?;
+    let file = fs::File::open(&log).with_context(|| format!("cannot read {}", log.display()))?;
+    let mut out = Vec::new();
+    for record in CarmenReader::new(std::io::BufReader::new(file), &log.display().to_string()) {
+        if let CarmenRecord::Laser(l) = record?
+            && let Some(pose) = nearest(&truth, l.scan.time, 1e-3)
+        {
+            out.push((l.scan.time, (l.scan, l.mount, *pose)));
+        }
+    }
+    Ok(out)
 }
 
 /// A SLAM trajectory and its map frame in the world: the rigid motion that best fits the
@@ -575,6 +634,7 @@ fn load_single_pair(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         camera: Pose3::IDENTITY,
         robot: None,
         truth: None,
+        laser: None,
     };
     check_size(&frame, &k)?;
     Ok(FrameSet {
@@ -608,6 +668,7 @@ fn load_slambook(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
             camera,
             robot: None,
             truth: None,
+            laser: None,
         };
         check_size(&frame, &k)?;
         frames.push(frame);

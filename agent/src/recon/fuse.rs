@@ -5,7 +5,7 @@
 use super::classify::{Classified, ClassifyConfig, Staircase, classify, find_floor};
 use super::cloud::{OrganisedCloud, VoxelCloud, normals};
 use super::hull::{plane_hull, polygon_area_3d};
-use super::icp::{Alignment, IcpConfig, KeyframeSurface, MapWalls, Surfaces, align};
+use super::icp::{Alignment, IcpConfig, KeyframeSurface, MapWalls, ScanWalls, Surfaces, align};
 use super::segment::{Segment, SegmentConfig, Segmentation, segment};
 use crate::geom::{Pose2, Pose3};
 use crate::sense::CameraIntrinsics;
@@ -33,6 +33,8 @@ pub struct FrameInput<'a> {
     pub intrinsics: &'a CameraIntrinsics,
     /// Camera optical frame in the world.
     pub placed: Pose3,
+    /// The laser scan taken with it, laid into the world by the same robot pose.
+    pub scan: Option<&'a ScanWalls>,
 }
 
 /// Earlier keyframes a new one is aligned against, at most.
@@ -151,6 +153,7 @@ impl Reconstruction {
             rgb,
             intrinsics: k,
             placed,
+            scan,
         } = frame;
         let started = std::time::Instant::now();
         let (cloud, segmentation) = self.segment_frame(depth, rgb, k);
@@ -182,6 +185,7 @@ impl Reconstruction {
                     occupied: 1.0,
                     heights: (0.1, 2.0),
                 }),
+                scan,
             };
             align(
                 &cloud,

@@ -74,6 +74,176 @@ pub struct MapWalls<'a> {
     pub heights: (f64, f64),
 }
 
+/// The laser scan taken with the keyframe, laid into the frame ICP works in: the surfaces the
+/// laser saw at that moment, as short line pieces fitted to a few neighbouring returns. They fix
+/// the camera's x, y and heading against the robot's own laser, with no grid in between.
+#[derive(Clone, Debug, Default)]
+pub struct ScanWalls {
+    /// Each piece: a point on it (fitted centroid) and its level normal, facing the laser.
+    pieces: Vec<(DVec2, DVec2)>,
+    /// Heights (m) between which a vertical surface is taken to be what the laser saw.
+    heights: (f64, f64),
+    /// Pieces by bucket of [`SCAN_BUCKET`] metres, for the nearest one.
+    buckets: std::collections::HashMap<(i32, i32), Vec<usize>>,
+}
+
+/// Side of the buckets that index scan pieces (m).
+const SCAN_BUCKET: f64 = 0.1;
+/// Returns on either side of a beam looked at for its piece (those within [`PIECE_REACH`]).
+const PIECE_HALF: usize = 40;
+/// Fewest returns a piece is fitted to.
+const PIECE_MIN: usize = 9;
+/// Returns farther than this from the beam's (m) belong to another surface.
+const PIECE_REACH: f64 = 0.25;
+/// A piece whose returns stray more than this from their line (RMS, m) is a corner or clutter.
+const PIECE_SPREAD: f64 = 0.012;
+/// Range noise of a scanning laser (m, one standard deviation; Hokuyo-class data sheets).
+const LASER_SIGMA: f64 = 0.01;
+
+impl ScanWalls {
+    /// The pieces of `scan`, taken by a laser at `laser` (its pose in ICP's frame), for vertical
+    /// surfaces between `heights`.
+    pub fn from_scan(
+        scan: &crate::sense::LaserScan,
+        laser: crate::geom::Pose2,
+        heights: (f64, f64),
+    ) -> Self {
+        let points: Vec<Option<DVec2>> = (0..scan.ranges.len())
+            .map(|i| {
+                scan.is_valid(i).then(|| {
+                    let r = f64::from(scan.ranges[i]);
+                    laser.transform_point(DVec2::from_angle(scan.bearing(i)) * r)
+                })
+            })
+            .collect();
+        let origin = laser.position();
+        let mut walls = Self {
+            heights,
+            ..Self::default()
+        };
+        for (i, p) in points.iter().enumerate() {
+            let Some(p) = *p else { continue };
+            let near: Vec<DVec2> = points
+                [i.saturating_sub(PIECE_HALF)..(i + PIECE_HALF + 1).min(points.len())]
+                .iter()
+                .flatten()
+                .copied()
+                .filter(|q| q.distance(p) <= PIECE_REACH)
+                .collect();
+            if near.len() < PIECE_MIN {
+                continue;
+            }
+            let Some((centre, normal, spread)) = fit_line(&near) else {
+                continue;
+            };
+            // Once more without the returns off the line: a corner's other wall, clutter.
+            let inliers: Vec<DVec2> = near
+                .iter()
+                .copied()
+                .filter(|q| (*q - centre).dot(normal).abs() <= 2.5 * LASER_SIGMA)
+                .collect();
+            if inliers.len() < PIECE_MIN || spread > 2.0 * PIECE_SPREAD {
+                continue;
+            }
+            let Some((centre, normal, spread)) = fit_line(&inliers) else {
+                continue;
+            };
+            if spread > PIECE_SPREAD {
+                continue;
+            }
+            let normal = if normal.dot(origin - centre) < 0.0 {
+                -normal
+            } else {
+                normal
+            };
+            let index = walls.pieces.len();
+            walls.pieces.push((centre, normal));
+            walls.buckets.entry(bucket(centre)).or_default().push(index);
+        }
+        walls
+    }
+
+    /// Pieces fitted.
+    pub fn len(&self) -> usize {
+        self.pieces.len()
+    }
+
+    /// Whether none was.
+    pub fn is_empty(&self) -> bool {
+        self.pieces.is_empty()
+    }
+
+    /// The piece nearest `at` within `gate` whose normal is within the gate of `level`.
+    fn nearest(
+        &self,
+        at: DVec2,
+        level: DVec2,
+        gate: f64,
+        cos_normal: f64,
+    ) -> Option<(DVec2, DVec2)> {
+        let reach = (gate / SCAN_BUCKET).ceil() as i32;
+        let (cx, cy) = bucket(at);
+        let mut best: Option<(f64, (DVec2, DVec2))> = None;
+        for dy in -reach..=reach {
+            for dx in -reach..=reach {
+                let Some(list) = self.buckets.get(&(cx + dx, cy + dy)) else {
+                    continue;
+                };
+                for &k in list {
+                    let (q, n) = self.pieces[k];
+                    // The distance to the piece's line, not to its centre: the pieces are
+                    // a few centimetres long.
+                    let along = (at - q).perp_dot(n).abs();
+                    let across = (at - q).dot(n).abs();
+                    if along > PIECE_REACH || across >= gate || n.dot(level).abs() < cos_normal {
+                        continue;
+                    }
+                    if best.is_none_or(|(d, _)| across < d) {
+                        best = Some((across, (q, n)));
+                    }
+                }
+            }
+        }
+        best.map(|(_, piece)| piece)
+    }
+}
+
+/// The least-squares line through `points`: a point on it (their centroid), its unit normal,
+/// and the RMS distance of the points from it.
+fn fit_line(points: &[DVec2]) -> Option<(DVec2, DVec2, f64)> {
+    if points.len() < 2 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let centre = points.iter().sum::<DVec2>() / n;
+    let (mut a, mut b, mut d) = (0.0, 0.0, 0.0);
+    for q in points {
+        let e = *q - centre;
+        a += e.x * e.x;
+        b += e.x * e.y;
+        d += e.y * e.y;
+    }
+    let (a, b, d) = (a / n, b / n, d / n);
+    let (small, _) = crate::geom::symmetric_eigenvalues(a, b, d);
+    // The eigenvector of the smaller eigenvalue is the line's normal.
+    let normal = if b.abs() > 1e-15 {
+        DVec2::new(b, small - a)
+    } else if a < d {
+        DVec2::X
+    } else {
+        DVec2::Y
+    };
+    let normal = normal.try_normalize()?;
+    Some((centre, normal, small.max(0.0).sqrt()))
+}
+
+fn bucket(p: DVec2) -> (i32, i32) {
+    (
+        (p.x / SCAN_BUCKET).floor() as i32,
+        (p.y / SCAN_BUCKET).floor() as i32,
+    )
+}
+
 /// What the source keyframe is aligned against.
 #[derive(Default)]
 pub struct Surfaces<'a> {
@@ -83,6 +253,8 @@ pub struct Surfaces<'a> {
     pub floor: Option<(DVec3, f64)>,
     /// The laser map's walls.
     pub walls: Option<MapWalls<'a>>,
+    /// The laser scan taken with the keyframe.
+    pub scan: Option<&'a ScanWalls>,
 }
 
 /// What an alignment did.
@@ -270,6 +442,14 @@ fn associate(
                 continue;
             }
         }
+        // The robot's own laser, at that moment, saw these surfaces: they come before the
+        // keyframes, which carry their own placement errors.
+        if let Some(scan) = surfaces.scan
+            && let Some(pair) = scan_pair(scan, world, normal, sample.point.z, gate, cos_normal)
+        {
+            pairs.push(pair);
+            continue;
+        }
         // The nearest keyframe pair, if any.
         let mut best: Option<Pair> = None;
         let mut best_distance = gate;
@@ -318,6 +498,34 @@ fn associate(
         }
     }
     pairs
+}
+
+/// A point on a vertical surface at the laser's heights paired with the scan's piece of surface
+/// it lies on, weighed by the depth's noise and the piece's.
+fn scan_pair(
+    scan: &ScanWalls,
+    world: DVec3,
+    normal: DVec3,
+    depth: f64,
+    gate: f64,
+    cos_normal: f64,
+) -> Option<Pair> {
+    if !(scan.heights.0..=scan.heights.1).contains(&world.z) {
+        return None;
+    }
+    let level = DVec2::new(normal.x, normal.y);
+    if level.length() < cos_normal {
+        return None;
+    }
+    let (q, n) = scan.nearest(world.truncate(), level.normalize(), gate, cos_normal)?;
+    let unit = 2.0 * depth_sigma(1.0).powi(2);
+    let piece = LASER_SIGMA * LASER_SIGMA / PIECE_MIN as f64;
+    Some(Pair {
+        source: world,
+        target: q.extend(world.z),
+        normal: n.extend(0.0),
+        weight: unit / (depth_sigma(depth).powi(2) + piece),
+    })
 }
 
 /// A point on a vertical surface paired with the nearest wall cell of the laser map, the
@@ -441,6 +649,7 @@ pub fn overlap_residual(
         keyframes: vec![surface],
         floor: None,
         walls: None,
+        scan: None,
     };
     let pairs = associate(
         &samples,
@@ -519,6 +728,7 @@ mod tests {
             }],
             floor: None,
             walls: None,
+            scan: None,
         };
         let config = IcpConfig {
             stride: 2,
@@ -540,6 +750,7 @@ mod tests {
             keyframes: vec![],
             floor: Some((DVec3::Z, 0.0)),
             walls: None,
+            scan: None,
         };
         let result = align(&b, &nb, None, initial, &floor_only, &config);
         assert_eq!(result.constrained, 3, "{result:?}");
@@ -601,6 +812,7 @@ mod tests {
                 occupied: 1.0,
                 heights: (0.1, 2.0),
             }),
+            scan: None,
         };
         let config = IcpConfig {
             stride: 2,
@@ -611,5 +823,97 @@ mod tests {
         let turned = result.camera.rotation.angle_between(truth.rotation);
         assert!(moved < 0.02, "{moved} m off: {result:?}");
         assert!(turned < 0.3f64.to_radians(), "{turned} rad off");
+    }
+
+    /// A laser scan of the corner's room from `laser` (pose in the world), with 1 cm of range
+    /// noise, and 0.25° between beams over 270°.
+    fn room_scan(laser: crate::geom::Pose2) -> crate::sense::LaserScan {
+        let mut rng = crate::rng::Rng::new(9, "laser");
+        let (n, step) = (1081, 0.25f64.to_radians());
+        let start = -135f64.to_radians();
+        let ranges = (0..n)
+            .map(|i| {
+                let d = DVec2::from_angle(laser.theta + start + step * i as f64);
+                let o = laser.position();
+                let mut t = f64::INFINITY;
+                if d.x > 1e-9 {
+                    t = t.min((3.0 - o.x) / d.x);
+                }
+                if d.y > 1e-9 {
+                    t = t.min((2.0 - o.y) / d.y);
+                }
+                if d.y < -1e-9 {
+                    t = t.min((-2.0 - o.y) / d.y);
+                }
+                if t < 29.0 {
+                    (t + rng.normal(0.01)) as f32
+                } else {
+                    30.0
+                }
+            })
+            .collect();
+        crate::sense::LaserScan {
+            time: 0.0,
+            angle_min: start,
+            angle_increment: step,
+            range_min: 0.1,
+            range_max: 30.0,
+            ranges,
+        }
+    }
+
+    #[test]
+    fn the_scan_taken_with_the_keyframe_puts_back_x_y_and_heading() {
+        let k = CameraIntrinsics::kinect(160, 120);
+        let truth = looking_along_x(0.3, 0.2, 1.0, 0.6, 0.35);
+        let cloud = corner_view(&truth, &k);
+        let normals = normals_of(&cloud, 1);
+        let laser = crate::geom::Pose2::new(0.1, 0.25, 0.1);
+        let walls = ScanWalls::from_scan(&room_scan(laser), laser, (0.1, 2.0));
+        // Pieces on the three walls, none across the room's corners.
+        assert!(walls.len() > 900, "{} pieces", walls.len());
+        let mut off = 0.0;
+        for (q, n) in &walls.pieces {
+            let on_wall = (q.x - 3.0).abs() < 0.03 || (q.y.abs() - 2.0).abs() < 0.03;
+            assert!(on_wall, "a piece at {q} off the walls");
+            assert!(n.dot(laser.position() - *q) > 0.0, "normals face the laser");
+            // 1 cm of range noise over pieces of 30 cm or less: a degree or so each.
+            let cos = n.x.abs().max(n.y.abs());
+            assert!(
+                cos > 4f64.to_radians().cos(),
+                "normal {n} at {q} not a wall's"
+            );
+            off += cos.min(1.0).acos();
+        }
+        let mean = off / walls.len() as f64;
+        assert!(
+            mean < 1f64.to_radians(),
+            "normals {mean} rad off on average"
+        );
+        let error = Pose3::from_xyz_rpy(0.04, -0.03, 0.0, 0.0, 0.0, 0.02);
+        let initial = error.compose(&truth);
+        let surfaces = Surfaces {
+            keyframes: vec![],
+            floor: Some((DVec3::Z, 0.0)),
+            walls: None,
+            scan: Some(&walls),
+        };
+        let config = IcpConfig {
+            stride: 2,
+            ..IcpConfig::default()
+        };
+        let result = align(&cloud, &normals, None, initial, &surfaces, &config);
+        assert_eq!(result.constrained, 6, "{result:?}");
+        let moved = result.camera.translation.distance(truth.translation);
+        let turned = result.camera.rotation.angle_between(truth.rotation);
+        assert!(moved < 0.005, "{moved} m off: {result:?}");
+        assert!(turned < 0.1f64.to_radians(), "{turned} rad off");
+        // Without the scan, x, y and heading stay wrong.
+        let floor_only = Surfaces {
+            scan: None,
+            ..surfaces
+        };
+        let result = align(&cloud, &normals, None, initial, &floor_only, &config);
+        assert!(result.camera.translation.distance(truth.translation) > 0.03);
     }
 }

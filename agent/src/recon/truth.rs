@@ -23,6 +23,9 @@ pub struct TruthReport {
     pub distance_before: f64,
     /// ... and after ICP (m).
     pub distance_after: f64,
+    /// ... and placed by the true camera pose (m): the depth sensor's own noise, the least any
+    /// placement can reach.
+    pub distance_floor: f64,
     /// Mean distance of the camera from its true position, as placed (m) ...
     pub camera_before: f64,
     /// ... and after ICP (m).
@@ -90,7 +93,7 @@ pub fn true_label(surface: &TrueSurface) -> PlaneLabel {
 pub fn evaluate(reconstruction: &Reconstruction, set: &FrameSet) -> Option<TruthReport> {
     let surfaces = set.surfaces.as_ref()?;
     let mut report = TruthReport::default();
-    let (mut before, mut after) = (0.0, 0.0);
+    let (mut before, mut after, mut floor) = (0.0, 0.0, 0.0);
     let mut confusions: HashMap<(PlaneLabel, PlaneLabel), usize> = HashMap::new();
     for (keyframe, frame) in reconstruction.keyframes().iter().zip(&set.frames) {
         let Some(truth) = &frame.truth else {
@@ -130,6 +133,7 @@ pub fn evaluate(reconstruction: &Reconstruction, set: &FrameSet) -> Option<Truth
                 let distance = |q: DVec3| (surface.normal.dot(q) + surface.d).abs();
                 before += distance(keyframe.placed.transform_point(p));
                 after += distance(keyframe.camera.transform_point(p));
+                floor += distance(truth.camera.transform_point(p));
                 report.points += 1;
             }
             let normal = to_camera.transform_vector(surface.normal);
@@ -195,6 +199,7 @@ pub fn evaluate(reconstruction: &Reconstruction, set: &FrameSet) -> Option<Truth
     if report.points > 0 {
         report.distance_before = before / report.points as f64;
         report.distance_after = after / report.points as f64;
+        report.distance_floor = floor / report.points as f64;
     }
     let mut confusions: Vec<_> = confusions
         .into_iter()

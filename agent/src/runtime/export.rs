@@ -4,13 +4,14 @@
 //! its planes, the map_server map, the trajectory and a Foxglove-ready MCAP.
 
 use super::live::LiveSettings;
-use super::reconstruct::{plane_polygons, planes_path};
+use super::reconstruct::{SCAN_HEIGHTS, plane_polygons, planes_path};
 use super::replay::{Mission, ReplayReport, rerun};
 use crate::export::map_picture::{self, MapPicture, MapStyle, VictimMark};
 use crate::export::{foxglove, geotiff, victims};
 use crate::geom::Pose3;
 use crate::recon::cloud::VoxelCloud;
 use crate::recon::fuse::{FrameInput, ReconConfig, Reconstruction};
+use crate::recon::icp::ScanWalls;
 use crate::recon::ply;
 use crate::runtime::keyframes::camera_pose;
 use anyhow::{Context, Result, bail, ensure};
@@ -135,6 +136,10 @@ pub fn fuse(mission: &Mission, voxel: f64) -> (VoxelCloud, Reconstruction) {
     for k in &mission.keyframes {
         let placed: Pose3 = camera_pose(k.robot, k.camera_in_base).into();
         let f = &k.frame;
+        let walls = k
+            .scan
+            .as_ref()
+            .map(|(scan, mount)| ScanWalls::from_scan(scan, k.robot.compose(mount), SCAN_HEIGHTS));
         let done = reconstruction.add(
             k.id,
             FrameInput {
@@ -142,6 +147,7 @@ pub fn fuse(mission: &Mission, voxel: f64) -> (VoxelCloud, Reconstruction) {
                 rgb: &f.rgb,
                 intrinsics: &f.intrinsics,
                 placed,
+                scan: walls.as_ref(),
             },
             None,
             true,

@@ -212,6 +212,8 @@ pub fn run(
     let mut stores = Stores::default();
     let mut scan = ScanHere::default();
     let mut keyframes = 0u64;
+    // The newest scan, for the keyframe taken next.
+    let mut last_scan: Option<crate::sense::LaserScan> = None;
     let mut map_due = 0.0;
     let mut last_truth: Option<Pose2> = None;
     let mut report = LiveReport::default();
@@ -301,6 +303,7 @@ pub fn run(
         }
         match &event.sensor {
             SensorEvent::Laser(laser) => {
+                last_scan = Some(laser.clone());
                 surroundings = Surroundings::from_scan(laser, mount, settings.safety.min_range);
                 let update = tracker.track(laser, mount, None, None);
                 here.tracker = update.pose;
@@ -384,6 +387,9 @@ pub fn run(
                                 frame: (**frame).clone(),
                                 robot,
                                 camera_in_base,
+                                // The robot stands for a keyframe: the latest scan saw what
+                                // the camera sees, from the same pose.
+                                scan: last_scan.clone().map(|s| (s, mount)),
                             };
                             if reconstruction
                                 .send(ToReconstruction::Keyframe(Box::new(job)))

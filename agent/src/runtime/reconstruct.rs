@@ -4,6 +4,7 @@
 use crate::recon::classify::PlaneLabel;
 use crate::recon::frames::{LoadOptions, load};
 use crate::recon::fuse::{FrameInput, ReconConfig, Reconstruction, WorldPlane, estimate_floor};
+use crate::recon::icp::ScanWalls;
 use crate::recon::icp::{KeyframeSurface, overlap_residual};
 use crate::recon::ply;
 use crate::recon::truth::{TruthReport, evaluate};
@@ -133,11 +134,12 @@ impl fmt::Display for ReconSummary {
         if let Some(t) = &self.truth {
             writeln!(
                 f,
-                "ground truth over {} keyframes, {} points: mean distance to the true surfaces {:.1} mm as placed, {:.1} mm after ICP",
+                "ground truth over {} keyframes, {} points: mean distance to the true surfaces {:.1} mm as placed, {:.1} mm after ICP ({:.1} mm at the true camera poses: the depth noise)",
                 t.keyframes,
                 t.points,
                 t.distance_before * 1000.0,
-                t.distance_after * 1000.0
+                t.distance_after * 1000.0,
+                t.distance_floor * 1000.0
             )?;
             writeln!(
                 f,
@@ -215,6 +217,10 @@ pub fn run(options: &ReconOptions) -> Result<ReconSummary> {
     let mut segment_seconds = Vec::new();
     let mut icp_seconds = Vec::new();
     for (i, frame) in set.frames.iter().enumerate() {
+        let scan = frame.laser.as_ref().map(|(scan, laser)| {
+            let base = frame.robot.map_or(0.0, |r| r.translation.z);
+            ScanWalls::from_scan(scan, *laser, (base + SCAN_HEIGHTS.0, base + SCAN_HEIGHTS.1))
+        });
         let k = reconstruction.add(
             i as u64 + 1,
             FrameInput {
@@ -222,6 +228,7 @@ pub fn run(options: &ReconOptions) -> Result<ReconSummary> {
                 rgb: &frame.rgb,
                 intrinsics: &frame.intrinsics,
                 placed: frame.camera,
+                scan: scan.as_ref(),
             },
             map.as_ref().map(|m| (m, map_frame)),
             !options.no_icp,
@@ -366,6 +373,11 @@ fn overlaps(r: &Reconstruction) -> (Option<f64>, Option<f64>, usize) {
         pairs,
     )
 }
+
+/// Heights above the robot's base (m) between which a vertical surface is taken to be what a
+/// ground robot's laser saw: its scan plane (the simulator's at 0.35 m) with room for walls'
+/// height on either side of it.
+pub const SCAN_HEIGHTS: (f64, f64) = (0.15, 0.6);
 
 pub(crate) fn planes_path(ply: &Path) -> PathBuf {
     let stem = ply

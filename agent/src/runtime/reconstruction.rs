@@ -8,9 +8,11 @@
 use crate::geom::{Pose2, Pose3};
 use crate::recon::fuse::{FrameInput, ReconConfig, Reconstruction};
 use crate::recon::icp::Alignment;
+use crate::recon::icp::ScanWalls;
 use crate::runtime::keyframes::camera_pose;
 use crate::runtime::mapping::drain;
-use crate::sense::RgbdFrame;
+use crate::runtime::reconstruct::SCAN_HEIGHTS;
+use crate::sense::{LaserScan, RgbdFrame};
 use glam::DVec3;
 use proto::geometry::Point3;
 use proto::messages::{Plane, PlaneLabel, PlaneSet};
@@ -34,6 +36,8 @@ pub struct KeyframeJob {
     pub robot: Pose2,
     /// The camera on the robot, from the arm's encoders.
     pub camera_in_base: Pose3,
+    /// The laser scan taken with it, and the laser's mount on the robot.
+    pub scan: Option<(LaserScan, Pose2)>,
 }
 
 /// What the control loop hands the stage.
@@ -91,6 +95,9 @@ impl ReconstructionStage {
                 let t = Instant::now();
                 let placed: Pose3 = camera_pose(job.robot, job.camera_in_base).into();
                 let f = &job.frame;
+                let walls = job.scan.as_ref().map(|(scan, mount)| {
+                    ScanWalls::from_scan(scan, job.robot.compose(mount), SCAN_HEIGHTS)
+                });
                 let k = self.reconstruction.add(
                     job.id,
                     FrameInput {
@@ -98,9 +105,11 @@ impl ReconstructionStage {
                         rgb: &f.rgb,
                         intrinsics: &f.intrinsics,
                         placed,
+                        scan: walls.as_ref(),
                     },
-                    // The map's walls stay out for now: at 5 cm cells they pull a keyframe about a
-                    // centimetre off (measured on the simulator), more than the arm's errors.
+                    // The map's walls stay out: at 5 cm cells they pull a keyframe about a
+                    // centimetre off (measured on the simulator), more than the arm's errors;
+                    // the scan taken with the keyframe gives the walls without a grid.
                     None,
                     true,
                 );

@@ -140,6 +140,8 @@ pub struct MissionKeyframe {
     pub camera_in_base: Pose3,
     /// The robot's pose in the map when it was taken, as the final estimate has it.
     pub robot: Pose2,
+    /// The laser scan taken just before it, with the laser's mount on the robot.
+    pub scan: Option<(LaserScan, Pose2)>,
 }
 
 /// What a run ended with, as the robot's pipeline gives it again from the recording: the
@@ -159,6 +161,9 @@ pub struct Mission {
     /// Robot time of the last record (s).
     pub end_time: f64,
 }
+
+/// A keyframe taken in the run: id, frame, camera on the robot, and the scan before it.
+type Taken = (u64, Box<RgbdFrame>, Pose3, Option<(LaserScan, Pose2)>);
 
 /// Replays `path` with `settings` (those the recording was made with).
 pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
@@ -195,7 +200,7 @@ pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Miss
     let mut mission = Mission::default();
     // Each scan's time by its index, for the final trajectory.
     let mut scan_times: Vec<f64> = Vec::new();
-    let mut keyframes: Vec<(u64, Box<RgbdFrame>, Pose3)> = Vec::new();
+    let mut keyframes: Vec<Taken> = Vec::new();
     let extent = record::for_each(path, |time, r| {
         mission.end_time = mission.end_time.max(time);
         let r = &r;
@@ -268,7 +273,8 @@ pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Miss
                     for id in victims_in_view(&landmarks, &frame, &camera) {
                         landmarks.add_evidence(id, taken_id);
                     }
-                    keyframes.push((taken_id, frame, camera_in_base));
+                    let last_scan = mission.scans.last().map(|s| (s.scan.clone(), s.mount));
+                    keyframes.push((taken_id, frame, camera_in_base, last_scan));
                 }
                 return;
             }
@@ -394,12 +400,13 @@ pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Miss
     let placed: HashMap<u64, Pose2> = mapper.keyframe_poses().into_iter().collect();
     mission.keyframes = keyframes
         .into_iter()
-        .filter_map(|(id, frame, camera_in_base)| {
+        .filter_map(|(id, frame, camera_in_base, scan)| {
             Some(MissionKeyframe {
                 id,
                 frame,
                 camera_in_base,
                 robot: *placed.get(&id)?,
+                scan,
             })
         })
         .collect();

@@ -81,6 +81,7 @@ pub fn mission(mirror: &Mirror) -> Result<Mission> {
             // The camera's pose in the map, as the robot last placed it.
             camera_in_base: Pose3::from(h.camera_pose),
             robot: Pose2::default(),
+            scan: None,
         });
     }
     Ok(Mission {
