@@ -1,7 +1,7 @@
 //! The explorer in the closed loop on the built-in maze (an island the corridor loops round),
 //! with the true pose so that exploration is judged apart from localisation: wall following
 //! detects going round the island and escapes, and both strategies cover the maze without a
-//! collision.
+//! collision; the keyframes taken on the way are reconstructed as on the live robot.
 
 use agent::explore::explorer::Strategy;
 use agent::runtime::exploration::{self, ExplorationOptions, ExplorationSettings, PoseSource};
@@ -24,13 +24,33 @@ fn explore(strategy: Strategy) -> exploration::ExplorationReport {
 fn wall_following_escapes_the_island_loop_and_covers_the_maze() {
     let r = explore(Strategy::Left);
     println!(
-        "left: coverage {:.3}, T99 {:?} s, path {:.1} m, {} escapes, {} collisions",
-        r.coverage, r.t99_s, r.path_length_m, r.loop_escapes, r.collisions
+        "left: coverage {:.3}, T99 {:?} s, path {:.1} m, {} escapes, {} collisions, {} keyframes, {} planes",
+        r.coverage,
+        r.t99_s,
+        r.path_length_m,
+        r.loop_escapes,
+        r.collisions,
+        r.keyframes,
+        r.keyframe_planes
     );
     assert!(r.loop_escapes >= 1, "{r:?}");
     assert!(r.coverage >= 0.99, "coverage {}", r.coverage);
     assert!(r.finished, "the explorer did not say it had finished");
     assert_eq!(r.collisions, 0);
+    // Its stop-and-scan keyframes go through the reconstruction stage, as on the live robot:
+    // aligned (the residual falls) and cut into named planes.
+    assert!(r.keyframes >= 3, "{} keyframes", r.keyframes);
+    assert!(
+        r.keyframe_planes as u64 >= r.keyframes,
+        "{} planes",
+        r.keyframe_planes
+    );
+    assert!(
+        r.icp_residual_after_m < r.icp_residual_before_m,
+        "ICP residual {} → {} m",
+        r.icp_residual_before_m,
+        r.icp_residual_after_m
+    );
 }
 
 #[test]

@@ -3,10 +3,11 @@
 //! public message definitions) reads as the very scans of that run's laser log, also with the
 //! laser mounted upside down, and SLAM on it follows the truth; wrong topics are clear errors.
 
+mod common;
+
 use agent::eval::{absolute_error, read_trajectory};
 use agent::geom::Pose2;
 use agent::runtime::offline_slam::{SlamConfig, SlamOptions, run};
-use agent::runtime::sim_recording::{SimRunOptions, record};
 use agent::sense::carmen::{CarmenReader, CarmenRecord};
 use agent::sense::ros2::laser_log::laser_log;
 use agent::sense::ros2::msgs::{
@@ -20,18 +21,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn sim_log(dir: &Path) -> PathBuf {
-    record(&SimRunOptions {
-        world: "maze".to_string(),
-        config: None,
-        duration: 20.0,
-        seed: 11,
-        out: dir.to_path_buf(),
-        realtime: false,
-        rgbd_every: Some(0.0),
-        progress: false,
-    })
-    .unwrap();
-    dir.join("laser.clf")
+    common::sim_log(dir, "maze", 20.0, 11)
 }
 
 fn stamp(t: f64) -> Time {
@@ -253,6 +243,7 @@ fn a_ros2_bag_reads_as_its_laser_log_and_slam_follows_the_truth_on_it() {
         assert_eq!(summary.scans, scans);
         let (error, matched) =
             absolute_error(&read_trajectory(&trajectory).unwrap(), &truth).unwrap();
+        println!("upside down {upside_down}: {error:?}");
         assert_eq!(matched, truth.poses.len());
         assert!(error.mean < 0.15, "upside down {upside_down}: {error:?}");
     }
@@ -290,6 +281,7 @@ fn agent_slam_reads_a_bag_with_odometry_and_names_a_wrong_topic() {
     let truth = read_trajectory(&dir.path().join("truth.txt")).unwrap();
     let estimate = read_trajectory(&trajectory).unwrap();
     let (error, matched) = absolute_error(&estimate, &truth).unwrap();
+    println!("agent slam on the bag, odometry on: {error:?}");
     assert_eq!(matched, truth.poses.len());
     assert!(error.mean < 0.15, "{error:?}");
     for (topic, wanted) in [

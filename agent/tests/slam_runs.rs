@@ -8,12 +8,11 @@ use common::shared_data;
 use agent::eval::{absolute_error, read_relations, read_trajectory, relation_error};
 use agent::geom::Pose2;
 use agent::runtime::offline_slam::{SlamConfig, SlamOptions, run};
-use agent::runtime::sim_recording::{SimRunOptions, record};
 use agent::sense::SensorEvent;
 use agent::sense::sim::world::load_world;
 use agent::sense::sim::{SimConfig, Simulator};
 use agent::slam::fastslam::{FastSlam, FastSlamConfig};
-use agent::track::{Tracker, TrackerConfig, TrackerKind};
+use agent::track::{Tracker, TrackerConfig};
 use std::path::{Path, PathBuf};
 
 fn quiet_sim(world: &str, seed: u64) -> Simulator {
@@ -91,42 +90,19 @@ fn copy_on_write_maps_share_what_particles_have_in_common() {
 }
 
 fn sim_log(dir: &Path, seconds: f64) -> PathBuf {
-    record(&SimRunOptions {
-        world: "maze".to_string(),
-        config: None,
-        duration: seconds,
-        seed: 5,
-        out: dir.to_path_buf(),
-        realtime: false,
-        rgbd_every: Some(0.0),
-        progress: false,
-    })
-    .unwrap();
-    dir.join("laser.clf")
+    common::sim_log(dir, "maze", seconds, 5)
 }
 
 fn slam_options(log: PathBuf, dir: &Path, tracker_only: bool) -> SlamOptions {
     let mut config = SlamConfig::default();
     config.tracker.beam_step = 3;
     SlamOptions {
-        log,
         tracker_only,
-        odometry: false,
-        tracker: TrackerKind::OgMbicp,
         particles: 10,
         threads: 2,
-        skip_bad_lines: false,
-        trajectory: dir.join("trajectory.txt"),
         map: Some(dir.join("map.yaml")),
-        progress: false,
         config,
-        max_scans: None,
-        prior_map: None,
-        localize: false,
-        imu: None,
-        scan_topic: "/scan".into(),
-        odom_topic: None,
-        laser_mount: None,
+        ..SlamOptions::new(log, dir.join("trajectory.txt"))
     }
 }
 

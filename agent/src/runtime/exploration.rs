@@ -7,12 +7,16 @@ use super::autonomy::scan_points;
 use super::live::ScanHere;
 use super::mapping::{Estimate, Mapper, ToMapping, TrackedScan};
 use super::perception::Perception;
+use super::reconstruction::{
+    FromReconstruction, KeyframeJob, ReconstructionStage, ToReconstruction,
+};
 use crate::control::arbiter::ArbiterConfig;
 use crate::control::safety::{self, SafetyConfig, Surroundings};
 use crate::eval::coverage::Coverage;
 use crate::explore::explorer::{Activity, Explorer, ExplorerConfig, ExplorerStats, Strategy};
 use crate::explore::gaze::aim;
 use crate::geom::Pose2;
+use crate::recon::fuse::ReconConfig;
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
 use crate::sense::{SensorEvent, Twist};
@@ -139,6 +143,8 @@ pub struct StageSeconds {
     pub low_obstacles: f64,
     /// Finding victims in the thermal images.
     pub victims: f64,
+    /// Aligning keyframes and cutting them into planes.
+    pub reconstruction: f64,
     /// Coverage bookkeeping (truth; not part of the robot).
     pub evaluation: f64,
 }
@@ -189,6 +195,12 @@ pub struct ExplorationReport {
     pub astar_runs: u64,
     /// Keyframes taken by stop-and-scan.
     pub keyframes: u64,
+    /// Named planes cut from those keyframes, as the live robot streams them.
+    pub keyframe_planes: usize,
+    /// Mean point-to-plane residual of the keyframes' ICP pairs as placed (m) ...
+    pub icp_residual_before_m: f64,
+    /// ... and after ICP (m).
+    pub icp_residual_after_m: f64,
     /// What the explorer did.
     pub explorer: ExplorerStats,
     /// CPU seconds per stage.
@@ -256,6 +268,10 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
     let mut near = false;
     let mut near_misses = 0;
     let mut keyframes = 0;
+    // Keyframes go through the live robot's reconstruction stage, in lockstep.
+    let mut reconstruction = ReconstructionStage::new(ReconConfig::default());
+    let mut last_scan: Option<crate::sense::LaserScan> = None;
+    let (mut keyframe_planes, mut residuals, mut aligned) = (0usize, (0.0, 0.0), 0usize);
     let mut finished = false;
     let mut path = Vec::new();
     let mut distance = 0.0;
@@ -285,6 +301,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         last_truth = Some(truth);
         match &event.sensor {
             SensorEvent::Laser(scan) => {
+                last_scan = Some(scan.clone());
                 let t = Instant::now();
                 // With the true pose the tracker is not needed.
                 let update = match options.pose {
@@ -360,6 +377,28 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 if scan_here.waiting_for_frame() {
                     keyframes += 1;
                     scan_here.done();
+                    let t = Instant::now();
+                    let job = KeyframeJob {
+                        id: keyframes,
+                        frame: (**frame).clone(),
+                        robot: pose_now,
+                        camera_in_base,
+                        scan: last_scan.clone().map(|s| (s, mount)),
+                    };
+                    for out in reconstruction.take(ToReconstruction::Keyframe(Box::new(job))) {
+                        if let FromReconstruction::Refined {
+                            planes, alignment, ..
+                        } = out
+                        {
+                            keyframe_planes += planes.planes.len();
+                            if let Some(a) = alignment.filter(|a| a.residual_after.is_finite()) {
+                                residuals.0 += a.residual_before;
+                                residuals.1 += a.residual_after;
+                                aligned += 1;
+                            }
+                        }
+                    }
+                    cpu.reconstruction += t.elapsed().as_secs_f64();
                 }
             }
             _ => {}
@@ -482,6 +521,9 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         loop_escapes: stats.loop_escapes,
         astar_runs: stats.plans,
         keyframes,
+        keyframe_planes,
+        icp_residual_before_m: residuals.0 / aligned.max(1) as f64,
+        icp_residual_after_m: residuals.1 / aligned.max(1) as f64,
         explorer: stats,
         cpu_s: cpu,
         wall_s: started.elapsed().as_secs_f64(),

@@ -4,16 +4,14 @@
 //! its planes, the map_server map, the trajectory and a Foxglove-ready MCAP.
 
 use super::live::LiveSettings;
-use super::reconstruct::{SCAN_HEIGHTS, plane_polygons, planes_path};
+use super::reconstruct::{plane_polygons, planes_path};
+use super::reconstruction::add_robot_keyframe;
 use super::replay::{Mission, ReplayReport, rerun};
 use crate::export::map_picture::{self, MapPicture, MapStyle, VictimMark};
 use crate::export::{foxglove, geotiff, victims};
-use crate::geom::Pose3;
 use crate::recon::cloud::VoxelCloud;
-use crate::recon::fuse::{FrameInput, ReconConfig, Reconstruction};
-use crate::recon::icp::ScanWalls;
+use crate::recon::fuse::{ReconConfig, Reconstruction};
 use crate::recon::ply;
-use crate::runtime::keyframes::camera_pose;
 use anyhow::{Context, Result, bail, ensure};
 use glam::{DVec2, DVec3};
 use std::io::Write;
@@ -134,23 +132,13 @@ pub fn fuse(mission: &Mission, voxel: f64) -> (VoxelCloud, Reconstruction) {
     let mut reconstruction = Reconstruction::new(ReconConfig::default(), Some((DVec3::Z, 0.0)));
     let mut cloud = VoxelCloud::new(voxel);
     for k in &mission.keyframes {
-        let placed: Pose3 = camera_pose(k.robot, k.camera_in_base).into();
-        let f = &k.frame;
-        let walls = k
-            .scan
-            .as_ref()
-            .map(|(scan, mount)| ScanWalls::from_scan(scan, k.robot.compose(mount), SCAN_HEIGHTS));
-        let done = reconstruction.add(
+        let done = add_robot_keyframe(
+            &mut reconstruction,
             k.id,
-            FrameInput {
-                depth: &f.depth,
-                rgb: &f.rgb,
-                intrinsics: &f.intrinsics,
-                placed,
-                scan: walls.as_ref(),
-            },
-            None,
-            true,
+            &k.frame,
+            k.robot,
+            k.camera_in_base,
+            k.scan.as_ref(),
         );
         cloud.add_cloud(&done.cloud, &done.rgb, &done.camera);
         reconstruction.keep_clouds(KEPT_CLOUDS);

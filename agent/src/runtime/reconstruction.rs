@@ -6,7 +6,7 @@
 //! keyframe, its planes come out again where it now is.
 
 use crate::geom::{Pose2, Pose3};
-use crate::recon::fuse::{FrameInput, ReconConfig, Reconstruction};
+use crate::recon::fuse::{FrameInput, ReconConfig, ReconKeyframe, Reconstruction};
 use crate::recon::icp::Alignment;
 use crate::recon::icp::ScanWalls;
 use crate::runtime::keyframes::camera_pose;
@@ -68,6 +68,37 @@ pub enum FromReconstruction {
     Planes(PlaneSet),
 }
 
+/// Adds keyframe `id`, taken by a robot standing at `robot` (map frame) with its camera at
+/// `camera_in_base` and, where given, the laser scan taken with it (and the laser's mount), to
+/// `reconstruction`, aligned by ICP to the floor, that scan and the keyframes before it.
+pub fn add_robot_keyframe<'r>(
+    reconstruction: &'r mut Reconstruction,
+    id: u64,
+    frame: &RgbdFrame,
+    robot: Pose2,
+    camera_in_base: Pose3,
+    scan: Option<&(LaserScan, Pose2)>,
+) -> &'r ReconKeyframe {
+    let placed: Pose3 = camera_pose(robot, camera_in_base).into();
+    let walls =
+        scan.map(|(scan, mount)| ScanWalls::from_scan(scan, robot.compose(mount), SCAN_HEIGHTS));
+    reconstruction.add(
+        id,
+        FrameInput {
+            depth: &frame.depth,
+            rgb: &frame.rgb,
+            intrinsics: &frame.intrinsics,
+            placed,
+            scan: walls.as_ref(),
+        },
+        // The map's walls stay out: at 5 cm cells they pull a keyframe about a centimetre off
+        // (measured on the simulator), more than the arm's errors; the scan taken with the
+        // keyframe gives the walls without a grid.
+        None,
+        true,
+    )
+}
+
 /// The stage itself (run by the thread; callable directly in tests).
 pub struct ReconstructionStage {
     reconstruction: Reconstruction,
@@ -93,25 +124,13 @@ impl ReconstructionStage {
         match input {
             ToReconstruction::Keyframe(job) => {
                 let t = Instant::now();
-                let placed: Pose3 = camera_pose(job.robot, job.camera_in_base).into();
-                let f = &job.frame;
-                let walls = job.scan.as_ref().map(|(scan, mount)| {
-                    ScanWalls::from_scan(scan, job.robot.compose(mount), SCAN_HEIGHTS)
-                });
-                let k = self.reconstruction.add(
+                let k = add_robot_keyframe(
+                    &mut self.reconstruction,
                     job.id,
-                    FrameInput {
-                        depth: &f.depth,
-                        rgb: &f.rgb,
-                        intrinsics: &f.intrinsics,
-                        placed,
-                        scan: walls.as_ref(),
-                    },
-                    // The map's walls stay out: at 5 cm cells they pull a keyframe about a
-                    // centimetre off (measured on the simulator), more than the arm's errors;
-                    // the scan taken with the keyframe gives the walls without a grid.
-                    None,
-                    true,
+                    &job.frame,
+                    job.robot,
+                    job.camera_in_base,
+                    job.scan.as_ref(),
                 );
                 let alignment = k.alignment.clone();
                 let camera_in_base = base(job.robot).inverse().compose(&k.camera);

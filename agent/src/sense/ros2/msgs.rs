@@ -13,111 +13,88 @@ pub const ODOMETRY: &str = "nav_msgs/msg/Odometry";
 /// Schema name of `tf2_msgs/msg/TFMessage` (`/tf`, `/tf_static`) in a ROS 2 bag.
 pub const TF_MESSAGE: &str = "tf2_msgs/msg/TFMessage";
 
-/// Schema data for [`TF_MESSAGE`].
-pub const TF_MESSAGE_DEFINITION: &str = "\
-geometry_msgs/TransformStamped[] transforms
-================================================================================
-MSG: geometry_msgs/TransformStamped
-std_msgs/Header header
-string child_frame_id
-Transform transform
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: geometry_msgs/Transform
-Vector3 translation
-Quaternion rotation
-================================================================================
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x 0
-float64 y 0
-float64 z 0
-float64 w 1
-";
-
 // The definitions below are the public .msg files with comments dropped, each dependency
-// appended after a line of 80 '=' and "MSG: pkg/Type", as rosbag2 stores them.
+// appended after a line of 80 '=' and "MSG: pkg/Type", as rosbag2 stores them. The
+// dependencies several messages share are written once.
+
+/// A dependency's heading in a definition text.
+macro_rules! msg {
+    ($name:literal) => {
+        concat!("================================================================================\nMSG: ", $name, "\n")
+    };
+}
+
+/// `std_msgs/Header` and its `builtin_interfaces/Time`.
+macro_rules! header {
+    () => {
+        concat!(
+            msg!("std_msgs/Header"),
+            "builtin_interfaces/Time stamp\nstring frame_id\n",
+            msg!("builtin_interfaces/Time"),
+            "int32 sec\nuint32 nanosec\n"
+        )
+    };
+}
+
+/// `geometry_msgs/Vector3`.
+macro_rules! vector3 {
+    () => {
+        concat!(
+            msg!("geometry_msgs/Vector3"),
+            "float64 x\nfloat64 y\nfloat64 z\n"
+        )
+    };
+}
+
+/// `geometry_msgs/Quaternion`, with its defaults.
+macro_rules! quaternion {
+    () => {
+        concat!(
+            msg!("geometry_msgs/Quaternion"),
+            "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"
+        )
+    };
+}
+
+/// Schema data for [`TF_MESSAGE`].
+pub const TF_MESSAGE_DEFINITION: &str = concat!(
+    "geometry_msgs/TransformStamped[] transforms\n",
+    msg!("geometry_msgs/TransformStamped"),
+    "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
+    header!(),
+    msg!("geometry_msgs/Transform"),
+    "Vector3 translation\nQuaternion rotation\n",
+    vector3!(),
+    quaternion!()
+);
 
 /// Schema data for [`LASER_SCAN`]: the `.msg` text with its dependencies appended.
-pub const LASER_SCAN_DEFINITION: &str = "\
-std_msgs/Header header
-float32 angle_min
-float32 angle_max
-float32 angle_increment
-float32 time_increment
-float32 scan_time
-float32 range_min
-float32 range_max
-float32[] ranges
-float32[] intensities
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-";
+pub const LASER_SCAN_DEFINITION: &str = concat!(
+    "std_msgs/Header header\n",
+    "float32 angle_min\nfloat32 angle_max\nfloat32 angle_increment\nfloat32 time_increment\n",
+    "float32 scan_time\nfloat32 range_min\nfloat32 range_max\n",
+    "float32[] ranges\nfloat32[] intensities\n",
+    header!()
+);
 
 /// Schema data for [`ODOMETRY`]: the `.msg` text with its dependencies appended.
-pub const ODOMETRY_DEFINITION: &str = "\
-std_msgs/Header header
-string child_frame_id
-geometry_msgs/PoseWithCovariance pose
-geometry_msgs/TwistWithCovariance twist
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: geometry_msgs/PoseWithCovariance
-Pose pose
-float64[36] covariance
-================================================================================
-MSG: geometry_msgs/Pose
-Point position
-Quaternion orientation
-================================================================================
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x 0
-float64 y 0
-float64 z 0
-float64 w 1
-================================================================================
-MSG: geometry_msgs/TwistWithCovariance
-Twist twist
-float64[36] covariance
-================================================================================
-MSG: geometry_msgs/Twist
-Vector3  linear
-Vector3  angular
-================================================================================
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-";
+pub const ODOMETRY_DEFINITION: &str = concat!(
+    "std_msgs/Header header\nstring child_frame_id\n",
+    "geometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
+    header!(),
+    msg!("geometry_msgs/PoseWithCovariance"),
+    "Pose pose\nfloat64[36] covariance\n",
+    msg!("geometry_msgs/Pose"),
+    "Point position\nQuaternion orientation\n",
+    msg!("geometry_msgs/Point"),
+    "float64 x\nfloat64 y\nfloat64 z\n",
+    quaternion!(),
+    msg!("geometry_msgs/TwistWithCovariance"),
+    "Twist twist\nfloat64[36] covariance\n",
+    msg!("geometry_msgs/Twist"),
+    "Vector3  linear\nVector3  angular\n",
+    vector3!()
+);
 
 /// `builtin_interfaces/msg/Time`: seconds and nanoseconds since the epoch (or sim start).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
