@@ -129,6 +129,12 @@ fn bag_records(options: &SlamOptions) -> Result<Vec<CarmenRecord>> {
         options.log.display(),
         options.scan_topic
     );
+    if let Some(damage) = &bag.damage {
+        eprintln!(
+            "warning: {}: the bag ends early, at {damage}; what came before is used",
+            options.log.display()
+        );
+    }
     let log = laser_log::laser_log(&bag, options.laser_mount);
     eprintln!(
         "{}: {} scans on {}, {} odometry messages; laser mount ({:.3} m, {:.3} m, {:.1}°) from {}{}",

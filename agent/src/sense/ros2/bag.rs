@@ -37,6 +37,9 @@ pub struct Ros2Bag {
     pub odometry: Vec<BagMessage<Odometry>>,
     /// The transforms of `/tf_static` (the sensors' mounts), when the bag has them.
     pub static_transforms: Vec<TransformStamped>,
+    /// `None` if the file is whole; else where it broke off and why (a recorder killed
+    /// mid-file): everything before that is here.
+    pub damage: Option<String>,
 }
 
 /// Why a bag could not be read: the file, and what is wrong with it.
@@ -179,12 +182,15 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
         return Err(NotMcap(data.iter().take(8).copied().collect()));
     }
     let (mut messages, mut last_ns) = (0usize, None::<u64>);
-    let corrupt = |source, messages, last: Option<u64>| {
+    let at = |messages, last: Option<u64>| {
         let last = last.map_or(String::new(), |ns| {
             format!(", last log time {:.9} s", seconds(ns))
         });
-        let at = format!("({} bytes) after {messages} messages{last}", data.len());
-        Corrupt { at, source }
+        format!("({} bytes) after {messages} messages{last}", data.len())
+    };
+    let corrupt = |source, messages, last| Corrupt {
+        at: at(messages, last),
+        source,
     };
     let reader = mcap::read::ChunkFlattener::new(data).map_err(|e| corrupt(e, 0, None))?;
     // Schema id -> (name, encoding); channel id -> (topic, schema id).
@@ -192,8 +198,17 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
     let mut channels: BTreeMap<u16, (String, u16)> = BTreeMap::new();
     let mut wanted: HashMap<u16, Want> = HashMap::new();
     let (mut scans, mut odometry, mut static_transforms) = (Vec::new(), Vec::new(), Vec::new());
+    let mut damage = None;
     for record in reader {
-        let record = record.map_err(|e| corrupt(e, messages, last_ns))?;
+        let record = match record {
+            Ok(r) => r,
+            // A bag cut short keeps what came before the cut, once it has scans to give.
+            Err(e) if !scans.is_empty() => {
+                damage = Some(format!("{}: {e}", at(messages, last_ns)));
+                break;
+            }
+            Err(e) => return Err(corrupt(e, messages, last_ns)),
+        };
         match record {
             Record::Schema { header: h, .. } => {
                 schemas.insert(h.id, (h.name, h.encoding));
@@ -285,6 +300,7 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
         scans: sorted(scans),
         odometry: sorted(odometry),
         static_transforms,
+        damage,
     })
 }
 
@@ -437,7 +453,7 @@ mod tests {
     }
 
     #[test]
-    fn refuses_files_that_are_not_whole_mcap() {
+    fn refuses_what_is_not_mcap_and_keeps_what_a_cut_bag_holds() {
         let e = err(b"SQLite format 3\0garbage", "/scan", None);
         assert!(
             e.starts_with("not an MCAP file (starts with [53, 51, 4c, 69, 74, 65, 20, 66]"),
@@ -445,22 +461,61 @@ mod tests {
         );
         assert!(err(b"", "/scan", None).starts_with("not an MCAP file (starts with []"));
         let bag = write_test_bag(Some(mcap::Compression::Zstd));
-        // Cut inside the closing magic: every message was read, still an error.
+        let whole = read_mcap(&bag, "/scan", None).unwrap();
+        assert_eq!(whole.damage, None);
+        // Cut inside the closing magic: every message was read, and the cut is reported.
         let cut = bag.len() - 3;
-        let e = err(&bag[..cut], "/scan", None);
         let eof = "MCAP file ended in the middle of a record";
         let last = "after 12 messages, last log time 2.000000000 s";
+        let salvaged = read_mcap(&bag[..cut], "/scan", None).unwrap();
+        // NaN ranges: compared bit for bit.
+        let same = |a: &[BagMessage<LaserScan>], b: &[BagMessage<LaserScan>]| {
+            assert_eq!(a.len(), b.len());
+            for (x, y) in a.iter().zip(b) {
+                assert_eq!(x.log_time, y.log_time);
+                assert_scan_eq(&x.message, &y.message);
+            }
+        };
+        same(&salvaged.scans, &whole.scans);
         assert_eq!(
-            e,
-            format!("corrupt or truncated MCAP ({cut} bytes) {last}: {eof}")
+            salvaged.damage,
+            Some(format!("({cut} bytes) {last}: {eof}"))
         );
-        // Cut inside the data section: fewer messages were read when it broke off.
-        let e = err(&bag[..1000], "/scan", None);
+        // Cut in the data section: the scans before the cut, never one after it.
+        let (mut kept, mut refused) = (Vec::new(), 0);
+        for cut in (64..bag.len()).step_by(97) {
+            match read_mcap(&bag[..cut], "/scan", None) {
+                Ok(part) => {
+                    assert!(part.damage.is_some(), "a cut at {cut} is reported");
+                    same(&part.scans, &whole.scans[..part.scans.len()]);
+                    kept.push(part.scans.len());
+                }
+                Err(e) => {
+                    let e = e.to_string();
+                    assert!(
+                        e.starts_with(&format!("corrupt or truncated MCAP ({cut} bytes)")),
+                        "{e}"
+                    );
+                    assert!(
+                        kept.is_empty(),
+                        "refused at {cut} after keeping scans before"
+                    );
+                    refused += 1;
+                }
+            }
+        }
+        assert!(kept.windows(2).all(|w| w[0] <= w[1]), "{kept:?}");
+        // Cuts before the first scan are refused; later ones keep what came before.
         assert!(
-            e.starts_with("corrupt or truncated MCAP (1000 bytes) after "),
+            refused > 0 && !kept.is_empty(),
+            "{refused} refused, kept {kept:?}"
+        );
+        let e = err(&bag[..100], "/scan", None);
+        assert!(
+            e.starts_with("corrupt or truncated MCAP (100 bytes) after "),
             "{e}"
         );
-        assert!(e.ends_with(eof) && !e.contains("after 12 messages"), "{e}");
+        assert!(e.ends_with(eof), "{e}");
         let missing = std::env::temp_dir().join("no-such-dir-ros2/bag.mcap");
         let e = read_bag(&missing, "/scan", None).unwrap_err().to_string();
         assert!(
