@@ -728,7 +728,7 @@ fn explore(
         "{} {:?} seed {} ({} pose): coverage {:.1} % of {:.0} m² in {:.0} s (T90 {}, T99 {}), \
          path {:.1} m, {} collisions ({} times run into while still), {} near misses, \
          victims {} of {} ({} reported), \
-         {} loop escapes, {} A* runs, {} keyframes ({} named planes, ICP residual {:.1} → {:.1} mm){}; \
+         {} loop escapes, {} A* runs, {} keyframes ({} named planes, ICP residual {}){}; \
          {:.1} s wall ({:.1}× real time)",
         r.world,
         r.strategy,
@@ -750,8 +750,10 @@ fn explore(
         r.astar_runs,
         r.keyframes,
         r.keyframe_planes,
-        r.icp_residual_before_m * 1000.0,
-        r.icp_residual_after_m * 1000.0,
+        match (r.icp_residual_before_m, r.icp_residual_after_m) {
+            (Some(b), Some(a)) => format!("{:.1} → {:.1} mm", b * 1000.0, a * 1000.0),
+            _ => "n/a".into(),
+        },
         if r.finished { ", finished" } else { "" },
         r.wall_s,
         r.duration_s / r.wall_s.max(1e-9)

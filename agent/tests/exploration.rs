@@ -45,12 +45,11 @@ fn wall_following_escapes_the_island_loop_and_covers_the_maze() {
         "{} planes",
         r.keyframe_planes
     );
-    assert!(
-        r.icp_residual_after_m < r.icp_residual_before_m,
-        "ICP residual {} → {} m",
-        r.icp_residual_before_m,
-        r.icp_residual_after_m
+    let (before, after) = (
+        r.icp_residual_before_m.expect("keyframes aligned"),
+        r.icp_residual_after_m.expect("keyframes aligned"),
     );
+    assert!(after < before, "ICP residual {before} → {after} m");
 }
 
 #[test]

@@ -304,7 +304,19 @@ impl StationApp {
                     let session = PathBuf::from(&review.name);
                     let mut folder = hand_in::folder_for(&session);
                     if self.robots.len() > 1 {
-                        folder.as_mut_os_string().push(format!("-{}", robot.name));
+                        // A robot's name is its own: only safe characters reach the path.
+                        let name: String = robot
+                            .name
+                            .chars()
+                            .map(|c| {
+                                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                                    c
+                                } else {
+                                    '_'
+                                }
+                            })
+                            .collect();
+                        folder.as_mut_os_string().push(format!("-{name}"));
                     }
                     review.export = Some(ExportJob::start(robot.mirror.clone(), session, folder));
                 }

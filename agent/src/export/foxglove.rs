@@ -144,19 +144,22 @@ const UINT8: u8 = 1;
 const INT8: u8 = 2;
 const FLOAT32: u8 = 7;
 
-/// The map as a Foxglove grid of int8 occupancy (−1 unknown, 0 free … 100 occupied, as ROS
-/// has it), rows from the map's bottom edge up.
+/// The map as a Foxglove grid of int8 occupancy (−1 unknown, 0 free, 100 occupied, as ROS has
+/// it), rows from the map's bottom edge up.
 fn grid(map: &OccupancyGrid, stamp: f64) -> Value {
     let ((x0, y0), (x1, y1)) = map.cell_bounds().unwrap_or(((0, 0), (0, 0)));
     let (columns, rows) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
     let mut data = Vec::with_capacity(columns * rows);
     for y in y0..=y1 {
         for x in x0..=x1 {
+            // As the map_server export and the GeoTIFF decide a cell.
             let l = map.log_odds((x, y));
-            let value: i8 = if l.abs() <= 0.5 {
-                -1
+            let value: i8 = if l > 0.5 {
+                100
+            } else if l < -0.5 {
+                0
             } else {
-                (100.0 / (1.0 + (-f64::from(l)).exp())).round() as i8
+                -1
             };
             data.push(value as u8);
         }
@@ -229,7 +232,7 @@ pub fn write(mission: &Mission, path: &Path) -> Result<usize> {
         // The final map, from the start: the run's best knowledge over its whole timeline.
         messages.push((start, "/map", grid(map, start)));
     }
-    for k in &mission.keyframes {
+    for k in mission.keyframes.iter().filter(|k| k.frame.sizes_agree()) {
         let camera: Pose3 = camera_pose(k.robot, k.camera_in_base).into();
         let f = &k.frame;
         let i = &f.intrinsics;
@@ -430,6 +433,7 @@ mod tests {
                 robot: pose(0.5),
                 scan: None,
             }],
+            start_time: 0.0,
             end_time: 1.0,
         }
     }

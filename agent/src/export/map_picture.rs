@@ -151,21 +151,34 @@ fn known_bounds(map: &OccupancyGrid) -> Option<(DVec2, DVec2)> {
     bounds
 }
 
-/// Draws `map` with the robot's `path` and the `victims`.
+/// Path points and victims farther than this outside the known map are not drawn (m).
+const REACH: f64 = 10.0;
+/// The longest side a picture may have (px): 1.5 km at 5 cm cells.
+const MAX_SIDE: u32 = 30_000;
+
+/// Draws `map` with the robot's `path` and the `victims`; an error if it would be too large.
 pub fn draw(
     map: &OccupancyGrid,
     path: &[Pose2],
     victims: &[VictimMark],
     style: &MapStyle,
-) -> MapPicture {
+) -> Result<MapPicture, String> {
     let resolution = map.resolution();
-    let mut bounds = known_bounds(map);
+    let known = known_bounds(map);
+    let mut bounds = known;
     for p in path
         .iter()
         .map(|p| p.position())
         .chain(victims.iter().map(|v| v.position))
     {
-        bounds = Some(bounds.map_or((p, p), |(a, b)| (a.min(p), b.max(p))));
+        // A pose or victim far off the map (a diverged estimate) is not drawn, rather than
+        // making the picture kilometres wide.
+        let near = known.is_none_or(|(a, b)| {
+            p.cmpge(a - DVec2::splat(REACH)).all() && p.cmple(b + DVec2::splat(REACH)).all()
+        });
+        if p.is_finite() && near {
+            bounds = Some(bounds.map_or((p, p), |(a, b)| (a.min(p), b.max(p))));
+        }
     }
     let (lo, hi) = bounds.unwrap_or((DVec2::ZERO, DVec2::ZERO));
     // Whole checker squares round it, so the squares line up with the map's metres.
@@ -177,8 +190,13 @@ pub fn draw(
         .ceil()
         .clamp(1.0, 8.0);
     let pixel_size = resolution / per_cell;
-    let width = (cells.x * per_cell) as u32;
-    let height = (cells.y * per_cell) as u32;
+    let (width, height) = (cells.x * per_cell, cells.y * per_cell);
+    if !(width <= f64::from(MAX_SIDE) && height <= f64::from(MAX_SIDE)) {
+        return Err(format!(
+            "the map is {width:.0} × {height:.0} pixels at {resolution} m per cell, more than {MAX_SIDE} a side"
+        ));
+    }
+    let (width, height) = (width as u32, height as u32);
     let mut picture = MapPicture {
         canvas: Canvas::new(width.max(1), height.max(1), style.free),
         pixel_size,
@@ -224,7 +242,7 @@ pub fn draw(
             .canvas
             .number(at, v.number as u32, scale, style.victim_number);
     }
-    picture
+    Ok(picture)
 }
 
 #[cfg(test)]
@@ -268,7 +286,7 @@ mod tests {
             number: 3,
             position: DVec2::new(1.0, 3.0),
         }];
-        let picture = draw(&map, &path, &victims, &style);
+        let picture = draw(&map, &path, &victims, &style).unwrap();
         let colour_at = |p: DVec2| {
             let [x, y] = picture.pixel_of(p);
             picture.canvas.get(x as u32, y as u32)
@@ -299,7 +317,7 @@ mod tests {
     #[test]
     fn a_crop_is_centred_on_its_point_and_clipped_to_the_picture() {
         let map = room();
-        let picture = draw(&map, &[], &[], &MapStyle::default());
+        let picture = draw(&map, &[], &[], &MapStyle::default()).unwrap();
         let crop = picture.crop(DVec2::new(2.0, 2.0), 2.0);
         let side = (2.0 / picture.pixel_size).round() as u32;
         assert_eq!((crop.width(), crop.height()), (side, side));

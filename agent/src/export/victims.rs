@@ -79,9 +79,14 @@ pub fn write_images(
             let name = format!("victim-{}-keyframe-{id}.jpg", victim.id);
             let i = &k.frame.intrinsics;
             let rgb: Vec<u8> = k.frame.rgb.iter().flatten().copied().collect();
-            let picture = image::RgbImage::from_raw(i.width, i.height, rgb).with_context(|| {
-                format!("keyframe {id}: its image is not {}×{}", i.width, i.height)
-            })?;
+            // A damaged frame costs its image, not the report.
+            let Some(picture) = image::RgbImage::from_raw(i.width, i.height, rgb) else {
+                eprintln!(
+                    "warning: keyframe {id}: its image is not {}×{}; left out of the report",
+                    i.width, i.height
+                );
+                continue;
+            };
             let path = folder.join(&name);
             picture
                 .save_with_format(&path, image::ImageFormat::Jpeg)
@@ -106,23 +111,35 @@ pub fn write_images(
     Ok(entries)
 }
 
-/// Robot time as minutes and seconds since the run's start.
+/// Seconds as minutes and seconds, to the tenth.
 fn clock(seconds: f64) -> String {
-    let s = seconds.max(0.0);
-    format!("{:02}:{:04.1}", (s / 60.0).floor() as u64, s % 60.0)
+    // Rounded before splitting, so 59.97 s is 01:00.0, never 00:60.0.
+    let tenths = (seconds.max(0.0) * 10.0).round() as u64;
+    format!(
+        "{:02}:{:02}.{}",
+        tenths / 600,
+        tenths % 600 / 10,
+        tenths % 10
+    )
 }
 
-/// A CSV field, quoted when it must be (RFC 4180).
+/// A CSV field, quoted when it must be (RFC 4180); a note a spreadsheet would take for a
+/// formula gets a leading apostrophe.
 fn csv_field(text: &str) -> String {
+    let text = if text.starts_with(['=', '+', '-', '@']) && text.parse::<f64>().is_err() {
+        format!("'{text}")
+    } else {
+        text.to_string()
+    };
     if text.contains([',', '"', '\n', '\r']) {
         format!("\"{}\"", text.replace('"', "\"\""))
     } else {
-        text.to_string()
+        text
     }
 }
 
 /// The report as CSV: one row per victim.
-pub fn csv(entries: &[VictimEntry]) -> String {
+pub fn csv(entries: &[VictimEntry], start: f64) -> String {
     let mut out =
         String::from("id,x_m,y_m,z_m,found_s,found_clock,status,author,notes,images,map_crop\n");
     for e in entries {
@@ -133,7 +150,7 @@ pub fn csv(entries: &[VictimEntry]) -> String {
             format!("{:.3}", l.position.y),
             format!("{:.3}", l.position.z),
             format!("{:.2}", l.created),
-            clock(l.created),
+            clock(l.created - start),
             state_name(l.victim_state).to_string(),
             l.author.clone(),
             l.note.clone(),
@@ -164,7 +181,7 @@ fn escape(text: &str) -> String {
 }
 
 /// The report as one HTML page (images linked from the files folder).
-pub fn html(title: &str, entries: &[VictimEntry]) -> String {
+pub fn html(title: &str, entries: &[VictimEntry], start: f64) -> String {
     let mut out = String::new();
     let _ = write!(
         out,
@@ -172,7 +189,7 @@ pub fn html(title: &str, entries: &[VictimEntry]) -> String {
          <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}\
          td,th{{border:1px solid #999;padding:.4em;vertical-align:top}}img{{max-width:320px}}</style>\n\
          </head><body>\n<h1>{t}</h1>\n<p>{n} victim(s). Positions are in the map frame (m), \
-         times since the start of the run.</p>\n<table>\n<tr><th>Id</th><th>Position (m)</th>\
+         times since the start of the run (robot clock in brackets).</p>\n<table>\n<tr><th>Id</th><th>Position (m)</th>\
          <th>Found</th><th>Status</th><th>Notes</th><th>Map</th><th>Evidence</th></tr>\n",
         t = escape(title),
         n = entries.len()
@@ -187,7 +204,7 @@ pub fn html(title: &str, entries: &[VictimEntry]) -> String {
             x = l.position.x,
             y = l.position.y,
             z = l.position.z,
-            clock = clock(l.created),
+            clock = clock(l.created - start),
             s = l.created,
             state = state_name(l.victim_state),
             note = escape(&l.note),
@@ -258,7 +275,7 @@ mod tests {
             images: vec!["r_files/victim-4-keyframe-2.jpg".into()],
             map_crop: "r_files/victim-4-map.png".into(),
         };
-        let text = csv(std::slice::from_ref(&entry));
+        let text = csv(std::slice::from_ref(&entry), 0.0);
         let row = text.lines().nth(1).expect("a row");
         assert!(row.starts_with(
             "4,1.500,-2.250,0.000,125.50,02:05.5,conscious,station-1,\"trapped, \"\"legs\"\" pinned"
@@ -267,7 +284,7 @@ mod tests {
             text.trim_end()
                 .ends_with("r_files/victim-4-keyframe-2.jpg,r_files/victim-4-map.png")
         );
-        let page = html("Run", &[entry]);
+        let page = html("Run", &[entry], 0.0);
         assert!(page.contains("&lt;b&gt;call medic&lt;/b&gt;"));
         assert!(!page.contains("<b>call medic"));
         assert!(page.contains("src=\"r_files/victim-4-map.png\""));

@@ -542,11 +542,13 @@ fn read_scans(dir: &Path) -> Result<Vec<(f64, TimedScan)>> {
     let mut out = Vec::new();
     for record in CarmenReader::new(std::io::BufReader::new(file), &log.display().to_string()) {
         if let CarmenRecord::Laser(l) = record?
+            && l.kind != crate::sense::carmen::LaserKind::Rear
             && let Some(pose) = nearest(&truth, l.scan.time, 1e-3)
         {
             out.push((l.scan.time, (l.scan, l.mount, *pose)));
         }
     }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
     Ok(out)
 }
 

@@ -195,7 +195,9 @@ impl ScanWalls {
                     // a few centimetres long.
                     let along = (at - q).perp_dot(n).abs();
                     let across = (at - q).dot(n).abs();
-                    if along > PIECE_REACH || across >= gate || n.dot(level).abs() < cos_normal {
+                    // Pieces face the laser and samples their camera, both on the robot: a
+                    // piece facing away is the far side of a thin wall.
+                    if along > PIECE_REACH || across >= gate || n.dot(level) < cos_normal {
                         continue;
                     }
                     if best.is_none_or(|(d, _)| across < d) {

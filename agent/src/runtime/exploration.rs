@@ -197,10 +197,11 @@ pub struct ExplorationReport {
     pub keyframes: u64,
     /// Named planes cut from those keyframes, as the live robot streams them.
     pub keyframe_planes: usize,
-    /// Mean point-to-plane residual of the keyframes' ICP pairs as placed (m) ...
-    pub icp_residual_before_m: f64,
+    /// Mean point-to-plane residual of the keyframes' ICP pairs as placed (m; None: no keyframe
+    /// was aligned) ...
+    pub icp_residual_before_m: Option<f64>,
     /// ... and after ICP (m).
-    pub icp_residual_after_m: f64,
+    pub icp_residual_after_m: Option<f64>,
     /// What the explorer did.
     pub explorer: ExplorerStats,
     /// CPU seconds per stage.
@@ -391,7 +392,9 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                         } = out
                         {
                             keyframe_planes += planes.planes.len();
-                            if let Some(a) = alignment.filter(|a| a.residual_after.is_finite()) {
+                            if let Some(a) = alignment.filter(|a| {
+                                a.residual_before.is_finite() && a.residual_after.is_finite()
+                            }) {
                                 residuals.0 += a.residual_before;
                                 residuals.1 += a.residual_after;
                                 aligned += 1;
@@ -522,8 +525,8 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         astar_runs: stats.plans,
         keyframes,
         keyframe_planes,
-        icp_residual_before_m: residuals.0 / aligned.max(1) as f64,
-        icp_residual_after_m: residuals.1 / aligned.max(1) as f64,
+        icp_residual_before_m: (aligned > 0).then(|| residuals.0 / aligned as f64),
+        icp_residual_after_m: (aligned > 0).then(|| residuals.1 / aligned as f64),
         explorer: stats,
         cpu_s: cpu,
         wall_s: started.elapsed().as_secs_f64(),

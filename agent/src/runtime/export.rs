@@ -112,9 +112,11 @@ fn create_parent(path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The map drawn with the path and numbered victims.
-pub fn picture(mission: &Mission) -> Option<MapPicture> {
-    let map = mission.map.as_ref()?;
+/// The map drawn with the path and numbered victims (None without a map).
+pub fn picture(mission: &Mission) -> Result<Option<MapPicture>> {
+    let Some(map) = mission.map.as_ref() else {
+        return Ok(None);
+    };
     let path: Vec<_> = mission.trajectory.iter().map(|t| t.1).collect();
     let marks: Vec<VictimMark> = victims::victims(&mission.landmarks)
         .into_iter()
@@ -123,10 +125,13 @@ pub fn picture(mission: &Mission) -> Option<MapPicture> {
             position: DVec2::new(l.position.x, l.position.y),
         })
         .collect();
-    Some(map_picture::draw(map, &path, &marks, &MapStyle::default()))
+    map_picture::draw(map, &path, &marks, &MapStyle::default())
+        .map(Some)
+        .map_err(|e| anyhow::anyhow!("cannot draw the map: {e}"))
 }
 
-/// The keyframes fused as on the robot (ICP against the floor and each other), into one cloud
+/// The keyframes fused as on the robot (ICP against the floor, the scan taken with each and the
+/// keyframes before it), into one cloud
 /// of `voxel` metres and the reconstruction that holds their planes.
 pub fn fuse(mission: &Mission, voxel: f64) -> (VoxelCloud, Reconstruction) {
     let mut reconstruction = Reconstruction::new(ReconConfig::default(), Some((DVec3::Z, 0.0)));
@@ -194,7 +199,11 @@ pub fn write(
             "{source}: SLAM never updated its map (too short, or no scans): there is no map to export"
         );
     }
-    let picture = picture(mission);
+    let picture = if needs_map || !options.victims.is_empty() {
+        picture(mission)?
+    } else {
+        None
+    };
     if let (Some(path), Some(picture)) = (&options.geotiff, &picture) {
         create_parent(path)?;
         let bytes = geotiff::encode(&picture.geo_raster())
@@ -221,8 +230,8 @@ pub fn write(
             picture.as_ref(),
         )?;
         let text = match report_kind(path)? {
-            "html" => victims::html(title, &entries),
-            _ => victims::csv(&entries),
+            "html" => victims::html(title, &entries, mission.start_time),
+            _ => victims::csv(&entries, mission.start_time),
         };
         std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
         written.push((

@@ -136,12 +136,21 @@ fn bag_records(options: &SlamOptions) -> Result<Vec<CarmenRecord>> {
         );
     }
     let log = laser_log::laser_log(&bag, options.laser_mount);
+    if log.unusable > 0 {
+        eprintln!(
+            "warning: {}: {} scans on {} have no usable geometry (angle step or range window) and are left out",
+            options.log.display(),
+            log.unusable,
+            options.scan_topic
+        );
+    }
     eprintln!(
-        "{}: {} scans on {}, {} odometry messages; laser mount ({:.3} m, {:.3} m, {:.1}°) from {}{}",
+        "{}: {} scans on {}, {} odometry messages, times from {}; laser mount ({:.3} m, {:.3} m, {:.1}°) from {}{}",
         options.log.display(),
         bag.scans.len(),
         options.scan_topic,
         bag.odometry.len(),
+        log.clock,
         log.mount.x,
         log.mount.y,
         log.mount.theta.to_degrees(),

@@ -158,6 +158,8 @@ pub struct Mission {
     pub landmarks: Vec<Landmark>,
     /// The keyframes ("scan here" and stop-and-scan).
     pub keyframes: Vec<MissionKeyframe>,
+    /// Robot time of the first record (s).
+    pub start_time: f64,
     /// Robot time of the last record (s).
     pub end_time: f64,
 }
@@ -198,10 +200,12 @@ pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Miss
     // The latest keyframe taken: its id, frame and camera on the robot, and the tracker then.
     let mut taken: Option<(u64, Box<RgbdFrame>, Pose3, Pose2)> = None;
     let mut mission = Mission::default();
+    let mut first_time: Option<f64> = None;
     // Each scan's time by its index, for the final trajectory.
     let mut scan_times: Vec<f64> = Vec::new();
     let mut keyframes: Vec<Taken> = Vec::new();
     let extent = record::for_each(path, |time, r| {
+        first_time.get_or_insert(time);
         mission.end_time = mission.end_time.max(time);
         let r = &r;
         let now = match r {
@@ -389,6 +393,7 @@ pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Miss
         replayed.poses.truncate(recorded.poses.len());
         replayed.motors.truncate(recorded.motors.len());
     }
+    mission.start_time = first_time.unwrap_or(0.0);
     if mapper.updates() > 0 {
         mission.map = Some(mapper.map().clone());
     }
@@ -400,6 +405,8 @@ pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Miss
     let placed: HashMap<u64, Pose2> = mapper.keyframe_poses().into_iter().collect();
     mission.keyframes = keyframes
         .into_iter()
+        // A frame whose images do not match its size cannot be fused or shown.
+        .filter(|k| k.1.sizes_agree())
         .filter_map(|(id, frame, camera_in_base, scan)| {
             Some(MissionKeyframe {
                 id,

@@ -129,6 +129,15 @@ pub struct RgbdFrame {
     pub arm: ArmState,
 }
 
+impl RgbdFrame {
+    /// Whether its depth and colour both hold one value per pixel of its intrinsics (a frame
+    /// from a damaged file may not).
+    pub fn sizes_agree(&self) -> bool {
+        let n = self.intrinsics.width as usize * self.intrinsics.height as usize;
+        n > 0 && self.depth.len() == n && self.rgb.len() == n
+    }
+}
+
 /// A low-resolution thermal image.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ThermalFrame {

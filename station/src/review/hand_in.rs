@@ -56,6 +56,14 @@ pub fn mission(mirror: &Mirror) -> Result<Mission> {
             .colour()
             .with_context(|| format!("keyframe {id}: its colour"))?;
         let i = &h.intrinsics;
+        let pixels = i.width as usize * i.height as usize;
+        if depth.len() != pixels || colour.len() != 3 * pixels {
+            anyhow::bail!(
+                "keyframe {id}: its images do not match its {}×{} pixels",
+                i.width,
+                i.height
+            );
+        }
         keyframes.push(MissionKeyframe {
             id: *id,
             frame: Box::new(RgbdFrame {
@@ -78,7 +86,8 @@ pub fn mission(mirror: &Mirror) -> Result<Mission> {
                     joints: [0.0; 4],
                 },
             }),
-            // The camera's pose in the map, as the robot last placed it.
+            // The station knows the camera's pose in the map only: it stands in for the mount,
+            // on a robot at the map's origin.
             camera_in_base: Pose3::from(h.camera_pose),
             robot: Pose2::default(),
             scan: None,
@@ -104,6 +113,7 @@ pub fn mission(mirror: &Mirror) -> Result<Mission> {
         scans: Vec::new(),
         landmarks: mirror.landmarks.values().cloned().collect(),
         keyframes,
+        start_time: 0.0,
         end_time: mirror.pose.as_ref().map_or(0.0, |p| p.stamp),
     })
 }
@@ -137,7 +147,12 @@ impl ExportJob {
         let job = Self::default();
         let outcome = job.outcome.clone();
         std::thread::spawn(move || {
-            let result = export(&mirror, &session, &folder)
+            // A panic must still end the job, or the button would wait for ever.
+            let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                export(&mirror, &session, &folder)
+            }));
+            let result = run
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("the export stopped on an internal error")))
                 .map(|written| format!("wrote {} files into {}", written.len(), folder.display()))
                 .map_err(|e| format!("{e:#}"));
             if let Ok(mut slot) = outcome.lock() {

@@ -27,6 +27,10 @@ pub struct LaserLog {
     pub mount_source: String,
     /// Whether the laser looks down (mounted upside down) and its sweep was reversed.
     pub upside_down: bool,
+    /// Which clock the times come from ("header stamps" or "log times").
+    pub clock: &'static str,
+    /// Scans left out because their geometry is unusable (no angle step, no range window).
+    pub unusable: usize,
 }
 
 fn pose3(t: &TransformStamped) -> Pose3 {
@@ -47,6 +51,10 @@ fn pose3(t: &TransformStamped) -> Pose3 {
 /// The pose of frame `to` in frame `from` through the static transforms (either way along
 /// each), or None when no chain of at most [`MAX_HOPS`] joins them.
 fn chain(transforms: &[TransformStamped], from: &str, to: &str) -> Option<Pose3> {
+    // Bags converted from ROS 1 may name frames "/base_link".
+    let name = |f: &str| f.trim_start_matches('/').to_string();
+    let (from, to) = (name(from), name(to));
+    let (from, to) = (from.as_str(), to.as_str());
     let mut queue = VecDeque::from([(
         from.to_string(),
         Pose3::from_xyz_rpy(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
@@ -61,16 +69,17 @@ fn chain(transforms: &[TransformStamped], from: &str, to: &str) -> Option<Pose3>
             continue;
         }
         for t in transforms {
-            let (next, step) = if t.header.frame_id == frame {
-                (&t.child_frame_id, pose3(t))
-            } else if t.child_frame_id == frame {
-                (&t.header.frame_id, pose3(t).inverse())
+            let (parent, child) = (name(&t.header.frame_id), name(&t.child_frame_id));
+            let (next, step) = if parent == frame {
+                (child, pose3(t))
+            } else if child == frame {
+                (parent, pose3(t).inverse())
             } else {
                 continue;
             };
-            if !seen.contains(next) {
+            if !seen.contains(&next) {
                 seen.push(next.clone());
-                queue.push_back((next.clone(), pose.compose(&step), hops + 1));
+                queue.push_back((next, pose.compose(&step), hops + 1));
             }
         }
     }
@@ -93,7 +102,7 @@ fn mount(bag: &Ros2Bag, given: Option<Pose2>) -> (Pose2, String, bool) {
         .map(|o| o.message.child_frame_id.as_str())
         .filter(|f| !f.is_empty());
     for body in odometry_body.into_iter().chain(BODY_FRAMES) {
-        if body == laser {
+        if body.trim_start_matches('/') == laser.trim_start_matches('/') {
             return (
                 Pose2::default(),
                 format!("the scans are in the body frame {body}"),
@@ -127,10 +136,31 @@ fn mount(bag: &Ros2Bag, given: Option<Pose2>) -> (Pose2, String, bool) {
     )
 }
 
-/// A scan's time: its stamp, or when it was logged where a driver left the stamp at zero.
-fn stamp(header: &msgs::Header, log_time: f64) -> f64 {
-    let t = header.stamp.seconds();
-    if t > 0.0 { t } else { log_time }
+/// Which clock a stream's times come from: its stamps, or when they were logged where any
+/// stamp is zero or less (a driver that never set it, or sim time before the first `/clock`).
+/// One clock for the whole stream, so its messages never change order between the two.
+fn use_stamps<'a>(headers: impl Iterator<Item = &'a msgs::Header>) -> bool {
+    headers.into_iter().all(|h| h.stamp.seconds() > 0.0)
+}
+
+/// A message's time on its stream's clock.
+fn stamp(header: &msgs::Header, log_time: f64, stamps: bool) -> f64 {
+    if stamps {
+        header.stamp.seconds()
+    } else {
+        log_time
+    }
+}
+
+/// Whether a scan's geometry can be used: a finite, non-zero step and a range window.
+fn usable(m: &msgs::LaserScan) -> bool {
+    m.angle_increment.is_finite()
+        && m.angle_increment != 0.0
+        && m.angle_min.is_finite()
+        && m.range_min.is_finite()
+        && m.range_max.is_finite()
+        && m.range_max > m.range_min.max(0.0)
+        && !m.ranges.is_empty()
 }
 
 /// One ROS scan as ours: bearings counter-clockwise from the laser's x, beams in that order.
@@ -164,8 +194,17 @@ fn scan(m: &msgs::LaserScan, time: f64, upside_down: bool) -> LaserScan {
 pub fn laser_log(bag: &Ros2Bag, given_mount: Option<Pose2>) -> LaserLog {
     let (mount, mount_source, upside_down) = mount(bag, given_mount);
     let mut timed: Vec<(f64, CarmenRecord)> = Vec::new();
+    let scan_stamps = use_stamps(bag.scans.iter().map(|m| &m.message.header));
+    let odometry_stamps = use_stamps(bag.odometry.iter().map(|m| &m.message.header));
+    // Both streams on one clock: stamps only if both have them.
+    let stamps = scan_stamps && (bag.odometry.is_empty() || odometry_stamps);
+    let mut unusable = 0;
     for m in &bag.scans {
-        let time = stamp(&m.message.header, m.log_time);
+        if !usable(&m.message) {
+            unusable += 1;
+            continue;
+        }
+        let time = stamp(&m.message.header, m.log_time, stamps);
         timed.push((
             time,
             CarmenRecord::Laser(Box::new(LaserRecord {
@@ -181,7 +220,7 @@ pub fn laser_log(bag: &Ros2Bag, given_mount: Option<Pose2>) -> LaserLog {
     }
     for m in &bag.odometry {
         let o = &m.message;
-        let time = stamp(&o.header, m.log_time);
+        let time = stamp(&o.header, m.log_time, stamps);
         let [x, y, z, w] = o.pose.pose.orientation;
         let q = DQuat::from_xyzw(x, y, z, w);
         let yaw = if q.length() > 1e-9 {
@@ -215,5 +254,91 @@ pub fn laser_log(bag: &Ros2Bag, given_mount: Option<Pose2>) -> LaserLog {
         mount,
         mount_source,
         upside_down,
+        clock: if stamps { "header stamps" } else { "log times" },
+        unusable,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sense::ros2::bag::BagMessage;
+    use crate::sense::ros2::msgs::{Header, LaserScan as RosScan, Time};
+
+    fn scan(sec: i32, frame: &str) -> RosScan {
+        RosScan {
+            header: Header {
+                stamp: Time { sec, nanosec: 0 },
+                frame_id: frame.into(),
+            },
+            angle_min: -1.0,
+            angle_max: 1.0,
+            angle_increment: 1.0,
+            time_increment: 0.0,
+            scan_time: 0.1,
+            range_min: 0.1,
+            range_max: 10.0,
+            ranges: vec![1.0, 2.0, 3.0],
+            intensities: vec![],
+        }
+    }
+
+    fn times(log: &LaserLog) -> Vec<f64> {
+        log.records
+            .iter()
+            .filter_map(|r| match r {
+                CarmenRecord::Laser(l) => Some(l.scan.time),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn one_clock_per_bag_and_unusable_scans_left_out() {
+        // Sim time before the first /clock: the first stamps are zero.
+        let mut bag = Ros2Bag::default();
+        for (i, sec) in [0, 0, 5, 6].into_iter().enumerate() {
+            bag.scans.push(BagMessage {
+                log_time: 1.7e9 + i as f64,
+                message: scan(sec, "laser"),
+            });
+        }
+        let log = laser_log(&bag, None);
+        assert_eq!(log.clock, "log times");
+        assert_eq!(
+            times(&log),
+            vec![1.7e9, 1.7e9 + 1.0, 1.7e9 + 2.0, 1.7e9 + 3.0]
+        );
+        // Every stamp set: stamps, and a scan without an angle step is left out.
+        for (i, m) in bag.scans.iter_mut().enumerate() {
+            m.message.header.stamp.sec = 10 + i as i32;
+        }
+        bag.scans[1].message.angle_increment = 0.0;
+        let log = laser_log(&bag, None);
+        assert_eq!(log.clock, "header stamps");
+        assert_eq!(log.unusable, 1);
+        assert_eq!(times(&log), vec![10.0, 12.0, 13.0]);
+    }
+
+    #[test]
+    fn frames_named_the_ros_1_way_still_join() {
+        let mut bag = Ros2Bag::default();
+        bag.scans.push(BagMessage {
+            log_time: 1.0,
+            message: scan(1, "/laser"),
+        });
+        bag.static_transforms.push(TransformStamped {
+            header: Header {
+                stamp: Time::default(),
+                frame_id: "base_link".into(),
+            },
+            child_frame_id: "laser".into(),
+            translation: [0.2, -0.1, 0.3],
+            rotation: DQuat::from_rotation_z(0.5).to_array(),
+        });
+        let log = laser_log(&bag, None);
+        assert!((log.mount.x - 0.2).abs() < 1e-12 && (log.mount.y + 0.1).abs() < 1e-12);
+        assert!((log.mount.theta - 0.5).abs() < 1e-12, "{:?}", log.mount);
+        assert!(!log.upside_down);
     }
 }
