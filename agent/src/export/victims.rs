@@ -140,8 +140,9 @@ fn csv_field(text: &str) -> String {
 
 /// The report as CSV: one row per victim.
 pub fn csv(entries: &[VictimEntry], start: f64) -> String {
-    let mut out =
-        String::from("id,x_m,y_m,z_m,found_s,found_clock,status,author,notes,images,map_crop\n");
+    let mut out = String::from(
+        "id,x_m,y_m,z_m,found_s,found_since_start,status,author,notes,images,map_crop\n",
+    );
     for e in entries {
         let l = &e.landmark;
         let fields = [
