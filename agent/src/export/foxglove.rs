@@ -9,7 +9,7 @@ use super::base64;
 use crate::geom::{Pose2, Pose3};
 use crate::runtime::keyframes::camera_pose;
 use crate::runtime::replay::Mission;
-use crate::slam::grid::OccupancyGrid;
+use crate::slam::grid::{DECIDED, OccupancyGrid};
 use anyhow::{Context, Result};
 use glam::{DQuat, DVec3};
 use proto::messages::LandmarkKind;
@@ -63,7 +63,7 @@ pub const CHANNELS: [Channel; 7] = [
 ];
 
 fn time(seconds: f64) -> Value {
-    let nanos = (seconds.max(0.0) * 1e9).round() as u64;
+    let nanos = nanos(seconds);
     json!({ "sec": nanos / 1_000_000_000, "nsec": nanos % 1_000_000_000 })
 }
 
@@ -154,9 +154,9 @@ fn grid(map: &OccupancyGrid, stamp: f64) -> Value {
         for x in x0..=x1 {
             // As the map_server export and the GeoTIFF decide a cell.
             let l = map.log_odds((x, y));
-            let value: i8 = if l > 0.5 {
+            let value: i8 = if l > DECIDED {
                 100
-            } else if l < -0.5 {
+            } else if l < -DECIDED {
                 0
             } else {
                 -1

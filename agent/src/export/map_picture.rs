@@ -5,7 +5,7 @@
 
 use super::geotiff::{Canvas, GeoRaster};
 use crate::geom::Pose2;
-use crate::slam::grid::OccupancyGrid;
+use crate::slam::grid::{DECIDED, OccupancyGrid};
 use glam::DVec2;
 
 /// Colours and sizes of the map picture.
@@ -56,10 +56,6 @@ impl Default for MapStyle {
         }
     }
 }
-
-/// Log-odds beyond which a cell counts as occupied (or, negated, as free): as the map_server
-/// export has it, so both hand-in maps agree.
-const DECIDED: f32 = 0.5;
 
 /// A victim to mark: its number and where it is (m, map frame).
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -7,6 +7,19 @@ pub mod geotiff;
 pub mod map_picture;
 pub mod victims;
 
+/// Seconds as minutes and seconds, to the tenth (`02:05.2`): the report's times, and the
+/// station's timeline.
+pub fn clock(seconds: f64) -> String {
+    // Rounded before splitting, so 59.97 s is 01:00.0, never 00:60.0.
+    let tenths = (seconds.max(0.0) * 10.0).round_ties_even() as u64;
+    format!(
+        "{:02}:{:02}.{}",
+        tenths / 600,
+        tenths % 600 / 10,
+        tenths % 10
+    )
+}
+
 /// Standard base64 (RFC 4648, with padding): how JSON carries bytes in Foxglove's schemas.
 pub fn base64(bytes: &[u8]) -> String {
     const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
@@ -31,6 +44,12 @@ pub fn base64(bytes: &[u8]) -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_clock_never_reads_sixty_seconds() {
+        assert_eq!(super::clock(59.97), "01:00.0");
+        assert_eq!(super::clock(3725.04), "62:05.0");
+    }
+
     #[test]
     fn base64_matches_the_rfc_4648_test_vectors() {
         let vectors = [

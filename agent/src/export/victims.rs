@@ -3,6 +3,7 @@
 //! map round it. HTML for people, CSV for spreadsheets; the images go in a folder beside the
 //! report (`REPORT_files/`), named in both.
 
+use super::clock;
 use super::map_picture::MapPicture;
 use crate::runtime::replay::MissionKeyframe;
 use anyhow::{Context, Result};
@@ -109,18 +110,6 @@ pub fn write_images(
         });
     }
     Ok(entries)
-}
-
-/// Seconds as minutes and seconds, to the tenth.
-fn clock(seconds: f64) -> String {
-    // Rounded before splitting, so 59.97 s is 01:00.0, never 00:60.0.
-    let tenths = (seconds.max(0.0) * 10.0).round() as u64;
-    format!(
-        "{:02}:{:02}.{}",
-        tenths / 600,
-        tenths % 600 / 10,
-        tenths % 10
-    )
 }
 
 /// A CSV field, quoted when it must be (RFC 4180); a note a spreadsheet would take for a

@@ -517,7 +517,7 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
 }
 
 /// A scan, the laser's mount, and the robot's true pose when it was taken.
-type TimedScan = (LaserScan, Pose2, Pose2);
+pub(crate) type TimedScan = (LaserScan, Pose2, Pose2);
 
 /// A scan this far (s) from a frame is not the one taken with it.
 const SCAN_SLACK: f64 = 0.05;
@@ -525,7 +525,7 @@ const SCAN_SLACK: f64 = 0.05;
 /// The scans of the recording the frames folder belongs to (`../laser.clf`), each with the
 /// laser's mount and the robot's true pose then (`../truth.txt`, one line per scan); none where
 /// there is no log.
-fn read_scans(dir: &Path) -> Result<Vec<(f64, TimedScan)>> {
+pub(crate) fn read_scans(dir: &Path) -> Result<Vec<(f64, TimedScan)>> {
     use crate::sense::carmen::{CarmenReader, CarmenRecord};
     let Some(parent) = dir.parent() else {
         return Ok(Vec::new());

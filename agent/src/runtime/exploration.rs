@@ -302,7 +302,10 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         last_truth = Some(truth);
         match &event.sensor {
             SensorEvent::Laser(scan) => {
-                last_scan = Some(scan.clone());
+                // Kept only while a keyframe is under way: the one it is taken with.
+                if scan_here.under_way() {
+                    last_scan = Some(scan.clone());
+                }
                 let t = Instant::now();
                 // With the true pose the tracker is not needed.
                 let update = match options.pose {
@@ -384,7 +387,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                         frame: (**frame).clone(),
                         robot: pose_now,
                         camera_in_base,
-                        scan: last_scan.clone().map(|s| (s, mount)),
+                        scan: last_scan.take().map(|s| (s, mount)),
                     };
                     for out in reconstruction.take(ToReconstruction::Keyframe(Box::new(job))) {
                         if let FromReconstruction::Refined {

@@ -158,7 +158,7 @@ pub fn run(options: &ExportOptions) -> Result<ExportSummary> {
         Some(path) => LiveSettings::load(path)?,
         None => LiveSettings::default(),
     };
-    let (replay, mission) = rerun(&options.recording, &settings)
+    let (replay, mission) = rerun(&options.recording, &settings, options.foxglove.is_some())
         .with_context(|| format!("cannot replay {}", options.recording.display()))?;
     let title = format!("Victims of {}", options.recording.display());
     let written = write(&mission, options, &title)?;

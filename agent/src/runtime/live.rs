@@ -212,7 +212,7 @@ pub fn run(
     let mut stores = Stores::default();
     let mut scan = ScanHere::default();
     let mut keyframes = 0u64;
-    // The newest scan, for the keyframe taken next.
+    // The newest scan while a keyframe is under way, taken with it.
     let mut last_scan: Option<crate::sense::LaserScan> = None;
     let mut map_due = 0.0;
     let mut last_truth: Option<Pose2> = None;
@@ -303,7 +303,9 @@ pub fn run(
         }
         match &event.sensor {
             SensorEvent::Laser(laser) => {
-                last_scan = Some(laser.clone());
+                if scan.under_way() {
+                    last_scan = Some(laser.clone());
+                }
                 surroundings = Surroundings::from_scan(laser, mount, settings.safety.min_range);
                 let update = tracker.track(laser, mount, None, None);
                 here.tracker = update.pose;
@@ -389,7 +391,7 @@ pub fn run(
                                 camera_in_base,
                                 // The robot stands for a keyframe: the latest scan saw what
                                 // the camera sees, from the same pose.
-                                scan: last_scan.clone().map(|s| (s, mount)),
+                                scan: last_scan.take().map(|s| (s, mount)),
                             };
                             if reconstruction
                                 .send(ToReconstruction::Keyframe(Box::new(job)))
@@ -836,6 +838,11 @@ impl ScanHere {
             return true;
         }
         false
+    }
+
+    /// Whether a scan is under way: the robot brakes, stands, and waits for its frame.
+    pub fn under_way(&self) -> bool {
+        self.frame_at.is_some()
     }
 
     /// Whether the next RGB-D frame is the scan's.

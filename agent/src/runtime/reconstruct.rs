@@ -284,56 +284,22 @@ pub fn run(options: &ReconOptions) -> Result<ReconSummary> {
 
 /// The occupancy grid of a simulated recording's scans, each laid in at its true pose.
 fn map_from_truth(frames: &Path) -> Result<crate::slam::grid::OccupancyGrid> {
-    use crate::sense::carmen::{CarmenReader, CarmenRecord};
-    let dir = frames
-        .parent()
-        .context("the frames folder has no folder above it")?;
-    let log = dir.join("laser.clf");
-    let truth_file = dir.join("truth.txt");
-    let text = std::fs::read_to_string(&truth_file)
-        .with_context(|| format!("cannot read {}", truth_file.display()))?;
-    let mut truth: Vec<(f64, crate::geom::Pose2)> = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let v: Vec<f64> = line
-            .split_whitespace()
-            .map(|t| t.parse::<f64>())
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("{}:{}: not numbers", truth_file.display(), i + 1))?;
-        if v.len() < 4 {
-            anyhow::bail!("{}:{}: expected t x y theta", truth_file.display(), i + 1);
-        }
-        truth.push((v[0], crate::geom::Pose2::new(v[1], v[2], v[3])));
-    }
-    let file =
-        std::fs::File::open(&log).with_context(|| format!("cannot read {}", log.display()))?;
-    let reader = CarmenReader::new(std::io::BufReader::new(file), &log.display().to_string());
+    let scans = crate::recon::frames::read_scans(frames)?;
+    anyhow::ensure!(
+        !scans.is_empty(),
+        "{}: --true-map needs the recording's ../laser.clf and ../truth.txt",
+        frames.display()
+    );
     let mut grid = crate::slam::grid::OccupancyGrid::new(0.05);
     let model = crate::slam::grid::LogOdds::default();
-    let mut next = 0;
-    for record in reader {
-        let record = record.map_err(|e| anyhow::anyhow!("{e}"))?;
-        if let CarmenRecord::Laser(l) = record {
-            // truth.txt has one line per scan, in the same order and with the same times.
-            while next < truth.len() && truth[next].0 < l.scan.time - 1e-6 {
-                next += 1;
-            }
-            let Some((t, pose)) = truth.get(next) else {
-                break;
-            };
-            if (t - l.scan.time).abs() < 1e-3 {
-                crate::slam::fastslam::integrate_scan(
-                    &mut grid,
-                    &l.scan,
-                    pose.compose(&l.mount),
-                    l.scan.range_max,
-                    &model,
-                );
-            }
-        }
+    for (_, (scan, mount, pose)) in &scans {
+        crate::slam::fastslam::integrate_scan(
+            &mut grid,
+            scan,
+            pose.compose(mount),
+            scan.range_max,
+            &model,
+        );
     }
     Ok(grid)
 }

@@ -152,7 +152,7 @@ pub struct Mission {
     pub map: Option<OccupancyGrid>,
     /// The robot's path in the map, (time, pose) per scan SLAM took, after every correction.
     pub trajectory: Vec<(f64, Pose2)>,
-    /// Every scan, in order.
+    /// Every scan, in order, where [`rerun`] was asked to keep them.
     pub scans: Vec<MissionScan>,
     /// The landmarks as the operators and the robot left them (victims with their evidence).
     pub landmarks: Vec<Landmark>,
@@ -169,11 +169,16 @@ type Taken = (u64, Box<RgbdFrame>, Pose3, Option<(LaserScan, Pose2)>);
 
 /// Replays `path` with `settings` (those the recording was made with).
 pub fn replay(path: &Path, settings: &LiveSettings) -> Result<ReplayReport> {
-    rerun(path, settings).map(|(report, _)| report)
+    rerun(path, settings, false).map(|(report, _)| report)
 }
 
-/// Replays `path` with `settings`, and keeps what the run ended with.
-pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Mission)> {
+/// Replays `path` with `settings`, and keeps what the run ended with; its every scan only when
+/// `keep_scans` (a long run's scans are hundreds of megabytes).
+pub fn rerun(
+    path: &Path,
+    settings: &LiveSettings,
+    keep_scans: bool,
+) -> Result<(ReplayReport, Mission)> {
     let mut tracker = Tracker::new(settings.tracker.clone());
     let mut mapper = Mapper::new(settings.fastslam.clone());
     let mut arbiter = Arbiter::new(settings.arbiter.clone());
@@ -204,6 +209,7 @@ pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Miss
     // Each scan's time by its index, for the final trajectory.
     let mut scan_times: Vec<f64> = Vec::new();
     let mut keyframes: Vec<Taken> = Vec::new();
+    let mut last_scan: Option<(LaserScan, Pose2)> = None;
     let extent = record::for_each(path, |time, r| {
         first_time.get_or_insert(time);
         mission.end_time = mission.end_time.max(time);
@@ -277,8 +283,7 @@ pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Miss
                     for id in victims_in_view(&landmarks, &frame, &camera) {
                         landmarks.add_evidence(id, taken_id);
                     }
-                    let last_scan = mission.scans.last().map(|s| (s.scan.clone(), s.mount));
-                    keyframes.push((taken_id, frame, camera_in_base, last_scan));
+                    keyframes.push((taken_id, frame, camera_in_base, last_scan.take()));
                 }
                 return;
             }
@@ -319,11 +324,17 @@ pub fn rerun(path: &Path, settings: &LiveSettings) -> Result<(ReplayReport, Miss
                 let update = tracker.track(laser, *mount, None, None);
                 tracker_pose = update.pose;
                 scan_times.push(laser.time);
-                mission.scans.push(MissionScan {
-                    scan: laser.clone(),
-                    mount: *mount,
-                    tracker: update.pose,
-                });
+                // As on the robot: the scan a keyframe is taken with.
+                if scan.under_way() {
+                    last_scan = Some((laser.clone(), *mount));
+                }
+                if keep_scans {
+                    mission.scans.push(MissionScan {
+                        scan: laser.clone(),
+                        mount: *mount,
+                        tracker: update.pose,
+                    });
+                }
                 replayed.poses.push(update.pose);
                 let increment = match carried.take() {
                     Some(c) => c.compose(&update.increment),

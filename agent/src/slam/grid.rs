@@ -60,6 +60,10 @@ pub struct OccupancyGrid {
     tiles: Vec<Option<Arc<Tile>>>,
 }
 
+/// Log-odds beyond which a cell counts as occupied (or, negated, as free) in every map handed
+/// out: map_server files, the GeoTIFF, Foxglove.
+pub const DECIDED: f32 = 0.5;
+
 /// A cell index (x, y) at the grid's resolution; cell (0, 0) has its corner at the origin.
 pub type Cell = (i32, i32);
 
@@ -310,9 +314,9 @@ impl OccupancyGrid {
             let y = y1 - row as i32;
             for col in 0..w {
                 let l = self.log_odds((x0 + col as i32, y));
-                pgm.push(if l > 0.5 {
+                pgm.push(if l > DECIDED {
                     0
-                } else if l < -0.5 {
+                } else if l < -DECIDED {
                     254
                 } else {
                     205

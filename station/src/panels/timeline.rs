@@ -15,8 +15,7 @@ pub struct Playback {
 
 /// `seconds` as minutes and seconds.
 pub fn clock(seconds: f64) -> String {
-    let s = seconds.max(0.0);
-    format!("{:02}:{:04.1}", (s / 60.0).floor() as u64, s % 60.0)
+    agent::export::clock(seconds)
 }
 
 /// Draws the bar for a session spanning `span`.
