@@ -3,8 +3,9 @@
 
 use agent::control::Hold;
 use agent::link::{Link, LinkConfig};
+use agent::platform::sim::{Pacing, SimPlatform};
 use agent::record::Recorder;
-use agent::runtime::live::{self, ControlStep, LiveOptions, LiveSettings};
+use agent::robot_loop::{self, ControlStep, LoopSettings, RunOptions};
 use agent::sense::sim::world::load_world_from_str;
 use agent::sense::sim::{SimConfig, Simulator};
 use proto::geometry::Point3;
@@ -65,7 +66,6 @@ impl Agent {
         config.thermal.period = 0.5;
         let world = load_world_from_str(world, "room.toml", None, &config.robot).unwrap();
         let sim = Simulator::new(world, config, 3);
-        let options = LiveOptions::default();
         let stop = Arc::new(AtomicBool::new(false));
         let steps = Arc::new(Mutex::new(Vec::new()));
         let recording = dir.path().join("run.mcap");
@@ -74,9 +74,21 @@ impl Agent {
             let recording = recording.clone();
             std::thread::spawn(move || {
                 let recorder = Recorder::create(&recording).unwrap();
-                live::run(sim, &link, &options, &stop, Some(&recorder), |s| {
-                    steps.lock().unwrap().push(*s)
-                });
+                let mut platform = SimPlatform::new(sim, Pacing::WallClock);
+                robot_loop::run_live(
+                    &mut platform,
+                    link.as_ref(),
+                    Some(&recorder),
+                    &LoopSettings::default(),
+                    &RunOptions {
+                        stop: Some(&*stop),
+                        ..RunOptions::default()
+                    },
+                    |s, _, _, _| {
+                        steps.lock().unwrap().push(*s);
+                        std::ops::ControlFlow::Continue(())
+                    },
+                );
                 recorder.finish().unwrap();
             })
         };
@@ -207,17 +219,18 @@ fn teleop_drives_the_robot_and_a_silent_link_stops_it_within_the_deadman() {
                 s.asked.linear,
                 s.commanded.linear,
                 s.hold,
-                s.truth.x,
-                s.truth.y,
+                s.truth.unwrap_or_default().x,
+                s.truth.unwrap_or_default().y,
                 s.last_command
             );
         }
     }
     let moving: Vec<&ControlStep> = steps.iter().filter(|s| s.commanded.linear > 0.0).collect();
     assert!(!moving.is_empty(), "the robot never moved");
-    let first = moving[0].truth;
+    let truth = |s: &ControlStep| s.truth.expect("the simulator knows the truth");
+    let first = truth(moving[0]);
     let last = steps.last().unwrap();
-    let travelled = last.truth.position().distance(first.position());
+    let travelled = truth(last).position().distance(first.position());
     assert!(travelled > 0.3, "travelled only {travelled:.2} m");
     // The last command arrived at `t`; the motors must get nothing 0.3 s later at the latest.
     let t = moving.last().unwrap().last_command.unwrap();
@@ -243,11 +256,13 @@ fn teleop_drives_the_robot_and_a_silent_link_stops_it_within_the_deadman() {
     drop(link);
     agent.stop();
     let replay =
-        agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
+        agent::commands::replay::replay(&agent.recording, &LoopSettings::default()).unwrap();
     println!("{replay:?}");
     assert!(replay.identical(), "{replay:?}");
     assert!(
-        replay.motors.recorded >= 2 && replay.poses.recorded > 50 && replay.slam.recorded > 2,
+        replay.of("motor commands").recorded >= 2
+            && replay.of("tracker poses").recorded > 50
+            && replay.of("SLAM poses").recorded > 2,
         "{replay:?}"
     );
 }
@@ -562,11 +577,11 @@ fn scan_here_stops_the_robot_and_sends_a_keyframe_placed_by_its_pose() {
     drop(fresh);
     agent.stop();
     let replay =
-        agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
+        agent::commands::replay::replay(&agent.recording, &LoopSettings::default()).unwrap();
     assert!(replay.identical(), "{replay}");
-    assert_eq!(replay.keyframes.recorded, 1, "{replay}");
+    assert_eq!(replay.of("keyframes placed").recorded, 1, "{replay}");
     assert!(
-        replay.slam.recorded > 3 && replay.maps.recorded > 1,
+        replay.of("SLAM poses").recorded > 3 && replay.of("maps sent").recorded > 1,
         "{replay}"
     );
 }
@@ -591,7 +606,8 @@ fn autonomy_explores_on_its_own_is_watched_and_goes_on_out_of_radio_range() {
     let moved_by = |steps: &[ControlStep], from: f64| {
         let mut d = 0.0;
         for pair in steps.windows(2).filter(|p| p[0].time >= from) {
-            d += (pair[1].truth.x - pair[0].truth.x).hypot(pair[1].truth.y - pair[0].truth.y);
+            let (a, b) = (pair[0].truth.unwrap(), pair[1].truth.unwrap());
+            d += (b.x - a.x).hypot(b.y - a.y);
         }
         d
     };
@@ -617,9 +633,9 @@ fn autonomy_explores_on_its_own_is_watched_and_goes_on_out_of_radio_range() {
     assert!(after.iter().all(|s| s.hold != Some(Hold::EStop)));
     agent.stop();
     let replay =
-        agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
+        agent::commands::replay::replay(&agent.recording, &LoopSettings::default()).unwrap();
     assert!(replay.identical(), "{replay}");
-    assert!(replay.motors.recorded > 10, "{replay}");
+    assert!(replay.of("motor commands").recorded > 10, "{replay}");
 }
 
 #[test]
@@ -694,15 +710,15 @@ fn a_victim_the_thermal_camera_sees_becomes_the_agents_landmark_and_replays_alik
     // The recording holds what the cameras showed: a replay without the frames sees the same
     // obstacles and victims, so autonomy drives the same.
     let replay =
-        agent::runtime::replay::replay(&agent.recording, &LiveSettings::default()).unwrap();
+        agent::commands::replay::replay(&agent.recording, &LoopSettings::default()).unwrap();
     assert!(replay.identical(), "{replay}");
-    assert!(replay.motors.recorded > 10, "{replay}");
+    assert!(replay.of("motor commands").recorded > 10, "{replay}");
     hand_in_files_show_the_victim(&agent.recording, &victim);
 }
 
 /// The hand-in files of a run that found `victim`: each opens, and each shows it.
 fn hand_in_files_show_the_victim(recording: &std::path::Path, victim: &proto::messages::Landmark) {
-    use agent::runtime::export::{ExportOptions, run};
+    use agent::commands::export::{ExportOptions, run};
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("hand-in");
     let summary = run(&ExportOptions::hand_in(recording, &out)).unwrap();

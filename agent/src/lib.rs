@@ -1,16 +1,22 @@
-//! The rescue robot's agent: sensing (and the simulator), and the stages that will follow it.
-//! `main.rs` holds only the command line.
+//! The rescue robot's agent: the one robot loop and its stages, the platform seam its bodies
+//! (the simulator, recordings, devices) plug into, and the commands that run them. `main.rs`
+//! holds only the command line; `ARCHITECTURE.md` at the repository's root maps the modules.
 
+pub mod commands;
+pub mod config_file;
 pub mod control;
 pub mod eval;
 pub mod explore;
 pub mod export;
 pub mod geom;
 pub mod link;
+pub mod mission;
+pub mod platform;
 pub mod recon;
 pub mod record;
 pub mod rng;
-pub mod runtime;
+pub mod robot;
+pub mod robot_loop;
 pub mod sense;
 pub mod slam;
 pub mod track;

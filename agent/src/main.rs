@@ -1,6 +1,6 @@
 //! The agent's command line.
 
-use agent::runtime::sim_recording::{SimRunOptions, record};
+use agent::commands::sim::{SimRunOptions, record};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -140,7 +140,7 @@ enum Command {
         max_time: f64,
         /// The pose the explorer uses: slam (tracker and FastSLAM) or truth.
         #[arg(long, default_value = "slam")]
-        pose: agent::runtime::exploration::PoseSource,
+        pose: agent::commands::explore::PoseSource,
         /// Write the report here (JSON).
         #[arg(long)]
         report: Option<PathBuf>,
@@ -156,6 +156,10 @@ enum Command {
         /// Robot and sensor configuration (TOML, as for `agent sim --config`).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Record the run (MCAP) as `agent serve --record` does, for `agent replay` and
+        /// `agent export`.
+        #[arg(long)]
+        record: Option<PathBuf>,
     },
     /// Simulate the robot in a world and write its sensor logs with ground truth.
     Sim {
@@ -184,6 +188,9 @@ enum Command {
     /// Print the simulator's default robot and sensor configuration (TOML): a starting point for
     /// `agent sim --config`.
     SimConfig,
+    /// Print the simulated robot's description (TOML, documented): a starting point for a real
+    /// robot's `robot.toml`.
+    RobotConfig,
     /// Track and map a recorded laser log (CARMEN): encoder-free by default.
     Slam {
         /// The log.
@@ -340,19 +347,19 @@ fn main() -> ExitCode {
             laser_mount,
         } => {
             let mut config = match config {
-                Some(path) => match agent::runtime::offline_slam::SlamConfig::load(&path) {
+                Some(path) => match agent::commands::slam::SlamConfig::load(&path) {
                     Ok(c) => c,
                     Err(e) => {
                         eprintln!("error: {e:#}");
                         return ExitCode::FAILURE;
                     }
                 },
-                None => agent::runtime::offline_slam::SlamConfig::default(),
+                None => agent::commands::slam::SlamConfig::default(),
             };
             if no_loop_closure {
                 config.graph.enabled = false;
             }
-            let options = agent::runtime::offline_slam::SlamOptions {
+            let options = agent::commands::slam::SlamOptions {
                 config,
                 max_scans,
                 prior_map,
@@ -375,7 +382,7 @@ fn main() -> ExitCode {
                 odom_topic,
                 laser_mount,
             };
-            match agent::runtime::offline_slam::run(&options) {
+            match agent::commands::slam::run(&options) {
                 Ok(summary) => {
                     use std::io::Write;
                     match writeln!(std::io::stdout().lock(), "{summary}") {
@@ -397,7 +404,7 @@ fn main() -> ExitCode {
             relations,
             truth,
             plot,
-        } => match evaluate(
+        } => match agent::commands::eval::evaluate(
             &trajectory,
             relations.as_deref(),
             truth.as_deref(),
@@ -430,7 +437,7 @@ fn main() -> ExitCode {
             config,
             settings,
             record,
-        } => match agent::runtime::serve::serve(&agent::runtime::serve::ServeOptions {
+        } => match agent::commands::serve::serve(&agent::commands::serve::ServeOptions {
             world,
             listen,
             identity,
@@ -459,7 +466,7 @@ fn main() -> ExitCode {
             trajectory,
             foxglove,
         } => {
-            use agent::runtime::export::{ExportOptions, run};
+            use agent::commands::export::{ExportOptions, run};
             let mut options = match &hand_in {
                 Some(folder) => ExportOptions::hand_in(&recording, folder),
                 None => ExportOptions {
@@ -502,12 +509,12 @@ fn main() -> ExitCode {
             recording,
             settings,
         } => {
-            let run = || -> anyhow::Result<agent::runtime::replay::ReplayReport> {
+            let run = || -> anyhow::Result<agent::commands::replay::ReplayReport> {
                 let settings = match &settings {
-                    Some(path) => agent::runtime::live::LiveSettings::load(path)?,
-                    None => agent::runtime::live::LiveSettings::default(),
+                    Some(path) => agent::robot_loop::LoopSettings::load(path)?,
+                    None => agent::robot_loop::LoopSettings::default(),
                 };
-                agent::runtime::replay::replay(&recording, &settings)
+                agent::commands::replay::replay(&recording, &settings)
             };
             match run() {
                 Ok(r) => {
@@ -551,7 +558,7 @@ fn main() -> ExitCode {
                 eprintln!("error: --intrinsics takes four numbers: fx,fy,cx,cy");
                 return ExitCode::FAILURE;
             }
-            let options = agent::runtime::reconstruct::ReconOptions {
+            let options = agent::commands::recon::ReconOptions {
                 frames,
                 load: agent::recon::frames::LoadOptions {
                     layout: format,
@@ -570,7 +577,7 @@ fn main() -> ExitCode {
                 map,
                 true_map,
             };
-            match agent::runtime::reconstruct::run(&options) {
+            match agent::commands::recon::run(&options) {
                 Ok(summary) => {
                     print!("{summary}");
                     ExitCode::SUCCESS
@@ -580,6 +587,14 @@ fn main() -> ExitCode {
                     ExitCode::FAILURE
                 }
             }
+        }
+        Command::RobotConfig => {
+            let config = agent::sense::sim::SimConfig::default();
+            print!(
+                "{}",
+                agent::robot::documented(&agent::platform::sim::describe(&config))
+            );
+            ExitCode::SUCCESS
         }
         Command::SimConfig => {
             print!("{}", agent::sense::sim::SimConfig::default().to_toml());
@@ -595,9 +610,29 @@ fn main() -> ExitCode {
             plot,
             settings,
             config,
-        } => match explore(
-            world, strategy, seed, max_time, pose, report, plot, settings, config,
-        ) {
+            record,
+        } => match (|| {
+            use agent::commands::explore::{
+                ExplorationOptions, ExplorationSettings, Outputs, command,
+            };
+            let settings = match &settings {
+                Some(path) => ExplorationSettings::load(path)?,
+                None => ExplorationSettings::default(),
+            };
+            command(
+                &ExplorationOptions {
+                    world,
+                    strategy,
+                    seed,
+                    max_time,
+                    pose,
+                    sim_config: config,
+                    settings,
+                    record,
+                },
+                &Outputs { report, plot },
+            )
+        })() {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e:#}");
@@ -644,136 +679,4 @@ fn main() -> ExitCode {
             }
         }
     }
-}
-
-fn evaluate(
-    trajectory: &std::path::Path,
-    relations: Option<&std::path::Path>,
-    truth: Option<&std::path::Path>,
-    plot: Option<&std::path::Path>,
-) -> anyhow::Result<()> {
-    use agent::eval::{absolute_error, read_relations, read_trajectory, relation_error};
-    use std::io::Write;
-    // Written, not printed: a closed pipe (`| head`) is then an error, not a panic.
-    let mut out = std::io::stdout().lock();
-    let estimate = read_trajectory(trajectory)?;
-    if let Some(path) = relations {
-        let relations = read_relations(path)?;
-        let e = relation_error(&estimate, &relations);
-        writeln!(
-            out,
-            "translation error  {:.4} ± {:.4} m",
-            e.translation.mean, e.translation.std
-        )?;
-        writeln!(
-            out,
-            "rotation error     {:.3} ± {:.3} °",
-            e.rotation_deg.mean, e.rotation_deg.std
-        )?;
-        writeln!(out, "relations matched  {} of {}", e.matched, e.total)?;
-        anyhow::ensure!(
-            e.matched > 0,
-            "no relation matched the trajectory's timestamps"
-        );
-        if let Some(plot) = plot {
-            agent::eval::plot::error_plot(&e.per_relation)
-                .save(plot)
-                .map_err(|err| {
-                    anyhow::anyhow!("cannot write the plot {}: {err}", plot.display())
-                })?;
-        }
-    }
-    if let Some(path) = truth {
-        let truth = read_trajectory(path)?;
-        let (ate, n) = absolute_error(&estimate, &truth)?;
-        writeln!(
-            out,
-            "absolute error     {:.4} ± {:.4} m over {n} poses",
-            ate.mean, ate.std
-        )?;
-    }
-    Ok(())
-}
-
-/// `agent explore`: runs, prints the headline figures, writes the report and plots.
-#[allow(clippy::too_many_arguments)]
-fn explore(
-    world: String,
-    strategy: agent::explore::explorer::Strategy,
-    seed: u64,
-    max_time: f64,
-    pose: agent::runtime::exploration::PoseSource,
-    report: Option<PathBuf>,
-    plot: Option<PathBuf>,
-    settings: Option<PathBuf>,
-    config: Option<PathBuf>,
-) -> anyhow::Result<()> {
-    use agent::runtime::exploration::{self, ExplorationOptions, ExplorationSettings};
-    let settings = match &settings {
-        Some(path) => ExplorationSettings::load(path)?,
-        None => ExplorationSettings::default(),
-    };
-    let run = exploration::run(&ExplorationOptions {
-        world,
-        strategy,
-        seed,
-        max_time,
-        pose,
-        sim_config: config,
-        settings,
-    })?;
-    let r = &run.report;
-    let time = |t: Option<f64>| t.map_or("not reached".to_string(), |t| format!("{t:.0} s"));
-    println!(
-        "{} {:?} seed {} ({} pose): coverage {:.1} % of {:.0} m² in {:.0} s (T90 {}, T99 {}), \
-         path {:.1} m, {} collisions ({} times run into while still), {} near misses, \
-         victims {} of {} ({} reported), \
-         {} loop escapes, {} A* runs, {} keyframes ({} named planes, ICP residual {}){}; \
-         {:.1} s wall ({:.1}× real time)",
-        r.world,
-        r.strategy,
-        r.seed,
-        r.pose,
-        100.0 * r.coverage,
-        r.reachable_area_m2,
-        r.duration_s,
-        time(r.t90_s),
-        time(r.t99_s),
-        r.path_length_m,
-        r.collisions,
-        r.struck_while_still,
-        r.near_misses,
-        r.victims_found,
-        r.victims_total,
-        r.victims_reported,
-        r.loop_escapes,
-        r.astar_runs,
-        r.keyframes,
-        r.keyframe_planes,
-        match (r.icp_residual_before_m, r.icp_residual_after_m) {
-            (Some(b), Some(a)) => format!("{:.1} → {:.1} mm", b * 1000.0, a * 1000.0),
-            _ => "n/a".into(),
-        },
-        if r.finished { ", finished" } else { "" },
-        r.wall_s,
-        r.duration_s / r.wall_s.max(1e-9)
-    );
-    if let Some(path) = &report {
-        let json = serde_json::to_string_pretty(r)?;
-        std::fs::write(path, json)
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
-    }
-    if let Some(path) = &plot {
-        exploration::coverage_plot(r)
-            .save(path)
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
-        let stem = path
-            .file_stem()
-            .map_or("explore".into(), |s| s.to_string_lossy().to_string());
-        let map_path = path.with_file_name(format!("{stem}-map.png"));
-        agent::slam::picture::map_with_path(&run.map, &run.path)
-            .save(&map_path)
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", map_path.display()))?;
-    }
-    Ok(())
 }

@@ -3,8 +3,10 @@
 //! detects going round the island and escapes, and both strategies cover the maze without a
 //! collision; the keyframes taken on the way are reconstructed as on the live robot.
 
+use agent::commands::explore::{
+    self as exploration, ExplorationOptions, ExplorationSettings, PoseSource,
+};
 use agent::explore::explorer::Strategy;
-use agent::runtime::exploration::{self, ExplorationOptions, ExplorationSettings, PoseSource};
 
 fn explore(strategy: Strategy) -> exploration::ExplorationReport {
     exploration::run(&ExplorationOptions {
@@ -15,6 +17,7 @@ fn explore(strategy: Strategy) -> exploration::ExplorationReport {
         pose: PoseSource::Truth,
         sim_config: None,
         settings: ExplorationSettings::default(),
+        record: None,
     })
     .expect("the maze runs")
     .report

@@ -4,9 +4,9 @@
 
 mod common;
 
+use agent::commands::recon::{ReconOptions, run};
 use agent::recon::classify::PlaneLabel;
 use agent::recon::frames::{Layout, LoadOptions};
-use agent::runtime::reconstruct::{ReconOptions, run};
 use ply_rs_bw::parser::Parser;
 use ply_rs_bw::ply::DefaultElement;
 use std::path::Path;
@@ -126,7 +126,7 @@ fn the_office_frame_gives_the_desk_top_above_the_floor() {
 #[test]
 fn simulated_arena_frames_are_scored_against_the_true_surfaces() {
     let out = tempfile::tempdir().unwrap();
-    agent::runtime::sim_recording::record(&agent::runtime::sim_recording::SimRunOptions {
+    agent::commands::sim::record(&agent::commands::sim::SimRunOptions {
         world: "arena".into(),
         config: None,
         duration: 60.0,

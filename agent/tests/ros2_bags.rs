@@ -5,9 +5,9 @@
 
 mod common;
 
+use agent::commands::slam::{SlamConfig, SlamOptions, run};
 use agent::eval::{absolute_error, read_trajectory};
 use agent::geom::Pose2;
-use agent::runtime::offline_slam::{SlamConfig, SlamOptions, run};
 use agent::sense::carmen::{CarmenReader, CarmenRecord};
 use agent::sense::ros2::laser_log::laser_log;
 use agent::sense::ros2::msgs::{

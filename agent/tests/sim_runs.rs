@@ -2,7 +2,7 @@
 
 mod common;
 
-use agent::runtime::sim_recording::{SimRunOptions, record};
+use agent::commands::sim::{SimRunOptions, record};
 use agent::sense::SensorEvent;
 use agent::sense::sim::world::{World, load_world};
 use agent::sense::sim::{SimConfig, Simulator};

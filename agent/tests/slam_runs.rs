@@ -5,9 +5,9 @@ mod common;
 
 use common::shared_data;
 
+use agent::commands::slam::{SlamConfig, SlamOptions, run};
 use agent::eval::{absolute_error, read_relations, read_trajectory, relation_error};
 use agent::geom::Pose2;
-use agent::runtime::offline_slam::{SlamConfig, SlamOptions, run};
 use agent::sense::SensorEvent;
 use agent::sense::sim::world::load_world;
 use agent::sense::sim::{SimConfig, Simulator};

@@ -1,11 +1,13 @@
 //! `station --demo`: a simulated robot in a built-in world, run in this process on its own
-//! threads as `agent serve` runs it, with throwaway identities, reached over loopback QUIC like
+//! threads as `agent serve` runs it (the one robot loop, on the simulator at the wall clock's
+//! pace), with throwaway identities, reached over loopback QUIC like
 //! any robot.
 
 use crate::link::{ConnectConfig, StationLink};
 use agent::link::{Link, LinkConfig};
-use agent::record::Recorder;
-use agent::runtime::live::{self, ControlStep, LiveOptions, LiveSettings};
+use agent::platform::sim::{Pacing, SimPlatform};
+use agent::record::{RecordSink, Recorder};
+use agent::robot_loop::{self, ControlStep, LoopSettings, RunOptions};
 use agent::sense::sim::world::load_world;
 use agent::sense::sim::{SimConfig, Simulator};
 use anyhow::{Context, Result};
@@ -91,14 +93,22 @@ pub fn start(
         std::thread::Builder::new()
             .name("demo robot".into())
             .spawn(move || {
-                let options = LiveOptions {
-                    duration: None,
-                    real_time: true,
-                    settings: LiveSettings::default(),
+                let mut platform = SimPlatform::new(sim, Pacing::WallClock);
+                let options = RunOptions {
+                    stop: Some(&*stop),
+                    ..RunOptions::default()
                 };
-                live::run(sim, &link, &options, &stop, recorder.as_ref(), |step| {
-                    *latest.lock().unwrap_or_else(|e| e.into_inner()) = Some(*step);
-                });
+                robot_loop::run_live(
+                    &mut platform,
+                    link.as_ref(),
+                    recorder.as_ref().map(|r| r as &dyn RecordSink),
+                    &LoopSettings::default(),
+                    &options,
+                    |step, _, _, _| {
+                        *latest.lock().unwrap_or_else(|e| e.into_inner()) = Some(*step);
+                        std::ops::ControlFlow::Continue(())
+                    },
+                );
                 if let Some(recorder) = recorder
                     && let Err(e) = recorder.finish()
                 {

@@ -105,7 +105,8 @@ impl Session {
 
     fn truth(&self) -> (f64, f64) {
         let step = self.robot.latest_step().expect("the robot runs");
-        (step.truth.x, step.truth.y)
+        let truth = step.truth.expect("the simulator knows the truth");
+        (truth.x, truth.y)
     }
 
     fn app(&self) -> &StationApp {

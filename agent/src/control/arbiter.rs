@@ -69,6 +69,12 @@ impl Arbiter {
         }
     }
 
+    /// Puts the robot in `mode` with no station in control: a robot let loose on its own (an
+    /// exploration run with no operator). A station that connects later takes control as usual.
+    pub fn let_loose(&mut self, mode: Mode) {
+        self.mode = mode;
+    }
+
     /// The mode in force.
     pub fn mode(&self) -> Mode {
         self.mode

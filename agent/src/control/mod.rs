@@ -30,6 +30,8 @@ pub enum Hold {
     Scanning,
     /// A stage of the robot's pipeline (named) has failed.
     Fault(&'static str),
+    /// A sensor (named) has gone quiet.
+    Quiet(&'static str),
 }
 
 impl std::fmt::Display for Hold {
@@ -45,6 +47,7 @@ impl std::fmt::Display for Hold {
             Hold::Blind => write!(f, "the way is outside the laser's view: crawling"),
             Hold::Scanning => write!(f, "standing still to take a keyframe"),
             Hold::Fault(stage) => write!(f, "the {stage} stage has failed: stopped"),
+            Hold::Quiet(sensor) => write!(f, "the {sensor} has gone quiet: stopped"),
         }
     }
 }

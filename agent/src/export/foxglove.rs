@@ -7,8 +7,8 @@
 
 use super::base64;
 use crate::geom::{Pose2, Pose3};
-use crate::runtime::keyframes::camera_pose;
-use crate::runtime::replay::Mission;
+use crate::mission::Mission;
+use crate::robot_loop::keyframes::camera_pose;
 use crate::slam::grid::{DECIDED, OccupancyGrid};
 use anyhow::{Context, Result};
 use glam::{DQuat, DVec3};
@@ -353,7 +353,7 @@ pub fn write(mission: &Mission, path: &Path) -> Result<usize> {
 mod tests {
     use super::*;
     use crate::geom::Pose2;
-    use crate::runtime::replay::{MissionKeyframe, MissionScan};
+    use crate::mission::{MissionKeyframe, MissionScan};
     use crate::sense::{ArmState, CameraIntrinsics, LaserScan, RgbdFrame};
     use crate::slam::grid::LogOdds;
     use glam::DVec2;

@@ -1,6 +1,6 @@
 //! The files a team hands in after a run, and the formats others read: a GeoTIFF of the map
 //! in RoboCup styling, the victim report, and a Foxglove-ready MCAP. Each takes what the run
-//! ended with ([`crate::runtime::replay::Mission`]) and writes one format.
+//! ended with ([`crate::mission::Mission`]) and writes one format.
 
 pub mod foxglove;
 pub mod geotiff;

@@ -5,7 +5,7 @@
 
 use super::clock;
 use super::map_picture::MapPicture;
-use crate::runtime::replay::MissionKeyframe;
+use crate::mission::MissionKeyframe;
 use anyhow::{Context, Result};
 use glam::DVec2;
 use proto::messages::{Landmark, LandmarkKind, VictimState};

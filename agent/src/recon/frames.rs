@@ -9,7 +9,7 @@
 //!   per frame, camera to world).
 
 use crate::geom::{Pose2, Pose3};
-use crate::sense::sim::arm::ArmConfig;
+use crate::robot::arm::ArmGeometry;
 use crate::sense::{CameraIntrinsics, LaserScan};
 use anyhow::{Context, Result, anyhow, bail};
 use glam::{DQuat, DVec3};
@@ -387,7 +387,7 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         _ => None,
     };
     let (robots, arms, arm) = if robot_layout {
-        let arm: ArmConfig = toml::from_str(&read_text(&arm_config)?)
+        let arm: ArmGeometry = toml::from_str(&read_text(&arm_config)?)
             .with_context(|| format!("{} is not an arm description", arm_config.display()))?;
         let arms = timed(&arm_file, |rest, number| {
             let v = numbers(rest, 4, &arm_file, number)?;

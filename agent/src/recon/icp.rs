@@ -11,6 +11,11 @@ use crate::slam::grid::OccupancyGrid;
 use glam::{DQuat, DVec2, DVec3, Vec3};
 use nalgebra::{Matrix6, SymmetricEigen, Vector6};
 
+/// Heights above the robot's base (m) between which a vertical surface is taken to be what a
+/// ground robot's laser saw: its scan plane (the simulator's at 0.35 m) with room for walls'
+/// height on either side of it.
+pub const SCAN_HEIGHTS: (f64, f64) = (0.15, 0.6);
+
 /// ICP parameters.
 #[derive(Clone, Debug, PartialEq)]
 pub struct IcpConfig {

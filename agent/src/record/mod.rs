@@ -1,12 +1,13 @@
-//! Recordings of the live robot, in MCAP: every sensor input, every link event (commands
-//! included) and every output that matters for replay (poses, motor commands), chunked and
-//! zstd-compressed. A chunk is closed every second of robot time, so a crash (even `kill -9`)
+//! Recordings of the robot loop, in MCAP: every sensor input (camera frames included), every
+//! link event (commands included) and every output the loop decides (poses, motor commands, SLAM
+//! estimates taken, keyframes, what perception found), chunked and zstd-compressed. A chunk is closed every second of robot time, so a crash (even `kill -9`)
 //! loses at most the last second; [`read`] recovers everything before it and says so.
 
 use crate::explore::low_obstacles::LowChanges;
 use crate::geom::Pose2;
 use crate::link::LinkEvent;
-use crate::sense::{Imu, LaserScan, Odometry, RgbdFrame, Twist};
+use crate::robot::RobotDescription;
+use crate::sense::{Imu, LaserScan, Odometry, PoseFix, RgbdFrame, ThermalFrame, Twist};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -15,13 +16,29 @@ pub mod mcap_file;
 
 pub use mcap_file::{ChunkedWriter, for_each_message};
 
-/// One recorded item.
+/// How a run's SLAM stage was timed, which replay must follow.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SlamTiming {
+    /// On its own thread: estimates taken when ready, as the recording says.
+    Thread,
+    /// Inline (lockstep): every scan answered at once.
+    Inline,
+    /// Mapping along external localisation fixes, inline.
+    FixedPose,
+}
+
+/// One recorded item: an input to the robot loop (what its sensors and the link gave it), or
+/// one of its outputs (what it decided), which replay makes again and compares.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Record {
-    /// How the loop that wrote the recording ran: the first record.
+    /// How the loop ran: the first record.
     Session {
-        /// The control step's look-ahead (s): see the live loop.
-        control_period: f64,
+        /// The body: the robot's description.
+        description: RobotDescription,
+        /// How its SLAM stage was timed.
+        slam: SlamTiming,
+        /// The mode it was let loose in, where it was (a robot exploring on its own).
+        mode: Option<proto::messages::Mode>,
     },
     /// A laser scan, with the laser's mount on the robot.
     Laser {
@@ -29,14 +46,24 @@ pub enum Record {
         scan: LaserScan,
         /// The laser's pose on the robot.
         mount: Pose2,
-        /// Whether the SLAM stage took it (false: it was behind, and the scan's motion went
-        /// with the next one it took).
-        mapped: bool,
     },
     /// Wheel odometry.
     Odometry(Odometry),
     /// IMU.
     Imu(Imu),
+    /// An RGB-D frame, every one the loop was given.
+    Rgbd(Box<RgbdFrame>),
+    /// A thermal frame.
+    Thermal(ThermalFrame),
+    /// A pose from an external localisation system.
+    Localisation(PoseFix),
+    /// A sensor went quiet at `time` (s).
+    Quiet {
+        /// Robot time (s).
+        time: f64,
+        /// The sensor.
+        source: String,
+    },
     /// Something on the link (a station came or went, or sent a command), handled at `time`.
     Link {
         /// Robot time it was handled at (s).
@@ -44,17 +71,22 @@ pub enum Record {
         /// What happened.
         event: LinkEvent,
     },
+    /// Whether the SLAM stage took the scan before (false: it was behind, and the scan's
+    /// motion went with the next one it took): the live thread's timing, which replay follows.
+    Mapped(bool),
     /// The tracker's pose after a scan.
     Pose(Pose2),
     /// What reached the motors.
     Motors(Twist),
-    /// The RGB-D frame of a "scan here", and where the arm's kinematics put the camera on the
-    /// robot: the robot may move again.
+    /// Where the arm was told to aim (None: back to its own motion).
+    Aim(Option<[f64; 4]>),
+    /// An RGB-D frame was asked for ("scan here", stop-and-scan).
+    FrameRequested,
+    /// The RGB-D frame just before was taken as keyframe `id`, the camera where the arm's
+    /// kinematics put it on the robot.
     Keyframe {
         /// The keyframe's id.
         id: u64,
-        /// The frame as the camera gave it.
-        frame: Box<RgbdFrame>,
         /// The camera's pose on the robot (from the arm's joints in the frame).
         camera_in_base: proto::geometry::Pose3,
     },
@@ -68,7 +100,8 @@ pub enum Record {
         /// The camera's pose in the map.
         camera_pose: proto::geometry::Pose3,
     },
-    /// The SLAM stage's pose after its update with scan `index`.
+    /// The loop took the SLAM stage's estimate after its update with scan `index`: an output,
+    /// and the moment replay hands the same estimate to its loop.
     Slam {
         /// Index of the scan (0: the first tracked).
         index: usize,
@@ -82,12 +115,11 @@ pub enum Record {
         /// Its hash ([`proto::tiles::map_hash`]).
         hash: u64,
     },
-    /// What the cameras showed in one depth frame, and the thermal frame taken with it: replay
-    /// takes this in place of the frames, which are not kept (but those of "scan here").
+    /// What the cameras showed in one depth frame, and the thermal frame taken with it.
     Perceived {
         /// Robot time of the frames (s).
         time: f64,
-        /// Whether the depth frame was a "scan here" keyframe (recorded just before).
+        /// Whether the depth frame was a keyframe.
         keyframe: bool,
         /// Low obstacle cells found and cleared.
         low: LowChanges,
@@ -98,18 +130,56 @@ pub enum Record {
 
 impl Record {
     fn topic(&self) -> &'static str {
-        match self {
+        if self.is_input() {
+            if matches!(self, Record::Link { .. }) {
+                "/link"
+            } else {
+                "/sensors"
+            }
+        } else {
+            "/outputs"
+        }
+    }
+
+    /// Whether this is what the loop was given (sensors, link, the session) rather than what it
+    /// decided.
+    pub fn is_input(&self) -> bool {
+        matches!(
+            self,
             Record::Session { .. }
-            | Record::Laser { .. }
-            | Record::Odometry(_)
-            | Record::Imu(_) => "/sensors",
-            Record::Link { .. } => "/link",
-            Record::Keyframe { .. } | Record::Perceived { .. } => "/sensors",
-            Record::Pose(_)
-            | Record::Motors(_)
-            | Record::KeyframePlaced { .. }
-            | Record::Slam { .. }
-            | Record::Map { .. } => "/outputs",
+                | Record::Laser { .. }
+                | Record::Odometry(_)
+                | Record::Imu(_)
+                | Record::Rgbd(_)
+                | Record::Thermal(_)
+                | Record::Localisation(_)
+                | Record::Quiet { .. }
+                | Record::Link { .. }
+        )
+    }
+
+    /// The kind of record, as replay's comparison names it.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Record::Session { .. } => "session",
+            Record::Laser { .. } => "laser scans",
+            Record::Odometry(_) => "odometry",
+            Record::Imu(_) => "IMU",
+            Record::Rgbd(_) => "RGB-D frames",
+            Record::Thermal(_) => "thermal frames",
+            Record::Localisation(_) => "localisation fixes",
+            Record::Quiet { .. } => "quiet sensors",
+            Record::Link { .. } => "link events",
+            Record::Mapped(_) => "scans SLAM took",
+            Record::Pose(_) => "tracker poses",
+            Record::Motors(_) => "motor commands",
+            Record::Aim(_) => "arm aims",
+            Record::FrameRequested => "frames asked",
+            Record::Keyframe { .. } => "keyframes taken",
+            Record::KeyframePlaced { .. } => "keyframes placed",
+            Record::Slam { .. } => "SLAM poses",
+            Record::Map { .. } => "maps sent",
+            Record::Perceived { .. } => "perception",
         }
     }
 }
@@ -139,6 +209,24 @@ pub enum RecordingError {
         /// What the decoder said.
         reason: String,
     },
+}
+
+/// Where the loop's records go.
+pub trait RecordSink {
+    /// Records one item at robot time `time` (s).
+    fn record(&self, time: f64, record: &Record);
+
+    /// Whether it keeps the loop's inputs as well as its outputs (a file does; replay, which has
+    /// the inputs already, keeps only outputs).
+    fn keeps_inputs(&self) -> bool {
+        true
+    }
+}
+
+impl RecordSink for Recorder {
+    fn record(&self, time: f64, record: &Record) {
+        Recorder::record(self, time, record);
+    }
 }
 
 /// Writes a recording on its own thread.

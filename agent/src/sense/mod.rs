@@ -1,7 +1,7 @@
 //! Sensor data and its sources.
 //!
-//! Every source (the simulator now; real logs and drivers later) produces [`SensorEvent`]s in time
-//! order; every later stage reads only these types. Time is in seconds, lengths in metres, angles
+//! Every source (the simulator, recordings, real logs and drivers) produces [`SensorEvent`]s in
+//! time order; every later stage reads only these types. Time is in seconds, lengths in metres, angles
 //! in radians.
 
 pub mod carmen;
@@ -139,7 +139,7 @@ impl RgbdFrame {
 }
 
 /// A low-resolution thermal image.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ThermalFrame {
     /// Time (s).
     pub time: f64,
@@ -147,6 +147,16 @@ pub struct ThermalFrame {
     pub intrinsics: CameraIntrinsics,
     /// Apparent temperature per pixel (K), row-major.
     pub kelvin: Vec<f32>,
+}
+
+/// A pose of the robot in the map frame from outside the robot (a motion-capture arena; the
+/// simulator's truth for `agent explore --pose truth`), in place of the robot's own estimate.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PoseFix {
+    /// Time (s).
+    pub time: f64,
+    /// The robot's pose in the map frame.
+    pub pose: Pose2,
 }
 
 /// One reading from any sensor.
@@ -162,6 +172,8 @@ pub enum SensorEvent {
     Rgbd(Box<RgbdFrame>),
     /// A thermal frame.
     Thermal(ThermalFrame),
+    /// A pose from an external localisation system.
+    Localisation(PoseFix),
 }
 
 impl SensorEvent {
@@ -173,6 +185,19 @@ impl SensorEvent {
             SensorEvent::Imu(i) => i.time,
             SensorEvent::Rgbd(f) => f.time,
             SensorEvent::Thermal(f) => f.time,
+            SensorEvent::Localisation(f) => f.time,
+        }
+    }
+
+    /// The sensor it came from, as timeouts and quiet-sensor events name it.
+    pub fn source(&self) -> &'static str {
+        match self {
+            SensorEvent::Laser(_) => "laser",
+            SensorEvent::Odometry(_) => "odometry",
+            SensorEvent::Imu(_) => "imu",
+            SensorEvent::Rgbd(_) => "rgbd",
+            SensorEvent::Thermal(_) => "thermal",
+            SensorEvent::Localisation(_) => "localisation",
         }
     }
 }

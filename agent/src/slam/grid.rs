@@ -282,7 +282,7 @@ impl OccupancyGrid {
 
     /// A grid from a ROS map_server map (occupied cells strongly occupied, free strongly free,
     /// unknown left at 0), for localisation on a saved map. The map must be axis-aligned.
-    pub fn from_map_server(map: &crate::sense::sim::world::MapServerMap, strength: f32) -> Self {
+    pub fn from_map_server(map: &crate::slam::map_server::MapServerMap, strength: f32) -> Self {
         let mut grid = Self::new(map.resolution);
         let offset = (
             (map.origin.x / map.resolution).round() as i32,

@@ -5,4 +5,5 @@
 pub mod fastslam;
 pub mod graph;
 pub mod grid;
+pub mod map_server;
 pub mod picture;

@@ -81,7 +81,7 @@ pub fn shared_data(relative: &str) -> std::path::PathBuf {
 /// Simulates `seconds` of the robot driving the built-in `world` with noise seed `seed`, the
 /// cameras off, into `dir`; its laser log (`dir/laser.clf`, with `truth.txt` beside it).
 pub fn sim_log(dir: &std::path::Path, world: &str, seconds: f64, seed: u64) -> std::path::PathBuf {
-    agent::runtime::sim_recording::record(&agent::runtime::sim_recording::SimRunOptions {
+    agent::commands::sim::record(&agent::commands::sim::SimRunOptions {
         world: world.to_string(),
         config: None,
         duration: seconds,

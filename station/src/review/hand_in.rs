@@ -3,9 +3,9 @@
 //! coloured cloud with its planes. The agent's recording gives more (`agent export`: the
 //! trajectory with its times and a Foxglove file); a station's session has no laser scans.
 
+use agent::commands::export::{ExportOptions, write};
 use agent::geom::{Pose2, Pose3};
-use agent::runtime::export::{ExportOptions, write};
-use agent::runtime::replay::{Mission, MissionKeyframe};
+use agent::mission::{Mission, MissionKeyframe};
 use agent::sense::{ArmState, CameraIntrinsics, RgbdFrame};
 use agent::slam::grid::OccupancyGrid;
 use anyhow::{Context, Result};

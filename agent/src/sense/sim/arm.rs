@@ -4,37 +4,11 @@
 
 use crate::geom::Pose3;
 use crate::rng::Rng;
+pub use crate::robot::arm::{ArmGeometry, DhLink};
 use crate::sense::ArmState;
-use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
-/// One Denavit–Hartenberg link: A = Rz(θ)·Tz(d)·Tx(a)·Rx(α).
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct DhLink {
-    /// Offset along the previous z (m).
-    pub d: f64,
-    /// Length along the new x (m).
-    pub a: f64,
-    /// Twist about the new x (rad).
-    pub alpha: f64,
-}
-
-impl DhLink {
-    /// The link transform for joint angle `theta`.
-    pub fn transform(&self, theta: f64) -> Pose3 {
-        let (st, ct) = theta.sin_cos();
-        let (sa, ca) = self.alpha.sin_cos();
-        let rotation = DMat3::from_cols(
-            DVec3::new(ct, st, 0.0),
-            DVec3::new(-st * ca, ct * ca, sa),
-            DVec3::new(st * sa, -ct * sa, ca),
-        );
-        Pose3::from_parts(DVec3::new(self.a * ct, self.a * st, self.d), rotation)
-    }
-}
-
-/// Arm geometry: where it sits on the body, its links, where the camera sits on its last link.
+/// The simulated arm: its geometry, and how its joints move and read.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct ArmConfig {
@@ -105,22 +79,20 @@ impl Default for ArmConfig {
 }
 
 impl ArmConfig {
+    /// The arm's geometry, as the robot's description gives it to the software.
+    pub fn geometry(&self) -> ArmGeometry {
+        ArmGeometry {
+            base: self.base,
+            links: self.links,
+            camera_offset: self.camera_offset,
+            rest: self.pose,
+        }
+    }
+
     /// Pose of the camera's optical frame (z forward, x right, y down) in `base_link` for the
     /// joint angles `joints`.
     pub fn camera_in_base(&self, joints: [f64; 4]) -> Pose3 {
-        let mut pose = Pose3 {
-            translation: DVec3::from_array(self.base),
-            rotation: DQuat::IDENTITY,
-        };
-        for (link, q) in self.links.iter().zip(joints) {
-            pose = pose.compose(&link.transform(q));
-        }
-        // The last link's x looks forward; optical x = link z, optical y = −link y.
-        let optical = Pose3::from_parts(
-            DVec3::from_array(self.camera_offset),
-            DMat3::from_cols(DVec3::Z, DVec3::NEG_Y, DVec3::X),
-        );
-        pose.compose(&optical)
+        self.geometry().camera_in_base(joints)
     }
 }
 
@@ -209,6 +181,7 @@ impl Arm {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::DVec3;
 
     #[test]
     fn forward_kinematics_matches_the_hand_computed_pose() {

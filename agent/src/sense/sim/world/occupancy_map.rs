@@ -97,27 +97,7 @@ fn parse_yaml(text: &str, file: &str) -> Result<MapYaml, WorldError> {
     })
 }
 
-/// A map_server map read back: each cell occupied, free or unknown.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MapServerMap {
-    /// Metres per cell.
-    pub resolution: f64,
-    /// Pose of the lower-left cell's corner in the map frame.
-    pub origin: Pose2,
-    /// Cells along x.
-    pub width: u32,
-    /// Cells along y.
-    pub height: u32,
-    /// Row-major from the bottom row: Some(true) occupied, Some(false) free, None unknown.
-    pub cells: Vec<Option<bool>>,
-}
-
-impl MapServerMap {
-    /// The state of the cell in column `col`, row `row` counted from the bottom.
-    pub fn cell(&self, col: u32, row: u32) -> Option<bool> {
-        self.cells[(row * self.width + col) as usize]
-    }
-}
+pub use crate::slam::map_server::MapServerMap;
 
 /// Reads a ROS map_server YAML and its image, classifying every cell with the YAML's
 /// thresholds. Errors name the file, line and key.

@@ -4,8 +4,8 @@
 use crate::recon::classify::PlaneLabel;
 use crate::recon::frames::{LoadOptions, load};
 use crate::recon::fuse::{FrameInput, ReconConfig, Reconstruction, WorldPlane, estimate_floor};
-use crate::recon::icp::ScanWalls;
 use crate::recon::icp::{KeyframeSurface, overlap_residual};
+use crate::recon::icp::{SCAN_HEIGHTS, ScanWalls};
 use crate::recon::ply;
 use crate::recon::truth::{TruthReport, evaluate};
 use anyhow::{Context, Result};
@@ -339,11 +339,6 @@ fn overlaps(r: &Reconstruction) -> (Option<f64>, Option<f64>, usize) {
         pairs,
     )
 }
-
-/// Heights above the robot's base (m) between which a vertical surface is taken to be what a
-/// ground robot's laser saw: its scan plane (the simulator's at 0.35 m) with room for walls'
-/// height on either side of it.
-pub const SCAN_HEIGHTS: (f64, f64) = (0.15, 0.6);
 
 pub(crate) fn planes_path(ply: &Path) -> PathBuf {
     let stem = ply

@@ -156,7 +156,7 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
             dir.join("arm.toml"),
             format!(
                 "# The arm that carries the cameras (Denavit–Hartenberg links, metres, radians)\n{}",
-                toml::to_string(&sim.config().arm).context("cannot describe the arm")?
+                toml::to_string(&sim.config().arm.geometry()).context("cannot describe the arm")?
             ),
         )?;
         Some(writer)
@@ -251,6 +251,9 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
                     summary.thermal_frames += 1;
                 }
             }
+            // The simulator gives no fixes of its own: they are the platform's, for exploring
+            // with the true pose.
+            SensorEvent::Localisation(_) => {}
         }
         summary.simulated = time;
     }

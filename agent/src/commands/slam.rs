@@ -31,11 +31,7 @@ pub struct SlamConfig {
 impl SlamConfig {
     /// Reads a configuration file (TOML); errors name the file, line and key.
     pub fn load(path: &std::path::Path) -> Result<Self> {
-        let file = path.display().to_string();
-        let source = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read the configuration {file}"))?;
-        toml::from_str(&source)
-            .map_err(|e| crate::sense::sim::world::file_error(&file, &source, &e).into())
+        Ok(crate::config_file::load_toml(path)?)
     }
 }
 

@@ -3,9 +3,12 @@
 //! against, so two operators never overwrite each other unknowingly. Deleted landmarks leave a
 //! tombstone, so a station that reconnects learns of the deletion too.
 
+use crate::geom::Pose3;
+use crate::sense::RgbdFrame;
 use proto::geometry::Point3;
 use proto::messages::{
-    AgentMessage, Landmark, LandmarkChange, LandmarkEdit, LandmarkKind, LandmarkMark, VictimState,
+    AgentMessage, Landmark, LandmarkChange, LandmarkEdit, LandmarkKind, LandmarkMark, Mode,
+    VictimState,
 };
 use std::collections::{BTreeMap, HashMap};
 
@@ -130,6 +133,19 @@ impl LandmarkStore {
         Ok(AgentMessage::Landmark(landmark.clone()))
     }
 
+    /// SLAM has corrected the path landmark `id` was placed from: it moves to `position` with
+    /// it. The message to send everyone (none for a landmark gone or a position not finite).
+    pub fn relocate(&mut self, id: u64, position: Point3) -> Option<AgentMessage> {
+        if !valid_point(&position) || !self.live.contains_key(&id) {
+            return None;
+        }
+        let revision = self.next_revision();
+        let landmark = self.live.get_mut(&id)?;
+        landmark.position = position;
+        landmark.revision = revision;
+        Some(AgentMessage::Landmark(landmark.clone()))
+    }
+
     /// What a station holding `held` (id, revision) lacks: landmarks it does not hold in their
     /// latest revision, and deletions of ones it holds.
     pub fn due(&self, held: &[(u64, u64)]) -> Vec<AgentMessage> {
@@ -166,6 +182,54 @@ impl LandmarkStore {
         landmark.revision = revision;
         Some(AgentMessage::Landmark(landmark.clone()))
     }
+}
+
+/// Makes a landmark of each victim the thermal camera found for the first time and sends it
+/// with `send`; whether autonomy should stop and scan there (it does at every victim it sees).
+pub fn victims_seen(
+    landmarks: &mut LandmarkStore,
+    victims: &[([f64; 2], f64)],
+    now: f64,
+    mode: Mode,
+    mut send: impl FnMut(AgentMessage),
+) -> bool {
+    for &(position, kelvin) in victims {
+        if let Some(message) = landmarks.victim_found(position, kelvin, now) {
+            send(message);
+        }
+    }
+    !victims.is_empty() && matches!(mode, Mode::Autonomy(_))
+}
+
+/// Victims this far from the camera (m) are too small in its image to be evidence.
+const EVIDENCE_RANGE: f64 = 6.0;
+
+/// The victims a frame taken by `camera` (optical frame, map) shows: in its view, within
+/// [`EVIDENCE_RANGE`], and not behind what its depth image saw there.
+pub fn victims_in_view(landmarks: &LandmarkStore, frame: &RgbdFrame, camera: &Pose3) -> Vec<u64> {
+    let k = &frame.intrinsics;
+    let to_camera = camera.inverse();
+    landmarks
+        .landmarks()
+        .filter(|l| l.kind == proto::messages::LandmarkKind::Victim)
+        .filter(|l| {
+            // A victim lies on the floor: look at a point a little above it.
+            let p = glam::DVec3::new(l.position.x, l.position.y, l.position.z + 0.15);
+            let q = to_camera.transform_point(p);
+            if !(0.3..EVIDENCE_RANGE).contains(&q.z) {
+                return false;
+            }
+            let u = q.x / q.z * k.fx + k.cx;
+            let v = q.y / q.z * k.fy + k.cy;
+            if u < 0.0 || v < 0.0 || u >= f64::from(k.width) || v >= f64::from(k.height) {
+                return false;
+            }
+            let seen = f64::from(frame.depth[v as usize * k.width as usize + u as usize]);
+            // No reading there, or one at or beyond the victim: nothing stands in between.
+            seen <= 0.0 || seen >= q.z - 0.5
+        })
+        .map(|l| l.id)
+        .collect()
 }
 
 #[cfg(test)]

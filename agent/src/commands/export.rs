@@ -3,15 +3,16 @@
 //! asked for is written from that: the GeoTIFF map, the victim report, the coloured cloud and
 //! its planes, the map_server map, the trajectory and a Foxglove-ready MCAP.
 
-use super::live::LiveSettings;
-use super::reconstruct::{plane_polygons, planes_path};
-use super::reconstruction::add_robot_keyframe;
-use super::replay::{Mission, ReplayReport, rerun};
+use super::recon::{plane_polygons, planes_path};
+use super::replay::{ReplayReport, rerun};
 use crate::export::map_picture::{self, MapPicture, MapStyle, VictimMark};
 use crate::export::{foxglove, geotiff, victims};
+use crate::mission::Mission;
 use crate::recon::cloud::VoxelCloud;
 use crate::recon::fuse::{ReconConfig, Reconstruction};
 use crate::recon::ply;
+use crate::robot_loop::LoopSettings;
+use crate::robot_loop::reconstruction::add_robot_keyframe;
 use anyhow::{Context, Result, bail, ensure};
 use glam::{DVec2, DVec3};
 use std::io::Write;
@@ -155,8 +156,8 @@ pub fn fuse(mission: &Mission, voxel: f64) -> (VoxelCloud, Reconstruction) {
 pub fn run(options: &ExportOptions) -> Result<ExportSummary> {
     check(options)?;
     let settings = match &options.settings {
-        Some(path) => LiveSettings::load(path)?,
-        None => LiveSettings::default(),
+        Some(path) => LoopSettings::load(path)?,
+        None => LoopSettings::default(),
     };
     let (replay, mission) = rerun(&options.recording, &settings, options.foxglove.is_some())
         .with_context(|| format!("cannot replay {}", options.recording.display()))?;

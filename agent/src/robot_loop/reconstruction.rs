@@ -5,13 +5,14 @@
 //! corrections with its refinement kept) and the planes for the stations; when SLAM moves a
 //! keyframe, its planes come out again where it now is.
 
+use super::keyframes::camera_pose;
+use super::mapping::drain;
+use super::stages::{ReconstructionStage, StageStopped};
 use crate::geom::{Pose2, Pose3};
 use crate::recon::fuse::{FrameInput, ReconConfig, ReconKeyframe, Reconstruction};
 use crate::recon::icp::Alignment;
+use crate::recon::icp::SCAN_HEIGHTS;
 use crate::recon::icp::ScanWalls;
-use crate::runtime::keyframes::camera_pose;
-use crate::runtime::mapping::drain;
-use crate::runtime::reconstruct::SCAN_HEIGHTS;
 use crate::sense::{LaserScan, RgbdFrame};
 use glam::DVec3;
 use proto::geometry::Point3;
@@ -99,8 +100,8 @@ pub fn add_robot_keyframe<'r>(
     )
 }
 
-/// The stage itself (run by the thread; callable directly in tests).
-pub struct ReconstructionStage {
+/// The stage itself (run by the thread, or inline in lockstep).
+pub struct Reconstructor {
     reconstruction: Reconstruction,
     /// Per keyframe: the robot pose it is placed from and the refined mount.
     placed: HashMap<u64, (Pose2, Pose3)>,
@@ -110,7 +111,7 @@ fn base(robot: Pose2) -> Pose3 {
     Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, 0.0, 0.0, robot.theta)
 }
 
-impl ReconstructionStage {
+impl Reconstructor {
     /// A stage for a robot on its map's ground: up is +z and the floor is at z = 0.
     pub fn new(config: ReconConfig) -> Self {
         Self {
@@ -200,9 +201,7 @@ impl ReconstructionStage {
 }
 
 /// The stage has stopped (it panicked): keyframes go on unrefined.
-#[derive(Debug, thiserror::Error)]
-#[error("the reconstruction thread has stopped")]
-pub struct ReconstructionStopped;
+const STOPPED: StageStopped = StageStopped("reconstruction");
 
 /// The stage's thread, as the control loop sees it.
 pub struct ReconstructionThread {
@@ -219,7 +218,7 @@ impl ReconstructionThread {
         let thread = std::thread::Builder::new()
             .name("reconstruction".into())
             .spawn(move || {
-                let mut stage = ReconstructionStage::new(config);
+                let mut stage = Reconstructor::new(config);
                 for input in inputs {
                     for result in stage.take(input) {
                         if out.send(result).is_err() {
@@ -235,19 +234,48 @@ impl ReconstructionThread {
             thread: Some(thread),
         }
     }
+}
 
+impl ReconstructionStage for ReconstructionThread {
     /// Hands over an input (keyframes are few: the queue is unbounded).
-    pub fn send(&self, input: ToReconstruction) -> Result<(), ReconstructionStopped> {
+    fn send(&mut self, input: ToReconstruction) -> Result<(), StageStopped> {
         self.to
             .as_ref()
-            .ok_or(ReconstructionStopped)?
+            .ok_or(STOPPED)?
             .send(input)
-            .map_err(|_| ReconstructionStopped)
+            .map_err(|_| STOPPED)
     }
 
-    /// What came out since the last call.
-    pub fn results(&self) -> Result<Vec<FromReconstruction>, ReconstructionStopped> {
-        drain(&self.from).ok_or(ReconstructionStopped)
+    fn results(&mut self) -> Result<Vec<FromReconstruction>, StageStopped> {
+        drain(&self.from).ok_or(STOPPED)
+    }
+}
+
+/// The stage run inline: each keyframe refined as it comes (lockstep runs).
+pub struct InlineReconstruction {
+    stage: Reconstructor,
+    out: Vec<FromReconstruction>,
+}
+
+impl InlineReconstruction {
+    /// A stage for a robot on its map's ground.
+    pub fn new(config: ReconConfig) -> Self {
+        Self {
+            stage: Reconstructor::new(config),
+            out: Vec::new(),
+        }
+    }
+}
+
+impl ReconstructionStage for InlineReconstruction {
+    fn send(&mut self, input: ToReconstruction) -> Result<(), StageStopped> {
+        let out = self.stage.take(input);
+        self.out.extend(out);
+        Ok(())
+    }
+
+    fn results(&mut self) -> Result<Vec<FromReconstruction>, StageStopped> {
+        Ok(std::mem::take(&mut self.out))
     }
 }
 

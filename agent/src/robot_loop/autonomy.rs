@@ -1,24 +1,26 @@
-//! The autonomy stage of the live robot: the explorer, stepped at a fixed rate on the SLAM map and
+//! The autonomy stage of the robot loop: the explorer, stepped at a fixed rate on the SLAM map and
 //! pose while the arbiter's mode is autonomy, its velocity handed to the arbiter (the safety layer
 //! still limits it). The operator switches strategy or side, pauses (stopped) and takes over
 //! (teleop) with the mode command; the explorer keeps what it learnt (path, loops, searched
-//! area) across a pause. Run the same way by the live loop and by replay.
+//! area) across a pause.
 
-use crate::explore::explorer::{Activity, Decision, Explorer, ExplorerConfig, Strategy};
+use crate::explore::explorer::{
+    Activity, Decision, Explorer, ExplorerConfig, ExplorerStats, Strategy,
+};
 use crate::geom::Pose2;
 use crate::sense::{LaserScan, Twist};
 use crate::slam::grid::OccupancyGrid;
 use glam::DVec2;
 use proto::messages::{AgentMessage, AutonomyState, LocalGrid, Mode, PlanUpdate};
 
-/// How often the explorer steps (Hz).
-const RATE: f64 = 10.0;
 /// How often its state goes to the stations (s).
 const STATE_PERIOD: f64 = 0.5;
 
 /// The explorer as the runtime holds it.
 pub struct AutonomyStage {
     config: ExplorerConfig,
+    /// Explorer steps per second.
+    rate: f64,
     explorer: Option<Explorer>,
     next_step: f64,
     asked: Option<Twist>,
@@ -47,16 +49,30 @@ pub fn scan_points(scan: &LaserScan, laser: Pose2) -> Vec<DVec2> {
 }
 
 impl AutonomyStage {
-    /// The stage, idle until the mode is autonomy.
-    pub fn new(config: ExplorerConfig) -> Self {
+    /// The stage, idle until the mode is autonomy; it steps the explorer `rate` times a second.
+    pub fn new(config: ExplorerConfig, rate: f64) -> Self {
         Self {
             config,
+            rate: rate.max(0.1),
             explorer: None,
             next_step: 0.0,
             asked: None,
             last: None,
             next_state: 0.0,
         }
+    }
+
+    /// What the explorer did so far (nothing before autonomy first ran).
+    pub fn stats(&self) -> ExplorerStats {
+        self.explorer
+            .as_ref()
+            .map(|e| e.stats().clone())
+            .unwrap_or_default()
+    }
+
+    /// The latest decision, if the explorer has stepped.
+    pub fn last_decision(&self) -> Option<&Decision> {
+        self.last.as_ref()
     }
 
     /// What autonomy asks the arbiter now (`None` when it is not running or has nothing).
@@ -93,7 +109,7 @@ impl AutonomyStage {
         if now < self.next_step {
             return None;
         }
-        self.next_step = now + 1.0 / RATE;
+        self.next_step = now + 1.0 / self.rate;
         let map = map?;
         let wanted = strategy(wanted);
         let explorer = self

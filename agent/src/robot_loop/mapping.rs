@@ -6,15 +6,24 @@
 //! back: the best particle's pose and map, and the poses of the keyframes taken so far as that
 //! particle has them (so keyframes follow the filter's corrections).
 //!
-//! [`Mapper`] is the stage itself, run the same way by the thread and by `agent replay`.
+//! [`Mapper`] is the stage itself, run the same way by the thread ([`MappingThread`], on the
+//! robot), inline ([`InlineMapping`], in lockstep) and by replay. [`FixedPoseMapping`] maps along
+//! an external localisation system's fixes instead.
 
+use super::stages::{SlamStage, StageStopped};
 use crate::geom::Pose2;
-use crate::sense::LaserScan;
-use crate::slam::fastslam::{FastSlam, FastSlamConfig};
-use crate::slam::grid::OccupancyGrid;
+use crate::record::SlamTiming;
+use crate::sense::{LaserScan, PoseFix};
+use crate::slam::fastslam::{FastSlam, FastSlamConfig, integrate_scan};
+use crate::slam::grid::{LogOdds, OccupancyGrid};
 use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
 use std::thread::JoinHandle;
 use std::time::Instant;
+
+/// Landmarks ride along the SLAM path as keyframes do, so that a correction of the path moves
+/// them too: a landmark is placed under its landmark id with this bit set, a keyframe under its
+/// own id.
+pub const LANDMARK_ANCHOR: u64 = 1 << 62;
 
 /// One tracked scan for the filter.
 #[derive(Clone, Debug)]
@@ -60,7 +69,8 @@ pub struct Estimate {
     pub tracker: Pose2,
     /// The best particle's map (tiles shared, not copied).
     pub map: OccupancyGrid,
-    /// Each keyframe's robot pose in the map, as the best particle has it now.
+    /// Each keyframe's robot pose in the map, as the best particle has it now (and each
+    /// landmark's, under [`LANDMARK_ANCHOR`]).
     pub keyframes: Vec<(u64, Pose2)>,
     /// Filter updates so far.
     pub updates: usize,
@@ -190,9 +200,7 @@ pub struct MappingThread {
 }
 
 /// The SLAM thread has stopped (it panicked): the robot must not drive on a dead map.
-#[derive(Debug, thiserror::Error)]
-#[error("the SLAM thread has stopped")]
-pub struct MappingStopped;
+const STOPPED: StageStopped = StageStopped("SLAM");
 
 impl MappingThread {
     /// Starts the thread.
@@ -233,7 +241,7 @@ impl MappingThread {
 
     /// Hands over a tracked scan (its `increment` the motion since the previous scan); returns
     /// whether the filter took it (false: it is behind, and the motion waits for the next).
-    pub fn scan(&mut self, mut scan: TrackedScan) -> Result<bool, MappingStopped> {
+    pub fn scan(&mut self, mut scan: TrackedScan) -> Result<bool, StageStopped> {
         if let Some(carried) = self.carried.take() {
             scan.increment = carried.compose(&scan.increment);
         }
@@ -244,24 +252,189 @@ impl MappingThread {
                 self.carried = Some(increment);
                 Ok(false)
             }
-            Err(TrySendError::Disconnected(_)) => Err(MappingStopped),
+            Err(TrySendError::Disconnected(_)) => Err(STOPPED),
         }
     }
 
     /// Tells the filter a keyframe was taken (waits for room: keyframes are never dropped).
-    pub fn keyframe(&self, id: u64, scan: usize, tracker: Pose2) -> Result<(), MappingStopped> {
+    pub fn keyframe_taken(&self, id: u64, scan: usize, tracker: Pose2) -> Result<(), StageStopped> {
         self.sender()?
             .send(ToMapping::Keyframe { id, scan, tracker })
-            .map_err(|_| MappingStopped)
+            .map_err(|_| STOPPED)
     }
 
-    fn sender(&self) -> Result<&SyncSender<ToMapping>, MappingStopped> {
-        self.to.as_ref().ok_or(MappingStopped)
+    fn sender(&self) -> Result<&SyncSender<ToMapping>, StageStopped> {
+        self.to.as_ref().ok_or(STOPPED)
     }
 
     /// The estimates that arrived since the last call, oldest first.
-    pub fn estimates(&self) -> Result<Vec<Estimate>, MappingStopped> {
-        drain(&self.from).ok_or(MappingStopped)
+    pub fn ready(&self) -> Result<Vec<Estimate>, StageStopped> {
+        drain(&self.from).ok_or(STOPPED)
+    }
+}
+
+impl SlamStage for MappingThread {
+    fn scan(&mut self, scan: TrackedScan) -> Result<bool, StageStopped> {
+        MappingThread::scan(self, scan)
+    }
+
+    fn keyframe(&mut self, id: u64, scan: usize, tracker: Pose2) -> Result<(), StageStopped> {
+        self.keyframe_taken(id, scan, tracker)
+    }
+
+    fn estimates(&mut self) -> Result<Vec<Estimate>, StageStopped> {
+        self.ready()
+    }
+
+    fn timing(&self) -> SlamTiming {
+        SlamTiming::Thread
+    }
+}
+
+/// The SLAM stage run inline: every scan taken and answered at once (lockstep runs, which must
+/// give the same figures however fast the machine is).
+pub struct InlineMapping {
+    /// The stage.
+    pub mapper: Mapper,
+    ready: Vec<Estimate>,
+}
+
+impl InlineMapping {
+    /// A filter building its map from nothing.
+    pub fn new(config: FastSlamConfig) -> Self {
+        Self {
+            mapper: Mapper::new(config),
+            ready: Vec::new(),
+        }
+    }
+}
+
+impl SlamStage for InlineMapping {
+    fn scan(&mut self, scan: TrackedScan) -> Result<bool, StageStopped> {
+        if let Some(e) = self.mapper.take(ToMapping::Scan(Box::new(scan))) {
+            self.ready.push(e);
+        }
+        Ok(true)
+    }
+
+    fn keyframe(&mut self, id: u64, scan: usize, tracker: Pose2) -> Result<(), StageStopped> {
+        self.mapper.take(ToMapping::Keyframe { id, scan, tracker });
+        Ok(())
+    }
+
+    fn estimates(&mut self) -> Result<Vec<Estimate>, StageStopped> {
+        Ok(std::mem::take(&mut self.ready))
+    }
+
+    fn timing(&self) -> SlamTiming {
+        SlamTiming::Inline
+    }
+
+    fn answers_at_once(&self) -> bool {
+        true
+    }
+}
+
+/// Mapping along an external localisation system's fixes (a motion-capture arena; the
+/// simulator's truth, to judge exploration apart from localisation): each scan is laid into
+/// the map at the latest fix, and the estimate is that fix.
+pub struct FixedPoseMapping {
+    map: OccupancyGrid,
+    max_range: f64,
+    log_odds: LogOdds,
+    fix: Option<PoseFix>,
+    keyframes: Vec<(u64, Pose2)>,
+    /// (scan index, pose) of every scan laid in.
+    trajectory: Vec<(usize, Pose2)>,
+    updates: usize,
+    ready: Vec<Estimate>,
+}
+
+impl FixedPoseMapping {
+    /// An empty map at the filter's resolution and range.
+    pub fn new(config: &FastSlamConfig) -> Self {
+        Self {
+            map: OccupancyGrid::new(config.resolution),
+            max_range: config.max_range,
+            log_odds: LogOdds::default(),
+            fix: None,
+            keyframes: Vec::new(),
+            trajectory: Vec::new(),
+            updates: 0,
+            ready: Vec::new(),
+        }
+    }
+}
+
+impl FixedPoseMapping {
+    /// The map laid along the fixes.
+    pub fn map(&self) -> &OccupancyGrid {
+        &self.map
+    }
+
+    /// The pose of every scan laid in (scan index, pose).
+    pub fn trajectory(&self) -> &[(usize, Pose2)] {
+        &self.trajectory
+    }
+
+    /// Each keyframe's robot pose.
+    pub fn keyframe_poses(&self) -> &[(u64, Pose2)] {
+        &self.keyframes
+    }
+}
+
+impl SlamStage for FixedPoseMapping {
+    fn scan(&mut self, scan: TrackedScan) -> Result<bool, StageStopped> {
+        let Some(fix) = self.fix else {
+            return Ok(true);
+        };
+        integrate_scan(
+            &mut self.map,
+            &scan.scan,
+            fix.pose.compose(&scan.mount),
+            self.max_range,
+            &self.log_odds,
+        );
+        self.updates += 1;
+        self.trajectory.push((scan.index, fix.pose));
+        self.ready.push(Estimate {
+            index: scan.index,
+            time: scan.scan.time,
+            pose: fix.pose,
+            tracker: scan.tracker,
+            map: self.map.clone(),
+            keyframes: self.keyframes.clone(),
+            updates: self.updates,
+            real_time_factor: 0.0,
+        });
+        Ok(true)
+    }
+
+    fn keyframe(&mut self, id: u64, _scan: usize, _tracker: Pose2) -> Result<(), StageStopped> {
+        if let Some(fix) = self.fix {
+            self.keyframes.push((id, fix.pose));
+        }
+        Ok(())
+    }
+
+    fn fix(&mut self, fix: PoseFix) {
+        self.fix = Some(fix);
+    }
+
+    fn needs_tracker(&self) -> bool {
+        false
+    }
+
+    fn estimates(&mut self) -> Result<Vec<Estimate>, StageStopped> {
+        Ok(std::mem::take(&mut self.ready))
+    }
+
+    fn timing(&self) -> SlamTiming {
+        SlamTiming::FixedPose
+    }
+
+    fn answers_at_once(&self) -> bool {
+        true
     }
 }
 

@@ -1,15 +1,17 @@
-//! `agent serve`: the live robot on a simulated world, served over QUIC.
+//! `agent serve`: the robot loop on a simulated body at the pace of the wall clock, served over
+//! QUIC.
 
-use super::live::{self, LiveOptions, LiveSettings};
 use crate::link::{Link, LinkConfig};
-use crate::record::Recorder;
+use crate::platform::sim::{Pacing, SimPlatform};
+use crate::record::{RecordSink, Recorder};
+use crate::robot_loop::{self, Ending, LoopSettings, RunOptions};
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
 use anyhow::{Context, Result};
 use proto::identity::Identity;
 use std::net::SocketAddr;
+use std::ops::ControlFlow;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
 
 /// What `agent serve` was asked.
 #[derive(Clone, Debug)]
@@ -47,8 +49,8 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
     config.thermal.enabled = true;
     config.thermal.period = 0.5;
     let settings = match &options.settings {
-        Some(path) => LiveSettings::load(path)?,
-        None => LiveSettings::default(),
+        Some(path) => LoopSettings::load(path)?,
+        None => LoopSettings::default(),
     };
     let world = load_world(&options.world, &config.robot)?;
     let identity = Identity::load(&options.identity).with_context(|| {
@@ -71,24 +73,29 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
         options.world,
         link.local_addr()
     );
-    let sim = Simulator::new(world, config, options.seed);
-    let stop = AtomicBool::new(false);
+    let mut platform = SimPlatform::new(
+        Simulator::new(world, config, options.seed),
+        Pacing::WallClock,
+    );
     let recorder = match &options.record {
         Some(path) => Some(Recorder::create(path)?),
         None => None,
     };
-    let report = live::run(
-        sim,
+    let (robot, ending) = robot_loop::run_live(
+        &mut platform,
         &link,
-        &LiveOptions {
+        recorder.as_ref().map(|r| r as &dyn RecordSink),
+        &settings,
+        &RunOptions {
             duration: options.duration,
-            real_time: true,
-            settings,
+            ..RunOptions::default()
         },
-        &stop,
-        recorder.as_ref(),
-        |_| {},
+        |_, _, _, _| ControlFlow::Continue(()),
     );
+    let report = robot.report();
+    if let Ending::PlatformFailed(why) = &ending {
+        eprintln!("the robot stopped: {why}");
+    }
     if let Some(recorder) = recorder {
         recorder.finish()?;
     }

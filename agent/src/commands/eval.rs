@@ -1,0 +1,51 @@
+//! `agent eval`: scores a trajectory against benchmark relations or a simulator's true one.
+
+/// Prints the trajectory's errors; writes the relation errors' picture if asked.
+pub fn evaluate(
+    trajectory: &std::path::Path,
+    relations: Option<&std::path::Path>,
+    truth: Option<&std::path::Path>,
+    plot: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    use crate::eval::{absolute_error, read_relations, read_trajectory, relation_error};
+    use std::io::Write;
+    // Written, not printed: a closed pipe (`| head`) is then an error, not a panic.
+    let mut out = std::io::stdout().lock();
+    let estimate = read_trajectory(trajectory)?;
+    if let Some(path) = relations {
+        let relations = read_relations(path)?;
+        let e = relation_error(&estimate, &relations);
+        writeln!(
+            out,
+            "translation error  {:.4} ± {:.4} m",
+            e.translation.mean, e.translation.std
+        )?;
+        writeln!(
+            out,
+            "rotation error     {:.3} ± {:.3} °",
+            e.rotation_deg.mean, e.rotation_deg.std
+        )?;
+        writeln!(out, "relations matched  {} of {}", e.matched, e.total)?;
+        anyhow::ensure!(
+            e.matched > 0,
+            "no relation matched the trajectory's timestamps"
+        );
+        if let Some(plot) = plot {
+            crate::eval::plot::error_plot(&e.per_relation)
+                .save(plot)
+                .map_err(|err| {
+                    anyhow::anyhow!("cannot write the plot {}: {err}", plot.display())
+                })?;
+        }
+    }
+    if let Some(path) = truth {
+        let truth = read_trajectory(path)?;
+        let (ate, n) = absolute_error(&estimate, &truth)?;
+        writeln!(
+            out,
+            "absolute error     {:.4} ± {:.4} m over {n} poses",
+            ate.mean, ate.std
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,286 @@
+//! Real devices push their readings on their own threads at their own rates (a laser at 40 Hz,
+//! an IMU at 200 Hz, a camera when it has a frame). The [`Merger`] hands them to the loop in time
+//! order: it holds an event until every source that is talking has sent something at least as
+//! late, but never longer than a bounded wait, so one slow source delays the rest by at most that
+//! much. A source silent for longer than its timeout is reported once as quiet (the loop stops
+//! the robot) and no longer waited for until it speaks again; one whose thread has ended is
+//! reported quiet for good.
+
+use super::PlatformEvent;
+use crate::sense::SensorEvent;
+use std::collections::VecDeque;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TryRecvError, sync_channel};
+use std::time::{Duration, Instant};
+
+/// Readings a source may have waiting before its thread blocks.
+const QUEUE: usize = 256;
+
+/// One device's sending end: its thread pushes readings into it.
+pub type SourceSender = SyncSender<SensorEvent>;
+
+struct Source {
+    name: &'static str,
+    events: Receiver<SensorEvent>,
+    timeout: Duration,
+    /// Readings taken off the channel, in arrival order.
+    waiting: VecDeque<SensorEvent>,
+    last_heard: Instant,
+    quiet: bool,
+    ended: bool,
+}
+
+impl Source {
+    /// Takes what the channel holds without waiting.
+    fn take(&mut self, now: Instant) {
+        loop {
+            match self.events.try_recv() {
+                Ok(e) => {
+                    self.waiting.push_back(e);
+                    self.heard(now);
+                }
+                Err(TryRecvError::Empty) => return,
+                Err(TryRecvError::Disconnected) => {
+                    self.ended = true;
+                    return;
+                }
+            }
+        }
+    }
+
+    fn heard(&mut self, now: Instant) {
+        self.last_heard = now;
+        self.quiet = false;
+    }
+
+    /// Whether the merger must wait for this source before handing on an event.
+    fn awaited(&self) -> bool {
+        !self.quiet && !self.ended && self.waiting.is_empty()
+    }
+}
+
+/// Merges pushed sources into one time-ordered stream.
+pub struct Merger {
+    sources: Vec<Source>,
+    max_wait: Duration,
+    /// When the oldest event now held arrived, and so how long it has waited.
+    holding_since: Option<Instant>,
+    /// The robot clock: seconds since the merger started, for quiet events.
+    started: Instant,
+    /// Events handed on that were older than one handed on before them (a source's reading
+    /// arrived after the bounded wait let a later one through).
+    pub late: u64,
+    last_time: f64,
+}
+
+impl Merger {
+    /// A merger that holds an event at most `max_wait` for the other sources.
+    pub fn new(max_wait: Duration) -> Self {
+        Self {
+            sources: Vec::new(),
+            max_wait,
+            holding_since: None,
+            started: Instant::now(),
+            late: 0,
+            last_time: f64::NEG_INFINITY,
+        }
+    }
+
+    /// Adds a source named `name` (as [`SensorEvent::source`] names its readings) that is quiet
+    /// after `timeout` without a reading; its thread sends into the returned end.
+    pub fn add_source(&mut self, name: &'static str, timeout: Duration) -> SourceSender {
+        let (sender, events) = sync_channel(QUEUE);
+        self.sources.push(Source {
+            name,
+            events,
+            timeout,
+            waiting: VecDeque::new(),
+            last_heard: Instant::now(),
+            quiet: false,
+            ended: false,
+        });
+        sender
+    }
+
+    /// Seconds since the merger started: the robot clock of quiet events.
+    fn clock(&self, now: Instant) -> f64 {
+        now.duration_since(self.started).as_secs_f64()
+    }
+
+    /// The next event; `None` once every source has ended and all they sent is handed on.
+    pub fn next_event(&mut self) -> Option<PlatformEvent> {
+        loop {
+            let now = Instant::now();
+            for s in &mut self.sources {
+                s.take(now);
+            }
+            // A source silent past its timeout is said once to be quiet.
+            let clock = self.clock(now);
+            for s in &mut self.sources {
+                if !s.quiet && s.waiting.is_empty() && now - s.last_heard > s.timeout {
+                    s.quiet = true;
+                    return Some(PlatformEvent::Quiet {
+                        time: clock,
+                        source: s.name,
+                    });
+                }
+            }
+            let oldest = self
+                .sources
+                .iter()
+                .enumerate()
+                .filter_map(|(i, s)| s.waiting.front().map(|e| (i, e.time())))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let Some((index, time)) = oldest else {
+                if self.sources.iter().all(|s| s.ended) {
+                    return None;
+                }
+                self.holding_since = None;
+                self.wait_any(now);
+                continue;
+            };
+            let since = *self.holding_since.get_or_insert(now);
+            let everyone = !self.sources.iter().any(Source::awaited);
+            if everyone || now - since >= self.max_wait {
+                self.holding_since = None;
+                if time < self.last_time {
+                    self.late += 1;
+                }
+                self.last_time = self.last_time.max(time);
+                let event = self.sources[index].waiting.pop_front()?;
+                return Some(PlatformEvent::Sensor(event));
+            }
+            self.wait_awaited(since + self.max_wait);
+        }
+    }
+
+    /// Waits for a reading from any source, up to the nearest timeout.
+    fn wait_any(&mut self, now: Instant) {
+        let until = self
+            .sources
+            .iter()
+            .filter(|s| !s.ended && !s.quiet)
+            .map(|s| s.last_heard + s.timeout)
+            .min()
+            .unwrap_or(now + Duration::from_millis(50))
+            .max(now + Duration::from_millis(1));
+        self.wait_awaited(until);
+    }
+
+    /// Waits on the sources the merger is waiting for, until `until` at most.
+    fn wait_awaited(&mut self, until: Instant) {
+        // Block on one awaited source for a short slice at a time, so a reading from any other
+        // is seen within that slice too.
+        const SLICE: Duration = Duration::from_millis(2);
+        let now = Instant::now();
+        let Some(source) = self.sources.iter_mut().find(|s| s.awaited()) else {
+            std::thread::sleep(until.saturating_duration_since(now).min(SLICE));
+            return;
+        };
+        let wait = until.saturating_duration_since(now).min(SLICE);
+        match source.events.recv_timeout(wait) {
+            Ok(e) => {
+                source.waiting.push_back(e);
+                source.heard(Instant::now());
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => source.ended = true,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sense::Imu;
+
+    fn imu(time: f64) -> SensorEvent {
+        SensorEvent::Imu(Imu {
+            time,
+            roll: 0.0,
+            pitch: 0.0,
+            yaw_rate: 0.0,
+        })
+    }
+
+    #[test]
+    fn sources_at_their_own_rates_come_out_in_time_order() {
+        // A wait far longer than the sources' gaps, so a loaded machine cannot break the order.
+        let mut merger = Merger::new(Duration::from_millis(200));
+        let fast = merger.add_source("imu", Duration::from_secs(1));
+        let slow = merger.add_source("laser", Duration::from_secs(1));
+        let start = Instant::now();
+        let clock = move || start.elapsed().as_secs_f64();
+        // The slow source's readings arrive 10 ms after they were taken (USB latency), the fast
+        // one's at once: only holding the fast ones puts them in order.
+        let a = std::thread::spawn(move || {
+            for _ in 0..100 {
+                fast.send(imu(clock())).unwrap();
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        });
+        let b = std::thread::spawn(move || {
+            for _ in 0..10 {
+                let taken = clock();
+                std::thread::sleep(Duration::from_millis(10));
+                slow.send(imu(taken)).unwrap();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        });
+        let mut times = Vec::new();
+        while let Some(event) = merger.next_event() {
+            match event {
+                PlatformEvent::Sensor(e) => times.push(e.time()),
+                PlatformEvent::Quiet { source, .. } => panic!("{source} said to be quiet"),
+            }
+        }
+        a.join().unwrap();
+        b.join().unwrap();
+        assert_eq!(times.len(), 110);
+        assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
+        assert_eq!(merger.late, 0);
+    }
+
+    #[test]
+    fn a_silent_source_is_reported_quiet_once_and_no_longer_holds_the_rest() {
+        let mut merger = Merger::new(Duration::from_millis(20));
+        let imu_end = merger.add_source("imu", Duration::from_millis(500));
+        let laser_end = merger.add_source("laser", Duration::from_millis(100));
+        let start = Instant::now();
+        let laser_thread = std::thread::spawn(move || {
+            laser_end.send(imu(0.0)).unwrap();
+            // Then nothing: the laser's cable is pulled, but the driver thread lives on.
+            std::thread::sleep(Duration::from_millis(600));
+            drop(laser_end);
+        });
+        let imu_thread = std::thread::spawn(move || {
+            for i in 0..40 {
+                imu_end.send(imu(0.01 * f64::from(i))).unwrap();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        });
+        let mut quiet = Vec::new();
+        let mut readings = 0;
+        let mut after_quiet = 0;
+        while let Some(event) = merger.next_event() {
+            match event {
+                PlatformEvent::Quiet { source, .. } => quiet.push((source, start.elapsed())),
+                PlatformEvent::Sensor(_) => {
+                    readings += 1;
+                    if !quiet.is_empty() {
+                        after_quiet += 1;
+                    }
+                }
+            }
+        }
+        laser_thread.join().unwrap();
+        imu_thread.join().unwrap();
+        assert_eq!(quiet.len(), 1, "{quiet:?}");
+        assert_eq!(quiet[0].0, "laser");
+        // Said after its 100 ms timeout, and before its thread ended at 600 ms: from the silence.
+        assert!(quiet[0].1 >= Duration::from_millis(100), "{quiet:?}");
+        assert!(quiet[0].1 < Duration::from_millis(550), "{quiet:?}");
+        assert_eq!(readings, 41);
+        // The IMU went on being handed on after the laser fell silent.
+        assert!(after_quiet > 10, "{after_quiet}");
+    }
+}

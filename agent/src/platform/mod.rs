@@ -1,0 +1,85 @@
+//! The seam between the robot's software and its body. A [`Platform`] is whatever gives the
+//! robot loop its sensor events in time order and takes its commands: the simulator (in
+//! lockstep or at the pace of the wall clock), a recording (for replay and export), and real
+//! devices, whose threads push their readings into a [`merge::Merger`] that puts them in time
+//! order and notices one that goes quiet. Ground truth, where a body knows it, is given
+//! separately, for scoring only: it never reaches the loop's stages.
+
+pub mod merge;
+pub mod recording;
+pub mod sim;
+
+use crate::geom::Pose2;
+use crate::robot::RobotDescription;
+use crate::sense::{SensorEvent, Twist};
+
+/// What a platform hands the loop.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PlatformEvent {
+    /// A sensor reading.
+    Sensor(SensorEvent),
+    /// A sensor (named as [`SensorEvent::source`] names it) has said nothing for longer than its
+    /// timeout, at robot time `time` (s): the robot must stop until it speaks again.
+    Quiet {
+        /// Robot time it was noticed (s).
+        time: f64,
+        /// The sensor.
+        source: &'static str,
+    },
+}
+
+impl PlatformEvent {
+    /// The event's robot time (s).
+    pub fn time(&self) -> f64 {
+        match self {
+            PlatformEvent::Sensor(e) => e.time(),
+            PlatformEvent::Quiet { time, .. } => *time,
+        }
+    }
+}
+
+/// A platform could not give the next event.
+#[derive(Debug, thiserror::Error)]
+#[error("{source_name}: {reason}")]
+pub struct PlatformError {
+    /// Which source (a device, a file).
+    pub source_name: String,
+    /// What went wrong.
+    pub reason: String,
+}
+
+/// A command the body could not carry out.
+#[derive(Debug, thiserror::Error)]
+#[error("{command}: {reason}")]
+pub struct CommandError {
+    /// Which command.
+    pub command: &'static str,
+    /// Why.
+    pub reason: String,
+}
+
+/// What a robot's body offers the software.
+pub trait Platform {
+    /// The body: footprint, sensor mounts, arm, limits.
+    fn description(&self) -> &RobotDescription;
+
+    /// The next event, in time order, waiting as the platform's clock says (lockstep: not at
+    /// all); `Ok(None)` when the source has ended (a recording read to its end).
+    fn next_event(&mut self) -> Result<Option<PlatformEvent>, PlatformError>;
+
+    /// Drives the base with `twist` until told otherwise.
+    fn set_twist(&mut self, twist: Twist) -> Result<(), CommandError>;
+
+    /// Aims the camera arm's joints (rad, base to wrist); `None` gives it back to its own
+    /// resting motion.
+    fn aim_arm(&mut self, joints: Option<[f64; 4]>) -> Result<(), CommandError>;
+
+    /// Takes one RGB-D frame as soon as it can, whatever the camera's own period.
+    fn request_rgbd(&mut self) -> Result<(), CommandError>;
+
+    /// Where the robot truly is, for scoring and tests, where the body knows it (a simulator);
+    /// the loop never hands it to a stage.
+    fn truth(&self) -> Option<Pose2> {
+        None
+    }
+}

@@ -1,0 +1,170 @@
+//! The robot's body as the software sees it: its footprint, where its sensors sit, its arm and
+//! its limits. Read from a `robot.toml` for a real robot (`agent robot-config` prints a
+//! documented one); the simulator gives the description of the body it simulates. Every stage
+//! reads the body from here, never from the simulator's configuration.
+
+pub mod arm;
+
+use crate::config_file::{FileError, load_toml, parse_toml};
+use crate::geom::Pose2;
+use arm::ArmGeometry;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Where the laser sits on the robot, in `base_link` (REP-103: x forward, y left, z up).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LaserPlacement {
+    /// Forward of the base's centre (m).
+    pub x: f64,
+    /// Left of it (m).
+    pub y: f64,
+    /// Above the floor (m).
+    pub z: f64,
+    /// Turned counter-clockwise from the robot's heading (rad).
+    pub yaw: f64,
+}
+
+/// How fast the body may be driven (`[limits]`): the arbiter never asks more.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Fastest forward or backward speed (m/s).
+    pub max_linear: f64,
+    /// Fastest turn (rad/s).
+    pub max_angular: f64,
+}
+
+/// How long each sensor may stay quiet before the robot stops (`[timeouts]`, s): a laser that
+/// stops talking must stop the motors, not leave them on the last command.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Timeouts {
+    /// The laser (s).
+    pub laser: f64,
+    /// The IMU, where there is one (s).
+    pub imu: f64,
+}
+
+/// What the software knows of the robot's body.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RobotDescription {
+    /// A name for the operators.
+    pub name: String,
+    /// Radius of a circle round `base_link` that holds the whole body (m).
+    pub footprint_radius: f64,
+    /// The loop runs at every sensor event; the most frequent one (the IMU's, on most robots)
+    /// comes this often (s). A teleop command must stay valid that long ahead.
+    pub control_period: f64,
+    /// The laser's mount.
+    pub laser: LaserPlacement,
+    /// Speed limits of the base.
+    pub limits: Limits,
+    /// How long a sensor may go quiet.
+    pub timeouts: Timeouts,
+    /// The camera arm, if the robot has one.
+    pub arm: Option<ArmGeometry>,
+}
+
+impl RobotDescription {
+    /// Reads a `robot.toml`; errors name the file, line and key.
+    pub fn load(path: &Path) -> Result<Self, FileError> {
+        let description: Self = load_toml(path)?;
+        description.check(&path.display().to_string())?;
+        Ok(description)
+    }
+
+    /// Parses a description; `file` names it in errors.
+    pub fn from_toml(source: &str, file: &str) -> Result<Self, FileError> {
+        let description: Self = parse_toml(source, file)?;
+        description.check(file)?;
+        Ok(description)
+    }
+
+    /// The description as TOML, every value written out.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a robot description always serialises")
+    }
+
+    /// The laser's pose on the robot in the plane.
+    pub fn laser_mount(&self) -> Pose2 {
+        Pose2::new(self.laser.x, self.laser.y, self.laser.yaw)
+    }
+
+    fn check(&self, file: &str) -> Result<(), FileError> {
+        let bad = |key: &str, message: &str| FileError {
+            file: file.to_string(),
+            line: 0,
+            key: key.to_string(),
+            message: message.to_string(),
+        };
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !positive(self.footprint_radius) {
+            return Err(bad("footprint_radius", "must be a positive length (m)"));
+        }
+        if !positive(self.control_period) || self.control_period > 1.0 {
+            return Err(bad(
+                "control_period",
+                "must be a positive time of at most 1 s",
+            ));
+        }
+        if !positive(self.limits.max_linear) || !positive(self.limits.max_angular) {
+            return Err(bad("limits", "speed limits must be positive"));
+        }
+        if !positive(self.timeouts.laser) || !positive(self.timeouts.imu) {
+            return Err(bad("timeouts", "timeouts must be positive times (s)"));
+        }
+        let l = &self.laser;
+        if ![l.x, l.y, l.z, l.yaw].iter().all(|v| v.is_finite()) {
+            return Err(bad("laser", "the laser's placement must be finite numbers"));
+        }
+        Ok(())
+    }
+}
+
+/// The documented `robot.toml` that `agent robot-config` prints: the simulated robot's body.
+pub fn documented(description: &RobotDescription) -> String {
+    let mut out = String::from(
+        "# The robot's body as the agent sees it (REP-103: x forward, y left, z up; metres,\n\
+         # seconds, radians). Every key is required; unknown keys are errors.\n\
+         #   name              a name for the operators\n\
+         #   footprint_radius  a circle round base_link that holds the whole body (m)\n\
+         #   control_period    period of the most frequent sensor, the loop's step (s)\n\
+         #   [laser]           the scanner's mount in base_link: x, y, z (m), yaw (rad)\n\
+         #   [limits]          max_linear (m/s), max_angular (rad/s) of the base\n\
+         #   [timeouts]        laser, imu: how long each may go quiet before the robot stops (s)\n\
+         #   [arm]             the camera arm, if any: base [x, y, z] in base_link (m), four\n\
+         #                     Denavit-Hartenberg links {d, a, alpha}, camera_offset [x, y, z]\n\
+         #                     on the last link (m), rest joint angles (rad)\n\n",
+    );
+    out.push_str(&description.to_toml());
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sense::sim::SimConfig;
+
+    #[test]
+    fn the_printed_description_reads_back_and_a_wrong_key_is_named() {
+        let simulated = crate::platform::sim::describe(&SimConfig::default());
+        let text = documented(&simulated);
+        let back = RobotDescription::from_toml(&text, "robot.toml").unwrap();
+        assert_eq!(back, simulated);
+        let wrong = text.replace("footprint_radius", "footprint");
+        let err = RobotDescription::from_toml(&wrong, "robot.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("robot.toml") && err.contains("footprint"),
+            "{err}"
+        );
+        let negative = text.replace("control_period = ", "control_period = -");
+        let err = RobotDescription::from_toml(&negative, "robot.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("control_period"), "{err}");
+    }
+}
