@@ -13,6 +13,7 @@ use crate::platform::sim::{Pacing, SimPlatform};
 use crate::platform::{Platform, PlatformEvent};
 use crate::recon::fuse::ReconConfig;
 use crate::record::{RecordSink, Recorder};
+use crate::robot_loop::closure::{ClosureStage, InlineClosure, NoClosure};
 use crate::robot_loop::mapping::{FixedPoseMapping, InlineMapping};
 use crate::robot_loop::reconstruction::InlineReconstruction;
 use crate::robot_loop::stages::SlamStage;
@@ -22,6 +23,7 @@ use crate::sense::SensorEvent;
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
 use crate::slam::fastslam::FastSlamConfig;
+use crate::slam::graph::GraphConfig;
 use crate::slam::grid::OccupancyGrid;
 use crate::track::TrackerConfig;
 use anyhow::Result;
@@ -66,6 +68,8 @@ pub struct ExplorationSettings {
     pub tracker: TrackerConfig,
     /// FastSLAM.
     pub fastslam: FastSlamConfig,
+    /// Loop closure.
+    pub graph: GraphConfig,
     /// The safety layer.
     pub safety: SafetyConfig,
     /// The arbiter.
@@ -84,6 +88,7 @@ impl ExplorationSettings {
             safety: self.safety.clone(),
             tracker: self.tracker.clone(),
             fastslam: self.fastslam.clone(),
+            graph: self.graph.clone(),
             explorer: self.explorer.clone(),
             live: self.live.clone(),
         }
@@ -229,6 +234,10 @@ pub struct ExplorationReport {
     pub coverage_over_time: Vec<(f64, f64)>,
     /// Position error of the pose used at the end (m; 0 with the true pose).
     pub final_pose_error_m: f64,
+    /// Loop closures the robot's pose graph kept, and the corrections it handed SLAM.
+    pub loop_closures: usize,
+    /// Corrections of the path and map by loop closure.
+    pub corrections: u64,
 }
 
 /// What a run leaves besides the report: the map and the path, for pictures.
@@ -279,6 +288,17 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         PoseSource::Slam => &mut inline,
         PoseSource::Truth => &mut fixed,
     };
+    let mut graph = InlineClosure::new(
+        loop_settings.graph.clone(),
+        loop_settings.fastslam.resolution,
+        loop_settings.fastslam.max_range,
+    );
+    let closure: &mut dyn ClosureStage =
+        if options.pose == PoseSource::Slam && loop_settings.graph.enabled {
+            &mut graph
+        } else {
+            &mut NoClosure
+        };
     // Keyframes go through the robot's reconstruction stage, in lockstep.
     let mut reconstruction = InlineReconstruction::new(ReconConfig::default());
     let recorder = options
@@ -305,6 +325,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         Stages {
             stations: &NoStations,
             slam,
+            closure,
             reconstruction: &mut reconstruction,
             recorder: recorder.as_ref().map(|r| r as &dyn RecordSink),
         },
@@ -455,6 +476,8 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         wall_s: started.elapsed().as_secs_f64(),
         coverage_over_time: coverage.samples.clone(),
         final_pose_error_m: robot.map_pose().position().distance(final_truth.position()),
+        loop_closures: report.graph.map_or(0, |g| g.closures),
+        corrections: report.corrections,
     };
     Ok(ExplorationRun { report, map, path })
 }
@@ -505,7 +528,8 @@ pub fn command(options: &ExplorationOptions, outputs: &Outputs) -> Result<()> {
         "{} {:?} seed {} ({} pose): coverage {:.1} % of {:.0} m² in {:.0} s (T90 {}, T99 {}), \
          path {:.1} m, {} collisions ({} times run into while still), {} near misses, \
          victims {} of {} ({} reported), \
-         {} loop escapes, {} A* runs, {} keyframes ({} named planes, ICP residual {}){}; \
+         {} loop escapes, {} A* runs, {} keyframes ({} named planes, ICP residual {}), \
+         {} loop closures in {} corrections, final pose error {:.3} m{}; \
          {:.1} s wall ({:.1}× real time)",
         r.world,
         r.strategy,
@@ -531,6 +555,9 @@ pub fn command(options: &ExplorationOptions, outputs: &Outputs) -> Result<()> {
             (Some(b), Some(a)) => format!("{:.1} → {:.1} mm", b * 1000.0, a * 1000.0),
             _ => "n/a".into(),
         },
+        r.loop_closures,
+        r.corrections,
+        r.final_pose_error_m,
         if r.finished { ", finished" } else { "" },
         r.wall_s,
         r.duration_s / r.wall_s.max(1e-9)

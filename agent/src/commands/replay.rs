@@ -6,8 +6,11 @@
 
 use crate::geom::Pose2;
 use crate::mission::{Mission, MissionKeyframe};
-use crate::platform::recording::{OutputLog, RecordingPlatform, ReplayMapping, ReplayStations};
+use crate::platform::recording::{
+    OutputLog, RecordingPlatform, ReplayClosure, ReplayMapping, ReplayStations,
+};
 use crate::record::{Record, SlamTiming};
+use crate::robot_loop::closure::{ClosureStage, InlineClosure, NoClosure};
 use crate::robot_loop::mapping::{FixedPoseMapping, InlineMapping};
 use crate::robot_loop::stages::{NoReconstruction, SlamStage};
 use crate::robot_loop::{self, Ending, LoopSettings, RunOptions, Stages};
@@ -199,6 +202,19 @@ pub fn rerun(
         SlamTiming::Inline => ReplaySlam::Inline(InlineMapping::new(settings.fastslam.clone())),
         SlamTiming::FixedPose => ReplaySlam::FixedPose(FixedPoseMapping::new(&settings.fastslam)),
     };
+    let graph = &settings.graph;
+    let (resolution, range) = (settings.fastslam.resolution, settings.fastslam.max_range);
+    let mut closure: Box<dyn ClosureStage> = match platform.slam_timing() {
+        _ if !graph.enabled => Box::new(NoClosure),
+        SlamTiming::Thread => Box::new(ReplayClosure::new(
+            graph.clone(),
+            resolution,
+            range,
+            feed.clone(),
+        )),
+        SlamTiming::Inline => Box::new(InlineClosure::new(graph.clone(), resolution, range)),
+        SlamTiming::FixedPose => Box::new(NoClosure),
+    };
     let mut reconstruction = NoReconstruction;
     let options = RunOptions {
         mode: platform.mode(),
@@ -211,6 +227,7 @@ pub fn rerun(
         Stages {
             stations: &stations,
             slam: slam.stage(),
+            closure: closure.as_mut(),
             reconstruction: &mut reconstruction,
             recorder: Some(&outputs),
         },

@@ -12,16 +12,19 @@ use crate::geom::Pose2;
 use crate::link::LinkEvent;
 use crate::record::{self, Extent, Record, RecordSink, SlamTiming};
 use crate::robot::RobotDescription;
+use crate::robot_loop::closure::{Closer, ClosureScan, ClosureStage, Correction};
 use crate::robot_loop::mapping::{Estimate, Mapper, ToMapping, TrackedScan};
 use crate::robot_loop::stages::{SlamStage, StageStopped};
 use crate::robot_loop::stations::Stations;
 use crate::sense::{SensorEvent, Twist};
 use crate::slam::fastslam::FastSlamConfig;
+use crate::slam::graph::GraphConfig;
 use proto::messages::{AgentMessage, Mode};
 use std::cell::RefCell;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
+use std::sync::Arc;
 use std::sync::mpsc::{Receiver, sync_channel};
 use std::thread::JoinHandle;
 
@@ -37,6 +40,8 @@ pub struct ReplayFeed {
     taken: VecDeque<usize>,
     /// Whether the live SLAM stage took each scan, in order.
     mapped: VecDeque<bool>,
+    /// The loop closures' corrections the live loop took, by version, in order.
+    closures: VecDeque<usize>,
     /// The recorded outputs, in order, with their robot time.
     pub recorded: Vec<(f64, Record)>,
 }
@@ -191,6 +196,7 @@ impl RecordingPlatform {
                 match &other {
                     Record::Slam { index, .. } => feed.taken.push_back(*index),
                     Record::Mapped(mapped) => feed.mapped.push_back(*mapped),
+                    Record::Closure { version } => feed.closures.push_back(*version),
                     _ => {}
                 }
                 feed.recorded.push((time, other));
@@ -340,6 +346,12 @@ impl SlamStage for ReplayMapping {
         Ok(())
     }
 
+    fn relocate(&mut self, correction: Arc<Correction>) -> Result<(), StageStopped> {
+        self.computed
+            .extend(self.mapper.take(ToMapping::Relocate(correction)));
+        Ok(())
+    }
+
     fn timing(&self) -> SlamTiming {
         SlamTiming::Thread
     }
@@ -362,6 +374,56 @@ impl SlamStage for ReplayMapping {
             }
             // Else the replay's filter made no estimate where live did: the missing SLAM
             // output shows the difference.
+        }
+        Ok(out)
+    }
+}
+
+/// The loop-closure stage as the live thread ran it: the graph inline, each correction handed
+/// over when the recording says the live loop took it.
+pub struct ReplayClosure {
+    closer: Closer,
+    feed: Feed,
+    computed: VecDeque<Arc<Correction>>,
+}
+
+impl ReplayClosure {
+    /// An empty graph (maps at `resolution`, beams up to `max_range`), timed by `feed`.
+    pub fn new(config: GraphConfig, resolution: f64, max_range: f64, feed: Feed) -> Self {
+        Self {
+            closer: Closer::new(config, resolution, max_range),
+            feed,
+            computed: VecDeque::new(),
+        }
+    }
+}
+
+impl ClosureStage for ReplayClosure {
+    fn scan(&mut self, scan: ClosureScan) -> Result<(), StageStopped> {
+        self.computed.extend(self.closer.take(scan).map(Arc::new));
+        Ok(())
+    }
+
+    fn corrections(&mut self) -> Result<Vec<Arc<Correction>>, StageStopped> {
+        let mut out = Vec::new();
+        let mut feed = self.feed.borrow_mut();
+        while let Some(&wanted) = feed.closures.front() {
+            // Corrections live never had (other settings) are passed over.
+            while self.computed.front().is_some_and(|c| c.version < wanted) {
+                self.computed.pop_front();
+            }
+            match self.computed.front() {
+                Some(c) if c.version == wanted => {
+                    out.extend(self.computed.pop_front());
+                    feed.closures.pop_front();
+                }
+                // The replay's graph went past it without making it: the missing one shows.
+                Some(_) => {
+                    feed.closures.pop_front();
+                }
+                // Not made yet: it comes with a later scan.
+                None => break,
+            }
         }
         Ok(out)
     }

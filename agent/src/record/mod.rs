@@ -108,6 +108,11 @@ pub enum Record {
         /// The robot's pose in the map then.
         pose: Pose2,
     },
+    /// The loop took the loop-closure stage's correction `version` and handed it to SLAM.
+    Closure {
+        /// The correction's number.
+        version: usize,
+    },
     /// The map as sent to the stations: that of the SLAM estimate after scan `index`.
     Map {
         /// Index of the scan of the estimate.
@@ -179,6 +184,7 @@ impl Record {
             Record::KeyframePlaced { .. } => "keyframes placed",
             Record::Slam { .. } => "SLAM poses",
             Record::Map { .. } => "maps sent",
+            Record::Closure { .. } => "loop closures",
             Record::Perceived { .. } => "perception",
         }
     }

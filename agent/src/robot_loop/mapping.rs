@@ -10,12 +10,14 @@
 //! robot), inline ([`InlineMapping`], in lockstep) and by replay. [`FixedPoseMapping`] maps along
 //! an external localisation system's fixes instead.
 
+use super::closure::Correction;
 use super::stages::{SlamStage, StageStopped};
 use crate::geom::Pose2;
 use crate::record::SlamTiming;
 use crate::sense::{LaserScan, PoseFix};
 use crate::slam::fastslam::{FastSlam, FastSlamConfig, integrate_scan};
 use crate::slam::grid::{LogOdds, OccupancyGrid};
+use std::sync::Arc;
 use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
 use std::thread::JoinHandle;
 use std::time::Instant;
@@ -54,6 +56,8 @@ pub enum ToMapping {
         /// The tracker's pose then.
         tracker: Pose2,
     },
+    /// Loop closure has corrected the path and the map: the filter goes on from them.
+    Relocate(Arc<Correction>),
 }
 
 /// The filter's word after an update.
@@ -87,9 +91,39 @@ impl Estimate {
     }
 }
 
+/// A loop closure's correction as the filter took it: the path up to `latest` is the
+/// correction's, carried by the tracker past its own last scan.
+struct Relocation {
+    correction: Arc<Correction>,
+    latest: usize,
+    /// The tracker's and the robot's pose at `latest`.
+    tracker_latest: Pose2,
+    pose_latest: Pose2,
+}
+
+impl Relocation {
+    /// The robot's pose at scan `scan` (`tracker` the tracker's pose then), up to `latest`.
+    fn pose_at(&self, scan: usize, tracker: Pose2) -> Pose2 {
+        match self.correction.poses.get(scan) {
+            Some(pose) if scan <= self.correction.index => *pose,
+            _ => self.carried(tracker),
+        }
+    }
+
+    /// The pose at `latest` carried by the tracker to where it has the robot at `tracker`.
+    fn carried(&self, tracker: Pose2) -> Pose2 {
+        self.pose_latest
+            .compose(&self.tracker_latest.inverse().compose(&tracker))
+    }
+}
+
 /// The SLAM stage: the filter, the tracker's poses at its updates and the keyframes to place.
 pub struct Mapper {
     filter: FastSlam,
+    /// The latest loop-closure correction taken.
+    relocation: Option<Relocation>,
+    /// Filter updates before the latest relocation (the count goes on across them).
+    earlier_updates: usize,
     /// (scan index, tracker pose) of every scan taken, in order.
     tracker_at: Vec<(usize, Pose2)>,
     keyframes: Vec<(u64, usize, Pose2)>,
@@ -103,6 +137,8 @@ impl Mapper {
     pub fn new(config: FastSlamConfig) -> Self {
         Self {
             filter: FastSlam::new(config),
+            relocation: None,
+            earlier_updates: 0,
             tracker_at: Vec::new(),
             keyframes: Vec::new(),
             updates_seen: None,
@@ -118,6 +154,7 @@ impl Mapper {
                 self.keyframes.push((id, scan, tracker));
                 return None;
             }
+            ToMapping::Relocate(c) => return Some(self.relocate(c)),
             ToMapping::Scan(s) => s,
         };
         let started = Instant::now();
@@ -125,7 +162,7 @@ impl Mapper {
         self.tracker_at.push((s.index, s.tracker));
         self.busy_seconds += started.elapsed().as_secs_f64();
         let first = *self.first_time.get_or_insert(s.scan.time);
-        let updates = self.filter.updates();
+        let updates = self.updates();
         if self.updates_seen == Some(updates) {
             return None;
         }
@@ -142,36 +179,99 @@ impl Mapper {
         })
     }
 
+    /// Goes on from a loop closure's map, the robot where the corrected path has it now; the
+    /// estimate that says so.
+    fn relocate(&mut self, correction: Arc<Correction>) -> Estimate {
+        let (latest, tracker_latest) = self
+            .tracker_at
+            .last()
+            .copied()
+            .unwrap_or((correction.index, correction.tracker));
+        let at_index = correction
+            .poses
+            .get(correction.index)
+            .copied()
+            .unwrap_or_default();
+        // The graph may lag the filter by a few scans: the tracker carries it on.
+        let pose_latest = at_index.compose(&correction.tracker.inverse().compose(&tracker_latest));
+        self.earlier_updates += self.filter.updates();
+        self.filter = FastSlam::relocated(
+            self.filter.config().clone(),
+            correction.map.clone(),
+            pose_latest,
+        );
+        let map = correction.map.clone();
+        self.relocation = Some(Relocation {
+            correction,
+            latest,
+            tracker_latest,
+            pose_latest,
+        });
+        Estimate {
+            index: latest,
+            time: 0.0,
+            pose: pose_latest,
+            tracker: tracker_latest,
+            map,
+            keyframes: self.keyframe_poses(),
+            updates: self.updates(),
+            real_time_factor: 0.0,
+        }
+    }
+
+    /// The robot's pose at each of `scans` (index, tracker pose): the latest loop closure's up
+    /// to where it was taken, the best particle's after (carried from the closure until the
+    /// filter has updated), the tracker's before the first update.
+    fn placed(&self, scans: &[(usize, Pose2)]) -> Vec<Pose2> {
+        let filter = self
+            .filter
+            .best_poses_at(scans, |k| self.tracker_at_scan(k));
+        scans
+            .iter()
+            .zip(filter)
+            .map(|(&(scan, tracker), pose)| match &self.relocation {
+                Some(r) if scan <= r.latest => r.pose_at(scan, tracker),
+                Some(r) => pose.unwrap_or_else(|| r.carried(tracker)),
+                None => pose.unwrap_or(tracker),
+            })
+            .collect()
+    }
+
     /// Each keyframe's robot pose in the map, as the best particle has it now (the tracker's,
     /// for one taken before the first update).
     pub fn keyframe_poses(&self) -> Vec<(u64, Pose2)> {
         let scans: Vec<(usize, Pose2)> = self.keyframes.iter().map(|k| (k.1, k.2)).collect();
-        let placed = self
-            .filter
-            .best_poses_at(&scans, |k| self.tracker_at_scan(k));
         self.keyframes
             .iter()
-            .zip(placed)
-            .map(|(k, pose)| (k.0, pose.unwrap_or(k.2)))
+            .zip(self.placed(&scans))
+            .map(|(k, pose)| (k.0, pose))
             .collect()
     }
 
-    /// The best particle's pose at every scan it took (scan index, pose), as it has the path
-    /// now: the trajectory after every correction, not the poses as they were sent.
+    /// The robot's pose at every scan the filter took (scan index, pose), as the path stands
+    /// now: the trajectory after every correction, not the poses as they were sent. Scans
+    /// before the filter's first update have none (but those a loop closure placed).
     pub fn trajectory(&self) -> Vec<(usize, Pose2)> {
-        let placed = self
+        let filter = self
             .filter
             .best_poses_at(&self.tracker_at, |k| self.tracker_at_scan(k));
         self.tracker_at
             .iter()
-            .zip(placed)
-            .filter_map(|(&(index, _), pose)| Some((index, pose?)))
+            .zip(filter)
+            .filter_map(|(&(index, tracker), pose)| {
+                let pose = match &self.relocation {
+                    Some(r) if index <= r.latest => r.pose_at(index, tracker),
+                    Some(r) => pose.unwrap_or_else(|| r.carried(tracker)),
+                    None => pose?,
+                };
+                Some((index, pose))
+            })
             .collect()
     }
 
     /// Filter updates so far.
     pub fn updates(&self) -> usize {
-        self.filter.updates()
+        self.earlier_updates + self.filter.updates()
     }
 
     /// The best particle's map now.
@@ -278,6 +378,13 @@ impl SlamStage for MappingThread {
         MappingThread::scan(self, scan)
     }
 
+    fn relocate(&mut self, correction: Arc<Correction>) -> Result<(), StageStopped> {
+        // Waits for room: a correction is never dropped.
+        self.sender()?
+            .send(ToMapping::Relocate(correction))
+            .map_err(|_| STOPPED)
+    }
+
     fn keyframe(&mut self, id: u64, scan: usize, tracker: Pose2) -> Result<(), StageStopped> {
         self.keyframe_taken(id, scan, tracker)
     }
@@ -315,6 +422,12 @@ impl SlamStage for InlineMapping {
             self.ready.push(e);
         }
         Ok(true)
+    }
+
+    fn relocate(&mut self, correction: Arc<Correction>) -> Result<(), StageStopped> {
+        self.ready
+            .extend(self.mapper.take(ToMapping::Relocate(correction)));
+        Ok(())
     }
 
     fn keyframe(&mut self, id: u64, scan: usize, tracker: Pose2) -> Result<(), StageStopped> {
@@ -603,5 +716,64 @@ mod tests {
             carried.position().distance(placed.position()) < 0.2,
             "{carried:?} {placed:?}"
         );
+    }
+
+    #[test]
+    fn a_loop_closure_moves_the_path_the_keyframes_and_the_pose_with_it() {
+        let mut mapper = Mapper::new(FastSlamConfig {
+            particles: 8,
+            ..FastSlamConfig::default()
+        });
+        let mut last_scan = None;
+        drive(4.0, |scan| {
+            if scan.index == 60 {
+                mapper.take(ToMapping::Keyframe {
+                    id: 3,
+                    scan: scan.index,
+                    tracker: scan.tracker,
+                });
+            }
+            last_scan = Some((scan.index, scan.tracker));
+            mapper.take(ToMapping::Scan(Box::new(scan)));
+        });
+        let (index, tracker) = last_scan.expect("scans");
+        let before = mapper.keyframe_poses()[0].1;
+        let path_before = mapper.trajectory();
+        // The graph says the whole path lies 1 m further along x than the filter has it.
+        let shifted = |p: Pose2| Pose2::new(p.x + 1.0, p.y, p.theta);
+        let mut poses = vec![Pose2::default(); index + 1];
+        for &(k, pose) in &path_before {
+            poses[k] = shifted(pose);
+        }
+        let correction = Arc::new(Correction {
+            version: 1,
+            index,
+            tracker,
+            shift: (1.0, 0.0),
+            poses,
+            map: OccupancyGrid::new(0.05),
+            stats: Default::default(),
+        });
+        let estimate = mapper
+            .take(ToMapping::Relocate(correction))
+            .expect("a relocation is an estimate");
+        let (_, last_pose) = *path_before.last().unwrap();
+        assert!(
+            estimate
+                .pose
+                .position()
+                .distance(shifted(last_pose).position())
+                < 1e-9
+        );
+        let after = mapper.keyframe_poses()[0].1;
+        assert!(
+            after.position().distance(shifted(before).position()) < 1e-9,
+            "{before:?} -> {after:?}"
+        );
+        // The path the hand-in files draw moved with it, and updates go on counting.
+        let path_after = mapper.trajectory();
+        assert_eq!(path_after.len(), path_before.len());
+        assert!((path_after[10].1.x - path_before[10].1.x - 1.0).abs() < 1e-9);
+        assert!(estimate.updates >= 1);
     }
 }

@@ -7,6 +7,7 @@
 //! ([`stages`]) differ. All times are the platform's robot clock.
 
 pub mod autonomy;
+pub mod closure;
 pub mod keyframes;
 pub mod landmarks;
 pub mod mapping;
@@ -99,6 +100,10 @@ pub struct LoopReport {
     pub keyframe_planes: usize,
     /// Sum of the keyframes' ICP residuals as placed and after ICP (m), and how many.
     pub icp_residuals: (f64, f64, usize),
+    /// Loop closures' corrections taken.
+    pub corrections: u64,
+    /// What the loop-closure graph had done at the latest correction.
+    pub graph: Option<crate::slam::graph::GraphStats>,
     /// CPU seconds by stage.
     pub cpu: StageSeconds,
 }
@@ -123,6 +128,8 @@ pub struct Stages<'a> {
     pub stations: &'a dyn Stations,
     /// SLAM.
     pub slam: &'a mut dyn SlamStage,
+    /// Loop closure.
+    pub closure: &'a mut dyn closure::ClosureStage,
     /// Reconstruction.
     pub reconstruction: &'a mut dyn ReconstructionStage,
     /// Where the loop's inputs and outputs are recorded.
@@ -390,6 +397,24 @@ impl RobotLoop {
         }
     }
 
+    /// Takes what loop closure has corrected, and hands it to SLAM.
+    fn take_corrections(&mut self, stages: &mut Stages<'_>, now: f64) {
+        match stages.closure.corrections() {
+            Ok(corrections) => {
+                for c in corrections {
+                    let version = c.version;
+                    self.record(stages, now, false, || Record::Closure { version });
+                    self.report.corrections += 1;
+                    self.report.graph = Some(c.stats);
+                    if let Err(e) = stages.slam.relocate(c) {
+                        self.failed(stages.stations, e.0, now);
+                    }
+                }
+            }
+            Err(e) => self.failed(stages.stations, e.0, now),
+        }
+    }
+
     /// Takes what SLAM has ready.
     fn take_estimates(&mut self, stages: &mut Stages<'_>, now: f64) {
         match stages.slam.estimates() {
@@ -521,6 +546,7 @@ impl RobotLoop {
         }
         self.report.commands = self.commands.handled;
         self.report.last_command = self.commands.last;
+        self.take_corrections(stages, now);
         self.take_estimates(stages, now);
         match event {
             PlatformEvent::Quiet { source, .. } => {
@@ -673,6 +699,7 @@ impl RobotLoop {
             .needs_tracker()
             .then(|| self.tracker.track(laser, mount, None, None));
         self.report.cpu.tracking += t.elapsed().as_secs_f64();
+        let matched = update.as_ref().is_some_and(|u| u.outcome.is_ok());
         let (pose, increment) = update.map_or((Pose2::default(), Pose2::default()), |u| {
             (u.pose, u.increment)
         });
@@ -704,7 +731,23 @@ impl RobotLoop {
                 tracker: pose,
             });
         }
-        // A stage that answers at once (lockstep) has the estimate of this very scan ready.
+        if self.fault.is_none()
+            && stages.slam.needs_tracker()
+            && let Err(e) = stages.closure.scan(closure::ClosureScan {
+                index,
+                scan: laser.clone(),
+                mount,
+                tracker: pose,
+                chain: self.here.map_pose(),
+                matched,
+            })
+        {
+            self.failed(stages.stations, e.0, now);
+        }
+        // Stages that answer at once (lockstep) have what this very scan made ready.
+        if stages.closure.answers_at_once() {
+            self.take_corrections(stages, now);
+        }
         if stages.slam.answers_at_once() {
             self.take_estimates(stages, now);
         }
@@ -1038,11 +1081,22 @@ pub fn run_live<P: Platform>(
     let mut slam = mapping::MappingThread::start(settings.fastslam.clone());
     let mut reconstruction =
         reconstruction::ReconstructionThread::start(crate::recon::fuse::ReconConfig::default());
+    let mut graph = closure::ClosureThread::start(
+        settings.graph.clone(),
+        settings.fastslam.resolution,
+        settings.fastslam.max_range,
+    );
+    let mut none = closure::NoClosure;
     run(
         platform,
         Stages {
             stations,
             slam: &mut slam,
+            closure: if settings.graph.enabled {
+                &mut graph
+            } else {
+                &mut none
+            },
             reconstruction: &mut reconstruction,
             recorder,
         },
@@ -1130,6 +1184,7 @@ mod tests {
             Stages {
                 stations: &NoStations,
                 slam: &mut slam,
+                closure: &mut closure::NoClosure,
                 reconstruction: &mut NoReconstruction,
                 recorder: None,
             },
@@ -1203,6 +1258,7 @@ mod tests {
         let mut stages = Stages {
             stations: &NoStations,
             slam: &mut slam,
+            closure: &mut closure::NoClosure,
             reconstruction: &mut reconstruction,
             recorder: None,
         };
@@ -1230,6 +1286,7 @@ mod tests {
         let mut stages = Stages {
             stations: &NoStations,
             slam: &mut slam,
+            closure: &mut closure::NoClosure,
             reconstruction: &mut reconstruction,
             recorder: None,
         };

@@ -4,10 +4,11 @@ use crate::control::arbiter::ArbiterConfig;
 use crate::control::safety::SafetyConfig;
 use crate::explore::explorer::ExplorerConfig;
 use crate::slam::fastslam::FastSlamConfig;
+use crate::slam::graph::GraphConfig;
 use crate::track::TrackerConfig;
 
-/// How the robot runs: `[arbiter]`, `[safety]`, `[tracker]`, `[fastslam]`, `[explorer.*]` and
-/// `[live]` of a settings file.
+/// How the robot runs: `[arbiter]`, `[safety]`, `[tracker]`, `[fastslam]`, `[graph]`,
+/// `[explorer.*]` and `[live]` of a settings file.
 #[derive(Clone, Debug, Default, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LoopSettings {
@@ -19,6 +20,8 @@ pub struct LoopSettings {
     pub tracker: TrackerConfig,
     /// The SLAM stage (its `resolution` is the map's the stations get).
     pub fastslam: FastSlamConfig,
+    /// Loop closure by the pose graph, on its own thread (`[graph]`).
+    pub graph: GraphConfig,
     /// Autonomous exploration (`[explorer.voronoi]`, `[explorer.explore]`, ...).
     pub explorer: ExplorerConfig,
     /// Rates of the loop's periodic work.

@@ -4,11 +4,13 @@
 //! once; in replay they run inline but hand their answers over exactly when the recording says
 //! the live loop took them. The loop is the same whichever runs behind these traits.
 
+use super::closure::Correction;
 use super::mapping::{Estimate, TrackedScan};
 use super::reconstruction::{FromReconstruction, ToReconstruction};
 use crate::geom::Pose2;
 use crate::record::SlamTiming;
 use crate::sense::PoseFix;
+use std::sync::Arc;
 
 /// A stage's thread has stopped (it panicked): the robot must not drive on what it gave.
 #[derive(Debug, Clone, Copy, thiserror::Error)]
@@ -24,6 +26,12 @@ pub trait SlamStage {
     /// A keyframe was taken at scan `scan`, the tracker then at `tracker`: the stage places it
     /// from now on.
     fn keyframe(&mut self, id: u64, scan: usize, tracker: Pose2) -> Result<(), StageStopped>;
+
+    /// Loop closure has corrected the path and the map: the stage goes on from them (one that
+    /// localises by other means ignores it).
+    fn relocate(&mut self, _correction: Arc<Correction>) -> Result<(), StageStopped> {
+        Ok(())
+    }
 
     /// A pose from an external localisation system (ignored by stages that localise the robot
     /// themselves).

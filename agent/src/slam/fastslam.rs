@@ -343,6 +343,17 @@ impl FastSlam {
         }
     }
 
+    /// A filter that goes on from `map` with the robot at `pose` (after a loop closure has
+    /// corrected the map and the path): every particle there, the map kept as it is.
+    pub fn relocated(config: FastSlamConfig, map: OccupancyGrid, pose: Pose2) -> Self {
+        let mut filter = Self::with_map(config, map);
+        for p in &mut filter.particles {
+            p.pose = pose;
+        }
+        filter.started = true;
+        filter
+    }
+
     /// The configuration.
     pub fn config(&self) -> &FastSlamConfig {
         &self.config

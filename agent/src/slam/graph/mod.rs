@@ -516,9 +516,18 @@ impl LoopClosing {
                 self.optimize(20, true);
             }
         }
-        let mut out = Vec::with_capacity(tracker.len());
+        let scans: Vec<(usize, Pose2)> = tracker.iter().copied().enumerate().collect();
+        self.poses_at(&scans)
+    }
+
+    /// The graph's pose, as it stands (no final pass), of each of `scans` (scan index, the
+    /// tracker's pose then, in order of index): placed from the nodes before and after it by
+    /// the tracker's relative motion, blended by position in between so the corrections change
+    /// smoothly; before the first node, the tracker's.
+    pub fn poses_at(&self, scans: &[(usize, Pose2)]) -> Vec<Pose2> {
+        let mut out = Vec::with_capacity(scans.len());
         let mut next = 0;
-        for (k, t) in tracker.iter().enumerate() {
+        for &(k, ref t) in scans {
             while next < self.nodes.len() && self.nodes[next].scan <= k {
                 next += 1;
             }

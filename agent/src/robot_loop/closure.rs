@@ -1,0 +1,268 @@
+//! Loop closure on the robot: the pose graph (`slam::graph`) fed every tracked scan, on its own
+//! thread so that its searches and optimisations never stall tracking. FastSLAM closes the loops
+//! its particles happen to cover; the graph closes the ones they miss. When an optimisation with
+//! new closures has moved the path, the stage hands out a [`Correction`]: every scan's corrected
+//! pose and the map drawn again from the graph's node scans along them. The loop passes it to
+//! the SLAM stage, which goes on from that map and pose, so the map, the keyframes and the
+//! landmarks (placed along the SLAM path) all move with it.
+
+use super::mapping::drain;
+use super::stages::StageStopped;
+use crate::geom::Pose2;
+use crate::sense::LaserScan;
+use crate::slam::fastslam::integrate_scan;
+use crate::slam::graph::{GraphConfig, GraphStats, LoopClosing};
+use crate::slam::grid::{LogOdds, OccupancyGrid};
+use std::sync::Arc;
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::thread::JoinHandle;
+
+/// A tracked scan for the graph.
+#[derive(Clone, Debug)]
+pub struct ClosureScan {
+    /// Its index among all scans tracked.
+    pub index: usize,
+    /// The scan.
+    pub scan: LaserScan,
+    /// The laser's pose on the robot.
+    pub mount: Pose2,
+    /// The tracker's pose at it (its motion carries the robot between scans).
+    pub tracker: Pose2,
+    /// The robot's pose in the map at it, as SLAM has it: the chain the graph is built on, so
+    /// that closures bend SLAM's path rather than the tracker's.
+    pub chain: Pose2,
+    /// Whether the tracker matched it (else its pose is the motion prior's guess).
+    pub matched: bool,
+}
+
+/// What a loop closure changed.
+#[derive(Clone, Debug)]
+pub struct Correction {
+    /// Its number: the first is 1.
+    pub version: usize,
+    /// The latest scan the graph had taken.
+    pub index: usize,
+    /// The tracker's pose at it.
+    pub tracker: Pose2,
+    /// How far the correction moves the robot's pose at it (m, rad).
+    pub shift: (f64, f64),
+    /// The corrected pose of every scan up to `index`, by scan index.
+    pub poses: Vec<Pose2>,
+    /// The map drawn from the graph's node scans at their corrected poses.
+    pub map: OccupancyGrid,
+    /// What the graph has done so far.
+    pub stats: GraphStats,
+}
+
+/// A correction that moves the robot's pose less than this (m, rad) is not handed out: SLAM and
+/// the graph agree, and going on from a map drawn again would only lose SLAM's detail.
+pub const MIN_SHIFT: (f64, f64) = (0.1, 0.03);
+
+/// The stage itself: the graph, the chain's pose at every scan, and the node scans the map is
+/// drawn from.
+pub struct Closer {
+    graph: LoopClosing,
+    tracker: Vec<(usize, Pose2)>,
+    node_scans: Vec<(usize, LaserScan, Pose2)>,
+    resolution: f64,
+    max_range: f64,
+    log_odds: LogOdds,
+    closures_corrected: usize,
+    version: usize,
+}
+
+impl Closer {
+    /// An empty graph; maps drawn at `resolution` with beams up to `max_range` (those of the
+    /// SLAM stage).
+    pub fn new(config: GraphConfig, resolution: f64, max_range: f64) -> Self {
+        Self {
+            graph: LoopClosing::new(config),
+            tracker: Vec::new(),
+            node_scans: Vec::new(),
+            resolution,
+            max_range,
+            log_odds: LogOdds::default(),
+            closures_corrected: 0,
+            version: 0,
+        }
+    }
+
+    /// Takes one scan; a correction when an optimisation with closures new since the last one
+    /// has moved the path.
+    pub fn take(&mut self, s: ClosureScan) -> Option<Correction> {
+        let before = self.graph.stats();
+        self.graph
+            .process(s.index, &s.scan, s.mount, s.chain, s.matched);
+        self.tracker.push((s.index, s.chain));
+        let after = self.graph.stats();
+        if after.nodes > before.nodes {
+            self.node_scans.push((s.index, s.scan, s.mount));
+        }
+        if after.optimizations == before.optimizations || after.closures <= self.closures_corrected
+        {
+            return None;
+        }
+        self.closures_corrected = after.closures;
+        let poses = self.graph.poses_at(&self.tracker);
+        let now = poses.last().copied().unwrap_or_default();
+        let shift = (
+            now.position().distance(s.chain.position()),
+            crate::geom::normalize_angle(now.theta - s.chain.theta).abs(),
+        );
+        if shift.0 < MIN_SHIFT.0 && shift.1 < MIN_SHIFT.1 {
+            return None;
+        }
+        self.version += 1;
+        let mut map = OccupancyGrid::new(self.resolution);
+        for (index, scan, mount) in &self.node_scans {
+            // Scan indices are those of `tracker`, every one of them, from 0.
+            if let Some(pose) = self.position_of(*index).map(|i| poses[i]) {
+                integrate_scan(
+                    &mut map,
+                    scan,
+                    pose.compose(mount),
+                    self.max_range,
+                    &self.log_odds,
+                );
+            }
+        }
+        let mut by_index = vec![Pose2::default(); s.index + 1];
+        for (&(index, _), pose) in self.tracker.iter().zip(&poses) {
+            if let Some(slot) = by_index.get_mut(index) {
+                *slot = *pose;
+            }
+        }
+        Some(Correction {
+            version: self.version,
+            index: s.index,
+            tracker: s.tracker,
+            shift,
+            poses: by_index,
+            map,
+            stats: after,
+        })
+    }
+
+    fn position_of(&self, index: usize) -> Option<usize> {
+        self.tracker.binary_search_by_key(&index, |t| t.0).ok()
+    }
+}
+
+/// The loop-closure stage as the loop sees it.
+pub trait ClosureStage {
+    /// Hands over a tracked scan.
+    fn scan(&mut self, scan: ClosureScan) -> Result<(), StageStopped>;
+
+    /// The corrections ready since the last call, oldest first.
+    fn corrections(&mut self) -> Result<Vec<Arc<Correction>>, StageStopped>;
+
+    /// Whether the stage answers a scan at once (inline), so the loop takes a correction in the
+    /// same step.
+    fn answers_at_once(&self) -> bool {
+        false
+    }
+}
+
+/// No loop closure (mapping along external fixes, or `[graph] enabled = false`).
+pub struct NoClosure;
+
+impl ClosureStage for NoClosure {
+    fn scan(&mut self, _scan: ClosureScan) -> Result<(), StageStopped> {
+        Ok(())
+    }
+
+    fn corrections(&mut self) -> Result<Vec<Arc<Correction>>, StageStopped> {
+        Ok(Vec::new())
+    }
+}
+
+/// The stage run inline: every scan answered at once (lockstep runs).
+pub struct InlineClosure {
+    closer: Closer,
+    ready: Vec<Arc<Correction>>,
+}
+
+impl InlineClosure {
+    /// An empty graph.
+    pub fn new(config: GraphConfig, resolution: f64, max_range: f64) -> Self {
+        Self {
+            closer: Closer::new(config, resolution, max_range),
+            ready: Vec::new(),
+        }
+    }
+}
+
+impl ClosureStage for InlineClosure {
+    fn scan(&mut self, scan: ClosureScan) -> Result<(), StageStopped> {
+        self.ready.extend(self.closer.take(scan).map(Arc::new));
+        Ok(())
+    }
+
+    fn corrections(&mut self) -> Result<Vec<Arc<Correction>>, StageStopped> {
+        Ok(std::mem::take(&mut self.ready))
+    }
+
+    fn answers_at_once(&self) -> bool {
+        true
+    }
+}
+
+const STOPPED: StageStopped = StageStopped("loop closure");
+
+/// The stage on its own thread. Its queue is unbounded: a scan is a few kilobytes, and the graph
+/// keeps up on average (it searches at every second node, a quarter metre apart), catching up
+/// after an optimisation.
+pub struct ClosureThread {
+    to: Option<Sender<ClosureScan>>,
+    from: Receiver<Arc<Correction>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl ClosureThread {
+    /// Starts the thread.
+    pub fn start(config: GraphConfig, resolution: f64, max_range: f64) -> Self {
+        let (to, inputs) = mpsc::channel::<ClosureScan>();
+        let (out, from) = mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("loop closure".into())
+            .spawn(move || {
+                let mut closer = Closer::new(config, resolution, max_range);
+                for scan in inputs {
+                    if let Some(c) = closer.take(scan)
+                        && out.send(Arc::new(c)).is_err()
+                    {
+                        return;
+                    }
+                }
+            })
+            .expect("the system can start a thread");
+        Self {
+            to: Some(to),
+            from,
+            thread: Some(thread),
+        }
+    }
+}
+
+impl ClosureStage for ClosureThread {
+    fn scan(&mut self, scan: ClosureScan) -> Result<(), StageStopped> {
+        self.to
+            .as_ref()
+            .ok_or(STOPPED)?
+            .send(scan)
+            .map_err(|_| STOPPED)
+    }
+
+    fn corrections(&mut self) -> Result<Vec<Arc<Correction>>, StageStopped> {
+        drain(&self.from).ok_or(STOPPED)
+    }
+}
+
+impl Drop for ClosureThread {
+    fn drop(&mut self) {
+        self.to = None;
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
