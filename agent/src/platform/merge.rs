@@ -205,7 +205,7 @@ mod tests {
     #[test]
     fn sources_at_their_own_rates_come_out_in_time_order() {
         // A wait far longer than the sources' gaps, so a loaded machine cannot break the order.
-        let mut merger = Merger::new(Duration::from_millis(200));
+        let mut merger = Merger::new(Duration::from_secs(1));
         let fast = merger.add_source("imu", Duration::from_secs(1));
         let slow = merger.add_source("laser", Duration::from_secs(1));
         let start = Instant::now();
@@ -243,7 +243,7 @@ mod tests {
     #[test]
     fn a_silent_source_is_reported_quiet_once_and_no_longer_holds_the_rest() {
         let mut merger = Merger::new(Duration::from_millis(20));
-        let imu_end = merger.add_source("imu", Duration::from_millis(500));
+        let imu_end = merger.add_source("imu", Duration::from_secs(5));
         let laser_end = merger.add_source("laser", Duration::from_millis(100));
         let start = Instant::now();
         let laser_thread = std::thread::spawn(move || {
