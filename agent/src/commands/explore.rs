@@ -59,7 +59,7 @@ impl std::str::FromStr for PoseSource {
 /// Settings of a run (`--settings`): the loop's sections (`[explorer.*]`: `voronoi`,
 /// `planner`, `follower`, `loops`, `frontier`, `drive`, `explore`, ...; `[tracker]`,
 /// `[fastslam]`, `[safety]`, `[arbiter]`, `[live]`) and the run's own `[run]`.
-#[derive(Clone, Debug, Default, serde::Deserialize)]
+#[derive(Clone, Debug, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExplorationSettings {
     /// The explorer.
@@ -78,6 +78,22 @@ pub struct ExplorationSettings {
     pub live: RatesConfig,
     /// The run itself.
     pub run: RunConfig,
+}
+
+impl Default for ExplorationSettings {
+    fn default() -> Self {
+        let robot = LoopSettings::default();
+        Self {
+            explorer: robot.explorer,
+            tracker: robot.tracker,
+            fastslam: robot.fastslam,
+            graph: robot.graph,
+            safety: robot.safety,
+            arbiter: robot.arbiter,
+            live: robot.live,
+            run: RunConfig::default(),
+        }
+    }
 }
 
 impl ExplorationSettings {

@@ -9,7 +9,7 @@ use crate::track::TrackerConfig;
 
 /// How the robot runs: `[arbiter]`, `[safety]`, `[tracker]`, `[fastslam]`, `[graph]`,
 /// `[explorer.*]` and `[live]` of a settings file.
-#[derive(Clone, Debug, Default, serde::Deserialize)]
+#[derive(Clone, Debug, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LoopSettings {
     /// The command arbiter.
@@ -20,7 +20,8 @@ pub struct LoopSettings {
     pub tracker: TrackerConfig,
     /// The SLAM stage (its `resolution` is the map's the stations get).
     pub fastslam: FastSlamConfig,
-    /// Loop closure by the pose graph, on its own thread (`[graph]`).
+    /// Loop closure by the pose graph, on its own thread (`[graph]`); off on the robot unless
+    /// `enabled = true` (see [`robot_graph`]).
     pub graph: GraphConfig,
     /// Autonomous exploration (`[explorer.voronoi]`, `[explorer.explore]`, ...).
     pub explorer: ExplorerConfig,
@@ -46,6 +47,31 @@ impl Default for RatesConfig {
             telemetry_rate: 5.0,
             map_period: 1.0,
             autonomy_rate: 10.0,
+        }
+    }
+}
+
+/// The pose graph as the robot loop runs it: off by default. Its corrections, which redraw the
+/// map from the graph's node scans and restart FastSLAM there, lost the robot by metres in some
+/// arena and maze runs (the stop-20 note has the figures); until they are made safe the robot
+/// relies on FastSLAM, and `agent slam` (offline) keeps the graph on.
+pub fn robot_graph() -> GraphConfig {
+    GraphConfig {
+        enabled: false,
+        ..GraphConfig::default()
+    }
+}
+
+impl Default for LoopSettings {
+    fn default() -> Self {
+        Self {
+            arbiter: ArbiterConfig::default(),
+            safety: SafetyConfig::default(),
+            tracker: TrackerConfig::default(),
+            fastslam: FastSlamConfig::default(),
+            graph: robot_graph(),
+            explorer: ExplorerConfig::default(),
+            live: RatesConfig::default(),
         }
     }
 }
