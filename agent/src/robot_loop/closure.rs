@@ -156,6 +156,11 @@ pub trait ClosureStage {
     /// The corrections ready since the last call, oldest first.
     fn corrections(&mut self) -> Result<Vec<Arc<Correction>>, StageStopped>;
 
+    /// Whether the stage wants the scans at all (the loop then copies each one for it).
+    fn takes_scans(&self) -> bool {
+        true
+    }
+
     /// Whether the stage answers a scan at once (inline), so the loop takes a correction in the
     /// same step.
     fn answers_at_once(&self) -> bool {
@@ -167,6 +172,10 @@ pub trait ClosureStage {
 pub struct NoClosure;
 
 impl ClosureStage for NoClosure {
+    fn takes_scans(&self) -> bool {
+        false
+    }
+
     fn scan(&mut self, _scan: ClosureScan) -> Result<(), StageStopped> {
         Ok(())
     }

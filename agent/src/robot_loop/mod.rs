@@ -38,7 +38,7 @@ use proto::messages::{AgentMessage, Event, Mode, PoseUpdate, Severity, Telemetry
 use reconstruction::{FromReconstruction, KeyframeJob, ToReconstruction};
 pub use settings::{LoopSettings, RatesConfig};
 use stages::{ReconstructionStage, SlamStage};
-use stations::{Commands, Stations, Stores};
+use stations::{Stations, Stores};
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
@@ -237,7 +237,6 @@ pub struct RobotLoop {
     last_hold: Option<std::mem::Discriminant<Hold>>,
     commanded: Twist,
     reconstruction_failed: bool,
-    commands: Commands,
     report: LoopReport,
     start_time: Option<f64>,
     /// Each scan's time, by its index.
@@ -289,7 +288,6 @@ impl RobotLoop {
             last_hold: None,
             commanded: Twist::ZERO,
             reconstruction_failed: false,
-            commands: Commands::default(),
             report: LoopReport::default(),
             start_time: None,
             scan_times: Vec::new(),
@@ -518,7 +516,6 @@ impl RobotLoop {
         let now = event.time();
         let start_time = *self.start_time.get_or_insert(now);
         let mut body = BodyCommands::default();
-        let settings = self.settings.clone();
         // The input first: replay reads a step as its input and what follows it.
         self.record(stages, now, true, || Self::input_record(event, self.mount));
         for link_event in stages.stations.poll() {
@@ -539,13 +536,12 @@ impl RobotLoop {
                 &mut self.stores,
                 link_event,
                 now,
-                &mut self.commands,
+                &mut self.report,
             ) {
-                self.scan.asked(at, &settings.safety, &settings.arbiter);
+                self.scan
+                    .asked(at, &self.settings.safety, &self.settings.arbiter);
             }
         }
-        self.report.commands = self.commands.handled;
-        self.report.last_command = self.commands.last;
         self.take_corrections(stages, now);
         self.take_estimates(stages, now);
         match event {
@@ -599,14 +595,15 @@ impl RobotLoop {
         self.report.cpu.explorer += t.elapsed().as_secs_f64();
         let explorer_stepped = decision.is_some();
         if let Some(decision) = decision {
-            let gaze = &settings.explorer.gaze;
+            let gaze = &self.settings.explorer.gaze;
             if gaze.enabled {
                 let joints = aim(gaze, map_pose, decision.waypoint, now);
                 body.aim = Some(Some(joints));
                 self.aiming = true;
             }
             if decision.scan_here {
-                self.scan.asked(now, &settings.safety, &settings.arbiter);
+                self.scan
+                    .asked(now, &self.settings.safety, &self.settings.arbiter);
             }
             if let Some(text) = &decision.event {
                 stages.stations.broadcast(&AgentMessage::Event(Event {
@@ -628,7 +625,7 @@ impl RobotLoop {
         }
         let (asked, safe, arbiter_hold, safety_hold) = motor_command(
             &self.arbiter,
-            &settings.safety,
+            &self.settings.safety,
             &self.surroundings,
             now,
             self.description.control_period,
@@ -679,7 +676,7 @@ impl RobotLoop {
             hold,
             truth: None,
             estimate: self.here.map_pose(),
-            last_command: self.commands.last,
+            last_command: self.report.last_command,
             nearest_obstacle: self.surroundings.nearest(),
             explorer_stepped,
         };
@@ -733,6 +730,7 @@ impl RobotLoop {
         }
         if self.fault.is_none()
             && stages.slam.needs_tracker()
+            && stages.closure.takes_scans()
             && let Err(e) = stages.closure.scan(closure::ClosureScan {
                 index,
                 scan: laser.clone(),
@@ -773,7 +771,6 @@ impl RobotLoop {
 
     /// An RGB-D frame: a keyframe if one is due, and always what perception makes of it.
     fn rgbd(&mut self, frame: &RgbdFrame, stages: &mut Stages<'_>, now: f64) {
-        let settings = self.settings.clone();
         let camera_in_base = match &self.description.arm {
             Some(arm) => arm.camera_in_base(frame.arm.joints),
             None => Pose3::default(),
@@ -878,7 +875,8 @@ impl RobotLoop {
         }
         // A victim seen in a keyframe is in it already.
         if stop && !keyframe {
-            self.scan.asked(now, &settings.safety, &settings.arbiter);
+            self.scan
+                .asked(now, &self.settings.safety, &self.settings.arbiter);
         }
     }
 

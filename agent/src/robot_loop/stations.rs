@@ -206,15 +206,6 @@ pub(super) fn reconstruction_lost(link: &dyn Stations, said: &mut bool, now: f64
     }
 }
 
-/// The commands the robot has handled.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Commands {
-    /// How many.
-    pub handled: u64,
-    /// When the latest was (s, robot time).
-    pub last: Option<f64>,
-}
-
 /// Handles one link event; returns the time of an accepted "scan here".
 pub(super) fn handle_link_event(
     link: &dyn Stations,
@@ -222,7 +213,7 @@ pub(super) fn handle_link_event(
     stores: &mut Stores,
     event: LinkEvent,
     now: f64,
-    commands: &mut Commands,
+    report: &mut super::LoopReport,
 ) -> Option<f64> {
     let mut scan = None;
     match event {
@@ -248,8 +239,8 @@ pub(super) fn handle_link_event(
             name,
             command,
         } => {
-            commands.handled += 1;
-            commands.last = Some(now);
+            report.commands += 1;
+            report.last_command = Some(now);
             let (result, news) = decide(
                 arbiter,
                 &mut stores.landmarks,
