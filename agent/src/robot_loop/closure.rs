@@ -31,6 +31,9 @@ pub struct ClosureScan {
     /// The robot's pose in the map at it, as SLAM has it: the chain the graph is built on, so
     /// that closures bend SLAM's path rather than the tracker's.
     pub chain: Pose2,
+    /// The correction SLAM last went on from when it gave `chain` (its version; 0: none). Where
+    /// it changes, the chain jumped by that correction rather than by the robot's motion.
+    pub chain_correction: usize,
     /// Whether the tracker matched it (else its pose is the motion prior's guess).
     pub matched: bool,
 }
@@ -62,7 +65,14 @@ pub const MIN_SHIFT: (f64, f64) = (0.1, 0.03);
 /// drawn from.
 pub struct Closer {
     graph: LoopClosing,
+    /// The chain as the graph takes it, by scan index: SLAM's path with the jumps that the
+    /// graph's own corrections made in it taken out (see [`Closer::continuous_chain`]).
     tracker: Vec<(usize, Pose2)>,
+    /// What turns SLAM's chain into the graph's since the latest correction SLAM took, and that
+    /// correction's version.
+    chain_offset: (Pose2, usize),
+    /// The latest scan's tracker pose and chain as the graph took it.
+    latest: Option<(Pose2, Pose2)>,
     node_scans: Vec<(usize, LaserScan, Pose2)>,
     resolution: f64,
     max_range: f64,
@@ -78,6 +88,8 @@ impl Closer {
         Self {
             graph: LoopClosing::new(config),
             tracker: Vec::new(),
+            chain_offset: (Pose2::default(), 0),
+            latest: None,
             node_scans: Vec::new(),
             resolution,
             max_range,
@@ -91,9 +103,11 @@ impl Closer {
     /// has moved the path.
     pub fn take(&mut self, s: ClosureScan) -> Option<Correction> {
         let before = self.graph.stats();
+        let chain = self.continuous_chain(&s);
+        self.latest = Some((s.tracker, chain));
         self.graph
-            .process(s.index, &s.scan, s.mount, s.chain, s.matched);
-        self.tracker.push((s.index, s.chain));
+            .process(s.index, &s.scan, s.mount, chain, s.matched);
+        self.tracker.push((s.index, chain));
         let after = self.graph.stats();
         if after.nodes > before.nodes {
             self.node_scans.push((s.index, s.scan, s.mount));
@@ -141,6 +155,24 @@ impl Closer {
             map,
             stats: after,
         })
+    }
+
+    /// The chain at scan `s` as the graph takes it. Once SLAM goes on from a correction, its
+    /// path jumps by it; the graph's nodes already stand where the correction put them, so
+    /// taking that jump as motion would move the robot twice (a metre's correction would
+    /// become a metre's error, which the next closures fight). Across the jump the graph's
+    /// chain follows the tracker's motion instead, and SLAM's from there on, re-based.
+    fn continuous_chain(&mut self, s: &ClosureScan) -> Pose2 {
+        if s.chain_correction != self.chain_offset.1 {
+            let offset = match self.latest {
+                Some((tracker, chain)) => chain
+                    .compose(&tracker.inverse().compose(&s.tracker))
+                    .compose(&s.chain.inverse()),
+                None => Pose2::default(),
+            };
+            self.chain_offset = (offset, s.chain_correction);
+        }
+        self.chain_offset.0.compose(&s.chain)
     }
 
     fn position_of(&self, index: usize) -> Option<usize> {
@@ -272,6 +304,54 @@ impl Drop for ClosureThread {
         self.to = None;
         if let Some(thread) = self.thread.take() {
             let _ = thread.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scan_at(index: usize, tracker: Pose2, chain: Pose2, chain_correction: usize) -> ClosureScan {
+        ClosureScan {
+            index,
+            scan: LaserScan {
+                time: index as f64 * 0.1,
+                angle_min: 0.0,
+                angle_increment: 0.1,
+                range_min: 0.1,
+                range_max: 30.0,
+                ranges: vec![2.0; 10],
+            },
+            mount: Pose2::default(),
+            tracker,
+            chain,
+            chain_correction,
+            matched: true,
+        }
+    }
+
+    #[test]
+    fn the_graph_takes_a_correction_jump_in_slams_path_as_no_motion() {
+        let mut closer = Closer::new(GraphConfig::default(), 0.05, 15.0);
+        // The robot drives along x at 0.1 m a scan; SLAM agrees with the tracker, then, from
+        // scan 5, goes on from a correction that put it 1 m to the left, turned by 0.1 rad.
+        let jump = Pose2::new(0.0, 1.0, 0.1);
+        for k in 0..10 {
+            let tracker = Pose2::new(0.1 * k as f64, 0.0, 0.0);
+            let (chain, version) = if k < 5 {
+                (tracker, 0)
+            } else {
+                (jump.compose(&tracker), 1)
+            };
+            closer.take(scan_at(k, tracker, chain, version));
+        }
+        for (k, chain) in &closer.tracker {
+            let expected = Pose2::new(0.1 * *k as f64, 0.0, 0.0);
+            assert!(
+                chain.position().distance(expected.position()) < 1e-9 && chain.theta.abs() < 1e-9,
+                "scan {k}: the graph's chain is {chain:?}, not {expected:?}"
+            );
         }
     }
 }

@@ -78,6 +78,9 @@ pub struct Estimate {
     pub keyframes: Vec<(u64, Pose2)>,
     /// Filter updates so far.
     pub updates: usize,
+    /// The loop-closure correction the filter last went on from (its version; 0: none), so
+    /// that the graph can tell the jump it made in the path from the robot's motion.
+    pub correction: usize,
     /// Seconds of data per second spent updating, over the run so far.
     pub real_time_factor: f64,
 }
@@ -176,6 +179,7 @@ impl Mapper {
             keyframes: self.keyframe_poses(),
             updates,
             real_time_factor: (s.scan.time - first) / self.busy_seconds.max(1e-9),
+            correction: self.correction_version(),
         })
     }
 
@@ -216,7 +220,13 @@ impl Mapper {
             keyframes: self.keyframe_poses(),
             updates: self.updates(),
             real_time_factor: 0.0,
+            correction: self.correction_version(),
         }
+    }
+
+    /// The version of the latest correction taken (0: none).
+    fn correction_version(&self) -> usize {
+        self.relocation.as_ref().map_or(0, |r| r.correction.version)
     }
 
     /// The robot's pose at each of `scans` (index, tracker pose): the latest loop closure's up
@@ -519,6 +529,7 @@ impl SlamStage for FixedPoseMapping {
             keyframes: self.keyframes.clone(),
             updates: self.updates,
             real_time_factor: 0.0,
+            correction: 0,
         });
         Ok(true)
     }

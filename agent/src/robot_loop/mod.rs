@@ -737,6 +737,7 @@ impl RobotLoop {
                 mount,
                 tracker: pose,
                 chain: self.here.map_pose(),
+                chain_correction: self.here.estimate.as_ref().map_or(0, |e| e.correction),
                 matched,
             })
         {
@@ -1280,6 +1281,7 @@ mod tests {
             )],
             updates: 1,
             real_time_factor: 0.0,
+            correction: 0,
         });
         let mut stages = Stages {
             stations: &NoStations,
