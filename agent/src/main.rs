@@ -46,6 +46,34 @@ enum Command {
         #[arg(long, default_value = "agent")]
         name: String,
     },
+    /// Play a Hokuyo laser over SCIP 2.0 on TCP: the simulator's laser carried along a world's
+    /// route, with the model's steps, range and rate, and a sensor clock of its own.
+    LaserEmulator {
+        /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
+        #[arg(long, default_value = "arena")]
+        world: String,
+        /// urg-04lx, utm-30lx, utm-30lx-ew, ust-10lx or ust-20lx.
+        #[arg(long, default_value = "utm-30lx", value_parser = agent::sense::hokuyo::model::Model::parse)]
+        model: agent::sense::hokuyo::model::Model,
+        /// Address to listen on (Hokuyo's Ethernet port is 10940).
+        #[arg(long, default_value = "127.0.0.1:10940")]
+        listen: String,
+        /// The sensor counter's reading at start (s).
+        #[arg(long, default_value_t = 0.3)]
+        clock_offset: f64,
+        /// How fast the sensor's counter runs against the host's clock (ppm).
+        #[arg(long, default_value_t = 50.0)]
+        clock_drift_ppm: f64,
+        /// Seed of the simulator's noise.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+    },
+    /// Ask a Hokuyo laser who it is (VV, PP, II) and read its clock (TM), in words.
+    LaserInfo {
+        /// tcp://HOST[:PORT] (Ethernet; port 10940 by default) or serial:/dev/ttyACM0 (USB).
+        #[arg(long)]
+        laser: agent::sense::hokuyo::driver::LaserAddress,
+    },
     /// Run the robot live on a simulated world and serve it to authorised stations over QUIC.
     Serve {
         /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
@@ -588,6 +616,24 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::LaserEmulator {
+            world,
+            model,
+            listen,
+            clock_offset,
+            clock_drift_ppm,
+            seed,
+        } => report(agent::commands::laser::run_emulator(
+            agent::commands::laser::EmulatorOptions {
+                world,
+                model,
+                listen,
+                clock_offset,
+                clock_drift_ppm,
+                seed,
+            },
+        )),
+        Command::LaserInfo { laser } => report(agent::commands::laser::laser_info(&laser)),
         Command::RobotConfig => {
             let config = agent::sense::sim::SimConfig::default();
             print!(
@@ -677,6 +723,17 @@ fn main() -> ExitCode {
                     ExitCode::FAILURE
                 }
             }
+        }
+    }
+}
+
+/// A command's outcome as the exit code, its error (with its causes) said first.
+fn report(outcome: anyhow::Result<()>) -> ExitCode {
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
         }
     }
 }

@@ -4,6 +4,7 @@
 pub mod eval;
 pub mod explore;
 pub mod export;
+pub mod laser;
 pub mod recon;
 pub mod replay;
 pub mod serve;

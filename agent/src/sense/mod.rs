@@ -5,6 +5,7 @@
 //! in radians.
 
 pub mod carmen;
+pub mod hokuyo;
 pub mod imu_log;
 pub mod ros2;
 pub mod sim;
