@@ -432,18 +432,12 @@ fn main() -> ExitCode {
             relations,
             truth,
             plot,
-        } => match agent::commands::eval::evaluate(
+        } => report(agent::commands::eval::evaluate(
             &trajectory,
             relations.as_deref(),
             truth.as_deref(),
             plot.as_deref(),
-        ) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {e:#}");
-                ExitCode::FAILURE
-            }
-        },
+        )),
         Command::Keygen { dir, name } => match proto::identity::Identity::create(&dir, &name) {
             Ok(id) => {
                 println!("identity written to {}", dir.display());
@@ -465,23 +459,19 @@ fn main() -> ExitCode {
             config,
             settings,
             record,
-        } => match agent::commands::serve::serve(&agent::commands::serve::ServeOptions {
-            world,
-            listen,
-            identity,
-            authorized,
-            duration,
-            seed,
-            config,
-            settings,
-            record,
-        }) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {e:#}");
-                ExitCode::FAILURE
-            }
-        },
+        } => report(agent::commands::serve::serve(
+            &agent::commands::serve::ServeOptions {
+                world,
+                listen,
+                identity,
+                authorized,
+                duration,
+                seed,
+                config,
+                settings,
+                record,
+            },
+        )),
         Command::Export {
             recording,
             settings,
@@ -657,7 +647,7 @@ fn main() -> ExitCode {
             settings,
             config,
             record,
-        } => match (|| {
+        } => crate::report((|| {
             use agent::commands::explore::{
                 ExplorationOptions, ExplorationSettings, Outputs, command,
             };
@@ -678,13 +668,7 @@ fn main() -> ExitCode {
                 },
                 &Outputs { report, plot },
             )
-        })() {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {e:#}");
-                ExitCode::FAILURE
-            }
-        },
+        })()),
         Command::Sim {
             world,
             duration,

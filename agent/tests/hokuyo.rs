@@ -151,6 +151,29 @@ fn scans_are_stamped_from_the_sensor_clock_and_a_pulled_cable_is_got_over() {
     }
     assert_eq!(damaged, 3);
     assert!(scans_after > 50, "{scans_after} scans after the damage");
+
+    // Phase 4: the stream stalls for 1 s with the link up: the silence is noticed, and
+    // scans come again once it ends.
+    let stalled = Instant::now();
+    emulator.faults.stall(Duration::from_secs(1));
+    let mut silent = None;
+    let mut resumed = 0;
+    let until = Instant::now() + Duration::from_secs(4);
+    while Instant::now() < until {
+        match events.recv_timeout(Duration::from_secs(1)) {
+            Ok((at, LaserEvent::Lost(why))) => {
+                silent.get_or_insert((at - stalled, why));
+            }
+            Ok((_, LaserEvent::Scan(_))) if silent.is_some() => resumed += 1,
+            _ => {}
+        }
+    }
+    let (after, why) = silent.expect("a stalled stream is noticed");
+    assert!(
+        after < Duration::from_millis(500) && why.contains("no data"),
+        "noticed after {after:?}: {why}"
+    );
+    assert!(resumed > 40, "{resumed} scans after the stall");
 }
 
 #[test]

@@ -6,7 +6,7 @@
 //! the SLAM stage, which goes on from that map and pose, so the map, the keyframes and the
 //! landmarks (placed along the SLAM path) all move with it.
 
-use super::mapping::drain;
+use super::stage_thread::StageThread;
 use super::stages::StageStopped;
 use crate::geom::Pose2;
 use crate::sense::LaserScan;
@@ -14,8 +14,6 @@ use crate::slam::fastslam::integrate_scan;
 use crate::slam::graph::{GraphConfig, GraphStats, LoopClosing};
 use crate::slam::grid::{LogOdds, OccupancyGrid};
 use std::sync::Arc;
-use std::sync::mpsc::{self, Receiver, Sender};
-use std::thread::JoinHandle;
 
 /// A tracked scan for the graph.
 #[derive(Clone, Debug)]
@@ -253,58 +251,30 @@ const STOPPED: StageStopped = StageStopped("loop closure");
 /// The stage on its own thread. Its queue is unbounded: a scan is a few kilobytes, and the graph
 /// keeps up on average (it searches at every second node, a quarter metre apart), catching up
 /// after an optimisation.
-pub struct ClosureThread {
-    to: Option<Sender<ClosureScan>>,
-    from: Receiver<Arc<Correction>>,
-    thread: Option<JoinHandle<()>>,
-}
+pub struct ClosureThread(StageThread<ClosureScan, Arc<Correction>>);
 
 impl ClosureThread {
     /// Starts the thread.
     pub fn start(config: GraphConfig, resolution: f64, max_range: f64) -> Self {
-        let (to, inputs) = mpsc::channel::<ClosureScan>();
-        let (out, from) = mpsc::channel();
-        let thread = std::thread::Builder::new()
-            .name("loop closure".into())
-            .spawn(move || {
+        Self(StageThread::start(
+            "loop closure",
+            None,
+            STOPPED,
+            move || {
                 let mut closer = Closer::new(config, resolution, max_range);
-                for scan in inputs {
-                    if let Some(c) = closer.take(scan)
-                        && out.send(Arc::new(c)).is_err()
-                    {
-                        return;
-                    }
-                }
-            })
-            .expect("the system can start a thread");
-        Self {
-            to: Some(to),
-            from,
-            thread: Some(thread),
-        }
+                move |scan| closer.take(scan).map(Arc::new)
+            },
+        ))
     }
 }
 
 impl ClosureStage for ClosureThread {
     fn scan(&mut self, scan: ClosureScan) -> Result<(), StageStopped> {
-        self.to
-            .as_ref()
-            .ok_or(STOPPED)?
-            .send(scan)
-            .map_err(|_| STOPPED)
+        self.0.send(scan)
     }
 
     fn corrections(&mut self) -> Result<Vec<Arc<Correction>>, StageStopped> {
-        drain(&self.from).ok_or(STOPPED)
-    }
-}
-
-impl Drop for ClosureThread {
-    fn drop(&mut self) {
-        self.to = None;
-        if let Some(thread) = self.thread.take() {
-            let _ = thread.join();
-        }
+        self.0.results()
     }
 }
 

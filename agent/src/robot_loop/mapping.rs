@@ -11,6 +11,7 @@
 //! an external localisation system's fixes instead.
 
 use super::closure::Correction;
+use super::stage_thread::StageThread;
 use super::stages::{SlamStage, StageStopped};
 use crate::geom::Pose2;
 use crate::record::SlamTiming;
@@ -18,8 +19,6 @@ use crate::sense::{LaserScan, PoseFix};
 use crate::slam::fastslam::{FastSlam, FastSlamConfig, integrate_scan};
 use crate::slam::grid::{LogOdds, OccupancyGrid};
 use std::sync::Arc;
-use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
-use std::thread::JoinHandle;
 use std::time::Instant;
 
 /// Landmarks ride along the SLAM path as keyframes do, so that a correction of the path moves
@@ -302,9 +301,7 @@ const QUEUE: usize = 80;
 
 /// The SLAM thread, as the control loop sees it.
 pub struct MappingThread {
-    to: Option<SyncSender<ToMapping>>,
-    from: Receiver<Estimate>,
-    thread: Option<JoinHandle<()>>,
+    stage: StageThread<ToMapping, Estimate>,
     /// Motion of scans the filter could not take yet.
     carried: Option<Pose2>,
 }
@@ -315,36 +312,22 @@ const STOPPED: StageStopped = StageStopped("SLAM");
 impl MappingThread {
     /// Starts the thread.
     pub fn start(config: FastSlamConfig) -> Self {
-        let (to, inputs) = mpsc::sync_channel::<ToMapping>(QUEUE);
-        let (out, from) = mpsc::channel();
-        // The particles are updated in parallel on all cores but one: the control loop and the
-        // link keep a core, so a filter update never delays a pose or a motor command.
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(cores.saturating_sub(1).max(1))
-            .thread_name(|i| format!("slam particles {i}"))
-            .build();
-        let thread = std::thread::Builder::new()
-            .name("slam".into())
-            .spawn(move || {
-                let mut mapper = Mapper::new(config);
-                for input in inputs {
-                    let estimate = match &pool {
-                        Ok(pool) => pool.install(|| mapper.take(input)),
-                        Err(_) => mapper.take(input),
-                    };
-                    if let Some(estimate) = estimate
-                        && out.send(estimate).is_err()
-                    {
-                        return;
-                    }
-                }
-            })
-            .expect("the system can start a thread");
+        let stage = StageThread::start("slam", Some(QUEUE), STOPPED, move || {
+            // The particles are updated in parallel on all cores but one: the control loop and
+            // the link keep a core, so a filter update never delays a pose or a motor command.
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(cores.saturating_sub(1).max(1))
+                .thread_name(|i| format!("slam particles {i}"))
+                .build();
+            let mut mapper = Mapper::new(config);
+            move |input| match &pool {
+                Ok(pool) => pool.install(|| mapper.take(input)),
+                Err(_) => mapper.take(input),
+            }
+        });
         Self {
-            to: Some(to),
-            from,
-            thread: Some(thread),
+            stage,
             carried: None,
         }
     }
@@ -356,30 +339,21 @@ impl MappingThread {
             scan.increment = carried.compose(&scan.increment);
         }
         let increment = scan.increment;
-        match self.sender()?.try_send(ToMapping::Scan(Box::new(scan))) {
-            Ok(()) => Ok(true),
-            Err(TrySendError::Full(_)) => {
-                self.carried = Some(increment);
-                Ok(false)
-            }
-            Err(TrySendError::Disconnected(_)) => Err(STOPPED),
+        let taken = self.stage.try_send(ToMapping::Scan(Box::new(scan)))?;
+        if !taken {
+            self.carried = Some(increment);
         }
+        Ok(taken)
     }
 
     /// Tells the filter a keyframe was taken (waits for room: keyframes are never dropped).
     pub fn keyframe_taken(&self, id: u64, scan: usize, tracker: Pose2) -> Result<(), StageStopped> {
-        self.sender()?
-            .send(ToMapping::Keyframe { id, scan, tracker })
-            .map_err(|_| STOPPED)
-    }
-
-    fn sender(&self) -> Result<&SyncSender<ToMapping>, StageStopped> {
-        self.to.as_ref().ok_or(STOPPED)
+        self.stage.send(ToMapping::Keyframe { id, scan, tracker })
     }
 
     /// The estimates that arrived since the last call, oldest first.
     pub fn ready(&self) -> Result<Vec<Estimate>, StageStopped> {
-        drain(&self.from).ok_or(STOPPED)
+        self.stage.results()
     }
 }
 
@@ -390,9 +364,7 @@ impl SlamStage for MappingThread {
 
     fn relocate(&mut self, correction: Arc<Correction>) -> Result<(), StageStopped> {
         // Waits for room: a correction is never dropped.
-        self.sender()?
-            .send(ToMapping::Relocate(correction))
-            .map_err(|_| STOPPED)
+        self.stage.send(ToMapping::Relocate(correction))
     }
 
     fn keyframe(&mut self, id: u64, scan: usize, tracker: Pose2) -> Result<(), StageStopped> {
@@ -562,29 +534,6 @@ impl SlamStage for FixedPoseMapping {
     }
 }
 
-/// What a stage's thread sent since the last call, oldest first; None once the thread has
-/// stopped and nothing it sent is left.
-pub(crate) fn drain<T>(from: &Receiver<T>) -> Option<Vec<T>> {
-    let mut out = Vec::new();
-    loop {
-        match from.try_recv() {
-            Ok(item) => out.push(item),
-            Err(TryRecvError::Empty) => return Some(out),
-            Err(TryRecvError::Disconnected) => return (!out.is_empty()).then_some(out),
-        }
-    }
-}
-
-impl Drop for MappingThread {
-    fn drop(&mut self) {
-        // Closing the queue ends the thread once it has taken what is in it.
-        self.to = None;
-        if let Some(thread) = self.thread.take() {
-            let _ = thread.join();
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -658,10 +607,7 @@ mod tests {
                     .map(|e| (e.index, e.pose)),
             );
         });
-        thread.to = None;
-        if let Some(t) = thread.thread.take() {
-            t.join().unwrap();
-        }
+        assert!(thread.stage.finish(), "the SLAM thread ends cleanly");
         got.extend(
             thread
                 .estimates()
@@ -676,10 +622,7 @@ mod tests {
     #[test]
     fn a_stopped_thread_is_an_error_not_a_hang() {
         let mut thread = MappingThread::start(FastSlamConfig::default());
-        thread.to = None;
-        if let Some(t) = thread.thread.take() {
-            t.join().unwrap();
-        }
+        assert!(thread.stage.finish(), "the SLAM thread ends cleanly");
         assert!(thread.estimates().is_err());
         assert!(thread.keyframe(1, 0, Pose2::default()).is_err());
     }

@@ -15,6 +15,7 @@ pub mod motion;
 pub mod perception;
 pub mod reconstruction;
 pub mod settings;
+pub mod stage_thread;
 pub mod stages;
 pub mod stations;
 

@@ -6,7 +6,7 @@
 //! keyframe, its planes come out again where it now is.
 
 use super::keyframes::camera_pose;
-use super::mapping::drain;
+use super::stage_thread::StageThread;
 use super::stages::{ReconstructionStage, StageStopped};
 use crate::geom::{Pose2, Pose3};
 use crate::recon::fuse::{FrameInput, ReconConfig, ReconKeyframe, Reconstruction};
@@ -18,8 +18,6 @@ use glam::DVec3;
 use proto::geometry::Point3;
 use proto::messages::{Plane, PlaneLabel, PlaneSet};
 use std::collections::HashMap;
-use std::sync::mpsc::{self, Receiver, Sender};
-use std::thread::JoinHandle;
 use std::time::Instant;
 
 /// Keyframes whose pixels are kept for aligning new ones against (about 8 MB each).
@@ -203,51 +201,32 @@ impl Reconstructor {
 /// The stage has stopped (it panicked): keyframes go on unrefined.
 const STOPPED: StageStopped = StageStopped("reconstruction");
 
-/// The stage's thread, as the control loop sees it.
-pub struct ReconstructionThread {
-    to: Option<Sender<ToReconstruction>>,
-    from: Receiver<FromReconstruction>,
-    thread: Option<JoinHandle<()>>,
-}
+/// The stage's thread, as the control loop sees it (keyframes are few: the queue is
+/// unbounded).
+pub struct ReconstructionThread(StageThread<ToReconstruction, FromReconstruction>);
 
 impl ReconstructionThread {
     /// Starts the thread.
     pub fn start(config: ReconConfig) -> Self {
-        let (to, inputs) = mpsc::channel::<ToReconstruction>();
-        let (out, from) = mpsc::channel();
-        let thread = std::thread::Builder::new()
-            .name("reconstruction".into())
-            .spawn(move || {
+        Self(StageThread::start(
+            "reconstruction",
+            None,
+            STOPPED,
+            move || {
                 let mut stage = Reconstructor::new(config);
-                for input in inputs {
-                    for result in stage.take(input) {
-                        if out.send(result).is_err() {
-                            return;
-                        }
-                    }
-                }
-            })
-            .expect("the system can start a thread");
-        Self {
-            to: Some(to),
-            from,
-            thread: Some(thread),
-        }
+                move |input| stage.take(input)
+            },
+        ))
     }
 }
 
 impl ReconstructionStage for ReconstructionThread {
-    /// Hands over an input (keyframes are few: the queue is unbounded).
     fn send(&mut self, input: ToReconstruction) -> Result<(), StageStopped> {
-        self.to
-            .as_ref()
-            .ok_or(STOPPED)?
-            .send(input)
-            .map_err(|_| STOPPED)
+        self.0.send(input)
     }
 
     fn results(&mut self) -> Result<Vec<FromReconstruction>, StageStopped> {
-        drain(&self.from).ok_or(STOPPED)
+        self.0.results()
     }
 }
 
@@ -276,14 +255,5 @@ impl ReconstructionStage for InlineReconstruction {
 
     fn results(&mut self) -> Result<Vec<FromReconstruction>, StageStopped> {
         Ok(std::mem::take(&mut self.out))
-    }
-}
-
-impl Drop for ReconstructionThread {
-    fn drop(&mut self) {
-        self.to = None;
-        if let Some(thread) = self.thread.take() {
-            let _ = thread.join();
-        }
     }
 }

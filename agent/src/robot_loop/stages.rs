@@ -13,7 +13,7 @@ use crate::sense::PoseFix;
 use std::sync::Arc;
 
 /// A stage's thread has stopped (it panicked): the robot must not drive on what it gave.
-#[derive(Debug, Clone, Copy, thiserror::Error)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("the {0} stage has stopped")]
 pub struct StageStopped(pub &'static str);
 

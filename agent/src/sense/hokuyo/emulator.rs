@@ -160,11 +160,6 @@ impl Emulator {
         self.started
     }
 
-    /// The sensor's parameters (its PP answer).
-    pub fn parameters(&self) -> &SensorParameters {
-        &self.parameters
-    }
-
     /// Every scan taken from now on.
     pub fn subscribe(&self) -> broadcast::Receiver<Arc<TakenScan>> {
         self.scans.subscribe()
@@ -590,7 +585,7 @@ fn scan_reply(emulator: &Emulator, s: &mut Streaming, scan: &TakenScan, out: &mu
         echo.push_str(tag);
     }
     let (ranges, intensities) = clustered(scan, &emulator.parameters, s.span);
-    let mut lines = scip::scan_lines(scan.counter_ms as u32, &ranges, &intensities, s.encoding);
+    let lines = scip::scan_lines(scan.counter_ms as u32, &ranges, &intensities, s.encoding);
     let start = out.len();
     scip::write_reply(&echo, Status::SCAN, &lines, out);
     if emulator.faults.take_damage() {
@@ -600,5 +595,4 @@ fn scan_reply(emulator: &Emulator, s: &mut Streaming, scan: &TakenScan, out: &mu
             *b = if *b == b'0' { b'1' } else { b'0' };
         }
     }
-    lines.clear();
 }

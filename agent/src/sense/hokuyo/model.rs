@@ -191,11 +191,6 @@ impl Model {
     pub fn range_sigma(self) -> f64 {
         0.01
     }
-
-    /// Whether it is reached over Ethernet (TCP port 10940) rather than USB.
-    pub fn over_ethernet(self) -> bool {
-        matches!(self, Model::Utm30lxEw | Model::Ust10lx | Model::Ust20lx)
-    }
 }
 
 #[cfg(test)]

@@ -104,16 +104,22 @@ pub fn checked(line: &[u8], number: usize) -> Result<&[u8], ScipError> {
     let Some((&sum, data)) = line.split_last() else {
         return Err(ScipError::Truncated("an empty data line"));
     };
-    let expected = checksum(data);
-    if sum != expected {
-        return Err(ScipError::Checksum {
-            line: number,
-            text: String::from_utf8_lossy(&line[..line.len().min(70)]).into_owned(),
-            expected: char::from(expected),
-            found: char::from(sum),
-        });
-    }
+    verify(data, sum, line, number)?;
     Ok(data)
+}
+
+/// Checks that `sum` is the checksum of `data`, the error naming `line` (number `number`).
+fn verify(data: &[u8], sum: u8, line: &[u8], number: usize) -> Result<(), ScipError> {
+    let expected = checksum(data);
+    if sum == expected {
+        return Ok(());
+    }
+    Err(ScipError::Checksum {
+        line: number,
+        text: String::from_utf8_lossy(&line[..line.len().min(70)]).into_owned(),
+        expected: char::from(expected),
+        found: char::from(sum),
+    })
 }
 
 /// A reply's two-character status, kept as sent.
@@ -456,15 +462,7 @@ impl<'a> Reply<'a> {
             let body = rest.strip_suffix(b";").ok_or(ScipError::Truncated(
                 "an information line ending in ';' and a checksum",
             ))?;
-            let expected = checksum(body);
-            if sum != expected {
-                return Err(ScipError::Checksum {
-                    line: number,
-                    text: String::from_utf8_lossy(&line[..line.len().min(70)]).into_owned(),
-                    expected: char::from(expected),
-                    found: char::from(sum),
-                });
-            }
+            verify(body, sum, line, number)?;
             let text = String::from_utf8_lossy(body);
             let (key, value) = text
                 .split_once(':')
