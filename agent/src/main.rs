@@ -68,17 +68,45 @@ enum Command {
         #[arg(long, default_value_t = 7)]
         seed: u64,
     },
+    /// Log a real laser for later: the robot loop's recording (MCAP, for `agent replay` and
+    /// `agent export`) and/or a CARMEN log (for `agent slam`). Ctrl-C stops it; both files are
+    /// closed whole.
+    Record {
+        /// tcp://HOST[:PORT] (Ethernet; port 10940 by default) or serial:/dev/ttyACM0 (USB).
+        #[arg(long)]
+        laser: agent::sense::hokuyo::driver::LaserAddress,
+        /// The body the laser is on (`robot.toml`); a laser carried by hand if left out.
+        #[arg(long)]
+        robot: Option<PathBuf>,
+        /// The loop's recording (MCAP).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Every scan as a CARMEN log.
+        #[arg(long)]
+        carmen: Option<PathBuf>,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+    },
     /// Ask a Hokuyo laser who it is (VV, PP, II) and read its clock (TM), in words.
     LaserInfo {
         /// tcp://HOST[:PORT] (Ethernet; port 10940 by default) or serial:/dev/ttyACM0 (USB).
         #[arg(long)]
         laser: agent::sense::hokuyo::driver::LaserAddress,
     },
-    /// Run the robot live on a simulated world and serve it to authorised stations over QUIC.
+    /// Run the robot live and serve it to authorised stations over QUIC: on a simulated world,
+    /// or on a real laser (`--laser`), which maps with no base.
     Serve {
         /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
         #[arg(long, default_value = "arena")]
         world: String,
+        /// A real Hokuyo laser instead of the simulator: tcp://HOST[:PORT] (Ethernet) or
+        /// serial:/dev/ttyACM0 (USB). With no `--robot`, a laser carried by hand: map only.
+        #[arg(long, conflicts_with_all = ["config", "seed"])]
+        laser: Option<agent::sense::hokuyo::driver::LaserAddress>,
+        /// The body the laser is on (`robot.toml`, as `agent robot-config` prints it).
+        #[arg(long, requires = "laser")]
+        robot: Option<PathBuf>,
         /// Address to listen on.
         #[arg(long, default_value = "127.0.0.1:7447")]
         listen: std::net::SocketAddr,
@@ -451,6 +479,8 @@ fn main() -> ExitCode {
         },
         Command::Serve {
             world,
+            laser,
+            robot,
             listen,
             identity,
             authorized,
@@ -470,6 +500,8 @@ fn main() -> ExitCode {
                 config,
                 settings,
                 record,
+                laser,
+                robot,
             },
         )),
         Command::Export {
@@ -624,6 +656,21 @@ fn main() -> ExitCode {
             },
         )),
         Command::LaserInfo { laser } => report(agent::commands::laser::laser_info(&laser)),
+        Command::Record {
+            laser,
+            robot,
+            out,
+            carmen,
+            duration,
+        } => report(agent::commands::record::record(
+            &agent::commands::record::RecordOptions {
+                laser,
+                robot,
+                out,
+                carmen,
+                duration,
+            },
+        )),
         Command::RobotConfig => {
             let config = agent::sense::sim::SimConfig::default();
             print!(

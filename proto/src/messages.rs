@@ -472,6 +472,9 @@ pub struct ControlState {
     pub estop_latched: bool,
     /// The mode in force.
     pub mode: Mode,
+    /// Whether the robot has a base to drive; false: a laser carried by hand or pushed, which
+    /// maps only and refuses teleop and autonomy.
+    pub has_base: bool,
 }
 
 /// How much an event matters.

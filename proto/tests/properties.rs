@@ -291,14 +291,16 @@ fn agent_message() -> impl Strategy<Value = AgentMessage> {
             prop::option::of(text()),
             any::<bool>(),
             any::<bool>(),
-            mode()
+            mode(),
+            any::<bool>()
         )
-            .prop_map(|(controller, you_control, estop_latched, mode)| {
+            .prop_map(|(controller, you_control, estop_latched, mode, has_base)| {
                 AgentMessage::Control(ControlState {
                     controller,
                     you_control,
                     estop_latched,
                     mode,
+                    has_base,
                 })
             }),
         (

@@ -249,6 +249,11 @@ impl Robot {
         self.mirror.control.as_ref().map(|c| c.mode)
     }
 
+    /// Whether the robot has a base to drive (until it has said, it is taken to have one).
+    pub fn has_base(&self) -> bool {
+        self.mirror.control.as_ref().is_none_or(|c| c.has_base)
+    }
+
     /// Sends a command as it is.
     fn send_raw(&mut self, body: CommandBody) -> bool {
         let Some(link) = &mut self.link else {

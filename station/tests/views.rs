@@ -165,6 +165,7 @@ fn scene() -> Mirror {
             you_control: true,
             estop_latched: false,
             mode: Mode::Autonomy(Strategy::WallFollowLeft),
+            has_base: true,
         }),
         20,
         0.0,

@@ -4,8 +4,10 @@
 pub mod eval;
 pub mod explore;
 pub mod export;
+pub mod interrupt;
 pub mod laser;
 pub mod recon;
+pub mod record;
 pub mod replay;
 pub mod serve;
 pub mod sim;

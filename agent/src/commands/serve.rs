@@ -1,10 +1,14 @@
-//! `agent serve`: the robot loop on a simulated body at the pace of the wall clock, served over
-//! QUIC.
+//! `agent serve`: the robot loop, served over QUIC, on a simulated body at the pace of the wall
+//! clock or on a real laser (`--laser`: a Hokuyo with no base, which maps only).
 
 use crate::link::{Link, LinkConfig};
+use crate::platform::Platform;
+use crate::platform::devices::DevicePlatform;
 use crate::platform::sim::{Pacing, SimPlatform};
 use crate::record::{RecordSink, Recorder};
+use crate::robot::RobotDescription;
 use crate::robot_loop::{self, Ending, LoopSettings, RunOptions};
+use crate::sense::hokuyo::driver::LaserAddress;
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
 use anyhow::{Context, Result};
@@ -34,25 +38,57 @@ pub struct ServeOptions {
     pub settings: Option<PathBuf>,
     /// Record everything into this MCAP file.
     pub record: Option<PathBuf>,
+    /// A real laser instead of the simulator: the robot is that laser and nothing else.
+    pub laser: Option<LaserAddress>,
+    /// The body's description (`robot.toml`), for a real laser.
+    pub robot: Option<PathBuf>,
 }
 
 /// Runs the robot and its server.
 pub fn serve(options: &ServeOptions) -> Result<()> {
-    let mut config = match &options.config {
-        Some(path) => SimConfig::load(path)?,
-        None => SimConfig::default(),
-    };
-    // The depth and thermal cameras look for low obstacles and victims twice a second, as in
-    // `agent explore`; "scan here" takes its own frame between.
-    config.rgbd.enabled = true;
-    config.rgbd.period = 0.5;
-    config.thermal.enabled = true;
-    config.thermal.period = 0.5;
     let settings = match &options.settings {
         Some(path) => LoopSettings::load(path)?,
         None => LoopSettings::default(),
     };
-    let world = load_world(&options.world, &config.robot)?;
+    match &options.laser {
+        Some(address) => {
+            let description = match &options.robot {
+                Some(path) => Some(RobotDescription::load(path)?),
+                None => None,
+            };
+            let mut platform = DevicePlatform::laser_only(address, description)?;
+            let what = format!("{} on {address}", platform.description().name);
+            serve_on(&mut platform, &what, options, &settings)
+        }
+        None => {
+            let mut config = match &options.config {
+                Some(path) => SimConfig::load(path)?,
+                None => SimConfig::default(),
+            };
+            // The depth and thermal cameras look for low obstacles and victims twice a second,
+            // as in `agent explore`; "scan here" takes its own frame between.
+            config.rgbd.enabled = true;
+            config.rgbd.period = 0.5;
+            config.thermal.enabled = true;
+            config.thermal.period = 0.5;
+            let world = load_world(&options.world, &config.robot)?;
+            let mut platform = SimPlatform::new(
+                Simulator::new(world, config, options.seed),
+                Pacing::WallClock,
+            );
+            serve_on(&mut platform, &options.world, options, &settings)
+        }
+    }
+}
+
+/// Serves the robot loop on `platform` (described as `what`) until the duration, an
+/// interrupt, or the platform's end.
+fn serve_on<P: Platform>(
+    platform: &mut P,
+    what: &str,
+    options: &ServeOptions,
+    settings: &LoopSettings,
+) -> Result<()> {
     let identity = Identity::load(&options.identity).with_context(|| {
         format!(
             "no identity in {}: make one with `agent keygen {}`",
@@ -65,29 +101,29 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
         listen: options.listen,
         identity,
         authorized: options.authorized.clone(),
-        robot_name: "agent".into(),
+        robot_name: platform.description().name.clone(),
         idle_timeout: 3.0,
     })?;
     println!(
-        "serving {} on {} (agent certificate {fingerprint})",
-        options.world,
+        "serving {what} on {} (agent certificate {fingerprint})",
         link.local_addr()
     );
-    let mut platform = SimPlatform::new(
-        Simulator::new(world, config, options.seed),
-        Pacing::WallClock,
-    );
+    if !platform.description().has_base {
+        println!("no base: mapping only (teleop and autonomy are refused)");
+    }
     let recorder = match &options.record {
         Some(path) => Some(Recorder::create(path)?),
         None => None,
     };
+    let stop = super::interrupt::stop_on_interrupt()?;
     let (robot, ending) = robot_loop::run_live(
-        &mut platform,
+        platform,
         &link,
         recorder.as_ref().map(|r| r as &dyn RecordSink),
-        &settings,
+        settings,
         &RunOptions {
             duration: options.duration,
+            stop: Some(&*stop),
             ..RunOptions::default()
         },
         |_, _, _, _| ControlFlow::Continue(()),

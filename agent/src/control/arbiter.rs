@@ -54,7 +54,12 @@ pub struct Arbiter {
     teleop: Option<TeleopCommand>,
     /// Highest teleop sequence number seen from the controller.
     last_teleop_seq: Option<u64>,
+    /// Whether there is a base to drive (false: a laser carried by hand; map only).
+    has_base: bool,
 }
+
+/// Why a robot with no base refuses to be driven.
+pub const NO_BASE: &str = "this robot has no base: it maps only";
 
 impl Arbiter {
     /// Stopped, no station in control, e-stop released.
@@ -66,13 +71,28 @@ impl Arbiter {
             estop: false,
             teleop: None,
             last_teleop_seq: None,
+            has_base: true,
         }
+    }
+
+    /// An arbiter for a body with no base: it stays stopped, refusing teleop and autonomy.
+    pub fn without_base(mut self) -> Self {
+        self.has_base = false;
+        self.mode = Mode::Stopped;
+        self
+    }
+
+    /// Whether there is a base to drive.
+    pub fn has_base(&self) -> bool {
+        self.has_base
     }
 
     /// Puts the robot in `mode` with no station in control: a robot let loose on its own (an
     /// exploration run with no operator). A station that connects later takes control as usual.
     pub fn let_loose(&mut self, mode: Mode) {
-        self.mode = mode;
+        if self.has_base {
+            self.mode = mode;
+        }
     }
 
     /// The mode in force.
@@ -159,6 +179,9 @@ impl Arbiter {
                 if !controls {
                     return not_controller();
                 }
+                if !self.has_base && *mode != Mode::Stopped {
+                    return refuse(NO_BASE);
+                }
                 self.mode = *mode;
                 self.forget_teleop();
                 Some(AckResult::Done)
@@ -166,6 +189,9 @@ impl Arbiter {
             CommandBody::Teleop(t) => {
                 if !controls {
                     return not_controller();
+                }
+                if !self.has_base {
+                    return refuse(NO_BASE);
                 }
                 if self.estop {
                     return refuse("the e-stop is latched: release it first");
@@ -284,6 +310,32 @@ mod tests {
             Some(AckResult::Done)
         );
         a
+    }
+
+    #[test]
+    fn a_robot_with_no_base_refuses_to_be_driven_but_takes_the_rest() {
+        let mut a = Arbiter::new(ArbiterConfig::default()).without_base();
+        a.let_loose(Mode::Autonomy(Strategy::Frontier));
+        assert_eq!(a.mode(), Mode::Stopped);
+        assert_eq!(
+            a.handle(1, "op", 0.0, &cmd(1, CommandBody::TakeControl)),
+            Some(AckResult::Done)
+        );
+        for mode in [Mode::Teleop, Mode::Autonomy(Strategy::Frontier)] {
+            assert_eq!(
+                a.handle(1, "op", 0.0, &cmd(2, CommandBody::SetMode(mode))),
+                Some(AckResult::Refused(NO_BASE.into()))
+            );
+        }
+        assert_eq!(
+            a.handle(1, "op", 0.0, &drive(3, 0.3)),
+            Some(AckResult::Refused(NO_BASE.into()))
+        );
+        assert_eq!(a.velocity(0.1, None), (Twist::ZERO, Some(Hold::Stopped)));
+        assert_eq!(
+            a.handle(1, "op", 0.0, &cmd(4, CommandBody::EStop)),
+            Some(AckResult::Done)
+        );
     }
 
     #[test]

@@ -70,19 +70,38 @@ pub struct Merger {
     /// arrived after the bounded wait let a later one through).
     pub late: u64,
     last_time: f64,
+    /// Say [`PlatformEvent::Idle`] when nothing was handed on for this long.
+    idle_after: Option<Duration>,
+    /// When the last event was handed on.
+    last_out: Instant,
 }
 
 impl Merger {
     /// A merger that holds an event at most `max_wait` for the other sources.
     pub fn new(max_wait: Duration) -> Self {
+        Self::with_origin(max_wait, Instant::now())
+    }
+
+    /// A merger whose robot clock reads 0 at `origin`: the instant the devices' drivers stamp
+    /// their readings from, so that quiet events and readings share one clock.
+    pub fn with_origin(max_wait: Duration, origin: Instant) -> Self {
         Self {
             sources: Vec::new(),
             max_wait,
             holding_since: None,
-            started: Instant::now(),
+            started: origin,
             late: 0,
             last_time: f64::NEG_INFINITY,
+            idle_after: None,
+            last_out: origin,
         }
+    }
+
+    /// Says [`PlatformEvent::Idle`] whenever nothing was handed on for `period`: the loop
+    /// keeps stepping (serving stations, holding commands) while every sensor is silent.
+    pub fn idle_after(mut self, period: Duration) -> Self {
+        self.idle_after = Some(period);
+        self
     }
 
     /// Adds a source named `name` (as [`SensorEvent::source`] names its readings) that is quiet
@@ -108,6 +127,12 @@ impl Merger {
 
     /// The next event; `None` once every source has ended and all they sent is handed on.
     pub fn next_event(&mut self) -> Option<PlatformEvent> {
+        let event = self.next();
+        self.last_out = Instant::now();
+        event
+    }
+
+    fn next(&mut self) -> Option<PlatformEvent> {
         loop {
             let now = Instant::now();
             for s in &mut self.sources {
@@ -133,6 +158,17 @@ impl Merger {
             let Some((index, time)) = oldest else {
                 if self.sources.iter().all(|s| s.ended) {
                     return None;
+                }
+                if self
+                    .idle_after
+                    .is_some_and(|idle| now - self.last_out >= idle)
+                {
+                    // Never before a reading already handed on. A reading taken before now
+                    // but not yet arrived (a scan on its way) may still follow it: idle steps
+                    // hold the robot, they do not order the readings.
+                    return Some(PlatformEvent::Idle {
+                        time: clock.max(self.last_time),
+                    });
                 }
                 self.holding_since = None;
                 self.wait_any(now);
@@ -160,6 +196,7 @@ impl Merger {
             .iter()
             .filter(|s| !s.ended && !s.quiet)
             .map(|s| s.last_heard + s.timeout)
+            .chain(self.idle_after.map(|idle| self.last_out + idle))
             .min()
             .unwrap_or(now + Duration::from_millis(50))
             .max(now + Duration::from_millis(1));
@@ -231,6 +268,7 @@ mod tests {
             match event {
                 PlatformEvent::Sensor(e) => times.push(e.time()),
                 PlatformEvent::Quiet { source, .. } => panic!("{source} said to be quiet"),
+                other => panic!("{other:?} from a merger that was not asked to say idle"),
             }
         }
         a.join().unwrap();
@@ -238,6 +276,43 @@ mod tests {
         assert_eq!(times.len(), 110);
         assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
         assert_eq!(merger.late, 0);
+    }
+
+    #[test]
+    fn with_every_source_silent_the_merger_says_idle_at_its_period_in_time_order() {
+        let origin = Instant::now();
+        let mut merger = Merger::with_origin(Duration::from_millis(5), origin)
+            .idle_after(Duration::from_millis(50));
+        let laser = merger.add_source("laser", Duration::from_millis(100));
+        laser.send(imu(0.001)).unwrap();
+        let mut events = Vec::new();
+        while origin.elapsed() < Duration::from_millis(500) {
+            events.push(merger.next_event().unwrap());
+        }
+        assert!(matches!(events[0], PlatformEvent::Sensor(_)), "{events:?}");
+        assert!(
+            matches!(
+                events[1],
+                PlatformEvent::Quiet {
+                    source: "laser",
+                    ..
+                }
+            ) || matches!(events[1], PlatformEvent::Idle { .. }),
+            "{events:?}"
+        );
+        let idle: Vec<f64> = events
+            .iter()
+            .filter_map(|e| match e {
+                PlatformEvent::Idle { time } => Some(*time),
+                _ => None,
+            })
+            .collect();
+        // Every 50 ms for half a second: about ten, and never more often than the period.
+        assert!((7..=10).contains(&idle.len()), "{events:?}");
+        assert!(idle.windows(2).all(|w| w[1] - w[0] >= 0.045), "{idle:?}");
+        let times: Vec<f64> = events.iter().map(PlatformEvent::time).collect();
+        assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
+        drop(laser);
     }
 
     #[test]
@@ -270,6 +345,7 @@ mod tests {
                         after_quiet += 1;
                     }
                 }
+                other => panic!("{other:?} from a merger that was not asked to say idle"),
             }
         }
         laser_thread.join().unwrap();

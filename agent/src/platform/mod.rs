@@ -5,6 +5,7 @@
 //! order and notices one that goes quiet. Ground truth, where a body knows it, is given
 //! separately, for scoring only: it never reaches the loop's stages.
 
+pub mod devices;
 pub mod merge;
 pub mod recording;
 pub mod sim;
@@ -26,6 +27,24 @@ pub enum PlatformEvent {
         /// The sensor.
         source: &'static str,
     },
+    /// Nothing came for a while (a sensor is quiet, or the only one there is): the loop runs its
+    /// control step on time alone, so stations are still served and commands still held.
+    Idle {
+        /// Robot time (s).
+        time: f64,
+    },
+    /// A device says something the operators should know (a laser connected, lost, back
+    /// again, a damaged line skipped); nothing the motors depend on.
+    Notice {
+        /// Robot time it was said (s).
+        time: f64,
+        /// The device (as [`SensorEvent::source`] names it).
+        source: &'static str,
+        /// How much it matters.
+        severity: proto::messages::Severity,
+        /// What happened, in words.
+        text: String,
+    },
 }
 
 impl PlatformEvent {
@@ -33,7 +52,9 @@ impl PlatformEvent {
     pub fn time(&self) -> f64 {
         match self {
             PlatformEvent::Sensor(e) => e.time(),
-            PlatformEvent::Quiet { time, .. } => *time,
+            PlatformEvent::Quiet { time, .. }
+            | PlatformEvent::Idle { time }
+            | PlatformEvent::Notice { time, .. } => *time,
         }
     }
 }

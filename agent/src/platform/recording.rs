@@ -241,6 +241,20 @@ impl Platform for RecordingPlatform {
                     source: quiet_source(&source),
                 }));
             }
+            Record::Idle { time } => return Ok(Some(PlatformEvent::Idle { time })),
+            Record::Notice {
+                time,
+                source,
+                severity,
+                text,
+            } => {
+                return Ok(Some(PlatformEvent::Notice {
+                    time,
+                    source: quiet_source(&source),
+                    severity,
+                    text,
+                }));
+            }
             other => {
                 return Err(PlatformError {
                     source_name: self.path.display().to_string(),

@@ -26,6 +26,7 @@ pub fn describe(config: &SimConfig) -> RobotDescription {
         name: "simulated tracked robot".into(),
         footprint_radius: config.robot.footprint_radius,
         control_period: 1.0 / config.imu.rate_hz.max(1.0),
+        has_base: true,
         laser: LaserPlacement {
             x: laser[0],
             y: laser[1],

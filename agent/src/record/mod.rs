@@ -64,6 +64,22 @@ pub enum Record {
         /// The sensor.
         source: String,
     },
+    /// Nothing came from the sensors for a while; the loop stepped on time alone.
+    Idle {
+        /// Robot time (s).
+        time: f64,
+    },
+    /// A device said something for the operators at `time` (s).
+    Notice {
+        /// Robot time (s).
+        time: f64,
+        /// The device.
+        source: String,
+        /// How much it matters.
+        severity: proto::messages::Severity,
+        /// What it said.
+        text: String,
+    },
     /// Something on the link (a station came or went, or sent a command), handled at `time`.
     Link {
         /// Robot time it was handled at (s).
@@ -159,6 +175,8 @@ impl Record {
                 | Record::Thermal(_)
                 | Record::Localisation(_)
                 | Record::Quiet { .. }
+                | Record::Notice { .. }
+                | Record::Idle { .. }
                 | Record::Link { .. }
         )
     }
@@ -174,6 +192,8 @@ impl Record {
             Record::Thermal(_) => "thermal frames",
             Record::Localisation(_) => "localisation fixes",
             Record::Quiet { .. } => "quiet sensors",
+            Record::Notice { .. } => "device notices",
+            Record::Idle { .. } => "idle steps",
             Record::Link { .. } => "link events",
             Record::Mapped(_) => "scans SLAM took",
             Record::Pose(_) => "tracker poses",

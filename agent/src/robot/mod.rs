@@ -57,6 +57,11 @@ pub struct RobotDescription {
     /// The loop runs at every sensor event; the most frequent one (the IMU's, on most robots)
     /// comes this often (s). A teleop command must stay valid that long ahead.
     pub control_period: f64,
+    /// Whether there is a base for the agent to drive. Without one (a laser carried by hand or
+    /// pushed on a trolley) the agent maps only: it sends no motor command, refuses teleop and
+    /// autonomy, and the stations say "no base".
+    #[serde(default = "yes")]
+    pub has_base: bool,
     /// The laser's mount.
     pub laser: LaserPlacement,
     /// Speed limits of the base.
@@ -65,6 +70,10 @@ pub struct RobotDescription {
     pub timeouts: Timeouts,
     /// The camera arm, if the robot has one.
     pub arm: Option<ArmGeometry>,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl RobotDescription {
@@ -85,6 +94,35 @@ impl RobotDescription {
     /// The description as TOML, every value written out.
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a robot description always serialises")
+    }
+
+    /// A laser and nothing else, carried by hand or pushed on a trolley: no base, no arm, the
+    /// laser the body's origin. `scan_period` is the laser's (s); it is silent too long after
+    /// ten of them, and never less than a quarter of a second.
+    pub fn laser_only(name: &str, scan_period: f64) -> Self {
+        Self {
+            name: name.to_string(),
+            // A person carrying it: what the safety layer would keep clear, were there motors.
+            footprint_radius: 0.3,
+            control_period: scan_period,
+            has_base: false,
+            laser: LaserPlacement {
+                x: 0.0,
+                y: 0.0,
+                z: 1.0,
+                yaw: 0.0,
+            },
+            // Walking pace; nothing is driven, these only bound what a command could ask.
+            limits: Limits {
+                max_linear: 1.5,
+                max_angular: 2.0,
+            },
+            timeouts: Timeouts {
+                laser: (10.0 * scan_period).max(0.25),
+                imu: 1.0,
+            },
+            arm: None,
+        }
     }
 
     /// The laser's pose on the robot in the plane.
@@ -127,10 +165,13 @@ impl RobotDescription {
 pub fn documented(description: &RobotDescription) -> String {
     let mut out = String::from(
         "# The robot's body as the agent sees it (REP-103: x forward, y left, z up; metres,\n\
-         # seconds, radians). Every key is required; unknown keys are errors.\n\
+         # seconds, radians). Every key but has_base is required; unknown keys are\n\
+         # errors.\n\
          #   name              a name for the operators\n\
          #   footprint_radius  a circle round base_link that holds the whole body (m)\n\
          #   control_period    period of the most frequent sensor, the loop's step (s)\n\
+         #   has_base          false for a laser with no base (carried, pushed): map only;\n\
+         #                     true when left out\n\
          #   [laser]           the scanner's mount in base_link: x, y, z (m), yaw (rad)\n\
          #   [limits]          max_linear (m/s), max_angular (rad/s) of the base\n\
          #   [timeouts]        laser, imu: how long each may go quiet before the robot stops (s)\n\

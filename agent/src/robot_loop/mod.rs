@@ -267,7 +267,11 @@ impl RobotLoop {
         Self {
             mount: description.laser_mount(),
             description: description.clone(),
-            arbiter: Arbiter::new(settings.arbiter.clone()),
+            arbiter: if description.has_base {
+                Arbiter::new(settings.arbiter.clone())
+            } else {
+                Arbiter::without_base(Arbiter::new(settings.arbiter.clone()))
+            },
             tracker: crate::track::Tracker::new(settings.tracker.clone()),
             surroundings: Surroundings::default(),
             here: Whereabouts {
@@ -381,6 +385,18 @@ impl RobotLoop {
             PlatformEvent::Quiet { time, source } => Record::Quiet {
                 time: *time,
                 source: (*source).to_string(),
+            },
+            PlatformEvent::Idle { time } => Record::Idle { time: *time },
+            PlatformEvent::Notice {
+                time,
+                source,
+                severity,
+                text,
+            } => Record::Notice {
+                time: *time,
+                source: (*source).to_string(),
+                severity: *severity,
+                text: text.clone(),
             },
             PlatformEvent::Sensor(s) => match s {
                 SensorEvent::Laser(scan) => Record::Laser {
@@ -546,6 +562,21 @@ impl RobotLoop {
         self.take_corrections(stages, now);
         self.take_estimates(stages, now);
         match event {
+            // Said to the operators; the motors do not depend on it.
+            PlatformEvent::Notice {
+                source,
+                severity,
+                text,
+                ..
+            } => {
+                stages.stations.broadcast(&AgentMessage::Event(Event {
+                    stamp: now,
+                    severity: *severity,
+                    text: format!("{source}: {text}"),
+                }));
+                return (body, None);
+            }
+            PlatformEvent::Idle { .. } => {}
             PlatformEvent::Quiet { source, .. } => {
                 if !self.quiet.contains(source) {
                     self.quiet.push(source);

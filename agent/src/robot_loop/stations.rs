@@ -69,6 +69,7 @@ pub(super) fn control_state(arbiter: &Arbiter, station: StationId) -> AgentMessa
         you_control: arbiter.controller().is_some_and(|(id, _)| id == station),
         estop_latched: arbiter.estop_latched(),
         mode: arbiter.mode(),
+        has_base: arbiter.has_base(),
     })
 }
 

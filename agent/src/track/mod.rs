@@ -159,6 +159,11 @@ pub struct RecoveryConfig {
     pub field_sigma: f64,
     /// Most scan points searched with.
     pub max_points: usize,
+    /// A scan this long after the last one matched (s) follows a gap in the data (a cable
+    /// pulled, a driver restarted) over which the body may have moved anywhere it can: the
+    /// search comes first, not after the iterative match has failed. An iterative match from
+    /// a prior that old can settle on a wrong fit that passes its checks.
+    pub gap: f64,
 }
 
 impl Default for RecoveryConfig {
@@ -173,6 +178,7 @@ impl Default for RecoveryConfig {
             min_score: 0.3,
             field_sigma: 0.05,
             max_points: 180,
+            gap: 0.5,
         }
     }
 }
@@ -349,16 +355,63 @@ impl Tracker {
                 }),
             };
         }
+        let after_gap = self
+            .last_matched
+            .is_some_and(|(_, t)| scan.time - t > c.recovery.gap);
+        let searched = (c.recovery.enabled && after_gap)
+            .then(|| self.recover(&points, mount, scan.time))
+            .flatten();
+        let placed_by_search = searched.is_some();
+        let checked = match searched {
+            Some(found) => Ok(found),
+            None => self.iterate(&points, mount, guess, prior, scan.time),
+        };
+        match checked {
+            Ok((pose, quality)) => {
+                let increment = self.pose.inverse().compose(&pose);
+                self.pose = pose;
+                // The motion over a gap is no scan's velocity: taken as the next prior it
+                // would throw the next scans as far again.
+                self.last_increment = if placed_by_search {
+                    Pose2::default()
+                } else {
+                    increment
+                };
+                self.failures = 0;
+                self.last_matched = Some((pose, scan.time));
+                self.insert(&points, pose.compose(&mount));
+                self.reference = Some((prior_points.unwrap_or(points), pose));
+                TrackUpdate {
+                    pose,
+                    increment,
+                    outcome: Ok(quality),
+                }
+            }
+            Err(e) => self.fail(guess, prior, e),
+        }
+    }
+
+    /// The iterative match from `guess` (the prior `prior` on from the last pose), checked,
+    /// with the search as the fallback when it fails.
+    fn iterate(
+        &self,
+        points: &ScanPoints,
+        mount: Pose2,
+        guess: Pose2,
+        prior: Pose2,
+        time: f64,
+    ) -> Result<(Pose2, MatchQuality), MatchError> {
+        let c = &self.config;
         let result = match c.kind {
             TrackerKind::OgMbicp => {
                 // Two starting guesses: the motion prior, and standing still (robots stop and
                 // start abruptly, where a constant-velocity prior is furthest off). The match
                 // that explains more of the scan wins.
-                let moving = self.local.match_scan(&points, guess.compose(&mount));
+                let moving = self.local.match_scan(points, guess.compose(&mount));
                 let still = if c.try_standing_still
                     && (prior.position().length() > 1e-3 || prior.theta.abs() > 1e-3)
                 {
-                    self.local.match_scan(&points, self.pose.compose(&mount))
+                    self.local.match_scan(points, self.pose.compose(&mount))
                 } else {
                     Err(MatchError::Degenerate)
                 };
@@ -376,35 +429,18 @@ impl Tracker {
                 };
                 best.map(|(laser, q)| (laser.compose(&mount.inverse()), q))
             }
-            TrackerKind::Mbicp => self.match_previous(&points, guess, mount),
+            TrackerKind::Mbicp => self.match_previous(points, guess, mount),
         };
-        let checked = result
+        result
             .and_then(|m| self.plausible(guess, m))
             .and_then(|m| self.enough_matched(m))
             .or_else(|e| {
-                if self.config.recovery.enabled {
-                    self.recover(&points, mount, scan.time).ok_or(e)
+                if c.recovery.enabled {
+                    self.recover(points, mount, time).ok_or(e)
                 } else {
                     Err(e)
                 }
-            });
-        match checked {
-            Ok((pose, quality)) => {
-                let increment = self.pose.inverse().compose(&pose);
-                self.pose = pose;
-                self.last_increment = increment;
-                self.failures = 0;
-                self.last_matched = Some((pose, scan.time));
-                self.insert(&points, pose.compose(&mount));
-                self.reference = Some((prior_points.unwrap_or(points), pose));
-                TrackUpdate {
-                    pose,
-                    increment,
-                    outcome: Ok(quality),
-                }
-            }
-            Err(e) => self.fail(guess, prior, e),
-        }
+            })
     }
 
     /// Refuses a match farther from where it started (`from`) than the matcher may move.

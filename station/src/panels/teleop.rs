@@ -95,6 +95,34 @@ pub fn show(
         ui.label("no robot");
         return;
     };
+    if !robot.has_base() {
+        // A laser carried by hand or pushed: nothing to drive, the map is all there is.
+        ui.heading("No base");
+        ui.label("this robot is a laser with no base: it maps only");
+    } else {
+        drive_and_mode(ui, teleop, index, robot, actions);
+    }
+    ui.separator();
+    if ui.button("Scan here").clicked() {
+        actions.push(Action::Command(index, CommandBody::ScanHere));
+    }
+    if robot.we_control() {
+        if ui.button("Release control").clicked() {
+            actions.push(Action::Command(index, CommandBody::ReleaseControl));
+        }
+    } else if ui.button("Take control").clicked() {
+        actions.push(Action::Command(index, CommandBody::TakeControl));
+    }
+}
+
+/// The pad, the speed limits and the modes: for a robot with a base.
+fn drive_and_mode(
+    ui: &mut egui::Ui,
+    teleop: &mut TeleopState,
+    index: usize,
+    robot: &Robot,
+    actions: &mut Vec<Action>,
+) {
     ui.heading("Drive");
     ui.label("WASD or arrow keys; release to stop");
     let pad_button = |ui: &mut egui::Ui, text: &str| {
@@ -149,15 +177,4 @@ pub fn show(
     );
     mode_button(ui, "Autonomy: frontier", Mode::Autonomy(Strategy::Frontier));
     mode_button(ui, "Stop", Mode::Stopped);
-    ui.separator();
-    if ui.button("Scan here").clicked() {
-        actions.push(Action::Command(index, CommandBody::ScanHere));
-    }
-    if robot.we_control() {
-        if ui.button("Release control").clicked() {
-            actions.push(Action::Command(index, CommandBody::ReleaseControl));
-        }
-    } else if ui.button("Take control").clicked() {
-        actions.push(Action::Command(index, CommandBody::TakeControl));
-    }
 }

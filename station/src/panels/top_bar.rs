@@ -101,7 +101,11 @@ fn robot_state(
                 actions.push(Action::Command(i, CommandBody::ReleaseEStop));
             }
         } else {
-            ui.label(format!("mode: {}", mode_name(robot.mode())));
+            if robot.has_base() {
+                ui.label(format!("mode: {}", mode_name(robot.mode())));
+            } else {
+                ui.label(RichText::new("no base · mapping only").color(Color32::LIGHT_BLUE));
+            }
             let holder = match control {
                 Some(c) if c.you_control => "you control".to_string(),
                 Some(c) => c

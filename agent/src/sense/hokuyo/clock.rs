@@ -8,9 +8,12 @@
 //! - the `TM` handshake at start reads the counter between a request and its reply; the
 //!   middle of the shortest round trips gives the offset (the reply is immediate);
 //! - then every scan's arrival is a sample of counter → host time plus a delay that is never
-//!   negative. The least-delayed arrivals lie on a line whose slope is the drift; the line,
-//!   fitted over windows of them, less the least delay the handshake saw, gives each scan's
-//!   host time.
+//!   negative. The least-delayed arrivals lie on a line whose slope is the drift, fitted over
+//!   windows of them; its height (the sweep and the transport's least delay) says nothing of
+//!   the offset, which stays the handshake's. A scan's host time is the handshake's offset
+//!   carried along the fitted drift.
+//! - a reconnection makes a new handshake; if the counter ran on meanwhile (a pulled cable,
+//!   not a power cycle) the windows are kept, so the drift stays as well known as it was.
 
 use std::collections::VecDeque;
 
@@ -74,15 +77,15 @@ pub struct SensorClock {
     /// Host seconds per counter second, less one (the drift; 50 ppm fast is about -5e-5),
     /// before the fit has enough windows: none, or the one kept across a reconnection.
     prior_drift: f64,
-    /// The least arrival delay: how far the least-delayed arrivals lie above the handshake's
-    /// line (s), fixed at the first fit.
-    least_delay: Option<f64>,
     /// Per window: its first counter value (s) and its least-delayed arrival (counter s,
     /// arrival − counter s).
     windows: VecDeque<(f64, (f64, f64))>,
-    /// The line through the least-delayed arrivals: arrival − counter = a + b·counter.
-    fit: Option<(f64, f64)>,
+    /// The slope of the line through the least-delayed arrivals: the drift.
+    fitted_drift: Option<f64>,
 }
+
+/// A new handshake within this of where the old clock puts it is the same counter run on (s).
+const SAME_COUNTER: f64 = 0.05;
 
 impl SensorClock {
     /// The clock from a `TM` handshake: the offset from the middle of the shortest round
@@ -109,23 +112,28 @@ impl SensorClock {
             handshake_offset,
             anchor,
             prior_drift: 0.0,
-            least_delay: None,
             windows: VecDeque::new(),
-            fit: None,
+            fitted_drift: None,
         })
     }
 
-    /// The clock kept across a reconnection: the drift (the crystal's) is kept, the offset
-    /// taken afresh from a new handshake (the sensor may have restarted its counter).
+    /// The clock kept across a reconnection: the offset is taken afresh from a new handshake
+    /// and the drift (the crystal's) is kept; if the counter ran on meanwhile (the new offset
+    /// is where this clock puts it), so are the arrivals it was fitted to.
     pub fn rebased(&self, exchanges: &[Handshake]) -> Option<Self> {
         let mut fresh = Self::from_handshake(exchanges)?;
         fresh.prior_drift = self.drift();
+        let predicted = self.host_time(fresh.anchor) - fresh.anchor;
+        if (predicted - fresh.handshake_offset).abs() < SAME_COUNTER {
+            fresh.windows = self.windows.clone();
+            fresh.fitted_drift = self.fitted_drift;
+        }
         Some(fresh)
     }
 
     /// The estimated drift (host seconds per counter second, less one).
     pub fn drift(&self) -> f64 {
-        self.fit.map_or(self.prior_drift, |(_, b)| b)
+        self.fitted_drift.unwrap_or(self.prior_drift)
     }
 
     /// The estimated host time at counter zero (s).
@@ -157,10 +165,7 @@ impl SensorClock {
 
     /// The host time (s) of counter `counter` (s) as the clock now stands.
     pub fn host_time(&self, counter: f64) -> f64 {
-        match (self.least_delay, self.fit) {
-            (Some(delay), Some((a, b))) => counter + a + b * counter - delay,
-            _ => counter + self.handshake_offset + self.prior_drift * (counter - self.anchor),
-        }
+        counter + self.handshake_offset + self.drift() * (counter - self.anchor)
     }
 
     /// Fits the line over the finished windows (the latest is still filling).
@@ -183,14 +188,7 @@ impl SensorClock {
         if det.abs() < 1e-12 {
             return;
         }
-        let b = (count * sxy - sx * sy) / det;
-        let a = (sy - b * sx) / count - b * x0;
-        self.fit = Some((a, b));
-        if self.least_delay.is_none() {
-            // The line at the handshake, less the handshake's own offset there.
-            let handshake = self.handshake_offset;
-            self.least_delay = Some(a + b * self.anchor - handshake);
-        }
+        self.fitted_drift = Some((count * sxy - sx * sy) / det);
     }
 }
 
@@ -250,5 +248,45 @@ mod tests {
             drift_truth * 1e6
         );
         assert!(worst_late < 1e-3, "stamp error {:.2} ms", worst_late * 1e3);
+    }
+
+    fn handshake_at(host: f64, counter_at: &dyn Fn(f64) -> i64) -> Vec<Handshake> {
+        (0..10)
+            .map(|k| {
+                let sent = host + 0.01 * k as f64;
+                Handshake {
+                    sent,
+                    received: sent + 2e-4,
+                    counter_ms: counter_at(sent + 1e-4),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_reconnection_keeps_the_drift_fit_if_the_counter_ran_on_and_drops_it_if_not() {
+        let rate = 1.0 + 50e-6;
+        let counter_at = |host: f64| (((host + 0.3) * rate) * 1000.0).floor() as i64;
+        let mut clock = SensorClock::from_handshake(&handshake_at(0.0, &counter_at)).unwrap();
+        for k in 0..1200 {
+            let taken = 0.2 + 0.025 * k as f64;
+            clock.stamp(counter_at(taken), taken + 0.02);
+        }
+        let fitted = clock.drift();
+        assert!((fitted + 50e-6).abs() < 5e-6, "{fitted}");
+        // The cable pulled for 3 s: the same counter, the fit carried on.
+        let again = clock.rebased(&handshake_at(33.0, &counter_at)).unwrap();
+        assert_eq!(again.windows.len(), clock.windows.len());
+        assert_eq!(again.drift(), fitted);
+        let taken = 40.0;
+        let stamp = again.host_time(counter_at(taken) as f64 * 1e-3);
+        assert!((stamp - taken).abs() < 1e-3, "{stamp}");
+        // Power lost: the counter starts again from zero; only the drift is kept as a prior.
+        let restarted = |host: f64| (((host - 33.0) * rate) * 1000.0).floor() as i64;
+        let fresh = clock.rebased(&handshake_at(33.0, &restarted)).unwrap();
+        assert!(fresh.windows.is_empty());
+        assert_eq!(fresh.drift(), fitted);
+        let stamp = fresh.host_time(restarted(40.0) as f64 * 1e-3);
+        assert!((stamp - 40.0).abs() < 1e-3, "{stamp}");
     }
 }

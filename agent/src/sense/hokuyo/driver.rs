@@ -110,6 +110,9 @@ pub struct HokuyoScan {
     pub counter_ms: i64,
     /// When it arrived (s since the driver's origin).
     pub arrival: f64,
+    /// The sensor's clock as estimated after this scan: offset (host s at counter zero) and
+    /// drift (host s per counter s, less one).
+    pub clock: (f64, f64),
 }
 
 /// What the driver reports.
@@ -525,11 +528,13 @@ impl Session {
             let stamp = stamp.min(arrival).max(self.last_stamp + 1e-6);
             self.last_stamp = stamp;
             let scan = to_laser_scan(&p, &raw, stamp);
+            let clock = (clock.offset(), clock.drift());
             if !deliver(LaserEvent::Scan(HokuyoScan {
                 scan,
                 intensities: std::mem::take(&mut raw.intensities),
                 counter_ms,
                 arrival,
+                clock,
             })) {
                 return Ok(());
             }

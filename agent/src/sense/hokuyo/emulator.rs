@@ -174,10 +174,13 @@ impl Emulator {
     }
 }
 
-/// Sets the simulator's laser to the model's figures.
+/// Sets the simulator's laser to the model's figures, at the carrier's origin: what is carried
+/// along the route is the sensor itself, so the route's truth is the sensor's.
 pub fn configure_laser(config: &mut crate::sense::sim::SimConfig, model: Model) {
     let p = model.parameters();
     let laser = &mut config.laser;
+    laser.position[0] = 0.0;
+    laser.position[1] = 0.0;
     laser.fov = Some(f64::from(p.last_step - p.first_step) * p.step_angle());
     laser.beams = Some(p.steps());
     laser.range_min = Some(f64::from(p.min_range_mm) * 1e-3);
