@@ -67,6 +67,9 @@ enum Command {
         /// Seed of the simulator's noise.
         #[arg(long, default_value_t = 7)]
         seed: u64,
+        /// Also appear as a serial device (a pseudo-terminal, printed), as a USB sensor does.
+        #[arg(long)]
+        pty: bool,
     },
     /// Log a real laser for later: the robot loop's recording (MCAP, for `agent replay` and
     /// `agent export`) and/or a CARMEN log (for `agent slam`). Ctrl-C stops it; both files are
@@ -645,6 +648,7 @@ fn main() -> ExitCode {
             clock_offset,
             clock_drift_ppm,
             seed,
+            pty,
         } => report(agent::commands::laser::run_emulator(
             agent::commands::laser::EmulatorOptions {
                 world,
@@ -653,6 +657,7 @@ fn main() -> ExitCode {
                 clock_offset,
                 clock_drift_ppm,
                 seed,
+                pty,
             },
         )),
         Command::LaserInfo { laser } => report(agent::commands::laser::laser_info(&laser)),

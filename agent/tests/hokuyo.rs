@@ -208,3 +208,66 @@ fn a_bad_address_is_refused_in_words() {
         Ok(LaserAddress::Tcp("192.168.0.10:10940".into()))
     );
 }
+
+/// A USB sensor appears as a serial device: the emulator behind a pseudo-terminal, the driver
+/// on `serial:/dev/pts/N`, scans as over TCP, and a pulled cable got over the same way.
+#[cfg(unix)]
+#[test]
+fn the_serial_path_reads_the_same_scans_through_a_pseudo_terminal() {
+    let (emulator, address) = start_emulator(Model::Urg04lx);
+    let origin = emulator.started();
+    let device = emulator::serve_on_pty(address.parse().unwrap()).expect("a pseudo-terminal");
+    let laser = LaserAddress::Serial(device.clone());
+    assert_eq!(laser.to_string(), format!("serial:{}", device.display()));
+    let mut taken = emulator.subscribe();
+    let (to, events) = channel();
+    let _driver = Driver::start(DriverConfig::new(laser), origin, move |e| {
+        to.send(e).is_ok()
+    });
+    let mut truth: HashMap<i64, Vec<u32>> = HashMap::new();
+    let mut connected = 0;
+    let mut matched = 0;
+    let mut lost = 0;
+    let until = Instant::now() + Duration::from_secs(12);
+    let mut pulled = false;
+    while Instant::now() < until {
+        let Ok(e) = events.recv_timeout(Duration::from_secs(3)) else {
+            panic!("the driver said nothing for 3 s on {}", device.display());
+        };
+        while let Ok(s) = taken.try_recv() {
+            truth.insert(s.counter_ms, s.ranges_mm.clone());
+        }
+        match e {
+            LaserEvent::Connected { info, .. } => {
+                assert_eq!(info.parameters, Model::Urg04lx.parameters());
+                connected += 1;
+            }
+            LaserEvent::Scan(s) => {
+                let Some(ranges) = truth.get(&s.counter_ms) else {
+                    continue;
+                };
+                // Metres on our side, millimetres on the wire: the same readings, none lost.
+                assert_eq!(s.scan.ranges.len(), ranges.len());
+                for (got, mm) in s.scan.ranges.iter().zip(ranges) {
+                    if *mm >= 20 {
+                        assert!((f64::from(*got) * 1e3 - f64::from(*mm)).abs() < 0.5);
+                    }
+                }
+                matched += 1;
+                if matched == 30 && !pulled {
+                    emulator.faults.unplug(Duration::from_secs(1));
+                    pulled = true;
+                }
+            }
+            LaserEvent::Lost(_) => lost += 1,
+            LaserEvent::Damaged { why, .. } => panic!("a damaged reply on a clean line: {why}"),
+        }
+    }
+    println!(
+        "{matched} scans matched over {}, {connected} connections, {lost} losses",
+        device.display()
+    );
+    assert!(matched > 60, "{matched} scans matched");
+    assert!(lost >= 1, "the pulled cable was not noticed");
+    assert!(connected >= 2, "{connected} connections");
+}

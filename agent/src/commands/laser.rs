@@ -24,6 +24,8 @@ pub struct EmulatorOptions {
     pub clock_drift_ppm: f64,
     /// Seed of the simulator's noise.
     pub seed: u64,
+    /// Also appear as a serial device (a pseudo-terminal), as a USB sensor does.
+    pub pty: bool,
 }
 
 /// Serves the emulated sensor until interrupted.
@@ -50,14 +52,18 @@ pub fn run_emulator(options: EmulatorOptions) -> anyhow::Result<()> {
         let listener = tokio::net::TcpListener::bind(&options.listen)
             .await
             .with_context(|| format!("listening on {}", options.listen))?;
+        let local = listener.local_addr()?;
         eprintln!(
-            "{} emulated on tcp://{} along the {} route (counter offset {} s, drift {} ppm)",
+            "{} emulated on tcp://{local} along the {} route (counter offset {} s, drift {} ppm)",
             options.model.parameters().model,
-            listener.local_addr()?,
             options.world,
             options.clock_offset,
             options.clock_drift_ppm
         );
+        if options.pty {
+            let device = emulator::serve_on_pty(local).context("opening a pseudo-terminal")?;
+            eprintln!("and as a USB sensor on serial:{}", device.display());
+        }
         emulator::serve(listener, emulator).await?;
         Ok(())
     })

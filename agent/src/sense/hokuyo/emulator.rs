@@ -288,6 +288,75 @@ pub fn serve_in_background(
     Ok(local)
 }
 
+/// Serves the emulator as a USB sensor would appear: a serial device (a pseudo-terminal),
+/// bridged to the emulator's TCP port at `tcp` (from [`serve_in_background`]). Bytes the host
+/// writes to the device go to the sensor and back; when the sensor drops the connection (a
+/// pulled cable) the bridge connects again, as a sensor powering up enumerates again. The
+/// path to open (`serial:PATH`) is returned; the bridge lives as long as the process.
+#[cfg(unix)]
+pub fn serve_on_pty(tcp: std::net::SocketAddr) -> std::io::Result<std::path::PathBuf> {
+    use serialport::{SerialPort, TTYPort};
+    use std::io::{Read, Write};
+    let (mut master, slave) = TTYPort::pair().map_err(std::io::Error::other)?;
+    let path = slave
+        .name()
+        .ok_or_else(|| std::io::Error::other("the pseudo-terminal has no name"))?;
+    master
+        .set_timeout(Duration::from_millis(100))
+        .map_err(std::io::Error::other)?;
+    let mut to_sensor = master.try_clone_native().map_err(std::io::Error::other)?;
+    let current: Arc<Mutex<Option<std::net::TcpStream>>> = Arc::default();
+    let sensor = Arc::clone(&current);
+    // The host's requests, to whichever connection is up (none: lost, as on a dead cable).
+    std::thread::Builder::new()
+        .name("laser pty in".into())
+        .spawn(move || {
+            // Held open so that the master never reads end-of-file between the host's opens.
+            let _slave = slave;
+            let mut buffer = [0u8; 1024];
+            loop {
+                match to_sensor.read(&mut buffer) {
+                    Ok(0) => return,
+                    Ok(n) => {
+                        let mut up = sensor.lock().unwrap_or_else(|p| p.into_inner());
+                        if let Some(stream) = up.as_mut()
+                            && stream.write_all(&buffer[..n]).is_err()
+                        {
+                            *up = None;
+                        }
+                    }
+                    Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                    Err(_) => std::thread::sleep(Duration::from_millis(20)),
+                }
+            }
+        })?;
+    // The sensor's replies, to the host.
+    std::thread::Builder::new()
+        .name("laser pty out".into())
+        .spawn(move || {
+            loop {
+                let Ok(stream) = std::net::TcpStream::connect(tcp) else {
+                    std::thread::sleep(Duration::from_millis(100));
+                    continue;
+                };
+                let Ok(mut reading) = stream.try_clone() else {
+                    continue;
+                };
+                *current.lock().unwrap_or_else(|p| p.into_inner()) = Some(stream);
+                let mut buffer = [0u8; 8192];
+                while let Ok(n) = reading.read(&mut buffer) {
+                    if n == 0 || master.write_all(&buffer[..n]).is_err() {
+                        break;
+                    }
+                }
+                *current.lock().unwrap_or_else(|p| p.into_inner()) = None;
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        })?;
+    Ok(std::path::PathBuf::from(path))
+}
+
 /// Serves SCIP 2.0 on `listener` until the emulator is dropped by everyone else.
 pub async fn serve(listener: TcpListener, emulator: Arc<Emulator>) -> std::io::Result<()> {
     let mut seed = emulator.config.seed;
