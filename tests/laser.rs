@@ -30,17 +30,30 @@ const UNPLUG_AT: Duration = Duration::from_secs(20);
 const UNPLUGGED: Duration = Duration::from_secs(3);
 
 /// What the loop saw at each laser scan.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 struct Seen {
     stamp: f64,
     estimate: agent::geom::Pose2,
+    /// Every tenth reading (mm): which of the emulator's scans this is, whatever its stamp.
+    sample: Vec<u32>,
+}
+
+/// Every tenth reading of a scan, in millimetres.
+fn sample_mm(ranges: &[f32]) -> Vec<u32> {
+    ranges
+        .iter()
+        .step_by(10)
+        .map(|r| (f64::from(*r) * 1e3).round() as u32)
+        .collect()
 }
 
 #[derive(Default)]
 struct Watched {
     scans: Vec<Seen>,
-    /// Robot times of the control steps held for the quiet laser.
-    held: Vec<f64>,
+    /// When (wall clock) the control steps held for the quiet laser were made.
+    held: Vec<Instant>,
+    /// Robot time of every control step.
+    step_times: Vec<f64>,
     /// The laser's clock estimate once a minute had passed.
     clock_at_minute: Option<(f64, f64)>,
 }
@@ -109,11 +122,13 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
                         w.scans.push(Seen {
                             stamp: scan.time,
                             estimate: step.estimate,
+                            sample: sample_mm(&scan.ranges),
                         });
                     }
                     if step.hold == Some(Hold::Quiet("laser")) {
-                        w.held.push(step.time);
+                        w.held.push(Instant::now());
                     }
+                    w.step_times.push(step.time);
                     if w.clock_at_minute.is_none() && step.time >= 60.0 {
                         w.clock_at_minute = platform.laser_status().clock;
                     }
@@ -184,17 +199,26 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
         "a scan out of order"
     );
     assert_eq!(late, 0, "readings handed on late");
+    // And the loop's clock never went back, through quiet, idle and notice steps alike.
+    assert!(
+        watched.step_times.windows(2).all(|w| w[0] <= w[1]),
+        "the loop's clock went back"
+    );
 
     // The pulled cable: noticed (the robot held for the quiet laser) within half a second, the
     // driver back by itself, and scans tracked again after it.
-    let unplugged = unplugged_at.unwrap().duration_since(origin).as_secs_f64();
+    // By the wall clock: the step's robot time is said a little in the past (the merger's
+    // bounded wait), which would flatter the figure.
+    let pulled = unplugged_at.unwrap();
+    let unplugged = pulled.duration_since(origin).as_secs_f64();
     let first_hold = watched
         .held
         .iter()
         .copied()
-        .find(|&t| t >= unplugged)
+        .find(|&t| t >= pulled)
         .expect("the quiet laser never held the robot");
-    let noticed = first_hold - unplugged;
+    let noticed = first_hold.duration_since(pulled).as_secs_f64();
+    let first_hold = first_hold.duration_since(origin).as_secs_f64();
     let back = stamps
         .iter()
         .copied()
@@ -229,6 +253,25 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
             })
             .min_by(|a, b| (a.0 - stamp).abs().total_cmp(&(b.0 - stamp).abs()))
     };
+    // The nearest scan in time must be the very scan: its readings are the same.
+    let mismatched = watched
+        .scans
+        .iter()
+        .filter(|s| {
+            let Some((_, t)) = truth_at(s.stamp) else {
+                return true;
+            };
+            let max = Model::Utm30lx.parameters().max_range_mm;
+            s.sample
+                .iter()
+                .zip(t.ranges_mm.iter().step_by(10))
+                .any(|(got, mm)| (20..=max).contains(mm) && got != mm)
+        })
+        .count();
+    assert_eq!(
+        mismatched, 0,
+        "scans matched to a neighbour by their stamps"
+    );
     let errors_after_minute: Vec<f64> = watched
         .scans
         .iter()

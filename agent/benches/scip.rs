@@ -1,5 +1,6 @@
-//! The cost of reading one scan off the wire: a 1081-step MD reply (UTM-30LX, UST-10LX)
-//! framed, checked, decoded and turned into a `LaserScan`, against the 50 µs budget.
+//! The cost of reading one scan off the wire: a 1081-step MD (or ME) reply (UTM-30LX,
+//! UST-10LX) found in the byte stream, checked, decoded and turned into a `LaserScan`. The
+//! issue's budget is 50 µs a scan; compare the median criterion prints with it.
 
 use agent::sense::hokuyo::driver::to_laser_scan;
 use agent::sense::hokuyo::model::Model;
@@ -13,13 +14,17 @@ fn decode(c: &mut Criterion) {
         .map(|k| 500 + (k * 37) % 29_000)
         .collect();
     let intensities: Vec<u32> = ranges.iter().map(|r| 8000 - r / 4).collect();
-    for (name, encoding) in [
-        ("MD 1081 steps", Encoding::Three),
-        ("ME 1081 steps", Encoding::ThreeWithIntensity),
+    for (name, echo, encoding) in [
+        ("MD 1081 steps", "MD0000108001000", Encoding::Three),
+        (
+            "ME 1081 steps",
+            "ME0000108001000",
+            Encoding::ThreeWithIntensity,
+        ),
     ] {
         let mut frame = Vec::new();
         scip::write_reply(
-            "MD0000108001000",
+            echo,
             Status::SCAN,
             &scip::scan_lines(123_456, &ranges, &intensities, encoding),
             &mut frame,
@@ -27,7 +32,9 @@ fn decode(c: &mut Criterion) {
         let mut raw = RawScan::default();
         c.bench_function(name, |b| {
             b.iter(|| {
-                let reply = Reply::parse(black_box(&frame)).unwrap();
+                let frame = black_box(&frame);
+                let end = scip::frame_end(frame).unwrap();
+                let reply = Reply::parse(&frame[..end]).unwrap();
                 scip::decode_scan(&reply.lines, encoding, &mut raw).unwrap();
                 black_box(to_laser_scan(&p, &raw, 1.0))
             })

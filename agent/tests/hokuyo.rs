@@ -271,3 +271,36 @@ fn the_serial_path_reads_the_same_scans_through_a_pseudo_terminal() {
     assert!(lost >= 1, "the pulled cable was not noticed");
     assert!(connected >= 2, "{connected} connections");
 }
+
+/// With intensities asked for, the driver streams `ME` and hands on each reading's intensity:
+/// the emulator's, step for step.
+#[test]
+fn intensities_come_with_the_readings_when_asked_for() {
+    let (emulator, address) = start_emulator(Model::Ust10lx);
+    let origin = emulator.started();
+    let mut taken = emulator.subscribe();
+    let (to, events) = channel();
+    let mut config = DriverConfig::new(format!("tcp://{address}").parse().unwrap());
+    config.intensities = true;
+    let _driver = Driver::start(config, origin, move |e| to.send(e).is_ok());
+    let mut truth: HashMap<i64, Vec<u32>> = HashMap::new();
+    let mut matched = 0;
+    let until = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < until && matched < 40 {
+        let e = events
+            .recv_timeout(Duration::from_secs(2))
+            .expect("the driver reports within 2 s");
+        while let Ok(s) = taken.try_recv() {
+            truth.insert(s.counter_ms, s.intensities.clone());
+        }
+        if let LaserEvent::Scan(s) = e {
+            assert_eq!(s.intensities.len(), s.scan.ranges.len());
+            if let Some(expected) = truth.get(&s.counter_ms) {
+                assert_eq!(&s.intensities, expected);
+                matched += 1;
+            }
+        }
+    }
+    assert!(matched >= 40, "{matched} scans with intensities matched");
+    assert!(truth.values().any(|i| i.iter().any(|&v| v > 0)));
+}

@@ -7,7 +7,6 @@ use agent::sense::hokuyo::model::Model;
 use agent::sense::sim::world::load_world;
 use agent::sense::sim::{SimConfig, Simulator};
 use std::collections::HashMap;
-use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -60,21 +59,27 @@ fn hokuyolx_reads_the_scans_the_emulator_took() {
         .port();
 
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/hokuyolx_read.py");
-    let mut child = Command::new(python)
+    // Both pipes read to their ends together (wait_with_output), so a chatty peer cannot
+    // block on a full pipe; its stderr is shown before any of its output is judged.
+    let output = Command::new(python)
         .arg(script)
         .args(["127.0.0.1", &port.to_string(), "20"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("python runs");
-    let lines: Vec<serde_json::Value> = BufReader::new(child.stdout.take().unwrap())
+        .expect("python runs")
+        .wait_with_output()
+        .expect("python ends");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "hokuyolx failed: {stderr}");
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&output.stdout)
         .lines()
-        .map(|l| serde_json::from_str(&l.unwrap()).unwrap())
+        .map(|l| {
+            serde_json::from_str(l).unwrap_or_else(|e| {
+                panic!("hokuyolx's script printed {l:?} ({e}); stderr: {stderr}")
+            })
+        })
         .collect();
-    let status = child.wait().unwrap();
-    let mut stderr = String::new();
-    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
-    assert!(status.success(), "hokuyolx failed: {stderr}");
 
     // What hokuyolx learnt of the sensor from PP.
     let p = model.parameters();

@@ -1,8 +1,8 @@
 //! `agent laser-emulator` (a Hokuyo played by the simulator, over SCIP 2.0 on TCP) and
 //! `agent laser-info` (what a sensor says of itself, in words: the first check of a new one).
 
-use crate::sense::hokuyo::clock::{SensorClock, Unwrapper};
-use crate::sense::hokuyo::driver::{LaserAddress, Link};
+use crate::sense::hokuyo::clock::{SensorClock, Unwrapper, shortest_trip};
+use crate::sense::hokuyo::driver::{DriverConfig, LaserAddress, Link};
 use crate::sense::hokuyo::emulator::{self, EmulatorConfig};
 use crate::sense::hokuyo::model::Model;
 use crate::sense::sim::world::load_world;
@@ -44,29 +44,23 @@ pub fn run_emulator(options: EmulatorOptions) -> anyhow::Result<()> {
         },
         sim,
     );
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()?;
-    runtime.block_on(async {
-        let listener = tokio::net::TcpListener::bind(&options.listen)
-            .await
-            .with_context(|| format!("listening on {}", options.listen))?;
-        let local = listener.local_addr()?;
-        eprintln!(
-            "{} emulated on tcp://{local} along the {} route (counter offset {} s, drift {} ppm)",
-            options.model.parameters().model,
-            options.world,
-            options.clock_offset,
-            options.clock_drift_ppm
-        );
-        if options.pty {
-            let device = emulator::serve_on_pty(local).context("opening a pseudo-terminal")?;
-            eprintln!("and as a USB sensor on serial:{}", device.display());
-        }
-        emulator::serve(listener, emulator).await?;
-        Ok(())
-    })
+    let local = emulator::serve_in_background(emulator, &options.listen)
+        .with_context(|| format!("listening on {}", options.listen))?;
+    eprintln!(
+        "{} emulated on tcp://{local} along the {} route (counter offset {} s, drift {} ppm)",
+        options.model.parameters().model,
+        options.world,
+        options.clock_offset,
+        options.clock_drift_ppm
+    );
+    if options.pty {
+        let device = emulator::serve_on_pty(local).context("opening a pseudo-terminal")?;
+        eprintln!("and as a USB sensor on serial:{}", device.display());
+    }
+    // The sensor lives on its own threads until the process is interrupted.
+    loop {
+        std::thread::park();
+    }
 }
 
 /// Prints what the sensor at `address` says of itself, and its clock.
@@ -108,11 +102,9 @@ pub fn laser_info(address: &LaserAddress) -> anyhow::Result<()> {
     for (k, v) in &info.state {
         println!("  {k}: {v}");
     }
-    let exchanges = link.handshake(10, &mut Unwrapper::default())?;
-    let trip = exchanges
-        .iter()
-        .map(|h| h.received - h.sent)
-        .fold(f64::INFINITY, f64::min);
+    let handshakes = DriverConfig::new(address.clone()).handshakes;
+    let exchanges = link.handshake(handshakes, &mut Unwrapper::default())?;
+    let trip = shortest_trip(&exchanges);
     if let Some(clock) = SensorClock::from_handshake(&exchanges) {
         println!(
             "clock (TM): the counter read {:.3} s when this host's clock read 0 (shortest round trip {:.3} ms)",

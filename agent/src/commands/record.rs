@@ -6,14 +6,13 @@
 use crate::platform::devices::DevicePlatform;
 use crate::platform::{Platform, PlatformEvent};
 use crate::record::{RecordSink, Recorder};
-use crate::robot::RobotDescription;
 use crate::robot_loop::stations::NoStations;
-use crate::robot_loop::{self, Ending, LoopSettings, RunOptions};
+use crate::robot_loop::{self, LoopSettings, RunOptions};
 use crate::sense::SensorEvent;
 use crate::sense::carmen::CarmenWriter;
 use crate::sense::hokuyo::driver::LaserAddress;
 use anyhow::{Context, Result, bail};
-use std::io::{BufWriter, Write};
+use std::io::BufWriter;
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 
@@ -37,15 +36,10 @@ pub fn record(options: &RecordOptions) -> Result<()> {
     if options.out.is_none() && options.carmen.is_none() {
         bail!("nothing to record into: give --out run.mcap, --carmen run.clf, or both");
     }
-    let description = match &options.robot {
-        Some(path) => Some(RobotDescription::load(path)?),
-        None => None,
-    };
-    let mut platform = DevicePlatform::laser_only(&options.laser, description)?;
-    let recorder = match &options.out {
-        Some(path) => Some(Recorder::create(path)?),
-        None => None,
-    };
+    let mut platform = DevicePlatform::open(&options.laser, options.robot.as_deref())?;
+    // Before the files are made, so that no Ctrl-C leaves them unfinished.
+    let stop = super::interrupt::stop_on_interrupt()?;
+    let recorder = options.out.as_deref().map(Recorder::create).transpose()?;
     let mut carmen = match &options.carmen {
         Some(path) => {
             let file = std::fs::File::create(path)
@@ -58,13 +52,12 @@ pub fn record(options: &RecordOptions) -> Result<()> {
     let mut header_written = false;
     let mut written = 0u64;
     let mut failed: Option<std::io::Error> = None;
-    let stop = super::interrupt::stop_on_interrupt()?;
     eprintln!(
         "recording {} on {} (Ctrl-C to stop)",
         platform.description().name,
         options.laser
     );
-    let (robot, ending) = robot_loop::run_live(
+    let (robot, _) = robot_loop::run_live(
         &mut platform,
         &NoStations,
         recorder.as_ref().map(|r| r as &dyn RecordSink),
@@ -109,17 +102,13 @@ pub fn record(options: &RecordOptions) -> Result<()> {
             }
         },
     );
-    if let Some(recorder) = recorder {
-        recorder.finish()?;
-    }
-    if let Some(out) = carmen {
-        out.finish()?.flush()?;
-    }
+    // Both files are finished whatever befell either; the first error is then said.
+    let mcap = recorder.map(Recorder::finish).transpose();
+    let clf = carmen.map(CarmenWriter::finish).transpose();
+    mcap?;
+    clf.context("closing the CARMEN log")?;
     if let Some(e) = failed {
         bail!("writing the CARMEN log: {e}");
-    }
-    if let Ending::PlatformFailed(why) = &ending {
-        eprintln!("the laser stopped: {why}");
     }
     let status = platform.laser_status();
     println!(

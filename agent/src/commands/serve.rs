@@ -6,7 +6,6 @@ use crate::platform::Platform;
 use crate::platform::devices::DevicePlatform;
 use crate::platform::sim::{Pacing, SimPlatform};
 use crate::record::{RecordSink, Recorder};
-use crate::robot::RobotDescription;
 use crate::robot_loop::{self, Ending, LoopSettings, RunOptions};
 use crate::sense::hokuyo::driver::LaserAddress;
 use crate::sense::sim::world::load_world;
@@ -52,11 +51,7 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
     };
     match &options.laser {
         Some(address) => {
-            let description = match &options.robot {
-                Some(path) => Some(RobotDescription::load(path)?),
-                None => None,
-            };
-            let mut platform = DevicePlatform::laser_only(address, description)?;
+            let mut platform = DevicePlatform::open(address, options.robot.as_deref())?;
             let what = format!("{} on {address}", platform.description().name);
             serve_on(&mut platform, &what, options, &settings)
         }
@@ -111,11 +106,13 @@ fn serve_on<P: Platform>(
     if !platform.description().has_base {
         println!("no base: mapping only (teleop and autonomy are refused)");
     }
-    let recorder = match &options.record {
-        Some(path) => Some(Recorder::create(path)?),
-        None => None,
-    };
+    // Before the recording is made, so that no Ctrl-C leaves it unfinished.
     let stop = super::interrupt::stop_on_interrupt()?;
+    let recorder = options
+        .record
+        .as_deref()
+        .map(Recorder::create)
+        .transpose()?;
     let (robot, ending) = robot_loop::run_live(
         platform,
         &link,

@@ -1,53 +1,52 @@
 //! A body made of real devices: each device's driver runs on its own thread and pushes its
-//! readings into a [`Merger`], which hands them to the loop in time order and notices one that
-//! goes quiet; what a driver has to say to the operators (connected, lost, back again) comes
-//! through as [`PlatformEvent::Notice`]. Today's devices: a Hokuyo laser over SCIP 2.0, with
-//! no base (a laser carried by hand or pushed on a trolley: the loop maps only).
+//! readings into a [`Merger`], which hands them to the loop in time order, notices one that
+//! goes quiet, and passes on what a driver has to say to the operators (connected, lost, back
+//! again) as [`PlatformEvent::Notice`]. Today's devices: a Hokuyo laser over SCIP 2.0, with no
+//! base (a laser carried by hand or pushed on a trolley: the loop maps only).
 
-use super::merge::{Merger, SourceSender};
+use super::merge::{Merger, Notice, SourceSender};
 use super::{CommandError, Platform, PlatformError, PlatformEvent};
 use crate::robot::RobotDescription;
 use crate::sense::hokuyo::driver::{Driver, DriverConfig, LaserAddress, LaserEvent, Link};
 use crate::sense::hokuyo::model::SensorParameters;
 use crate::sense::{SensorEvent, Twist};
 use proto::messages::Severity;
-use std::sync::mpsc::{Receiver, Sender, channel};
+use std::path::Path;
+use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// The longest the merger holds a reading for the other devices: a few milliseconds of USB
-/// latency between them, and well inside a control period.
-const MAX_WAIT: Duration = Duration::from_millis(20);
+/// The longest the merger holds a reading for the other devices, and so the longest the
+/// devices' delays from stamp to arrival may differ and their readings still come in order: a
+/// URG-04LX sends its scan 67 ms after the sweep began, an IMU at once.
+const MAX_WAIT: Duration = Duration::from_millis(100);
 
 /// How long to wait for the laser's first answer before giving up.
 const FIRST_ANSWER: Duration = Duration::from_secs(5);
 
-/// What a driver says for the operators, on its way to the loop.
-struct Notice {
-    time: f64,
-    source: &'static str,
-    severity: Severity,
-    text: String,
-}
+/// Damaged replies are told the operators at most this often (a noisy line damages many).
+const DAMAGE_TOLD_EVERY: Duration = Duration::from_secs(1);
 
 /// The laser's figures as the driver last saw them, for the operators and for scoring.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LaserStatus {
-    /// What the sensor said of itself when it last connected.
-    pub parameters: Option<SensorParameters>,
     /// Times it connected (1 when it never dropped).
     pub connections: u64,
     /// Times a working link was lost.
     pub losses: u64,
     /// Damaged replies skipped.
     pub damaged: u64,
-    /// Scans handed on.
-    pub scans: u64,
     /// The sensor's clock as last estimated: host s at counter zero, and drift (host s per
     /// counter s, less one).
     pub clock: Option<(f64, f64)>,
-    /// The last scan's counter (ms) and its stamp (s since the platform's origin).
-    pub last_counter: Option<(i64, f64)>,
+}
+
+/// What the laser's driver thread keeps between its events.
+#[derive(Default)]
+struct LaserState {
+    status: LaserStatus,
+    /// When a damaged reply was last told the operators.
+    damage_told: Option<Instant>,
 }
 
 /// Real devices behind the seam.
@@ -55,23 +54,45 @@ pub struct DevicePlatform {
     description: RobotDescription,
     merger: Merger,
     origin: Instant,
-    notices: Receiver<Notice>,
-    notify: Sender<Notice>,
-    laser: Arc<Mutex<LaserStatus>>,
-    /// The time of the latest event handed on (s).
-    last_time: f64,
+    laser: Arc<Mutex<LaserState>>,
     /// The drivers: stopped when the platform is dropped.
     drivers: Vec<Driver>,
 }
 
 impl DevicePlatform {
+    /// A Hokuyo at `address` and nothing else, the body described by the `robot.toml` at
+    /// `robot` if given, else a laser carried by hand. See [`DevicePlatform::laser_only`].
+    pub fn open(address: &LaserAddress, robot: Option<&Path>) -> anyhow::Result<Self> {
+        let description = robot.map(RobotDescription::load).transpose()?;
+        Ok(Self::laser_only(address, description)?)
+    }
+
     /// A Hokuyo at `address` and nothing else. The sensor is asked who it is first (waiting a
     /// few seconds for it to answer), so that the body's timeouts follow its scan rate; the
-    /// body is `description` if given (a `robot.toml`), else a laser carried by hand.
+    /// body is `description` if given, else a laser carried by hand. A description with a
+    /// base or an arm is refused: there is no driver for either here.
     pub fn laser_only(
         address: &LaserAddress,
         description: Option<RobotDescription>,
     ) -> Result<Self, PlatformError> {
+        let refuse = |reason: &str| PlatformError {
+            source_name: "robot.toml".into(),
+            reason: reason.into(),
+        };
+        match &description {
+            Some(d) if d.has_base => {
+                return Err(refuse(
+                    "has_base is true (its default), but a laser alone drives no base: set \
+                     has_base = false to map with it",
+                ));
+            }
+            Some(d) if d.arm.is_some() => {
+                return Err(refuse(
+                    "it has an [arm], but a laser alone has no arm to aim: leave [arm] out",
+                ));
+            }
+            _ => {}
+        }
         let origin = Instant::now();
         let parameters = first_answer(address, origin)?;
         let description = description.unwrap_or_else(|| {
@@ -80,46 +101,40 @@ impl DevicePlatform {
                 parameters.scan_period(),
             )
         });
-        let mut platform = Self::new(description, origin);
-        platform.add_hokuyo(DriverConfig::new(address.clone()));
-        Ok(platform)
-    }
-
-    /// No devices yet, the robot clock reading 0 at `origin`.
-    fn new(description: RobotDescription, origin: Instant) -> Self {
-        let (notify, notices) = channel();
         // The loop steps on time alone when every device is silent, at least ten times a
         // second: the stations are served and a base held even with the laser unplugged.
         let idle = Duration::from_secs_f64((2.0 * description.control_period).clamp(0.02, 0.1));
-        Self {
+        let mut platform = Self {
             merger: Merger::with_origin(MAX_WAIT, origin).idle_after(idle),
             description,
             origin,
-            notices,
-            notify,
             laser: Arc::default(),
-            last_time: f64::NEG_INFINITY,
             drivers: Vec::new(),
-        }
+        };
+        platform.add_hokuyo(DriverConfig::new(address.clone()));
+        Ok(platform)
     }
 
     /// Starts a Hokuyo driver as the body's laser.
     fn add_hokuyo(&mut self, config: DriverConfig) {
         let timeout = Duration::from_secs_f64(self.description.timeouts.laser);
         let scans = self.merger.add_source("laser", timeout);
-        let notify = self.notify.clone();
-        let status = Arc::clone(&self.laser);
-        let origin = self.origin;
+        let notify = self.merger.notices();
+        let state = Arc::clone(&self.laser);
         let address = config.address.clone();
         self.drivers
-            .push(Driver::start(config, origin, move |event| {
-                laser_event(event, &address, &scans, &notify, &status, origin)
+            .push(Driver::start(config, self.origin, move |event| {
+                laser_event(event, &address, &scans, &notify, &state)
             }));
     }
 
     /// The laser's figures so far.
     pub fn laser_status(&self) -> LaserStatus {
-        self.laser.lock().unwrap_or_else(|p| p.into_inner()).clone()
+        self.laser
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .status
+            .clone()
     }
 
     /// The instant the robot clock reads 0: every stamp is seconds since then.
@@ -164,56 +179,63 @@ fn laser_event(
     address: &LaserAddress,
     scans: &SourceSender,
     notify: &Sender<Notice>,
-    status: &Mutex<LaserStatus>,
-    origin: Instant,
+    state: &Mutex<LaserState>,
 ) -> bool {
-    let mut s = status.lock().unwrap_or_else(|p| p.into_inner());
-    let (severity, text) = match event {
-        LaserEvent::Scan(scan) => {
-            s.scans += 1;
-            s.clock = Some(scan.clock);
-            s.last_counter = Some((scan.counter_ms, scan.scan.time));
-            drop(s);
-            return scans.send(SensorEvent::Laser(scan.scan)).is_ok();
-        }
-        LaserEvent::Connected { info, clock } => {
-            s.connections += 1;
-            s.clock = Some(clock);
-            let p = &info.parameters;
-            let again = if s.connections > 1 { "back: " } else { "" };
-            let text = format!(
-                "{again}{} on {address}, {} steps at {:.0} Hz (its counter read {:.3} s at start)",
-                p.model,
-                p.steps(),
-                1.0 / p.scan_period(),
-                -clock.0
-            );
-            s.parameters = Some(info.parameters);
-            (Severity::Info, text)
-        }
-        LaserEvent::Lost(why) => {
-            // Said once when a working link goes; the failed attempts to reopen it are not news.
-            if s.losses >= s.connections {
-                return true;
+    let (severity, text) = {
+        let mut state = state.lock().unwrap_or_else(|p| p.into_inner());
+        let s = &mut state.status;
+        match event {
+            LaserEvent::Scan(scan) => {
+                s.clock = Some(scan.clock);
+                drop(state);
+                // Sent with the lock released: a full queue blocks this thread, not the loop.
+                return scans.send(SensorEvent::Laser(scan.scan)).is_ok();
             }
-            s.losses += 1;
-            (
-                Severity::Error,
-                format!("lost ({why}); trying {address} again"),
-            )
-        }
-        LaserEvent::Damaged { count, why } => {
-            s.damaged = count;
-            (
-                Severity::Warning,
-                format!("a damaged reply skipped ({count} so far): {why}"),
-            )
+            LaserEvent::Connected { info, clock } => {
+                s.connections += 1;
+                s.clock = Some(clock);
+                let p = &info.parameters;
+                let again = if s.connections > 1 { "back: " } else { "" };
+                let text = format!(
+                    "{again}{} on {address}, {} steps at {:.0} Hz (its counter read {:.3} s at start)",
+                    p.model,
+                    p.steps(),
+                    1.0 / p.scan_period(),
+                    -clock.0
+                );
+                (Severity::Info, text)
+            }
+            LaserEvent::Lost(why) => {
+                // Said once when a working link goes; the failed attempts to reopen it are not
+                // news.
+                if s.losses >= s.connections {
+                    return true;
+                }
+                s.losses += 1;
+                (
+                    Severity::Error,
+                    format!("lost ({why}); trying {address} again"),
+                )
+            }
+            LaserEvent::Damaged { count, why } => {
+                s.damaged = count;
+                let now = Instant::now();
+                if state
+                    .damage_told
+                    .is_some_and(|t| now - t < DAMAGE_TOLD_EVERY)
+                {
+                    return true;
+                }
+                state.damage_told = Some(now);
+                (
+                    Severity::Warning,
+                    format!("a damaged reply skipped ({count} so far): {why}"),
+                )
+            }
         }
     };
-    drop(s);
     notify
         .send(Notice {
-            time: origin.elapsed().as_secs_f64(),
             source: "laser",
             severity,
             text,
@@ -227,31 +249,11 @@ impl Platform for DevicePlatform {
     }
 
     fn next_event(&mut self) -> Result<Option<PlatformEvent>, PlatformError> {
-        if let Ok(n) = self.notices.try_recv() {
-            // Readings the merger still holds may be older than the notice: within the wait,
-            // it is said at the latest reading's time, so that the loop's clock never goes back.
-            let time = if n.time - self.last_time < 2.0 * MAX_WAIT.as_secs_f64() {
-                self.last_time
-            } else {
-                n.time
-            };
-            self.last_time = time;
-            return Ok(Some(PlatformEvent::Notice {
-                time,
-                source: n.source,
-                severity: n.severity,
-                text: n.text,
-            }));
-        }
-        let event = self.merger.next_event();
-        if let Some(e) = &event {
-            self.last_time = self.last_time.max(e.time());
-        }
-        Ok(event)
+        Ok(self.merger.next_event())
     }
 
     fn set_twist(&mut self, twist: Twist) -> Result<(), CommandError> {
-        if twist == Twist::ZERO || self.description.has_base {
+        if twist == Twist::ZERO {
             return Ok(());
         }
         Err(CommandError {

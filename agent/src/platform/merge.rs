@@ -5,11 +5,20 @@
 //! much. A source silent for longer than its timeout is reported once as quiet (the loop stops
 //! the robot) and no longer waited for until it speaks again; one whose thread has ended is
 //! reported quiet for good.
+//!
+//! Events that are no reading (quiet, idle, a device's notice) are said at one time: the
+//! longest source timeout before now, and never before the latest event handed on. A reading
+//! on its way longer than its source's timeout would have made that source quiet; any shorter
+//! still comes after them, so the loop's clock never goes back. One that does not is counted
+//! as late.
 
 use super::PlatformEvent;
 use crate::sense::SensorEvent;
+use proto::messages::Severity;
 use std::collections::VecDeque;
-use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TryRecvError, sync_channel};
+use std::sync::mpsc::{
+    Receiver, RecvTimeoutError, Sender, SyncSender, TryRecvError, channel, sync_channel,
+};
 use std::time::{Duration, Instant};
 
 /// Readings a source may have waiting before its thread blocks.
@@ -17,6 +26,17 @@ const QUEUE: usize = 256;
 
 /// One device's sending end: its thread pushes readings into it.
 pub type SourceSender = SyncSender<SensorEvent>;
+
+/// What a device's driver says for the operators (connected, lost, back, a damaged reply).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Notice {
+    /// The device (as [`SensorEvent::source`] names it).
+    pub source: &'static str,
+    /// How much it matters.
+    pub severity: Severity,
+    /// What happened, in words.
+    pub text: String,
+}
 
 struct Source {
     name: &'static str,
@@ -74,6 +94,9 @@ pub struct Merger {
     idle_after: Option<Duration>,
     /// When the last event was handed on.
     last_out: Instant,
+    /// The devices' notices, and the end their drivers send into.
+    notices: Receiver<Notice>,
+    notify: Sender<Notice>,
 }
 
 impl Merger {
@@ -85,7 +108,10 @@ impl Merger {
     /// A merger whose robot clock reads 0 at `origin`: the instant the devices' drivers stamp
     /// their readings from, so that quiet events and readings share one clock.
     pub fn with_origin(max_wait: Duration, origin: Instant) -> Self {
+        let (notify, notices) = channel();
         Self {
+            notices,
+            notify,
             sources: Vec::new(),
             max_wait,
             holding_since: None,
@@ -120,9 +146,21 @@ impl Merger {
         sender
     }
 
-    /// Seconds since the merger started: the robot clock of quiet events.
-    fn clock(&self, now: Instant) -> f64 {
-        now.duration_since(self.started).as_secs_f64()
+    /// Where a driver sends its notices; they are handed on between the readings.
+    pub fn notices(&self) -> Sender<Notice> {
+        self.notify.clone()
+    }
+
+    /// The time of an event that is no reading, said at `now` (see the module's doc).
+    fn said_at(&mut self, now: Instant) -> f64 {
+        let lag = self
+            .sources
+            .iter()
+            .map(|s| s.timeout)
+            .fold(self.max_wait, Duration::max);
+        let clock = now.duration_since(self.started).as_secs_f64() - lag.as_secs_f64();
+        self.last_time = self.last_time.max(clock);
+        self.last_time
     }
 
     /// The next event; `None` once every source has ended and all they sent is handed on.
@@ -138,16 +176,25 @@ impl Merger {
             for s in &mut self.sources {
                 s.take(now);
             }
+            if let Ok(n) = self.notices.try_recv() {
+                return Some(PlatformEvent::Notice {
+                    time: self.said_at(now),
+                    source: n.source,
+                    severity: n.severity,
+                    text: n.text,
+                });
+            }
             // A source silent past its timeout is said once to be quiet.
-            let clock = self.clock(now);
-            for s in &mut self.sources {
-                if !s.quiet && s.waiting.is_empty() && now - s.last_heard > s.timeout {
-                    s.quiet = true;
-                    return Some(PlatformEvent::Quiet {
-                        time: clock,
-                        source: s.name,
-                    });
-                }
+            let silent = self
+                .sources
+                .iter()
+                .position(|s| !s.quiet && s.waiting.is_empty() && now - s.last_heard > s.timeout);
+            if let Some(i) = silent {
+                self.sources[i].quiet = true;
+                return Some(PlatformEvent::Quiet {
+                    time: self.said_at(now),
+                    source: self.sources[i].name,
+                });
             }
             let oldest = self
                 .sources
@@ -163,11 +210,8 @@ impl Merger {
                     .idle_after
                     .is_some_and(|idle| now - self.last_out >= idle)
                 {
-                    // Never before a reading already handed on. A reading taken before now
-                    // but not yet arrived (a scan on its way) may still follow it: idle steps
-                    // hold the robot, they do not order the readings.
                     return Some(PlatformEvent::Idle {
-                        time: clock.max(self.last_time),
+                        time: self.said_at(now),
                     });
                 }
                 self.holding_since = None;
@@ -279,27 +323,45 @@ mod tests {
     }
 
     #[test]
-    fn with_every_source_silent_the_merger_says_idle_at_its_period_in_time_order() {
+    fn with_every_source_silent_the_merger_says_idle_and_notices_in_time_order() {
         let origin = Instant::now();
         let mut merger = Merger::with_origin(Duration::from_millis(5), origin)
             .idle_after(Duration::from_millis(50));
         let laser = merger.add_source("laser", Duration::from_millis(100));
+        let notify = merger.notices();
         laser.send(imu(0.001)).unwrap();
         let mut events = Vec::new();
         while origin.elapsed() < Duration::from_millis(500) {
+            if events.len() == 3 {
+                notify
+                    .send(Notice {
+                        source: "laser",
+                        severity: Severity::Error,
+                        text: "lost".into(),
+                    })
+                    .unwrap();
+            }
             events.push(merger.next_event().unwrap());
         }
         assert!(matches!(events[0], PlatformEvent::Sensor(_)), "{events:?}");
-        assert!(
-            matches!(
-                events[1],
-                PlatformEvent::Quiet {
-                    source: "laser",
-                    ..
-                }
-            ) || matches!(events[1], PlatformEvent::Idle { .. }),
-            "{events:?}"
-        );
+        let quiet = events
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    PlatformEvent::Quiet {
+                        source: "laser",
+                        ..
+                    }
+                )
+            })
+            .count();
+        assert_eq!(quiet, 1, "{events:?}");
+        let notices = events
+            .iter()
+            .filter(|e| matches!(e, PlatformEvent::Notice { text, .. } if text == "lost"))
+            .count();
+        assert_eq!(notices, 1, "{events:?}");
         let idle: Vec<f64> = events
             .iter()
             .filter_map(|e| match e {
@@ -307,12 +369,18 @@ mod tests {
                 _ => None,
             })
             .collect();
-        // Every 50 ms for half a second: about ten, and never more often than the period.
-        assert!((7..=10).contains(&idle.len()), "{events:?}");
+        // Every 50 ms while nothing comes (however loaded the machine, never more often).
+        assert!(idle.len() >= 3, "{events:?}");
         assert!(idle.windows(2).all(|w| w[1] - w[0] >= 0.045), "{idle:?}");
         let times: Vec<f64> = events.iter().map(PlatformEvent::time).collect();
         assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
-        drop(laser);
+        // A reading stamped before what was said since is handed on, and counted late.
+        laser.send(imu(0.002)).unwrap();
+        assert!(matches!(
+            merger.next_event(),
+            Some(PlatformEvent::Sensor(_))
+        ));
+        assert_eq!(merger.late, 1);
     }
 
     #[test]

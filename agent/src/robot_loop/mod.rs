@@ -267,10 +267,13 @@ impl RobotLoop {
         Self {
             mount: description.laser_mount(),
             description: description.clone(),
-            arbiter: if description.has_base {
-                Arbiter::new(settings.arbiter.clone())
-            } else {
-                Arbiter::without_base(Arbiter::new(settings.arbiter.clone()))
+            arbiter: {
+                let arbiter = Arbiter::new(settings.arbiter.clone());
+                if description.has_base {
+                    arbiter
+                } else {
+                    arbiter.without_base()
+                }
             },
             tracker: crate::track::Tracker::new(settings.tracker.clone()),
             surroundings: Surroundings::default(),
@@ -1112,21 +1115,23 @@ pub fn run_live<P: Platform>(
     let mut slam = mapping::MappingThread::start(settings.fastslam.clone());
     let mut reconstruction =
         reconstruction::ReconstructionThread::start(crate::recon::fuse::ReconConfig::default());
-    let mut graph = closure::ClosureThread::start(
-        settings.graph.clone(),
-        settings.fastslam.resolution,
-        settings.fastslam.max_range,
-    );
+    // The loop-closure thread only where the graph is on (it is off by default).
+    let mut graph = settings.graph.enabled.then(|| {
+        closure::ClosureThread::start(
+            settings.graph.clone(),
+            settings.fastslam.resolution,
+            settings.fastslam.max_range,
+        )
+    });
     let mut none = closure::NoClosure;
     run(
         platform,
         Stages {
             stations,
             slam: &mut slam,
-            closure: if settings.graph.enabled {
-                &mut graph
-            } else {
-                &mut none
+            closure: match graph.as_mut() {
+                Some(graph) => graph,
+                None => &mut none,
             },
             reconstruction: &mut reconstruction,
             recorder,

@@ -361,13 +361,13 @@ impl Tracker {
         let searched = (c.recovery.enabled && after_gap)
             .then(|| self.recover(&points, mount, scan.time))
             .flatten();
-        let placed_by_search = searched.is_some();
         let checked = match searched {
-            Some(found) => Ok(found),
-            None => self.iterate(&points, mount, guess, prior, scan.time),
+            Some(found) => Ok((found, true)),
+            // After a gap whose search found nothing, searching again would find nothing too.
+            None => self.iterate(&points, mount, guess, prior, scan.time, !after_gap),
         };
         match checked {
-            Ok((pose, quality)) => {
+            Ok(((pose, quality), placed_by_search)) => {
                 let increment = self.pose.inverse().compose(&pose);
                 self.pose = pose;
                 // The motion over a gap is no scan's velocity: taken as the next prior it
@@ -392,7 +392,8 @@ impl Tracker {
     }
 
     /// The iterative match from `guess` (the prior `prior` on from the last pose), checked,
-    /// with the search as the fallback when it fails.
+    /// with the search as the fallback when it fails if `may_search`; the match, and whether
+    /// the search placed it.
     fn iterate(
         &self,
         points: &ScanPoints,
@@ -400,7 +401,8 @@ impl Tracker {
         guess: Pose2,
         prior: Pose2,
         time: f64,
-    ) -> Result<(Pose2, MatchQuality), MatchError> {
+        may_search: bool,
+    ) -> Result<((Pose2, MatchQuality), bool), MatchError> {
         let c = &self.config;
         let result = match c.kind {
             TrackerKind::OgMbicp => {
@@ -434,9 +436,12 @@ impl Tracker {
         result
             .and_then(|m| self.plausible(guess, m))
             .and_then(|m| self.enough_matched(m))
+            .map(|m| (m, false))
             .or_else(|e| {
-                if c.recovery.enabled {
-                    self.recover(points, mount, time).ok_or(e)
+                if c.recovery.enabled && may_search {
+                    self.recover(points, mount, time)
+                        .map(|m| (m, true))
+                        .ok_or(e)
                 } else {
                     Err(e)
                 }

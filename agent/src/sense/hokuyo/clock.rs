@@ -67,6 +67,14 @@ pub struct Handshake {
     pub counter_ms: i64,
 }
 
+/// The shortest round trip of a handshake (s; infinite if there were no exchanges).
+pub fn shortest_trip(exchanges: &[Handshake]) -> f64 {
+    exchanges
+        .iter()
+        .map(|h| h.received - h.sent)
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// The sensor's counter → host time, estimated.
 #[derive(Clone, Debug)]
 pub struct SensorClock {
@@ -91,10 +99,7 @@ impl SensorClock {
     /// The clock from a `TM` handshake: the offset from the middle of the shortest round
     /// trips. `None` if there were none.
     pub fn from_handshake(exchanges: &[Handshake]) -> Option<Self> {
-        let shortest = exchanges
-            .iter()
-            .map(|h| h.received - h.sent)
-            .fold(f64::INFINITY, f64::min);
+        let shortest = shortest_trip(exchanges);
         if !shortest.is_finite() {
             return None;
         }

@@ -206,6 +206,8 @@ impl Transport for Serial {
 pub struct Link {
     transport: Box<dyn Transport>,
     buffer: Vec<u8>,
+    /// How much of the buffer has been searched for a reply's end.
+    searched: usize,
     origin: Instant,
 }
 
@@ -234,6 +236,7 @@ impl Link {
         Ok(Self {
             transport,
             buffer: Vec::with_capacity(8192),
+            searched: 0,
             origin,
         })
     }
@@ -253,10 +256,15 @@ impl Link {
     fn next_frame(&mut self, timeout: Duration) -> Result<(Vec<u8>, f64), LinkError> {
         let deadline = Instant::now() + timeout;
         loop {
-            if let Some(end) = scip::frame_end(&self.buffer) {
-                let frame: Vec<u8> = self.buffer.drain(..end).collect();
+            // Only what arrived since the last look is searched (less one byte: the end may
+            // straddle two reads): a serial port hands a 3 kB reply over in small pieces.
+            let from = self.searched.saturating_sub(1);
+            if let Some(end) = scip::frame_end(&self.buffer[from..]) {
+                let frame: Vec<u8> = self.buffer.drain(..from + end).collect();
+                self.searched = 0;
                 return Ok((frame, self.now()));
             }
+            self.searched = self.buffer.len();
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
                 return Err(LinkError::Silent(timeout.as_secs_f64()));
@@ -572,5 +580,39 @@ pub fn to_laser_scan(p: &SensorParameters, raw: &RawScan, time: f64) -> LaserSca
         range_min: f64::from(p.min_range_mm) * 1e-3,
         range_max,
         ranges,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sense::hokuyo::model::Model;
+
+    #[test]
+    fn a_scan_gets_the_models_bearings_and_error_codes_become_no_returns() {
+        // URG-04LX: steps 44 to 725, straight ahead at 384, 1024 to a turn, 20 mm to 5.6 m.
+        let p = Model::Urg04lx.parameters();
+        let mut ranges = vec![1000u32; p.steps()];
+        ranges[0] = 0; // an error code
+        ranges[1] = 19; // under 20 mm: an error code too
+        ranges[2] = p.max_range_mm + 1; // past the rated range
+        ranges[3] = 20;
+        let raw = RawScan {
+            ranges,
+            ..RawScan::default()
+        };
+        let scan = to_laser_scan(&p, &raw, 2.5);
+        let step = std::f64::consts::TAU / 1024.0;
+        assert_eq!(scan.time, 2.5);
+        assert!((scan.angle_increment - step).abs() < 1e-12);
+        assert!((scan.angle_min - (44.0 - 384.0) * step).abs() < 1e-12);
+        assert_eq!(scan.ranges.len(), 682);
+        let last = scan.angle_min + 681.0 * scan.angle_increment;
+        assert!((last - (725.0 - 384.0) * step).abs() < 1e-12);
+        let none = scan.range_max as f32;
+        assert_eq!(&scan.ranges[..3], &[none, none, none]);
+        assert!((scan.ranges[3] - 0.020).abs() < 1e-6);
+        assert!((scan.ranges[4] - 1.0).abs() < 1e-6);
+        assert!((scan.range_max - f64::from(p.max_range_mm) * 1e-3).abs() < 1e-12);
     }
 }

@@ -181,8 +181,12 @@ pub fn configure_laser(config: &mut crate::sense::sim::SimConfig, model: Model) 
     let laser = &mut config.laser;
     laser.position[0] = 0.0;
     laser.position[1] = 0.0;
-    laser.fov = Some(f64::from(p.last_step - p.first_step) * p.step_angle());
-    laser.beams = Some(p.steps());
+    // The simulator's beams are symmetric about straight ahead; a model's steps need not be
+    // (URG-04LX: 340 steps right of the front, 341 left). The beams span the wider side on both,
+    // one per step, so that every step falls on a beam exactly.
+    let side = (p.front_step - p.first_step).max(p.last_step - p.front_step);
+    laser.fov = Some(f64::from(2 * side) * p.step_angle());
+    laser.beams = Some(2 * side as usize + 1);
     laser.range_min = Some(f64::from(p.min_range_mm) * 1e-3);
     laser.range_max = Some(model.rated_range());
     laser.rate_hz = Some(f64::from(p.rpm) / 60.0);
@@ -428,9 +432,9 @@ async fn connection(stream: TcpStream, emulator: Arc<Emulator>, seed: u64) {
                     + emulator.config.jitter * rng.uniform();
                 tokio::time::sleep_until((scan.taken + Duration::from_secs_f64(delay)).into()).await;
                 scan_reply(&emulator, s, &scan, &mut out);
+                // The laser stays lit after the last scan asked for (the state is Measuring).
                 if s.remaining == Some(0) {
                     streaming = None;
-                    state = State::Measuring;
                 }
             }
             _ = check.tick() => {
@@ -500,7 +504,7 @@ fn answer(
                 scip::info_line("MODL", &p.model),
                 scip::info_line(
                     "LASR",
-                    if *state == State::Measuring || streaming.is_some() {
+                    if *state == State::Measuring {
                         "ON"
                     } else {
                         "OFF"
@@ -587,7 +591,7 @@ fn answer(
                 .faults
                 .take_error()
                 .or(span_error(p, span))
-                .or((*state != State::Measuring && streaming.is_none()).then_some(Status(*b"10")));
+                .or((*state != State::Measuring).then_some(Status(*b"10")));
             if let Some(status) = status {
                 scip::write_reply(line, status, &[], out);
                 return;

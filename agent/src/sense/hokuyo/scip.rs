@@ -45,14 +45,6 @@ pub enum ScipError {
         /// Characters per value (reading and intensity together for ME/GE).
         per_value: usize,
     },
-    /// A reply whose echo is not the request it should answer.
-    #[error("reply to {found:?} where one to {expected:?} was awaited")]
-    WrongEcho {
-        /// The request's line.
-        expected: String,
-        /// The echo received.
-        found: String,
-    },
     /// A request line that is not one the emulator knows.
     #[error("request {0:?} is not SCIP 2.0")]
     UnknownRequest(String),
@@ -599,10 +591,10 @@ pub fn scan_lines(
 /// A `KEY:value;` information line as VV, PP and II write it (without its checksum, which
 /// [`write_reply`] would put after the `;` over the wrong bytes: use [`info_line`]).
 pub fn info_line(key: &str, value: &str) -> Vec<u8> {
-    let body = format!("{key}:{value}");
-    let mut line = body.clone().into_bytes();
+    let mut line = format!("{key}:{value}").into_bytes();
+    let sum = checksum(&line);
     line.push(b';');
-    line.push(checksum(body.as_bytes()));
+    line.push(sum);
     line
 }
 
@@ -738,7 +730,7 @@ mod tests {
             &scan_lines(9, &ranges, &[], Encoding::Three),
             &mut frame,
         );
-        // Flip a byte in the first data block (line 3: echo 0, status 1, stamp 2).
+        // Flip a byte in the second data block (line 4: echo 0, status 1, stamp 2, blocks 3 on).
         let at = frame.len() - 20;
         frame[at] ^= 0x01;
         let reply = Reply::parse(&frame).unwrap();
