@@ -1,6 +1,7 @@
 //! The SCIP 2.0 emulator against a client nobody here wrote: `hokuyolx` (PyPI) reads single and
 //! continuous scans from it, and they are the scans the emulated mirror took, reading for
-//! reading. `.ci/run` installs `hokuyolx` into `.venv-peers`.
+//! reading. `.ci/run` installs `hokuyolx` into `.venv-peers`; the test does if it is missing,
+//! and fails, saying why, if it cannot.
 
 use agent::sense::hokuyo::emulator::{self, EmulatorConfig};
 use agent::sense::hokuyo::model::Model;
@@ -11,14 +12,59 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 
-fn peer_python() -> std::path::PathBuf {
-    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv-peers/bin/python");
+/// Whether `python` has hokuyolx 0.9.0.
+fn has_peer(python: &Path) -> bool {
+    Command::new(python)
+        .args([
+            "-c",
+            "import importlib.metadata as m, sys; sys.exit(m.version('hokuyolx') != '0.9.0')",
+        ])
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// Runs a set-up step, failing the test with what it said if it fails.
+fn set_up(what: &str, command: &mut Command) {
+    let output = command
+        .output()
+        .unwrap_or_else(|e| panic!("{what}: cannot run it ({e})"));
     assert!(
-        python.exists(),
-        "{} is missing: the SCIP peer test needs hokuyolx; run .ci/run, or \
-         python3 -m venv .venv-peers && .venv-peers/bin/pip install hokuyolx==0.9.0 'numpy<3'",
-        python.display()
+        output.status.success(),
+        "{what} failed: {}{}\nthe SCIP peer test needs python3 with venv (Debian: python3-venv) \
+         and PyPI reachable; .ci/run installs both",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
     );
+}
+
+/// The venv's python with hokuyolx, made at the checkout's `.venv-peers` if it is not there
+/// (as `.ci/run` makes it).
+fn peer_python() -> std::path::PathBuf {
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv-peers");
+    let python = venv.join("bin/python");
+    if !has_peer(&python) {
+        eprintln!("installing hokuyolx 0.9.0 into {}", venv.display());
+        set_up(
+            "python3 -m venv .venv-peers",
+            Command::new("python3").args(["-m", "venv"]).arg(&venv),
+        );
+        set_up(
+            "pip install hokuyolx==0.9.0",
+            Command::new(venv.join("bin/pip")).args([
+                "install",
+                "-q",
+                "--disable-pip-version-check",
+                "hokuyolx==0.9.0",
+                "numpy<3",
+            ]),
+        );
+        assert!(
+            has_peer(&python),
+            "{} still has no hokuyolx 0.9.0 after installing it",
+            python.display()
+        );
+    }
     python
 }
 
