@@ -1,12 +1,15 @@
 //! A real laser's whole path, with the emulator as the laser: a UTM-30LX carried along the
 //! arena's route, its counter 0.3 s ahead and 50 ppm fast, served over SCIP 2.0 on TCP; the
 //! robot loop on it with no base (`agent serve --laser`), a station over loopback QUIC. The
-//! cable is pulled for 3 s on the way. Figures are printed (`-- --nocapture`).
+//! cable is pulled for 3 s on the way. Then the laser on a robot the loop drives
+//! (`agent serve --scip-laser`): the simulator's base, the laser through the driver. Figures
+//! are printed (`-- --nocapture`).
 
 use agent::control::Hold;
 use agent::link::{Link, LinkConfig};
-use agent::platform::PlatformEvent;
 use agent::platform::devices::DevicePlatform;
+use agent::platform::{Platform, PlatformEvent};
+use agent::robot_loop::stations::NoStations;
 use agent::robot_loop::{self, LoopSettings, RunOptions};
 use agent::sense::SensorEvent;
 use agent::sense::hokuyo::driver::LaserAddress;
@@ -16,7 +19,7 @@ use agent::sense::sim::world::load_world;
 use agent::sense::sim::{SimConfig, Simulator};
 use glam::DVec2;
 use proto::identity::Identity;
-use proto::messages::{AckResult, CommandBody, Mode};
+use proto::messages::{AckResult, CommandBody, Mode, Strategy};
 use station::link::{ConnectConfig, StationLink};
 use station::state::Mirror;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -28,6 +31,9 @@ const RUN: Duration = Duration::from_secs(66);
 /// When the cable is pulled, and for how long.
 const UNPLUG_AT: Duration = Duration::from_secs(20);
 const UNPLUGGED: Duration = Duration::from_secs(3);
+
+/// The tests run in real time and judge timing: one at a time, each with both cores.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// What the loop saw at each laser scan.
 #[derive(Clone, Debug)]
@@ -60,6 +66,7 @@ struct Watched {
 
 #[test]
 fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_same_map() {
+    let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     // The sensor, carried along the arena's route.
     let mut config = SimConfig::default();
     emulator::configure_laser(&mut config, Model::Utm30lx);
@@ -137,6 +144,7 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
             );
             (
                 robot.report().scans,
+                robot.path_at_end().to_vec(),
                 platform.laser_status(),
                 platform.late_readings(),
             )
@@ -177,7 +185,7 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
         }
     }
     stop.store(true, Ordering::Relaxed);
-    let (scans, status, late) = agent.join().unwrap();
+    let (scans, path, status, late) = agent.join().unwrap();
     let watched = watched.lock().unwrap();
 
     // No base: the station is told so, and driving is refused in words.
@@ -303,50 +311,52 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
     assert!((drift - true_drift).abs() < 10e-6, "drift {drift}");
 
     // The trajectory against the truth: ATE as Sturm et al. define it, the RMS of position
-    // errors once the estimate is put on the truth by the rigid motion that fits best.
+    // errors once the estimate is put on the truth by the rigid motion that fits best. Scored
+    // on SLAM's path as it stood at the end (as a SLAM benchmark scores it), and on the pose
+    // the robot knew at each scan (what the operator saw, before later corrections).
     let (first_time, first) = truth_at(stamps[0]).unwrap();
     assert!((first_time - stamps[0]).abs() < 0.005);
-    let pairs: Vec<(f64, DVec2, DVec2)> = watched
-        .scans
-        .iter()
-        .filter_map(|s| {
-            let (_, t) = truth_at(s.stamp)?;
-            Some((
-                s.stamp,
-                DVec2::new(s.estimate.x, s.estimate.y),
-                DVec2::new(t.truth.0, t.truth.1),
-            ))
-        })
-        .collect();
-    let fit = best_rigid_fit(&pairs.iter().map(|p| (p.1, p.2)).collect::<Vec<_>>());
-    let errors: Vec<f64> = pairs
-        .iter()
-        .map(|(_, estimate, truth)| (fit.transform_point(*estimate) - *truth).length())
-        .collect();
-    let (worst_at, _) = pairs
-        .iter()
-        .zip(&errors)
-        .map(|(p, e)| (p.0, *e))
-        .fold((0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
-    println!("worst position error at {worst_at:.2} s");
-    let rms = |e: &[f64]| (e.iter().map(|e| e * e).sum::<f64>() / e.len().max(1) as f64).sqrt();
-    let ate = rms(&errors);
-    let before = watched
-        .scans
-        .iter()
-        .take_while(|s| s.stamp < unplugged)
-        .count();
-    println!(
-        "ATE before the cable was pulled {:.3} m over {before} scans, after {:.3} m; error every 5 s: {:?}",
-        rms(&errors[..before]),
-        rms(&errors[before..]),
-        errors
+    let against_truth = |estimates: &mut dyn Iterator<Item = (f64, agent::geom::Pose2)>| {
+        let pairs: Vec<(f64, DVec2, DVec2)> = estimates
+            .filter_map(|(stamp, pose)| {
+                let (_, t) = truth_at(stamp)?;
+                Some((stamp, pose.position(), DVec2::new(t.truth.0, t.truth.1)))
+            })
+            .collect();
+        let fit = best_rigid_fit(&pairs.iter().map(|p| (p.1, p.2)).collect::<Vec<_>>());
+        pairs
             .iter()
-            .step_by(200)
-            .map(|e| (e * 1000.0).round() / 1000.0)
-            .collect::<Vec<_>>()
-    );
-    let worst_position = errors.iter().copied().fold(0.0, f64::max);
+            .map(|(stamp, estimate, truth)| {
+                (*stamp, (fit.transform_point(*estimate) - *truth).length())
+            })
+            .collect::<Vec<(f64, f64)>>()
+    };
+    let rms = |e: &[(f64, f64)]| {
+        (e.iter().map(|e| e.1 * e.1).sum::<f64>() / e.len().max(1) as f64).sqrt()
+    };
+    let worst = |e: &[(f64, f64)]| {
+        e.iter()
+            .copied()
+            .fold((0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a })
+    };
+    let live = against_truth(&mut watched.scans.iter().map(|s| (s.stamp, s.estimate)));
+    let slam = against_truth(&mut path.iter().copied());
+    for (name, errors) in [("SLAM's path at the end", &slam), ("live pose", &live)] {
+        let (worst_at, worst) = worst(errors);
+        let before = errors.iter().take_while(|e| e.0 < unplugged).count();
+        println!(
+            "{name}: ATE {:.3} m RMS over {} scans (before the cable was pulled {:.3} m, after {:.3} m), worst {worst:.3} m at {worst_at:.1} s; every 5 s: {:?}",
+            rms(errors),
+            errors.len(),
+            rms(&errors[..before]),
+            rms(&errors[before..]),
+            errors
+                .iter()
+                .step_by(200)
+                .map(|e| (e.1 * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>()
+        );
+    }
     let (last_time, last) = truth_at(*stamps.last().unwrap()).unwrap();
     let travelled: f64 = taken
         .windows(2)
@@ -354,19 +364,24 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
         .map(|w| DVec2::new(w[1].truth.0 - w[0].truth.0, w[1].truth.1 - w[0].truth.1).length())
         .sum();
     println!(
-        "trajectory: ATE {:.3} m RMS, worst {:.3} m, over {} scans and {travelled:.1} m ({:.0} s); start ({:.1}, {:.1})",
-        ate,
-        worst_position,
-        errors.len(),
+        "route: {travelled:.1} m in {:.0} s from ({:.1}, {:.1})",
         last_time - first_time,
         start.x,
         start.y
     );
     assert!(travelled > 10.0, "the laser moved {travelled} m");
-    // The issue asks 5 cm of the release build; this is the debug build on two cores that
-    // also run the station, and the live estimate (what the operator saw, before later
-    // corrections). Without the search after the gap it was 0.68 m.
-    assert!(ate <= 0.1, "ATE {ate} m");
+    // Every scan the filter took is on the path, whatever the pulled cable did.
+    assert!(
+        slam.len() as f64 > 0.5 * live.len() as f64,
+        "{} of {} scans on the path",
+        slam.len(),
+        live.len()
+    );
+    // The issue's 5 cm is for SLAM's path. The live pose (the debug build on two cores that
+    // also run the station, before later corrections) is allowed twice that. Without the
+    // search after the gap it was 0.68 m.
+    assert!(rms(&slam) <= 0.05, "SLAM's path: ATE {} m", rms(&slam));
+    assert!(rms(&live) <= 0.1, "live pose: ATE {} m", rms(&live));
 
     // The station holds the agent's map.
     println!(
@@ -386,6 +401,109 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
         events.iter().any(|e| e.starts_with("laser: back")),
         "{events:?}"
     );
+}
+
+#[test]
+fn a_robot_driven_by_the_loop_explores_on_its_laser_read_through_the_driver() {
+    let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    // The simulated robot, its laser a UTM-30LX where the robot carries it.
+    let mut config = SimConfig::default();
+    emulator::configure_mounted_laser(&mut config, Model::Utm30lx);
+    let world = load_world("arena", &config.robot).unwrap();
+    let (mut platform, emu) = DevicePlatform::on_simulated_robot(
+        Simulator::new(world, config, 3),
+        EmulatorConfig::default(),
+    )
+    .unwrap();
+    assert!(platform.description().has_base);
+    let origin = platform.origin();
+    let taken: Arc<Mutex<Vec<Arc<TakenScan>>>> = Arc::default();
+    {
+        let mut scans = emu.subscribe();
+        let taken = Arc::clone(&taken);
+        std::thread::spawn(move || {
+            while let Ok(s) = scans.blocking_recv() {
+                taken.lock().unwrap().push(s);
+            }
+        });
+    }
+    // Let loose along the left wall for 40 s.
+    let mut seen: Vec<(f64, agent::geom::Pose2)> = Vec::new();
+    let mut fastest = 0.0_f64;
+    let mut held_for_laser = 0;
+    let (robot, _) = robot_loop::run_live(
+        &mut platform,
+        &NoStations,
+        None,
+        &LoopSettings::default(),
+        &RunOptions {
+            duration: Some(40.0),
+            mode: Some(Mode::Autonomy(Strategy::WallFollowLeft)),
+            ..RunOptions::default()
+        },
+        |step, event, _, _| {
+            if let PlatformEvent::Sensor(SensorEvent::Laser(scan)) = event {
+                seen.push((scan.time, step.estimate));
+            }
+            if step.hold == Some(Hold::Quiet("laser")) {
+                held_for_laser += 1;
+            }
+            fastest = fastest.max(step.commanded.linear.abs());
+            std::ops::ControlFlow::Continue(())
+        },
+    );
+    let status = platform.laser_status();
+    let late = platform.late_readings();
+    drop(platform);
+    let report = robot.report();
+    println!(
+        "driven on the SCIP laser: {:.1} m in {:.0} s, fastest command {fastest:.2} m/s, {} scans tracked, {} on SLAM's path, {held_for_laser} steps held for the laser, {late} readings late, {status:?}",
+        report.distance,
+        report.seconds,
+        report.scans,
+        robot.path_at_end().len()
+    );
+    assert!(report.distance > 4.0, "drove {} m", report.distance);
+    assert_eq!(status.connections, 1, "{status:?}");
+    assert_eq!(status.damaged, 0, "{status:?}");
+    assert_eq!(
+        held_for_laser, 0,
+        "the laser went quiet on a robot that drives"
+    );
+    assert!(
+        report.scans as f64 > 0.9 * 40.0 * 40.0,
+        "{} scans in 40 s at 40 Hz",
+        report.scans
+    );
+
+    // Its trajectory against the simulator's truth, each scan matched by its stamp.
+    let taken = taken.lock().unwrap();
+    let truth_at = |stamp: f64| -> Option<DVec2> {
+        let t = taken.iter().min_by(|a, b| {
+            let at = |t: &TakenScan| t.taken.duration_since(origin).as_secs_f64() - stamp;
+            at(a).abs().total_cmp(&at(b).abs())
+        })?;
+        Some(DVec2::new(t.truth.0, t.truth.1))
+    };
+    for (name, path) in [
+        ("SLAM's path at the end", robot.path_at_end()),
+        ("live pose", &seen[..]),
+    ] {
+        let pairs: Vec<(DVec2, DVec2)> = path
+            .iter()
+            .filter_map(|(stamp, pose)| Some((pose.position(), truth_at(*stamp)?)))
+            .collect();
+        let fit = best_rigid_fit(&pairs);
+        let ate = (pairs
+            .iter()
+            .map(|(e, t)| (fit.transform_point(*e) - *t).length_squared())
+            .sum::<f64>()
+            / pairs.len() as f64)
+            .sqrt();
+        println!("{name}: ATE {ate:.3} m RMS over {} scans", pairs.len());
+        assert!(pairs.len() > 800, "{name}: {} scans", pairs.len());
+        assert!(ate <= 0.05, "{name}: ATE {ate} m");
+    }
 }
 
 /// The rigid motion `m` that minimises the sum of |m(a) − b|² over the pairs (Umeyama, in the

@@ -66,6 +66,16 @@ impl Pose2 {
     pub fn position(&self) -> DVec2 {
         DVec2::new(self.x, self.y)
     }
+
+    /// The pose a fraction `w` of the way from this one to `other` (position in a straight
+    /// line, heading the shorter way round).
+    pub fn blend(&self, other: &Pose2, w: f64) -> Pose2 {
+        Pose2 {
+            x: self.x + w * (other.x - self.x),
+            y: self.y + w * (other.y - self.y),
+            theta: normalize_angle(self.theta + w * normalize_angle(other.theta - self.theta)),
+        }
+    }
 }
 
 impl From<Pose2> for proto::geometry::Pose2 {
@@ -186,6 +196,20 @@ impl Pose3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_blend_goes_the_shorter_way_round() {
+        let a = Pose2::new(0.0, 0.0, 3.0);
+        let b = Pose2::new(2.0, -2.0, -3.0);
+        let half = a.blend(&b, 0.5);
+        assert!((half.x - 1.0).abs() < 1e-12 && (half.y + 1.0).abs() < 1e-12);
+        // Through π, not through 0.
+        assert!(
+            (half.theta.abs() - std::f64::consts::PI).abs() < 1e-9,
+            "{half:?}"
+        );
+        assert_eq!(a.blend(&b, 0.0), a);
+    }
 
     #[test]
     fn a_pose_sent_and_read_back_is_the_same_pose_bit_for_bit() {

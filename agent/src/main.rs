@@ -110,6 +110,11 @@ enum Command {
         /// The body the laser is on (`robot.toml`, as `agent robot-config` prints it).
         #[arg(long, requires = "laser")]
         robot: Option<PathBuf>,
+        /// The simulated robot, its laser played as this Hokuyo model (utm-30lx, urg-04lx,
+        /// ust-10lx) over SCIP 2.0 on loopback and read back by the real driver: the loop drives
+        /// a robot whose laser comes through the driver, clock estimate and all.
+        #[arg(long, conflicts_with = "laser", value_parser = agent::sense::hokuyo::model::Model::parse)]
+        scip_laser: Option<agent::sense::hokuyo::model::Model>,
         /// Address to listen on.
         #[arg(long, default_value = "127.0.0.1:7447")]
         listen: std::net::SocketAddr,
@@ -484,6 +489,7 @@ fn main() -> ExitCode {
             world,
             laser,
             robot,
+            scip_laser,
             listen,
             identity,
             authorized,
@@ -505,6 +511,7 @@ fn main() -> ExitCode {
                 record,
                 laser,
                 robot,
+                scip_laser,
             },
         )),
         Command::Export {

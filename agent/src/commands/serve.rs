@@ -1,5 +1,6 @@
 //! `agent serve`: the robot loop, served over QUIC, on a simulated body at the pace of the wall
-//! clock or on a real laser (`--laser`: a Hokuyo with no base, which maps only).
+//! clock (its laser over SCIP 2.0 with `--scip-laser`) or on a real laser (`--laser`: a Hokuyo
+//! with no base, which maps only).
 
 use crate::link::{Link, LinkConfig};
 use crate::platform::Platform;
@@ -8,6 +9,8 @@ use crate::platform::sim::{Pacing, SimPlatform};
 use crate::record::{RecordSink, Recorder};
 use crate::robot_loop::{self, Ending, LoopSettings, RunOptions};
 use crate::sense::hokuyo::driver::LaserAddress;
+use crate::sense::hokuyo::emulator::{self, EmulatorConfig};
+use crate::sense::hokuyo::model::Model;
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
 use anyhow::{Context, Result};
@@ -41,6 +44,9 @@ pub struct ServeOptions {
     pub laser: Option<LaserAddress>,
     /// The body's description (`robot.toml`), for a real laser.
     pub robot: Option<PathBuf>,
+    /// The simulated robot with its laser played as this Hokuyo over SCIP 2.0 and read back by
+    /// the driver.
+    pub scip_laser: Option<Model>,
 }
 
 /// Runs the robot and its server.
@@ -49,28 +55,40 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
         Some(path) => LoopSettings::load(path)?,
         None => LoopSettings::default(),
     };
-    match &options.laser {
-        Some(address) => {
-            let mut platform = DevicePlatform::open(address, options.robot.as_deref())?;
-            let what = format!("{} on {address}", platform.description().name);
+    if let Some(address) = &options.laser {
+        let mut platform = DevicePlatform::open(address, options.robot.as_deref())?;
+        let what = format!("{} on {address}", platform.description().name);
+        return serve_on(&mut platform, &what, options, &settings);
+    }
+    let mut config = match &options.config {
+        Some(path) => SimConfig::load(path)?,
+        None => SimConfig::default(),
+    };
+    // The depth and thermal cameras look for low obstacles and victims twice a second, as in
+    // `agent explore`; "scan here" takes its own frame between.
+    config.rgbd.enabled = true;
+    config.rgbd.period = 0.5;
+    config.thermal.enabled = true;
+    config.thermal.period = 0.5;
+    if let Some(model) = options.scip_laser {
+        emulator::configure_mounted_laser(&mut config, model);
+    }
+    let world = load_world(&options.world, &config.robot)?;
+    let sim = Simulator::new(world, config, options.seed);
+    match options.scip_laser {
+        Some(model) => {
+            let (mut platform, _) = DevicePlatform::on_simulated_robot(
+                sim,
+                EmulatorConfig {
+                    model,
+                    ..EmulatorConfig::default()
+                },
+            )?;
+            let what = format!("{} in {}", platform.description().name, options.world);
             serve_on(&mut platform, &what, options, &settings)
         }
         None => {
-            let mut config = match &options.config {
-                Some(path) => SimConfig::load(path)?,
-                None => SimConfig::default(),
-            };
-            // The depth and thermal cameras look for low obstacles and victims twice a second,
-            // as in `agent explore`; "scan here" takes its own frame between.
-            config.rgbd.enabled = true;
-            config.rgbd.period = 0.5;
-            config.thermal.enabled = true;
-            config.thermal.period = 0.5;
-            let world = load_world(&options.world, &config.robot)?;
-            let mut platform = SimPlatform::new(
-                Simulator::new(world, config, options.seed),
-                Pacing::WallClock,
-            );
+            let mut platform = SimPlatform::new(sim, Pacing::WallClock);
             serve_on(&mut platform, &options.world, options, &settings)
         }
     }

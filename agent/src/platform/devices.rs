@@ -2,13 +2,18 @@
 //! readings into a [`Merger`], which hands them to the loop in time order, notices one that
 //! goes quiet, and passes on what a driver has to say to the operators (connected, lost, back
 //! again) as [`PlatformEvent::Notice`]. Today's devices: a Hokuyo laser over SCIP 2.0, with no
-//! base (a laser carried by hand or pushed on a trolley: the loop maps only).
+//! base (a laser carried by hand or pushed on a trolley: the loop maps only) or as the laser of
+//! the simulated robot, whose other parts the simulator plays ([`SimulatedParts`]).
 
 use super::merge::{Merger, Notice, SourceSender};
+use super::simulated::{PartsCommand, SimulatedParts};
 use super::{CommandError, Platform, PlatformError, PlatformEvent};
+use crate::geom::Pose2;
 use crate::robot::RobotDescription;
 use crate::sense::hokuyo::driver::{Driver, DriverConfig, LaserAddress, LaserEvent, Link};
+use crate::sense::hokuyo::emulator::{self, Emulator, EmulatorConfig};
 use crate::sense::hokuyo::model::SensorParameters;
+use crate::sense::sim::Simulator;
 use crate::sense::{SensorEvent, Twist};
 use proto::messages::Severity;
 use std::path::Path;
@@ -57,6 +62,9 @@ pub struct DevicePlatform {
     laser: Arc<Mutex<LaserState>>,
     /// The drivers: stopped when the platform is dropped.
     drivers: Vec<Driver>,
+    /// The simulated robot's other parts, where the laser is on one. Last: dropped after the
+    /// merger, so that its thread finds no one to send to rather than a full queue.
+    parts: Option<SimulatedParts>,
 }
 
 impl DevicePlatform {
@@ -110,9 +118,54 @@ impl DevicePlatform {
             origin,
             laser: Arc::default(),
             drivers: Vec::new(),
+            parts: None,
         };
         platform.add_hokuyo(DriverConfig::new(address.clone()));
         Ok(platform)
+    }
+
+    /// The simulated robot `sim` (a new one) with its laser played as a Hokuyo `sensor` over
+    /// SCIP 2.0 on loopback and read back by the driver: the loop drives the simulator's base
+    /// and aims its arm, and its odometry, IMU and cameras come as they would from their own
+    /// drivers. The simulator's laser must have the model's figures
+    /// ([`emulator::configure_mounted_laser`]). Also the emulator, for its switches and truth.
+    pub fn on_simulated_robot(
+        sim: Simulator,
+        sensor: EmulatorConfig,
+    ) -> Result<(Self, Arc<Emulator>), PlatformError> {
+        let laser = Emulator::new(sensor);
+        let failed = |e: std::io::Error| PlatformError {
+            source_name: "laser emulator".into(),
+            reason: format!("could not listen on loopback: {e}"),
+        };
+        let address =
+            emulator::serve_in_background(Arc::clone(&laser), "127.0.0.1:0").map_err(failed)?;
+        let address = LaserAddress::Tcp(address.to_string());
+        let mut description = super::sim::describe(sim.config());
+        description.name = format!(
+            "simulated robot, its {} over SCIP 2.0",
+            laser.model().name()
+        );
+        let origin = Instant::now();
+        let idle = Duration::from_secs_f64((2.0 * description.control_period).clamp(0.02, 0.1));
+        let mut merger = Merger::with_origin(MAX_WAIT, origin).idle_after(idle);
+        // The simulator's readings but the laser's come in one stream, kept alive by its IMU.
+        let readings = merger.add_source("imu", Duration::from_secs_f64(description.timeouts.imu));
+        let parts = SimulatedParts::start(sim, origin, Arc::clone(&laser), move |event| {
+            readings.send(event).is_ok()
+        });
+        let mut platform = Self {
+            merger,
+            description,
+            origin,
+            laser: Arc::default(),
+            drivers: Vec::new(),
+            parts: Some(parts),
+        };
+        // The emulator's mirror turns once the simulator runs; its answers come before.
+        first_answer(&address, origin)?;
+        platform.add_hokuyo(DriverConfig::new(address));
+        Ok((platform, laser))
     }
 
     /// Starts a Hokuyo driver as the body's laser.
@@ -253,26 +306,53 @@ impl Platform for DevicePlatform {
     }
 
     fn set_twist(&mut self, twist: Twist) -> Result<(), CommandError> {
-        if twist == Twist::ZERO {
-            return Ok(());
+        match &self.parts {
+            Some(parts) => to_parts(parts, "twist", PartsCommand::Twist(twist)),
+            None if twist == Twist::ZERO => Ok(()),
+            None => Err(CommandError {
+                command: "twist",
+                reason: "there is no base to drive".into(),
+            }),
         }
-        Err(CommandError {
-            command: "twist",
-            reason: "there is no base to drive".into(),
-        })
     }
 
-    fn aim_arm(&mut self, _joints: Option<[f64; 4]>) -> Result<(), CommandError> {
-        Err(CommandError {
-            command: "arm",
-            reason: "this body has no arm".into(),
-        })
+    fn aim_arm(&mut self, joints: Option<[f64; 4]>) -> Result<(), CommandError> {
+        match &self.parts {
+            Some(parts) => to_parts(parts, "arm", PartsCommand::AimArm(joints)),
+            None => Err(CommandError {
+                command: "arm",
+                reason: "this body has no arm".into(),
+            }),
+        }
     }
 
     fn request_rgbd(&mut self) -> Result<(), CommandError> {
+        match &self.parts {
+            Some(parts) => to_parts(parts, "rgbd", PartsCommand::RequestRgbd),
+            None => Err(CommandError {
+                command: "rgbd",
+                reason: "this body has no depth camera".into(),
+            }),
+        }
+    }
+
+    fn truth(&self) -> Option<Pose2> {
+        self.parts.as_ref().and_then(SimulatedParts::truth)
+    }
+}
+
+/// Hands the simulated parts a command.
+fn to_parts(
+    parts: &SimulatedParts,
+    command: &'static str,
+    what: PartsCommand,
+) -> Result<(), CommandError> {
+    if parts.command(what) {
+        Ok(())
+    } else {
         Err(CommandError {
-            command: "rgbd",
-            reason: "this body has no depth camera".into(),
+            command,
+            reason: "the simulator has stopped".into(),
         })
     }
 }

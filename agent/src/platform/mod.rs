@@ -9,6 +9,7 @@ pub mod devices;
 pub mod merge;
 pub mod recording;
 pub mod sim;
+pub mod simulated;
 
 use crate::geom::Pose2;
 use crate::robot::RobotDescription;

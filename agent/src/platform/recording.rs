@@ -370,6 +370,10 @@ impl SlamStage for ReplayMapping {
         SlamTiming::Thread
     }
 
+    fn path(&mut self) -> Result<Vec<(usize, Pose2)>, StageStopped> {
+        Ok(self.mapper.trajectory())
+    }
+
     fn estimates(&mut self) -> Result<Vec<Estimate>, StageStopped> {
         let mut out = Vec::new();
         let mut feed = self.feed.borrow_mut();

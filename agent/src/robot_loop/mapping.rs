@@ -57,6 +57,8 @@ pub enum ToMapping {
     },
     /// Loop closure has corrected the path and the map: the filter goes on from them.
     Relocate(Arc<Correction>),
+    /// The path as it stands now ([`Mapper::trajectory`]) is wanted on this channel.
+    Path(std::sync::mpsc::Sender<Vec<(usize, Pose2)>>),
 }
 
 /// The filter's word after an update.
@@ -157,6 +159,11 @@ impl Mapper {
                 return None;
             }
             ToMapping::Relocate(c) => return Some(self.relocate(c)),
+            ToMapping::Path(reply) => {
+                // The asker may have gone: nothing is lost.
+                let _ = reply.send(self.trajectory());
+                return None;
+            }
             ToMapping::Scan(s) => s,
         };
         let started = Instant::now();
@@ -375,6 +382,13 @@ impl SlamStage for MappingThread {
         self.ready()
     }
 
+    fn path(&mut self) -> Result<Vec<(usize, Pose2)>, StageStopped> {
+        // Waits behind the scans queued before: the path they end.
+        let (reply, answer) = std::sync::mpsc::channel();
+        self.stage.send(ToMapping::Path(reply))?;
+        answer.recv().map_err(|_| STOPPED)
+    }
+
     fn timing(&self) -> SlamTiming {
         SlamTiming::Thread
     }
@@ -419,6 +433,10 @@ impl SlamStage for InlineMapping {
 
     fn estimates(&mut self) -> Result<Vec<Estimate>, StageStopped> {
         Ok(std::mem::take(&mut self.ready))
+    }
+
+    fn path(&mut self) -> Result<Vec<(usize, Pose2)>, StageStopped> {
+        Ok(self.mapper.trajectory())
     }
 
     fn timing(&self) -> SlamTiming {
@@ -523,6 +541,10 @@ impl SlamStage for FixedPoseMapping {
 
     fn estimates(&mut self) -> Result<Vec<Estimate>, StageStopped> {
         Ok(std::mem::take(&mut self.ready))
+    }
+
+    fn path(&mut self) -> Result<Vec<(usize, Pose2)>, StageStopped> {
+        Ok(self.trajectory.clone())
     }
 
     fn timing(&self) -> SlamTiming {

@@ -242,6 +242,8 @@ pub struct RobotLoop {
     start_time: Option<f64>,
     /// Each scan's time, by its index.
     scan_times: Vec<f64>,
+    /// The SLAM path when the run ended: (scan time, pose).
+    path_at_end: Vec<(f64, Pose2)>,
     keep_keyframes: bool,
     keep_scans: bool,
     taken: Vec<TakenKeyframe>,
@@ -299,6 +301,7 @@ impl RobotLoop {
             report: LoopReport::default(),
             start_time: None,
             scan_times: Vec::new(),
+            path_at_end: Vec::new(),
             keep_keyframes: false,
             keep_scans: false,
             taken: Vec::new(),
@@ -351,6 +354,14 @@ impl RobotLoop {
     /// Each scan's time by its index (s).
     pub fn scan_times(&self) -> &[f64] {
         &self.scan_times
+    }
+
+    /// The robot's path as SLAM had it when the run ended, after every correction made since
+    /// the scans were taken (what a trajectory is scored on; [`ControlStep::estimate`] is the
+    /// pose as the robot knew it then): (scan time in s, pose) of each scan the filter placed.
+    /// Empty before [`run`] ends, or where the SLAM stage had stopped.
+    pub fn path_at_end(&self) -> &[(f64, Pose2)] {
+        &self.path_at_end
     }
 
     /// The keyframes taken, where asked to keep them.
@@ -1098,6 +1109,12 @@ pub fn run<P: Platform>(
     if let Err(e) = platform.set_twist(Twist::ZERO) {
         eprintln!("the motors refused the final stop: {e}");
     }
+    if let Ok(path) = stages.slam.path() {
+        robot.path_at_end = path
+            .into_iter()
+            .filter_map(|(index, pose)| Some((*robot.scan_times.get(index)?, pose)))
+            .collect();
+    }
     (robot, ending)
 }
 
@@ -1275,6 +1292,9 @@ mod tests {
         }
         fn estimates(&mut self) -> Result<Vec<Estimate>, stages::StageStopped> {
             Ok(std::mem::take(&mut self.ready))
+        }
+        fn path(&mut self) -> Result<Vec<(usize, Pose2)>, stages::StageStopped> {
+            Ok(Vec::new())
         }
         fn timing(&self) -> crate::record::SlamTiming {
             crate::record::SlamTiming::Inline

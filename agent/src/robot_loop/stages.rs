@@ -46,6 +46,10 @@ pub trait SlamStage {
     /// The estimates ready since the last call, oldest first.
     fn estimates(&mut self) -> Result<Vec<Estimate>, StageStopped>;
 
+    /// The robot's path as the stage has it now, after every correction: (scan index, pose) of
+    /// each scan it placed. A stage on a thread answers once it has taken what was queued.
+    fn path(&mut self) -> Result<Vec<(usize, Pose2)>, StageStopped>;
+
     /// How the stage is timed, for the recording.
     fn timing(&self) -> SlamTiming;
 

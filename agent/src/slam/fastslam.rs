@@ -541,10 +541,10 @@ impl FastSlam {
         self.particles = next;
     }
 
-    /// The best particle's pose at each of `scans` (scan index, the tracker's pose then), carried
-    /// from its pose at the latest filter update at or before that scan by the tracker's motion
-    /// (`tracker_at(k)`: the tracker's pose at update scan `k`). One walk down the path for all
-    /// of them: this is how keyframes placed earlier follow the filter's corrections.
+    /// The best particle's pose at each of `scans` (scan index, the tracker's pose then), from
+    /// its poses at the filter updates around that scan ([`between_updates`]; `tracker_at(k)`:
+    /// the tracker's pose at update scan `k`). One walk down the path for all of them: this is
+    /// how keyframes placed earlier follow the filter's corrections.
     pub fn best_poses_at(
         &self,
         scans: &[(usize, Pose2)],
@@ -554,22 +554,27 @@ impl FastSlam {
         order.sort_by_key(|&i| std::cmp::Reverse(scans[i].0));
         let mut out = vec![None; scans.len()];
         let mut node = self.particles[self.best_index()].path.as_deref();
+        // The update after `node` on the path, once the walk has passed one.
+        let mut newer: Option<&PathNode> = None;
         for i in order {
             let (scan, tracker) = scans[i];
             while let Some(n) = node
                 && n.scan > scan
             {
+                newer = Some(n);
                 node = n.parent.as_deref();
             }
             out[i] = node.and_then(|n| {
-                tracker_at(n.scan).map(|at| n.pose.compose(&at.inverse().compose(&tracker)))
+                let before = (n.scan, n.pose, tracker_at(n.scan)?);
+                let after = newer.and_then(|m| Some((m.scan, m.pose, tracker_at(m.scan)?)));
+                Some(between_updates(before, after, scan, tracker))
             });
         }
         out
     }
 
-    /// The best particle's whole path, one pose per scan: its pose at each filter update, carried
-    /// to the scans in between by the tracker's relative motion (`tracker[k]` per scan).
+    /// The best particle's whole path, one pose per scan (`tracker[k]`: the tracker's pose at
+    /// scan `k`), from its poses at the filter updates ([`between_updates`]).
     pub fn best_trajectory(&self, tracker: &[Pose2]) -> Vec<Pose2> {
         let mut nodes = Vec::new();
         let mut node = self.particles[self.best_index()].path.clone();
@@ -588,9 +593,55 @@ impl FastSlam {
                 out.push(*t);
                 continue;
             };
-            let relative = tracker[scan].inverse().compose(t);
-            out.push(pose.compose(&relative));
+            let after = nodes
+                .get(current + 1)
+                .and_then(|&(s, p)| Some((s, p, *tracker.get(s)?)));
+            out.push(between_updates((scan, pose, tracker[scan]), after, k, *t));
         }
         out
+    }
+}
+
+/// The robot's pose at scan `scan` (the tracker then at `tracker`) between two filter updates,
+/// each (scan index, the particle's pose, the tracker's pose): carried by the tracker's motion
+/// from the update before, and, where there is an update after, blended towards the pose
+/// carried back from it in proportion to the scans gone by. The correction an update makes is
+/// what the tracker got wrong since the one before; put all of it at the update, the path
+/// would jump there (along a corridor, where the tracker falls behind, by a quarter metre).
+fn between_updates(
+    before: (usize, Pose2, Pose2),
+    after: Option<(usize, Pose2, Pose2)>,
+    scan: usize,
+    tracker: Pose2,
+) -> Pose2 {
+    let carried =
+        |(_, pose, at): (usize, Pose2, Pose2)| pose.compose(&at.inverse().compose(&tracker));
+    let forward = carried(before);
+    match after {
+        Some(after) if after.0 > before.0 && scan > before.0 => {
+            let w = ((scan - before.0) as f64 / (after.0 - before.0) as f64).min(1.0);
+            forward.blend(&carried(after), w)
+        }
+        _ => forward,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_correction_at_an_update_is_shared_by_the_scans_since_the_one_before() {
+        // The tracker stalled in a corridor: it has the robot standing at x = 1 over scans 10 to
+        // 20, while the update at 20 puts it at x = 1.5.
+        let before = (10, Pose2::new(1.0, 0.0, 0.0), Pose2::new(1.0, 0.0, 0.0));
+        let after = Some((20, Pose2::new(1.5, 0.0, 0.0), Pose2::new(1.0, 0.0, 0.0)));
+        let at = |scan| between_updates(before, after, scan, Pose2::new(1.0, 0.0, 0.0));
+        assert_eq!(at(10), Pose2::new(1.0, 0.0, 0.0));
+        assert!((at(15).x - 1.25).abs() < 1e-12, "{:?}", at(15));
+        assert!((at(20).x - 1.5).abs() < 1e-12, "{:?}", at(20));
+        // Past the latest update, the tracker's motion alone carries it.
+        let ahead = between_updates(before, None, 25, Pose2::new(1.2, 0.0, 0.1));
+        assert!((ahead.x - 1.2).abs() < 1e-12 && (ahead.theta - 0.1).abs() < 1e-12);
     }
 }

@@ -19,6 +19,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+/// Between the `TM1` requests of a clock handshake: a millisecond and a tenth, so that ten
+/// of them meet the counter's millisecond tick at ten phases a tenth apart.
+const HANDSHAKE_SPACING: Duration = Duration::from_micros(1100);
+
 /// Where the sensor is.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum LaserAddress {
@@ -356,7 +360,16 @@ impl Link {
         }
         let read = Request::Time(TimeControl::Read);
         let mut exchanges = Vec::with_capacity(n);
-        for _ in 0..n {
+        let first = Instant::now();
+        for k in 0..n {
+            // The counter reads whole milliseconds: requests 1.1 ms apart meet its tick at
+            // phases spread over the millisecond, so the floor averages out over the
+            // exchanges instead of all sharing one (back to back, the offset was up to 0.8 ms
+            // off).
+            let due = first + HANDSHAKE_SPACING * k as u32;
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
             let (frame, sent, received) = self.request(&read, t)?;
             let reply = Reply::parse(&frame)?;
             ok(&reply, &read)?;

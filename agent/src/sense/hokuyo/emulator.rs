@@ -11,6 +11,7 @@
 
 use super::model::{Model, SensorParameters};
 use super::scip::{self, Encoding, Request, Span, Status, TimeControl};
+use crate::geom::Pose3;
 use crate::rng::Rng;
 use crate::sense::SensorEvent;
 use crate::sense::sim::Simulator;
@@ -61,7 +62,8 @@ pub struct TakenScan {
     pub ranges_mm: Vec<u32>,
     /// An intensity per step.
     pub intensities: Vec<u32>,
-    /// Where the laser truly was (x, y, yaw in the world), for scoring.
+    /// Where its carrier (the laser itself, or the robot it is on) truly was (x, y, yaw in the
+    /// world), for scoring.
     pub truth: (f64, f64, f64),
 }
 
@@ -148,11 +150,50 @@ pub struct Emulator {
 }
 
 impl Emulator {
+    /// A sensor whose mirror turns when [`Emulator::sweep`] is called: by [`start`] along the
+    /// world's route, or by a simulated robot the loop drives
+    /// ([`crate::platform::simulated::SimulatedParts`]). Its counter starts now.
+    pub fn new(config: EmulatorConfig) -> Arc<Self> {
+        let parameters = config.model.parameters();
+        let (scans, _) = broadcast::channel(64);
+        Arc::new(Emulator {
+            config,
+            parameters,
+            started: Instant::now(),
+            scans,
+            latest: Mutex::new(None),
+            faults: Faults::default(),
+        })
+    }
+
+    /// One turn of the mirror: the simulator's `scan` (its laser given the model's figures,
+    /// [`configure_laser`]), swept at host instant `taken` with the carrier truly at `truth` in
+    /// the world, goes to every connection measuring.
+    pub fn sweep(&self, scan: &crate::sense::LaserScan, truth: &Pose3, taken: Instant) {
+        let yaw = truth.roll_pitch_yaw().2;
+        let (ranges_mm, intensities) = steps_of(scan, &self.parameters);
+        let taken_scan = Arc::new(TakenScan {
+            taken,
+            counter_ms: self.counter_ms(taken),
+            ranges_mm,
+            intensities,
+            truth: (truth.translation.x, truth.translation.y, yaw),
+        });
+        *self.latest.lock().unwrap_or_else(|p| p.into_inner()) = Some(Arc::clone(&taken_scan));
+        // No one listening is no error: the mirror turns anyway.
+        let _ = self.scans.send(taken_scan);
+    }
+
     /// The counter (ms, unwrapped) at host instant `at`.
     pub fn counter_ms(&self, at: Instant) -> i64 {
         let host = at.saturating_duration_since(self.started).as_secs_f64();
         ((self.config.clock_offset + host) * (1.0 + self.config.clock_drift) * 1000.0).floor()
             as i64
+    }
+
+    /// The model it plays.
+    pub fn model(&self) -> Model {
+        self.config.model
     }
 
     /// The host instant the emulator started (the counter read `clock_offset` then).
@@ -177,10 +218,15 @@ impl Emulator {
 /// Sets the simulator's laser to the model's figures, at the carrier's origin: what is carried
 /// along the route is the sensor itself, so the route's truth is the sensor's.
 pub fn configure_laser(config: &mut crate::sense::sim::SimConfig, model: Model) {
+    config.laser.position[0] = 0.0;
+    config.laser.position[1] = 0.0;
+    configure_mounted_laser(config, model);
+}
+
+/// Sets the simulator's laser to the model's figures, where the robot carries it.
+pub fn configure_mounted_laser(config: &mut crate::sense::sim::SimConfig, model: Model) {
     let p = model.parameters();
     let laser = &mut config.laser;
-    laser.position[0] = 0.0;
-    laser.position[1] = 0.0;
     // The simulator's beams are symmetric about straight ahead; a model's steps need not be
     // (URG-04LX: 340 steps right of the front, 341 left). The beams span the wider side on both,
     // one per step, so that every step falls on a beam exactly.
@@ -193,25 +239,15 @@ pub fn configure_laser(config: &mut crate::sense::sim::SimConfig, model: Model) 
     laser.noise = Some(model.range_sigma());
 }
 
-/// Starts the sensor: a thread that reads the simulator's laser every scan period in real
-/// time (the simulator's clock paced by the host's) and hands each scan to whoever listens.
-/// The simulator's laser must have the model's figures ([`configure_laser`]).
+/// Starts the sensor carried along the world's route: a thread that reads the simulator's
+/// laser every scan period in real time (the simulator's clock paced by the host's). The
+/// simulator's laser must have the model's figures ([`configure_laser`]).
 pub fn start(config: EmulatorConfig, mut sim: Simulator) -> Arc<Emulator> {
-    let parameters = config.model.parameters();
-    let (scans, _) = broadcast::channel(64);
-    let emulator = Arc::new(Emulator {
-        config,
-        parameters,
-        started: Instant::now(),
-        scans,
-        latest: Mutex::new(None),
-        faults: Faults::default(),
-    });
+    let emulator = Emulator::new(config);
     let shared = Arc::clone(&emulator);
     std::thread::Builder::new()
         .name("laser emulator".into())
         .spawn(move || {
-            let p = shared.parameters.clone();
             let first_sim_time = sim.time();
             loop {
                 let event = sim.next_event();
@@ -220,25 +256,11 @@ pub fn start(config: EmulatorConfig, mut sim: Simulator) -> Arc<Emulator> {
                 };
                 let taken =
                     shared.started + Duration::from_secs_f64((scan.time - first_sim_time).max(0.0));
-                let pose = event.truth.robot;
-                let yaw = pose.roll_pitch_yaw().2;
-                let truth = (pose.translation.x, pose.translation.y, yaw);
-                let (ranges_mm, intensities) = steps_of(&scan, &p);
                 let now = Instant::now();
                 if taken > now {
                     std::thread::sleep(taken - now);
                 }
-                let taken_scan = Arc::new(TakenScan {
-                    taken,
-                    counter_ms: shared.counter_ms(taken),
-                    ranges_mm,
-                    intensities,
-                    truth,
-                });
-                *shared.latest.lock().unwrap_or_else(|p| p.into_inner()) =
-                    Some(Arc::clone(&taken_scan));
-                // No one listening is no error: the mirror turns anyway.
-                let _ = shared.scans.send(taken_scan);
+                shared.sweep(&scan, &event.truth.robot, taken);
                 if Arc::strong_count(&shared) == 1 {
                     return;
                 }
