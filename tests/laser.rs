@@ -79,16 +79,7 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
         ..EmulatorConfig::default()
     };
     let emu = emulator::start(truth_config.clone(), Simulator::new(world, config, 11));
-    let taken: Arc<Mutex<Vec<Arc<TakenScan>>>> = Arc::default();
-    {
-        let mut scans = emu.subscribe();
-        let taken = Arc::clone(&taken);
-        std::thread::spawn(move || {
-            while let Ok(s) = scans.blocking_recv() {
-                taken.lock().unwrap().push(s);
-            }
-        });
-    }
+    let taken = every_scan_swept(&emu);
     let address = emulator::serve_in_background(Arc::clone(&emu), "127.0.0.1:0").unwrap();
 
     // The agent: the robot loop on that laser, served over QUIC.
@@ -370,7 +361,8 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
         start.y
     );
     assert!(travelled > 10.0, "the laser moved {travelled} m");
-    // Every scan the filter took is on the path, whatever the pulled cable did.
+    // Most scans are on the path (the filter's thread may pass over some while it is behind),
+    // whatever the pulled cable did.
     assert!(
         slam.len() as f64 > 0.5 * live.len() as f64,
         "{} of {} scans on the path",
@@ -417,16 +409,7 @@ fn a_robot_driven_by_the_loop_explores_on_its_laser_read_through_the_driver() {
     .unwrap();
     assert!(platform.description().has_base);
     let origin = platform.origin();
-    let taken: Arc<Mutex<Vec<Arc<TakenScan>>>> = Arc::default();
-    {
-        let mut scans = emu.subscribe();
-        let taken = Arc::clone(&taken);
-        std::thread::spawn(move || {
-            while let Ok(s) = scans.blocking_recv() {
-                taken.lock().unwrap().push(s);
-            }
-        });
-    }
+    let taken = every_scan_swept(&emu);
     // Let loose along the left wall for 40 s.
     let mut seen: Vec<(f64, agent::geom::Pose2)> = Vec::new();
     let mut fastest = 0.0_f64;
@@ -479,10 +462,12 @@ fn a_robot_driven_by_the_loop_explores_on_its_laser_read_through_the_driver() {
     // Its trajectory against the simulator's truth, each scan matched by its stamp.
     let taken = taken.lock().unwrap();
     let truth_at = |stamp: f64| -> Option<DVec2> {
-        let t = taken.iter().min_by(|a, b| {
-            let at = |t: &TakenScan| t.taken.duration_since(origin).as_secs_f64() - stamp;
-            at(a).abs().total_cmp(&at(b).abs())
-        })?;
+        let at = |t: &TakenScan| t.taken.duration_since(origin).as_secs_f64() - stamp;
+        let t = taken
+            .iter()
+            .min_by(|a, b| at(a).abs().total_cmp(&at(b).abs()))?;
+        // The very scan, not a neighbour 25 ms away.
+        assert!(at(t).abs() < 0.005, "no scan swept near stamp {stamp}");
         Some(DVec2::new(t.truth.0, t.truth.1))
     };
     for (name, path) in [
@@ -502,8 +487,29 @@ fn a_robot_driven_by_the_loop_explores_on_its_laser_read_through_the_driver() {
             .sqrt();
         println!("{name}: ATE {ate:.3} m RMS over {} scans", pairs.len());
         assert!(pairs.len() > 800, "{name}: {} scans", pairs.len());
-        assert!(ate <= 0.05, "{name}: ATE {ate} m");
+        // The live pose before later corrections, as in the test above, is allowed twice.
+        let allowed = if name == "live pose" { 0.1 } else { 0.05 };
+        assert!(ate <= allowed, "{name}: ATE {ate} m");
     }
+}
+
+/// Every scan the emulator sweeps from now on, with its truth, kept by a thread of its own.
+fn every_scan_swept(emu: &emulator::Emulator) -> Arc<Mutex<Vec<Arc<TakenScan>>>> {
+    let taken: Arc<Mutex<Vec<Arc<TakenScan>>>> = Arc::default();
+    let mut scans = emu.subscribe();
+    let kept = Arc::clone(&taken);
+    std::thread::spawn(move || {
+        use tokio::sync::broadcast::error::RecvError;
+        loop {
+            match scans.blocking_recv() {
+                Ok(s) => kept.lock().unwrap().push(s),
+                // Scans missed show as a stamp with no truth near it.
+                Err(RecvError::Lagged(_)) => continue,
+                Err(RecvError::Closed) => return,
+            }
+        }
+    });
+    taken
 }
 
 /// The rigid motion `m` that minimises the sum of |m(a) − b|² over the pairs (Umeyama, in the

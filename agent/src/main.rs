@@ -97,8 +97,9 @@ enum Command {
         #[arg(long)]
         laser: agent::sense::hokuyo::driver::LaserAddress,
     },
-    /// Run the robot live and serve it to authorised stations over QUIC: on a simulated world,
-    /// or on a real laser (`--laser`), which maps with no base.
+    /// Run the robot live and serve it to authorised stations over QUIC: on a simulated world
+    /// (its laser over SCIP 2.0 with `--scip-laser`), or on a real laser (`--laser`), which
+    /// maps with no base.
     Serve {
         /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
         #[arg(long, default_value = "arena")]
@@ -110,8 +111,8 @@ enum Command {
         /// The body the laser is on (`robot.toml`, as `agent robot-config` prints it).
         #[arg(long, requires = "laser")]
         robot: Option<PathBuf>,
-        /// The simulated robot, its laser played as this Hokuyo model (utm-30lx, urg-04lx,
-        /// ust-10lx) over SCIP 2.0 on loopback and read back by the real driver: the loop drives
+        /// The simulated robot, its laser played as this Hokuyo model (urg-04lx, utm-30lx,
+        /// utm-30lx-ew, ust-10lx, ust-20lx) over SCIP 2.0 on loopback and read back by the real driver: the loop drives
         /// a robot whose laser comes through the driver, clock estimate and all.
         #[arg(long, conflicts_with = "laser", value_parser = agent::sense::hokuyo::model::Model::parse)]
         scip_laser: Option<agent::sense::hokuyo::model::Model>,

@@ -150,7 +150,10 @@ impl DevicePlatform {
         let idle = Duration::from_secs_f64((2.0 * description.control_period).clamp(0.02, 0.1));
         let mut merger = Merger::with_origin(MAX_WAIT, origin).idle_after(idle);
         // The simulator's readings but the laser's come in one stream, kept alive by its IMU.
-        let readings = merger.add_source("imu", Duration::from_secs_f64(description.timeouts.imu));
+        // Its cameras are rendered on the same thread, which may hold the IMU back a while: a
+        // dead simulator is told by its thread's end ([`Platform::next_event`]), not by this.
+        let quiet_after = Duration::from_secs_f64(description.timeouts.imu.max(0.5));
+        let readings = merger.add_source("imu", quiet_after);
         let parts = SimulatedParts::start(sim, origin, Arc::clone(&laser), move |event| {
             readings.send(event).is_ok()
         });
@@ -302,6 +305,12 @@ impl Platform for DevicePlatform {
     }
 
     fn next_event(&mut self) -> Result<Option<PlatformEvent>, PlatformError> {
+        if self.parts.as_ref().is_some_and(SimulatedParts::ended) {
+            return Err(PlatformError {
+                source_name: "simulator".into(),
+                reason: "the simulated robot's thread has stopped".into(),
+            });
+        }
         Ok(self.merger.next_event())
     }
 

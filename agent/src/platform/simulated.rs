@@ -37,8 +37,10 @@ pub struct SimulatedParts {
 impl SimulatedParts {
     /// Starts `sim` (whose clock must read 0: a new simulator) so that its clock reads 0 at
     /// host instant `origin`: every reading but the laser's goes to `readings` as it falls due,
-    /// stamped on that clock; each laser scan is swept into `laser` when its sweep is over.
-    /// The thread ends when `readings` refuses one (the platform is gone) or on drop.
+    /// stamped on that clock; each laser scan is swept into `laser` at its stamp (the link adds
+    /// the sweep's own duration, as a sensor's does). The robot stands until the loop drives
+    /// it (a world's route is not followed). The thread ends when `readings` refuses one (the
+    /// platform is gone) or on drop.
     pub fn start(
         mut sim: Simulator,
         origin: Instant,
@@ -49,6 +51,8 @@ impl SimulatedParts {
         let truth: Arc<Mutex<Option<Pose2>>> = Arc::default();
         let stop = Arc::new(AtomicBool::new(false));
         let (true_pose, stopped) = (Arc::clone(&truth), Arc::clone(&stop));
+        // Standing, not on the world's route: only the loop's commands move it.
+        sim.set_command(Twist::ZERO);
         let thread = std::thread::Builder::new()
             .name("simulated parts".into())
             .spawn(move || {
@@ -90,6 +94,11 @@ impl SimulatedParts {
     /// Hands the simulator a command; false once its thread has ended.
     pub fn command(&self, command: PartsCommand) -> bool {
         self.commands.send(command).is_ok()
+    }
+
+    /// Whether the simulator's thread has ended (it panicked, or the platform is going).
+    pub fn ended(&self) -> bool {
+        self.thread.as_ref().is_none_or(JoinHandle::is_finished)
     }
 
     /// Where the simulated robot truly is, in the world (for scoring).

@@ -19,9 +19,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-/// Between the `TM1` requests of a clock handshake: a millisecond and a tenth, so that ten
+/// What the `TM1` requests of a clock handshake are spaced by beyond whole milliseconds: ten
 /// of them meet the counter's millisecond tick at ten phases a tenth apart.
-const HANDSHAKE_SPACING: Duration = Duration::from_micros(1100);
+const HANDSHAKE_STEP: Duration = Duration::from_micros(100);
 
 /// Where the sensor is.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -360,17 +360,19 @@ impl Link {
         }
         let read = Request::Time(TimeControl::Read);
         let mut exchanges = Vec::with_capacity(n);
-        let first = Instant::now();
-        for k in 0..n {
-            // The counter reads whole milliseconds: requests 1.1 ms apart meet its tick at
-            // phases spread over the millisecond, so the floor averages out over the
-            // exchanges instead of all sharing one (back to back, the offset was up to 0.8 ms
-            // off).
-            let due = first + HANDSHAKE_SPACING * k as u32;
+        let mut due = Instant::now();
+        for _ in 0..n {
+            // The counter reads whole milliseconds: requests spaced by whole milliseconds
+            // (enough for a round trip) and a tenth meet its tick at phases spread over the
+            // millisecond, so the floor averages out over the exchanges instead of all sharing
+            // one (back to back on loopback, the offset was up to 0.8 ms off).
             if let Some(wait) = due.checked_duration_since(Instant::now()) {
                 std::thread::sleep(wait);
             }
+            let asked = Instant::now();
             let (frame, sent, received) = self.request(&read, t)?;
+            let whole_ms = asked.elapsed().as_millis() as u64 + 1;
+            due += Duration::from_millis(whole_ms) + HANDSHAKE_STEP;
             let reply = Reply::parse(&frame)?;
             ok(&reply, &read)?;
             let line = reply
