@@ -17,6 +17,7 @@ pub mod record;
 pub mod rng;
 pub mod robot;
 pub mod robot_loop;
+pub mod ros2_node;
 pub mod sense;
 pub mod slam;
 pub mod track;

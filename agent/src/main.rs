@@ -250,6 +250,36 @@ enum Command {
         #[arg(long)]
         rgbd_every: Option<f64>,
     },
+    /// The simulator as a ROS 2 robot, speaking DDS (no ROS installation needed): publishes
+    /// the laser on `scan` and odometry on `odom`, and obeys `cmd_vel` (a command older than
+    /// `--command-timeout` stops it), so the agent or anyone's ROS 2 software can be tried on it.
+    SimRobot {
+        /// Speak ROS 2 (the only way it speaks today; said so that the command reads as what
+        /// it does).
+        #[arg(long, required = true)]
+        ros2: bool,
+        /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
+        #[arg(long, default_value = "arena")]
+        world: String,
+        /// Seed of the simulator's noise.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        /// Robot and sensor configuration (TOML, as for `agent sim`).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Stop after this many seconds (default: run until interrupted).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// The node's namespace: its topics are NAMESPACE/scan, NAMESPACE/odom, NAMESPACE/cmd_vel.
+        #[arg(long, default_value = "/")]
+        namespace: String,
+        /// The DDS domain (ROS_DOMAIN_ID).
+        #[arg(long, default_value_t = 0)]
+        domain_id: u16,
+        /// A cmd_vel older than this many seconds stops the base.
+        #[arg(long, default_value_t = 0.5)]
+        command_timeout: f64,
+    },
     /// Print the simulator's default robot and sensor configuration (TOML): a starting point for
     /// `agent sim --config`.
     SimConfig,
@@ -729,6 +759,26 @@ fn main() -> ExitCode {
                 &Outputs { report, plot },
             )
         })()),
+        Command::SimRobot {
+            ros2: _,
+            world,
+            seed,
+            config,
+            duration,
+            namespace,
+            domain_id,
+            command_timeout,
+        } => report(agent::commands::sim_robot::sim_robot(
+            &agent::commands::sim_robot::SimRobotOptions {
+                world,
+                seed,
+                config,
+                duration,
+                namespace,
+                domain_id,
+                command_timeout,
+            },
+        )),
         Command::Sim {
             world,
             duration,

@@ -10,67 +10,13 @@ use agent::sense::sim::{SimConfig, Simulator};
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::{Command, Stdio};
+
+mod common;
 use std::sync::{Arc, Mutex};
-
-/// Whether `python` has hokuyolx 0.9.0.
-fn has_peer(python: &Path) -> bool {
-    Command::new(python)
-        .args([
-            "-c",
-            "import importlib.metadata as m, sys; sys.exit(m.version('hokuyolx') != '0.9.0')",
-        ])
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success())
-}
-
-/// Runs a set-up step, failing the test with what it said if it fails.
-fn set_up(what: &str, command: &mut Command) {
-    let output = command
-        .output()
-        .unwrap_or_else(|e| panic!("{what}: cannot run it ({e})"));
-    assert!(
-        output.status.success(),
-        "{what} failed: {}{}\nthe SCIP peer test needs python3 with venv (Debian: python3-venv) \
-         and PyPI reachable; .ci/run installs both",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-}
-
-/// The venv's python with hokuyolx, made at the checkout's `.venv-peers` if it is not there
-/// (as `.ci/run` makes it).
-fn peer_python() -> std::path::PathBuf {
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv-peers");
-    let python = venv.join("bin/python");
-    if !has_peer(&python) {
-        eprintln!("installing hokuyolx 0.9.0 into {}", venv.display());
-        set_up(
-            "python3 -m venv .venv-peers",
-            Command::new("python3").args(["-m", "venv"]).arg(&venv),
-        );
-        set_up(
-            "pip install hokuyolx==0.9.0",
-            Command::new(venv.join("bin/pip")).args([
-                "install",
-                "-q",
-                "--disable-pip-version-check",
-                "hokuyolx==0.9.0",
-                "numpy<3",
-            ]),
-        );
-        assert!(
-            has_peer(&python),
-            "{} still has no hokuyolx 0.9.0 after installing it",
-            python.display()
-        );
-    }
-    python
-}
 
 #[test]
 fn hokuyolx_reads_the_scans_the_emulator_took() {
-    let python = peer_python();
+    let python = common::peers::python_with("hokuyolx", "0.9.0", &["numpy<3"]);
     let model = Model::Ust10lx;
     let mut config = SimConfig::default();
     emulator::configure_laser(&mut config, model);

@@ -11,4 +11,5 @@ pub mod record;
 pub mod replay;
 pub mod serve;
 pub mod sim;
+pub mod sim_robot;
 pub mod slam;

@@ -1,6 +1,8 @@
 //! Helpers shared by the agent's integration tests.
 #![allow(dead_code)]
 
+pub mod peers;
+
 use agent::sense::SensorEvent;
 use agent::sense::sim::world::{World, load_world_from_str};
 use agent::sense::sim::{SimConfig, SimEvent, Simulator};

@@ -1,8 +1,10 @@
-//! The ROS 2 messages the robot reads from bags, decoded by hand from CDR.
+//! The ROS 2 messages the robot reads from bags, decoded by hand from CDR, and speaks live over
+//! DDS (their serde forms, which `ros2-client` writes as the same CDR).
 //!
 //! Field order here *is* the wire format, so each decode/encode follows the public `.msg`
 //! definition line by line; nested messages are inlined with no padding of their own beyond
-//! each primitive's alignment.
+//! each primitive's alignment. A fixed array is a CDR sequence without a length, as serde's
+//! tuple.
 
 use super::cdr::{CdrError, CdrReader, CdrWriter};
 
@@ -16,6 +18,41 @@ pub const TF_MESSAGE: &str = "tf2_msgs/msg/TFMessage";
 // The definitions below are the public .msg files with comments dropped, each dependency
 // appended after a line of 80 '=' and "MSG: pkg/Type", as rosbag2 stores them. The
 // dependencies several messages share are written once.
+
+/// A 6×6 covariance as serde's tuple of 36 (serde derives arrays up to 32 only).
+mod six_by_six {
+    use serde::de::{Error, SeqAccess, Visitor};
+    use serde::ser::SerializeTuple;
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(values: &[f64; 36], s: S) -> Result<S::Ok, S::Error> {
+        let mut t = s.serialize_tuple(36)?;
+        for v in values {
+            t.serialize_element(v)?;
+        }
+        t.end()
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 36], D::Error> {
+        struct Six;
+        impl<'de> Visitor<'de> for Six {
+            type Value = [f64; 36];
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("36 float64s")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[f64; 36], A::Error> {
+                let mut out = [0.0; 36];
+                for (i, v) in out.iter_mut().enumerate() {
+                    *v = seq
+                        .next_element()?
+                        .ok_or_else(|| A::Error::invalid_length(i, &self))?;
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_tuple(36, Six)
+    }
+}
 
 /// A dependency's heading in a definition text.
 macro_rules! msg {
@@ -97,7 +134,7 @@ pub const ODOMETRY_DEFINITION: &str = concat!(
 );
 
 /// `builtin_interfaces/msg/Time`: seconds and nanoseconds since the epoch (or sim start).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Time {
     /// Whole seconds.
     pub sec: i32,
@@ -113,7 +150,7 @@ impl Time {
 }
 
 /// `std_msgs/msg/Header`: when and in which frame the data was taken.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Header {
     /// Acquisition time.
     pub stamp: Time,
@@ -140,7 +177,7 @@ impl Header {
 }
 
 /// `sensor_msgs/msg/LaserScan`: one sweep of a planar range finder.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct LaserScan {
     /// Stamp of the first ray and the laser's frame.
     pub header: Header,
@@ -206,7 +243,7 @@ impl LaserScan {
 }
 
 /// `geometry_msgs/msg/Pose`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Pose {
     /// Point x, y, z, m.
     pub position: [f64; 3],
@@ -215,16 +252,17 @@ pub struct Pose {
 }
 
 /// `geometry_msgs/msg/PoseWithCovariance`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PoseWithCovariance {
     /// The pose estimate.
     pub pose: Pose,
     /// Row-major 6x6 covariance over (x, y, z, rot x, rot y, rot z).
+    #[serde(with = "six_by_six")]
     pub covariance: [f64; 36],
 }
 
 /// `geometry_msgs/msg/Twist`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Twist {
     /// Vector3 linear velocity x, y, z, m/s.
     pub linear: [f64; 3],
@@ -233,16 +271,17 @@ pub struct Twist {
 }
 
 /// `geometry_msgs/msg/TwistWithCovariance`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TwistWithCovariance {
     /// The velocity estimate.
     pub twist: Twist,
     /// Row-major 6x6 covariance over (vx, vy, vz, wx, wy, wz).
+    #[serde(with = "six_by_six")]
     pub covariance: [f64; 36],
 }
 
 /// `nav_msgs/msg/Odometry`: pose in `header.frame_id`, twist in `child_frame_id`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Odometry {
     /// Stamp and the pose's frame.
     pub header: Header,

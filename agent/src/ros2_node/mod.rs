@@ -1,0 +1,124 @@
+//! The agent as a node on a ROS 2 graph, speaking DDS natively (`ros2-client` on RustDDS): no
+//! ROS installation on the agent's side. Topic names follow ROS 2's conventions (`rt/` prefix,
+//! types `pkg::msg::dds_::Name_`, both written by `ros2-client`), and QoS follows REP 2003:
+//! a sensor's data is published reliable (so that reliable and best-effort subscribers alike
+//! get it) and taken best effort.
+
+pub mod convert;
+
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::{
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
+    QosProfile, Subscription,
+};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+/// Sensor data as a subscriber takes it (REP 2003): best effort, the latest few kept.
+pub const SENSOR_DATA: QosProfile = QosProfile::publisher_default()
+    .reliability_best_effort()
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 5 });
+
+/// Commands and state, and sensor data as a driver publishes it (REP 2003): reliable, the
+/// latest few kept.
+pub const RELIABLE: QosProfile = QosProfile::publisher_default()
+    .reliability_reliable(WhenFull::DEFAULT)
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 10 });
+
+/// A ROS 2 topic could not be set up.
+#[derive(Debug, thiserror::Error)]
+#[error("ROS 2: {what}: {why}")]
+pub struct Ros2Error {
+    /// What was being set up (a topic, the node).
+    pub what: String,
+    /// Why it failed.
+    pub why: String,
+}
+
+fn failed(what: impl Into<String>) -> impl FnOnce(String) -> Ros2Error {
+    let what = what.into();
+    move |why| Ros2Error { what, why }
+}
+
+/// One node: its DDS participant, and the thread that answers the ROS 2 graph's questions
+/// (discovery, parameters).
+pub struct Ros2Node {
+    node: Node,
+    namespace: String,
+}
+
+impl Ros2Node {
+    /// Joins DDS domain `domain_id` as node `name` in `namespace` (`/` or `/robot1`).
+    pub fn open(name: &str, namespace: &str, domain_id: u16) -> Result<Self, Ros2Error> {
+        let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
+            .map_err(|e| failed("the DDS participant")(e.to_string()))?;
+        let node_name = NodeName::new(namespace, name)
+            .map_err(|e| failed(format!("node name {namespace}{name}"))(e.to_string()))?;
+        let mut node = context
+            .new_node(node_name, NodeOptions::new().enable_rosout(true))
+            .map_err(|e| failed("the node")(e.to_string()))?;
+        let spinner = node
+            .spinner()
+            .map_err(|e| failed("the node's spinner")(e.to_string()))?;
+        std::thread::Builder::new()
+            .name("ros2 spinner".into())
+            .spawn(move || {
+                if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                    eprintln!("ROS 2 spinner stopped: {e}");
+                }
+            })
+            .map_err(|e| failed("the spinner's thread")(e.to_string()))?;
+        Ok(Self {
+            node,
+            namespace: namespace.to_string(),
+        })
+    }
+
+    /// `topic` resolved as ROS 2 resolves it: a relative name is in the node's namespace.
+    fn name(&self, topic: &str) -> Result<Name, Ros2Error> {
+        if topic.starts_with('/') {
+            Name::parse(topic)
+        } else {
+            Name::new(&self.namespace, topic)
+        }
+        .map_err(|e| failed(format!("topic name {topic}"))(e.to_string()))
+    }
+
+    /// A publisher of `package/msg/type_name` on `topic`.
+    pub fn publisher<M: Serialize>(
+        &mut self,
+        topic: &str,
+        package: &str,
+        type_name: &str,
+        qos: &QosProfile,
+    ) -> Result<Publisher<M>, Ros2Error> {
+        let name = self.name(topic)?;
+        let t = self
+            .node
+            .create_topic(&name, MessageTypeName::new(package, type_name), qos)
+            .map_err(|e| failed(format!("topic {topic}"))(e.to_string()))?;
+        self.node
+            .create_publisher(&t, None)
+            .map_err(|e| failed(format!("publisher on {topic}"))(e.to_string()))
+    }
+
+    /// A subscription to `package/msg/type_name` on `topic`.
+    pub fn subscription<M: DeserializeOwned + 'static>(
+        &mut self,
+        topic: &str,
+        package: &str,
+        type_name: &str,
+        qos: &QosProfile,
+    ) -> Result<Subscription<M>, Ros2Error> {
+        let name = self.name(topic)?;
+        let t = self
+            .node
+            .create_topic(&name, MessageTypeName::new(package, type_name), qos)
+            .map_err(|e| failed(format!("topic {topic}"))(e.to_string()))?;
+        self.node
+            .create_subscription(&t, Some(qos.clone()))
+            .map_err(|e| failed(format!("subscription to {topic}"))(e.to_string()))
+    }
+}
