@@ -86,6 +86,23 @@ impl Ros2Node {
         .map_err(|e| failed(format!("topic name {topic}"))(e.to_string()))
     }
 
+    /// The DDS topic of `package/msg/type_name` named `topic`.
+    fn topic(
+        &self,
+        topic: &str,
+        package: &str,
+        type_name: &str,
+        qos: &QosProfile,
+    ) -> Result<rustdds::Topic, Ros2Error> {
+        self.node
+            .create_topic(
+                &self.name(topic)?,
+                MessageTypeName::new(package, type_name),
+                qos,
+            )
+            .map_err(|e| failed(format!("topic {topic}"))(e.to_string()))
+    }
+
     /// A publisher of `package/msg/type_name` on `topic`.
     pub fn publisher<M: Serialize>(
         &mut self,
@@ -94,11 +111,7 @@ impl Ros2Node {
         type_name: &str,
         qos: &QosProfile,
     ) -> Result<Publisher<M>, Ros2Error> {
-        let name = self.name(topic)?;
-        let t = self
-            .node
-            .create_topic(&name, MessageTypeName::new(package, type_name), qos)
-            .map_err(|e| failed(format!("topic {topic}"))(e.to_string()))?;
+        let t = self.topic(topic, package, type_name, qos)?;
         self.node
             .create_publisher(&t, None)
             .map_err(|e| failed(format!("publisher on {topic}"))(e.to_string()))
@@ -112,11 +125,7 @@ impl Ros2Node {
         type_name: &str,
         qos: &QosProfile,
     ) -> Result<Subscription<M>, Ros2Error> {
-        let name = self.name(topic)?;
-        let t = self
-            .node
-            .create_topic(&name, MessageTypeName::new(package, type_name), qos)
-            .map_err(|e| failed(format!("topic {topic}"))(e.to_string()))?;
+        let t = self.topic(topic, package, type_name, qos)?;
         self.node
             .create_subscription(&t, Some(qos.clone()))
             .map_err(|e| failed(format!("subscription to {topic}"))(e.to_string()))
