@@ -307,31 +307,17 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
     // the robot knew at each scan (what the operator saw, before later corrections).
     let (first_time, first) = truth_at(stamps[0]).unwrap();
     assert!((first_time - stamps[0]).abs() < 0.005);
-    let against_truth = |estimates: &mut dyn Iterator<Item = (f64, agent::geom::Pose2)>| {
-        let pairs: Vec<(f64, DVec2, DVec2)> = estimates
-            .filter_map(|(stamp, pose)| {
-                let (_, t) = truth_at(stamp)?;
-                Some((stamp, pose.position(), DVec2::new(t.truth.0, t.truth.1)))
-            })
-            .collect();
-        let fit = best_rigid_fit(&pairs.iter().map(|p| (p.1, p.2)).collect::<Vec<_>>());
-        pairs
-            .iter()
-            .map(|(stamp, estimate, truth)| {
-                (*stamp, (fit.transform_point(*estimate) - *truth).length())
-            })
-            .collect::<Vec<(f64, f64)>>()
-    };
-    let rms = |e: &[(f64, f64)]| {
-        (e.iter().map(|e| e.1 * e.1).sum::<f64>() / e.len().max(1) as f64).sqrt()
-    };
+    let true_position = |stamp: f64| truth_at(stamp).map(|(_, t)| DVec2::new(t.truth.0, t.truth.1));
     let worst = |e: &[(f64, f64)]| {
         e.iter()
             .copied()
             .fold((0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a })
     };
-    let live = against_truth(&mut watched.scans.iter().map(|s| (s.stamp, s.estimate)));
-    let slam = against_truth(&mut path.iter().copied());
+    let live = position_errors(
+        watched.scans.iter().map(|s| (s.stamp, s.estimate)),
+        true_position,
+    );
+    let slam = position_errors(path.iter().copied(), true_position);
     for (name, errors) in [("SLAM's path at the end", &slam), ("live pose", &live)] {
         let (worst_at, worst) = worst(errors);
         let before = errors.iter().take_while(|e| e.0 < unplugged).count();
@@ -474,19 +460,10 @@ fn a_robot_driven_by_the_loop_explores_on_its_laser_read_through_the_driver() {
         ("SLAM's path at the end", robot.path_at_end()),
         ("live pose", &seen[..]),
     ] {
-        let pairs: Vec<(DVec2, DVec2)> = path
-            .iter()
-            .filter_map(|(stamp, pose)| Some((pose.position(), truth_at(*stamp)?)))
-            .collect();
-        let fit = best_rigid_fit(&pairs);
-        let ate = (pairs
-            .iter()
-            .map(|(e, t)| (fit.transform_point(*e) - *t).length_squared())
-            .sum::<f64>()
-            / pairs.len() as f64)
-            .sqrt();
-        println!("{name}: ATE {ate:.3} m RMS over {} scans", pairs.len());
-        assert!(pairs.len() > 800, "{name}: {} scans", pairs.len());
+        let errors = position_errors(path.iter().copied(), truth_at);
+        let ate = rms(&errors);
+        println!("{name}: ATE {ate:.3} m RMS over {} scans", errors.len());
+        assert!(errors.len() > 800, "{name}: {} scans", errors.len());
         // The live pose before later corrections, as in the test above, is allowed twice.
         let allowed = if name == "live pose" { 0.1 } else { 0.05 };
         assert!(ate <= allowed, "{name}: ATE {ate} m");
@@ -510,6 +487,30 @@ fn every_scan_swept(emu: &emulator::Emulator) -> Arc<Mutex<Vec<Arc<TakenScan>>>>
         }
     });
     taken
+}
+
+/// Each estimate's position error (stamp, m) against the truth at its stamp, once the
+/// estimates are put on the truth by the rigid motion that fits best (ATE as Sturm et al.
+/// define it); estimates with no truth are left out.
+fn position_errors(
+    estimates: impl Iterator<Item = (f64, agent::geom::Pose2)>,
+    truth_at: impl Fn(f64) -> Option<DVec2>,
+) -> Vec<(f64, f64)> {
+    let pairs: Vec<(f64, DVec2, DVec2)> = estimates
+        .filter_map(|(stamp, pose)| Some((stamp, pose.position(), truth_at(stamp)?)))
+        .collect();
+    let fit = best_rigid_fit(&pairs.iter().map(|p| (p.1, p.2)).collect::<Vec<_>>());
+    pairs
+        .iter()
+        .map(|(stamp, estimate, truth)| {
+            (*stamp, (fit.transform_point(*estimate) - *truth).length())
+        })
+        .collect()
+}
+
+/// The root mean square of the errors (m).
+fn rms(errors: &[(f64, f64)]) -> f64 {
+    (errors.iter().map(|e| e.1 * e.1).sum::<f64>() / errors.len().max(1) as f64).sqrt()
 }
 
 /// The rigid motion `m` that minimises the sum of |m(a) − b|² over the pairs (Umeyama, in the

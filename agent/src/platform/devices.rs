@@ -109,11 +109,8 @@ impl DevicePlatform {
                 parameters.scan_period(),
             )
         });
-        // The loop steps on time alone when every device is silent, at least ten times a
-        // second: the stations are served and a base held even with the laser unplugged.
-        let idle = Duration::from_secs_f64((2.0 * description.control_period).clamp(0.02, 0.1));
         let mut platform = Self {
-            merger: Merger::with_origin(MAX_WAIT, origin).idle_after(idle),
+            merger: body_merger(&description, origin),
             description,
             origin,
             laser: Arc::default(),
@@ -147,8 +144,7 @@ impl DevicePlatform {
             laser.model().name()
         );
         let origin = Instant::now();
-        let idle = Duration::from_secs_f64((2.0 * description.control_period).clamp(0.02, 0.1));
-        let mut merger = Merger::with_origin(MAX_WAIT, origin).idle_after(idle);
+        let mut merger = body_merger(&description, origin);
         // The simulator's readings but the laser's come in one stream, kept alive by its IMU.
         // Its cameras are rendered on the same thread, which may hold the IMU back a while: a
         // dead simulator is told by its thread's end ([`Platform::next_event`]), not by this.
@@ -202,6 +198,14 @@ impl DevicePlatform {
     pub fn late_readings(&self) -> u64 {
         self.merger.late
     }
+}
+
+/// The merger of a body's devices, its robot clock 0 at `origin`. The loop steps on time alone
+/// when every device is silent, at least ten times a second: the stations are served and a base
+/// held even with the laser unplugged.
+fn body_merger(description: &RobotDescription, origin: Instant) -> Merger {
+    let idle = Duration::from_secs_f64((2.0 * description.control_period).clamp(0.02, 0.1));
+    Merger::with_origin(MAX_WAIT, origin).idle_after(idle)
 }
 
 /// Asks the sensor at `address` who it is, trying for a few seconds (it may be powering up).

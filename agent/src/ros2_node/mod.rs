@@ -14,12 +14,6 @@ use ros2_client::{
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-/// Sensor data as a subscriber takes it (REP 2003): best effort, the latest few kept.
-pub const SENSOR_DATA: QosProfile = QosProfile::publisher_default()
-    .reliability_best_effort()
-    .durability(Durability::Volatile)
-    .history(History::KeepLast { depth: 5 });
-
 /// Commands and state, and sensor data as a driver publishes it (REP 2003): reliable, the
 /// latest few kept.
 pub const RELIABLE: QosProfile = QosProfile::publisher_default()

@@ -556,6 +556,10 @@ impl FastSlam {
         let mut node = self.particles[self.best_index()].path.as_deref();
         // The update after `node` on the path, once the walk has passed one.
         let mut newer: Option<&PathNode> = None;
+        // The updates around `node` (scan, pose, tracker pose), looked up once per node: many
+        // scans fall between the same two.
+        type Update = (usize, Pose2, Pose2);
+        let mut around: Option<(usize, Option<Update>, Option<Update>)> = None;
         for i in order {
             let (scan, tracker) = scans[i];
             while let Some(n) = node
@@ -564,11 +568,17 @@ impl FastSlam {
                 newer = Some(n);
                 node = n.parent.as_deref();
             }
-            out[i] = node.and_then(|n| {
-                let before = (n.scan, n.pose, tracker_at(n.scan)?);
+            let Some(n) = node else {
+                continue;
+            };
+            if around.is_none_or(|(at, _, _)| at != n.scan) {
+                let before = tracker_at(n.scan).map(|t| (n.scan, n.pose, t));
                 let after = newer.and_then(|m| Some((m.scan, m.pose, tracker_at(m.scan)?)));
-                Some(between_updates(before, after, scan, tracker))
-            });
+                around = Some((n.scan, before, after));
+            }
+            if let Some((_, Some(before), after)) = around {
+                out[i] = Some(between_updates(before, after, scan, tracker));
+            }
         }
         out
     }

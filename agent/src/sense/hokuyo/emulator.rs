@@ -170,14 +170,14 @@ impl Emulator {
     /// [`configure_laser`]), swept at host instant `taken` with the carrier truly at `truth` in
     /// the world, goes to every connection measuring.
     pub fn sweep(&self, scan: &crate::sense::LaserScan, truth: &Pose3, taken: Instant) {
-        let yaw = truth.roll_pitch_yaw().2;
+        let planar = truth.to_pose2();
         let (ranges_mm, intensities) = steps_of(scan, &self.parameters);
         let taken_scan = Arc::new(TakenScan {
             taken,
             counter_ms: self.counter_ms(taken),
             ranges_mm,
             intensities,
-            truth: (truth.translation.x, truth.translation.y, yaw),
+            truth: (planar.x, planar.y, planar.theta),
         });
         *self.latest.lock().unwrap_or_else(|p| p.into_inner()) = Some(Arc::clone(&taken_scan));
         // No one listening is no error: the mirror turns anyway.

@@ -10,7 +10,7 @@
 
 pub mod pose_graph;
 
-use crate::geom::{Pose2, normalize_angle};
+use crate::geom::Pose2;
 use crate::sense::LaserScan;
 use crate::slam::grid::{LogOdds, OccupancyGrid};
 use crate::track::correlative::{self, LikelihoodField, Match, SearchWindow};
@@ -543,13 +543,7 @@ impl LoopClosing {
             let from_after = self.place(next, t);
             let span = (after.scan - self.nodes[before].scan) as f64;
             let w = (k - self.nodes[before].scan) as f64 / span.max(1.0);
-            out.push(Pose2::new(
-                from_before.x + w * (from_after.x - from_before.x),
-                from_before.y + w * (from_after.y - from_before.y),
-                normalize_angle(
-                    from_before.theta + w * normalize_angle(from_after.theta - from_before.theta),
-                ),
-            ));
+            out.push(from_before.blend(&from_after, w));
         }
         out
     }
