@@ -13,7 +13,7 @@ use crate::platform::sim::{Pacing, SimPlatform};
 use crate::platform::{Platform, PlatformEvent};
 use crate::recon::fuse::ReconConfig;
 use crate::record::{RecordSink, Recorder};
-use crate::robot_loop::closure::{ClosureStage, InlineClosure, NoClosure};
+use crate::robot_loop::closure::{ClosureSettings, ClosureStage, InlineClosure, NoClosure};
 use crate::robot_loop::mapping::{FixedPoseMapping, InlineMapping};
 use crate::robot_loop::reconstruction::InlineReconstruction;
 use crate::robot_loop::stages::SlamStage;
@@ -23,7 +23,7 @@ use crate::sense::SensorEvent;
 use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
 use crate::slam::fastslam::FastSlamConfig;
-use crate::slam::graph::GraphConfig;
+use crate::slam::graph::{ClosureTrust, GraphConfig};
 use crate::slam::grid::OccupancyGrid;
 use crate::track::TrackerConfig;
 use anyhow::Result;
@@ -58,7 +58,8 @@ impl std::str::FromStr for PoseSource {
 
 /// Settings of a run (`--settings`): the loop's sections (`[explorer.*]`: `voronoi`,
 /// `planner`, `follower`, `loops`, `frontier`, `drive`, `explore`, ...; `[tracker]`,
-/// `[fastslam]`, `[safety]`, `[arbiter]`, `[live]`) and the run's own `[run]`.
+/// `[fastslam]`, `[graph]`, `[closure_trust]`, `[safety]`, `[arbiter]`, `[live]`) and the run's
+/// own `[run]`.
 #[derive(Clone, Debug, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExplorationSettings {
@@ -70,6 +71,8 @@ pub struct ExplorationSettings {
     pub fastslam: FastSlamConfig,
     /// Loop closure.
     pub graph: GraphConfig,
+    /// When loop closure takes a closure that disagrees with SLAM's path.
+    pub closure_trust: ClosureTrust,
     /// The safety layer.
     pub safety: SafetyConfig,
     /// The arbiter.
@@ -88,6 +91,7 @@ impl Default for ExplorationSettings {
             tracker: robot.tracker,
             fastslam: robot.fastslam,
             graph: robot.graph,
+            closure_trust: robot.closure_trust,
             safety: robot.safety,
             arbiter: robot.arbiter,
             live: robot.live,
@@ -105,6 +109,7 @@ impl ExplorationSettings {
             tracker: self.tracker.clone(),
             fastslam: self.fastslam.clone(),
             graph: self.graph.clone(),
+            closure_trust: self.closure_trust.clone(),
             explorer: self.explorer.clone(),
             live: self.live.clone(),
         }
@@ -183,6 +188,9 @@ pub struct StageSeconds {
     pub victims: f64,
     /// Aligning keyframes and cutting them into planes.
     pub reconstruction: f64,
+    /// Loop closure: searching for closures and optimising the graph, as of its latest
+    /// correction (wall seconds).
+    pub loop_closure: f64,
     /// Coverage bookkeeping (truth; not part of the robot).
     pub evaluation: f64,
 }
@@ -250,6 +258,10 @@ pub struct ExplorationReport {
     pub coverage_over_time: Vec<(f64, f64)>,
     /// Position error of the pose used at the end (m; 0 with the true pose).
     pub final_pose_error_m: f64,
+    /// Largest position error of the pose used, over the samples (m).
+    pub max_pose_error_m: f64,
+    /// (time s, position error m) of the pose used, every few seconds.
+    pub pose_error_over_time: Vec<(f64, f64)>,
     /// Loop closures the robot's pose graph kept, and the corrections it handed SLAM.
     pub loop_closures: usize,
     /// Corrections of the path and map by loop closure.
@@ -304,11 +316,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         PoseSource::Slam => &mut inline,
         PoseSource::Truth => &mut fixed,
     };
-    let mut graph = InlineClosure::new(
-        loop_settings.graph.clone(),
-        loop_settings.fastslam.resolution,
-        loop_settings.fastslam.max_range,
-    );
+    let mut graph = InlineClosure::new(ClosureSettings::of(&loop_settings));
     let closure: &mut dyn ClosureStage =
         if options.pose == PoseSource::Slam && loop_settings.graph.enabled {
             &mut graph
@@ -334,6 +342,8 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
     let (mut last_contacts, mut last_contact_time, mut collisions) = (0, f64::NEG_INFINITY, 0u64);
     let mut path = Vec::new();
     let mut next_sample = 0.0;
+    let mut pose_errors: Vec<(f64, f64)> = Vec::new();
+    let mut corrections_seen = 0u64;
     let mut scans_seen = 0usize;
     let mut finished = false;
     let (robot, _ending) = robot_loop::run(
@@ -384,9 +394,29 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                 last_contact_time = now;
             }
             last_contacts = contacts;
+            let error = || {
+                platform
+                    .truth_in_map()
+                    .map(|t| robot.map_pose().position().distance(t.position()))
+            };
             if now >= next_sample {
                 next_sample = now + 5.0;
                 coverage.sample(now);
+                pose_errors.extend(error().map(|e| (now, e)));
+            }
+            let corrections = robot.report().corrections;
+            if corrections != corrections_seen {
+                corrections_seen = corrections;
+                if trace {
+                    let graph = robot.report().graph.unwrap_or_default();
+                    eprintln!(
+                        "{now:7.1} s  CORRECTION {corrections} ({} closures): pose error now {:.3} m, {:.3} m at {:.0} s",
+                        graph.closures,
+                        error().unwrap_or(f64::NAN),
+                        pose_errors.last().map_or(f64::NAN, |e| e.1),
+                        pose_errors.last().map_or(f64::NAN, |e| e.0),
+                    );
+                }
             }
             evaluation += t.elapsed().as_secs_f64();
             if step.explorer_stepped
@@ -487,11 +517,16 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
             low_obstacles: perception.seconds().low_obstacles,
             victims: perception.seconds().victims,
             reconstruction: report.cpu.reconstruction,
+            loop_closure: report
+                .graph
+                .map_or(0.0, |g| g.search_seconds + g.optimize_seconds),
             evaluation,
         },
         wall_s: started.elapsed().as_secs_f64(),
         coverage_over_time: coverage.samples.clone(),
         final_pose_error_m: robot.map_pose().position().distance(final_truth.position()),
+        max_pose_error_m: pose_errors.iter().map(|e| e.1).fold(0.0, f64::max),
+        pose_error_over_time: pose_errors,
         loop_closures: report.graph.map_or(0, |g| g.closures),
         corrections: report.corrections,
     };
@@ -545,7 +580,7 @@ pub fn command(options: &ExplorationOptions, outputs: &Outputs) -> Result<()> {
          path {:.1} m, {} collisions ({} times run into while still), {} near misses, \
          victims {} of {} ({} reported), \
          {} loop escapes, {} A* runs, {} keyframes ({} named planes, ICP residual {}), \
-         {} loop closures in {} corrections, final pose error {:.3} m{}; \
+         {} loop closures in {} corrections, final pose error {:.3} m (largest {:.3} m){}; \
          {:.1} s wall ({:.1}× real time)",
         r.world,
         r.strategy,
@@ -574,6 +609,7 @@ pub fn command(options: &ExplorationOptions, outputs: &Outputs) -> Result<()> {
         r.loop_closures,
         r.corrections,
         r.final_pose_error_m,
+        r.max_pose_error_m,
         if r.finished { ", finished" } else { "" },
         r.wall_s,
         r.duration_s / r.wall_s.max(1e-9)

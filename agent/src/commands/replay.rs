@@ -10,7 +10,7 @@ use crate::platform::recording::{
     OutputLog, RecordingPlatform, ReplayClosure, ReplayMapping, ReplayStations,
 };
 use crate::record::{Record, SlamTiming};
-use crate::robot_loop::closure::{ClosureStage, InlineClosure, NoClosure};
+use crate::robot_loop::closure::{ClosureSettings, ClosureStage, InlineClosure, NoClosure};
 use crate::robot_loop::mapping::{FixedPoseMapping, InlineMapping};
 use crate::robot_loop::stages::{NoReconstruction, SlamStage};
 use crate::robot_loop::{self, Ending, LoopSettings, RunOptions, Stages};
@@ -202,17 +202,11 @@ pub fn rerun(
         SlamTiming::Inline => ReplaySlam::Inline(InlineMapping::new(settings.fastslam.clone())),
         SlamTiming::FixedPose => ReplaySlam::FixedPose(FixedPoseMapping::new(&settings.fastslam)),
     };
-    let graph = &settings.graph;
-    let (resolution, range) = (settings.fastslam.resolution, settings.fastslam.max_range);
+    let graph = ClosureSettings::of(settings);
     let mut closure: Box<dyn ClosureStage> = match platform.slam_timing() {
-        _ if !graph.enabled => Box::new(NoClosure),
-        SlamTiming::Thread => Box::new(ReplayClosure::new(
-            graph.clone(),
-            resolution,
-            range,
-            feed.clone(),
-        )),
-        SlamTiming::Inline => Box::new(InlineClosure::new(graph.clone(), resolution, range)),
+        _ if !graph.graph.enabled => Box::new(NoClosure),
+        SlamTiming::Thread => Box::new(ReplayClosure::new(graph, feed.clone())),
+        SlamTiming::Inline => Box::new(InlineClosure::new(graph)),
         SlamTiming::FixedPose => Box::new(NoClosure),
     };
     let mut reconstruction = NoReconstruction;

@@ -209,6 +209,28 @@ impl VictimFinder {
         new
     }
 
+    /// Moves the victim nearest `from` (within the distance at which sightings are one victim)
+    /// by `to - from`: SLAM corrected the path it was seen from. Whether one moved.
+    pub fn moved(&mut self, from: DVec2, to: DVec2) -> bool {
+        let within = self.config.same_victim;
+        let Some(v) = self
+            .victims
+            .iter_mut()
+            .filter(|v| v.position.distance(from) < within)
+            .min_by(|a, b| {
+                a.position
+                    .distance(from)
+                    .total_cmp(&b.position.distance(from))
+            })
+        else {
+            return false;
+        };
+        let shift = to - from;
+        v.position += shift;
+        v.last_seen.0 += shift;
+        true
+    }
+
     /// The blob's point in the camera's optical frame: along its pixels' directions, at the
     /// median depth the depth camera measured there.
     fn place(&self, blob: &[usize], thermal: &ThermalFrame, depth: &RgbdFrame) -> Option<DVec3> {
@@ -352,5 +374,26 @@ mod tests {
         assert!(again.is_empty());
         assert_eq!(finder.victims().len(), 1);
         assert_eq!(finder.victims()[0].seen, 2);
+    }
+
+    #[test]
+    fn a_victim_moves_with_the_path_it_was_seen_from_and_is_not_found_twice() {
+        let (thermal, depth, camera) = figure_frames(1.0);
+        let mut finder = VictimFinder::new(VictimConfig::default());
+        let robot = Pose2::new(0.0, 0.0, 0.0);
+        let first = finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
+        assert_eq!(first.len(), 1);
+        let at = first[0].position;
+        // SLAM learns that the robot stood 1.5 m further along x when it saw it: the victim
+        // moves, and the same sighting from the corrected pose is the same victim.
+        let shift = DVec2::new(1.5, 0.0);
+        assert!(!finder.moved(at + DVec2::new(3.0, 0.0), at + shift));
+        assert!(finder.moved(at, at + shift));
+        assert!(finder.victims()[0].position.distance(at + shift) < 1e-9);
+        let (thermal, depth, camera) = figure_frames(30.0);
+        let corrected = Pose2::new(1.5, 0.0, 0.0);
+        let again = finder.take(&thermal, &depth, corrected, (0.0, 0.0), camera);
+        assert!(again.is_empty(), "found twice: {again:?}");
+        assert_eq!(finder.victims().len(), 1);
     }
 }

@@ -12,13 +12,12 @@ use crate::geom::Pose2;
 use crate::link::LinkEvent;
 use crate::record::{self, Extent, Record, RecordSink, SlamTiming};
 use crate::robot::RobotDescription;
-use crate::robot_loop::closure::{Closer, ClosureScan, ClosureStage, Correction};
+use crate::robot_loop::closure::{Closer, ClosureScan, ClosureSettings, ClosureStage, Correction};
 use crate::robot_loop::mapping::{Estimate, Mapper, ToMapping, TrackedScan};
 use crate::robot_loop::stages::{SlamStage, StageStopped};
 use crate::robot_loop::stations::Stations;
 use crate::sense::{SensorEvent, Twist};
 use crate::slam::fastslam::FastSlamConfig;
-use crate::slam::graph::GraphConfig;
 use proto::messages::{AgentMessage, Mode};
 use std::cell::RefCell;
 use std::collections::VecDeque;
@@ -406,10 +405,10 @@ pub struct ReplayClosure {
 }
 
 impl ReplayClosure {
-    /// An empty graph (maps at `resolution`, beams up to `max_range`), timed by `feed`.
-    pub fn new(config: GraphConfig, resolution: f64, max_range: f64, feed: Feed) -> Self {
+    /// An empty graph, timed by `feed`.
+    pub fn new(settings: ClosureSettings, feed: Feed) -> Self {
         Self {
-            closer: Closer::new(config, resolution, max_range),
+            closer: Closer::new(settings),
             feed,
             computed: VecDeque::new(),
         }

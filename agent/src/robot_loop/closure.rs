@@ -6,12 +6,13 @@
 //! the SLAM stage, which goes on from that map and pose, so the map, the keyframes and the
 //! landmarks (placed along the SLAM path) all move with it.
 
+use super::settings::LoopSettings;
 use super::stage_thread::StageThread;
 use super::stages::StageStopped;
 use crate::geom::Pose2;
 use crate::sense::LaserScan;
 use crate::slam::fastslam::integrate_scan;
-use crate::slam::graph::{GraphConfig, GraphStats, LoopClosing};
+use crate::slam::graph::{ClosureTrust, GraphConfig, GraphStats, LoopClosing};
 use crate::slam::grid::{LogOdds, OccupancyGrid};
 use std::sync::Arc;
 
@@ -59,6 +60,32 @@ pub struct Correction {
 /// the graph agree, and going on from a map drawn again would only lose SLAM's detail.
 pub const MIN_SHIFT: (f64, f64) = (0.1, 0.03);
 
+/// What the stage is built from: the graph and how far it trusts a closure, and the map the
+/// SLAM stage draws (its resolution and longest beam), which a correction's map must match.
+#[derive(Clone, Debug)]
+pub struct ClosureSettings {
+    /// The pose graph.
+    pub graph: GraphConfig,
+    /// When a closure that disagrees with SLAM's path is taken.
+    pub trust: ClosureTrust,
+    /// Cell size of the maps drawn (m).
+    pub resolution: f64,
+    /// Longest beam drawn (m).
+    pub max_range: f64,
+}
+
+impl ClosureSettings {
+    /// Those of a loop's settings.
+    pub fn of(settings: &LoopSettings) -> Self {
+        Self {
+            graph: settings.graph.clone(),
+            trust: settings.closure_trust.clone(),
+            resolution: settings.fastslam.resolution,
+            max_range: settings.fastslam.max_range,
+        }
+    }
+}
+
 /// The stage itself: the graph, the chain's pose at every scan, and the node scans the map is
 /// drawn from.
 pub struct Closer {
@@ -80,11 +107,16 @@ pub struct Closer {
 }
 
 impl Closer {
-    /// An empty graph; maps drawn at `resolution` with beams up to `max_range` (those of the
-    /// SLAM stage).
-    pub fn new(config: GraphConfig, resolution: f64, max_range: f64) -> Self {
+    /// An empty graph.
+    pub fn new(settings: ClosureSettings) -> Self {
+        let ClosureSettings {
+            graph,
+            trust,
+            resolution,
+            max_range,
+        } = settings;
         Self {
-            graph: LoopClosing::new(config),
+            graph: LoopClosing::new(graph).with_trust(trust),
             tracker: Vec::new(),
             chain_offset: (Pose2::default(), 0),
             latest: None,
@@ -223,9 +255,9 @@ pub struct InlineClosure {
 
 impl InlineClosure {
     /// An empty graph.
-    pub fn new(config: GraphConfig, resolution: f64, max_range: f64) -> Self {
+    pub fn new(settings: ClosureSettings) -> Self {
         Self {
-            closer: Closer::new(config, resolution, max_range),
+            closer: Closer::new(settings),
             ready: Vec::new(),
         }
     }
@@ -255,13 +287,13 @@ pub struct ClosureThread(StageThread<ClosureScan, Arc<Correction>>);
 
 impl ClosureThread {
     /// Starts the thread.
-    pub fn start(config: GraphConfig, resolution: f64, max_range: f64) -> Self {
+    pub fn start(settings: ClosureSettings) -> Self {
         Self(StageThread::start(
             "loop closure",
             None,
             STOPPED,
             move || {
-                let mut closer = Closer::new(config, resolution, max_range);
+                let mut closer = Closer::new(settings);
                 move |scan| closer.take(scan).map(Arc::new)
             },
         ))
@@ -303,7 +335,12 @@ mod tests {
 
     #[test]
     fn the_graph_takes_a_correction_jump_in_slams_path_as_no_motion() {
-        let mut closer = Closer::new(GraphConfig::default(), 0.05, 15.0);
+        let mut closer = Closer::new(ClosureSettings {
+            graph: GraphConfig::default(),
+            trust: ClosureTrust::default(),
+            resolution: 0.05,
+            max_range: 15.0,
+        });
         // The robot drives along x at 0.1 m a scan; SLAM agrees with the tracker, then, from
         // scan 5, goes on from a correction that put it 1 m to the left, turned by 0.1 rad.
         let jump = Pose2::new(0.0, 1.0, 0.1);

@@ -35,7 +35,9 @@ use landmarks::{victims_in_view, victims_seen};
 use mapping::{Estimate, LANDMARK_ANCHOR, TrackedScan};
 use motion::{ScanHere, motor_command};
 use perception::Perception;
-use proto::messages::{AgentMessage, Event, Mode, PoseUpdate, Severity, Telemetry, Teleop};
+use proto::messages::{
+    AgentMessage, Event, LandmarkKind, Mode, PoseUpdate, Severity, Telemetry, Teleop,
+};
 use reconstruction::{FromReconstruction, KeyframeJob, ToReconstruction};
 pub use settings::{LoopSettings, RatesConfig};
 use stages::{ReconstructionStage, SlamStage};
@@ -498,6 +500,10 @@ impl RobotLoop {
                 z: a.placed.z,
             };
             if let Some(news) = self.stores.landmarks.relocate(id, point) {
+                if matches!(&news, AgentMessage::Landmark(l) if l.kind == LandmarkKind::Victim) {
+                    let from = glam::DVec2::new(a.placed.x, a.placed.y);
+                    self.perception.victim_moved(from, p);
+                }
                 a.placed = point;
                 stations.broadcast(&news);
             }
@@ -1132,14 +1138,11 @@ pub fn run_live<P: Platform>(
     let mut slam = mapping::MappingThread::start(settings.fastslam.clone());
     let mut reconstruction =
         reconstruction::ReconstructionThread::start(crate::recon::fuse::ReconConfig::default());
-    // The loop-closure thread only where the graph is on (it is off by default).
-    let mut graph = settings.graph.enabled.then(|| {
-        closure::ClosureThread::start(
-            settings.graph.clone(),
-            settings.fastslam.resolution,
-            settings.fastslam.max_range,
-        )
-    });
+    // The loop-closure thread only where the graph is on (`[graph] enabled`).
+    let mut graph = settings
+        .graph
+        .enabled
+        .then(|| closure::ClosureThread::start(closure::ClosureSettings::of(settings)));
     let mut none = closure::NoClosure;
     run(
         platform,

@@ -112,6 +112,21 @@ impl Perception {
             .extend(victims.iter().map(|(p, _)| DVec2::new(p[0], p[1])));
     }
 
+    /// SLAM corrected the path a victim found at `from` was seen from: it is at `to` now, and
+    /// is kept clear of there (else the next sighting, at `to`, would count it again).
+    pub fn victim_moved(&mut self, from: DVec2, to: DVec2) {
+        if !self.finder.moved(from, to) {
+            return;
+        }
+        if let Some(v) = self
+            .victims_at
+            .iter_mut()
+            .min_by(|a, b| a.distance(from).total_cmp(&b.distance(from)))
+        {
+            *v += to - from;
+        }
+    }
+
     /// Points on a circle of the keep-out radius round every victim found (m, map frame),
     /// within `radius` of `around`: a person lying on the floor is below the laser, and the
     /// depth camera may not have seen the side the robot passes, so the robot keeps clear of

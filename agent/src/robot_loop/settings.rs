@@ -4,11 +4,11 @@ use crate::control::arbiter::ArbiterConfig;
 use crate::control::safety::SafetyConfig;
 use crate::explore::explorer::ExplorerConfig;
 use crate::slam::fastslam::FastSlamConfig;
-use crate::slam::graph::GraphConfig;
+use crate::slam::graph::{ClosureTrust, GraphConfig};
 use crate::track::TrackerConfig;
 
 /// How the robot runs: `[arbiter]`, `[safety]`, `[tracker]`, `[fastslam]`, `[graph]`,
-/// `[explorer.*]` and `[live]` of a settings file.
+/// `[closure_trust]`, `[explorer.*]` and `[live]` of a settings file.
 #[derive(Clone, Debug, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LoopSettings {
@@ -20,9 +20,10 @@ pub struct LoopSettings {
     pub tracker: TrackerConfig,
     /// The SLAM stage (its `resolution` is the map's the stations get).
     pub fastslam: FastSlamConfig,
-    /// Loop closure by the pose graph, on its own thread (`[graph]`); off on the robot unless
-    /// `enabled = true` (see [`robot_graph`]).
+    /// Loop closure by the pose graph, on its own thread (`[graph]`; see [`robot_graph`]).
     pub graph: GraphConfig,
+    /// When the graph takes a closure that disagrees with SLAM's path (`[closure_trust]`).
+    pub closure_trust: ClosureTrust,
     /// Autonomous exploration (`[explorer.voronoi]`, `[explorer.explore]`, ...).
     pub explorer: ExplorerConfig,
     /// Rates of the loop's periodic work.
@@ -51,15 +52,11 @@ impl Default for RatesConfig {
     }
 }
 
-/// The pose graph as the robot loop runs it: off by default. Its corrections, which redraw the
-/// map from the graph's node scans and restart FastSLAM there, lost the robot by metres in some
-/// arena and maze runs (the stop-20 note has the figures); until they are made safe the robot
-/// relies on FastSLAM, and `agent slam` (offline) keeps the graph on.
+/// The pose graph as the robot loop runs it: on, as offline. Its corrections once lost the robot
+/// by metres in maze and arena runs, each time after closures to like-looking places, 1.6–2.1 m
+/// off SLAM's path; [`ClosureTrust`] now keeps such closures out until others agree with them.
 pub fn robot_graph() -> GraphConfig {
-    GraphConfig {
-        enabled: false,
-        ..GraphConfig::default()
-    }
+    GraphConfig::default()
 }
 
 impl Default for LoopSettings {
@@ -70,6 +67,7 @@ impl Default for LoopSettings {
             tracker: TrackerConfig::default(),
             fastslam: FastSlamConfig::default(),
             graph: robot_graph(),
+            closure_trust: ClosureTrust::default(),
             explorer: ExplorerConfig::default(),
             live: RatesConfig::default(),
         }

@@ -142,6 +142,48 @@ impl Default for GraphConfig {
     }
 }
 
+/// How far a closure may disagree with the chain before it needs others to agree
+/// (`[closure_trust]` of the robot's settings). The robot's chain is FastSLAM's path, which
+/// drifts little: a closure that would move a node far from it is a surprise, more often a
+/// like-looking place (a maze's corridors, an office's doors) than the chain's error, and a map
+/// bent by a false closure is worse than a missed loop. The offline graph, whose chain is the
+/// tracker's (10° and metres off before Intel's first loop), takes closures as found.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClosureTrust {
+    /// A closure that would move its node from where the chain has it by more than
+    /// `trust_linear` + `trust_linear_per_metre` × the path since the chain was last tied to the
+    /// submap (m), or turn it by more than `trust_angular` (rad), is a surprise, taken only once
+    /// [`ClosureTrust::surprise_support`] others agree with it…
+    pub trust_linear: f64,
+    /// …(m/m)…
+    pub trust_linear_per_metre: f64,
+    /// …(rad).
+    pub trust_angular: f64,
+    /// Least score of a surprising closure: on a maze run the false ones scored 0.62–0.67, the
+    /// revisits about it 0.89–0.97.
+    pub surprise_min_score: f64,
+    /// Surprising closures from other nodes that must agree with one (the relative pose their
+    /// matches give the two nodes is the chain's) before all of them are taken (0: take every
+    /// closure as found).
+    pub surprise_support: usize,
+    /// A surprising closure waits this many nodes for support, then is forgotten.
+    pub surprise_wait_nodes: usize,
+}
+
+impl Default for ClosureTrust {
+    fn default() -> Self {
+        Self {
+            trust_linear: 0.3,
+            trust_linear_per_metre: 0.02,
+            trust_angular: 5f64.to_radians(),
+            surprise_min_score: 0.8,
+            surprise_support: 2,
+            surprise_wait_nodes: 40,
+        }
+    }
+}
+
 struct Node {
     scan: usize,
     tracker: Pose2,
@@ -181,6 +223,10 @@ pub struct GraphStats {
     pub final_closures: usize,
     /// Closures dropped after optimisation as inconsistent.
     pub rejected: usize,
+    /// Surprising closures (see [`ClosureTrust`]) found…
+    pub surprises: usize,
+    /// …and taken, once others agreed.
+    pub surprises_taken: usize,
     /// Optimisations run.
     pub optimizations: usize,
     /// Wall seconds spent searching for closures.
@@ -192,6 +238,8 @@ pub struct GraphStats {
 /// The loop-closing pose graph, fed scan by scan.
 pub struct LoopClosing {
     config: GraphConfig,
+    /// Where closures must agree with the chain (none: every closure taken as found).
+    trust: Option<ClosureTrust>,
     graph: PoseGraph,
     nodes: Vec<Node>,
     submaps: Vec<Submap>,
@@ -208,6 +256,8 @@ pub struct LoopClosing {
     lost_window: (f64, f64),
     /// Whether the final pass has run (it runs once).
     final_searched: bool,
+    /// Surprising closures waiting for others to agree: (submap anchor, node, match).
+    surprises: Vec<(usize, usize, Match)>,
     stats: GraphStats,
     log_odds: LogOdds,
 }
@@ -217,6 +267,7 @@ impl LoopClosing {
     pub fn new(config: GraphConfig) -> Self {
         Self {
             config,
+            trust: None,
             graph: PoseGraph::default(),
             nodes: Vec::new(),
             submaps: Vec::new(),
@@ -228,9 +279,16 @@ impl LoopClosing {
             lost_since_node: 0,
             lost_window: (0.0, 0.0),
             final_searched: false,
+            surprises: Vec::new(),
             stats: GraphStats::default(),
             log_odds: LogOdds::default(),
         }
+    }
+
+    /// The graph taking surprising closures only as `trust` says.
+    pub fn with_trust(mut self, trust: ClosureTrust) -> Self {
+        self.trust = Some(trust);
+        self
     }
 
     /// What the stage did so far.
@@ -400,6 +458,7 @@ impl LoopClosing {
             }
         }
         self.stats.searches += searches;
+        let found = self.trusted(node, found);
         if !found.is_empty() {
             self.lost_window = (0.0, 0.0);
         }
@@ -414,6 +473,82 @@ impl LoopClosing {
             self.add_closure(self.submaps[k].anchor, node, &m);
         }
         self.stats.search_seconds += started.elapsed().as_secs_f64();
+    }
+
+    /// Of the closures `found` for `node` (submap index, match), those to take now: the ones
+    /// the chain can have drifted to, and surprising ones (see [`ClosureTrust`]) once enough
+    /// others agree, with those others.
+    fn trusted(&mut self, node: usize, found: Vec<(usize, Match)>) -> Vec<(usize, Match)> {
+        let Some(c) = self.trust.clone().filter(|t| t.surprise_support > 0) else {
+            return found;
+        };
+        self.surprises
+            .retain(|s| s.1 + c.surprise_wait_nodes >= node);
+        let mut taken = Vec::new();
+        for (k, m) in found {
+            let submap = &self.submaps[k];
+            let path = (self.travelled - submap.tied_at).max(0.0);
+            let off = self.off_chain(submap.anchor, node, &m);
+            if off.position().length() <= c.trust_linear + c.trust_linear_per_metre * path
+                && off.theta.abs() <= c.trust_angular
+            {
+                taken.push((k, m));
+                continue;
+            }
+            self.stats.surprises += 1;
+            if m.score < c.surprise_min_score {
+                continue;
+            }
+            let surprise = (submap.anchor, node, m);
+            let agreeing: Vec<usize> = (0..self.surprises.len())
+                .filter(|&i| {
+                    self.surprises[i].1 != node && self.agree(&c, &self.surprises[i], &surprise)
+                })
+                .collect();
+            if agreeing.len() < c.surprise_support {
+                self.surprises.push(surprise);
+                continue;
+            }
+            taken.push((k, surprise.2));
+            for &i in agreeing.iter().rev() {
+                let (anchor, other, m) = self.surprises.remove(i);
+                self.stats.surprises_taken += 1;
+                // Taken at once: its node is an earlier one, so it ties no submap again.
+                self.add_closure(anchor, other, &m);
+            }
+            self.stats.surprises_taken += 1;
+        }
+        taken
+    }
+
+    /// How far match `m` of `node` against the submap anchored at `anchor` would move the
+    /// node from where the chain has it, in the node's frame.
+    fn off_chain(&self, anchor: usize, node: usize, m: &Match) -> Pose2 {
+        let chain = self.graph.poses[anchor]
+            .inverse()
+            .compose(&self.graph.poses[node]);
+        chain.inverse().compose(&m.pose)
+    }
+
+    /// Whether two surprising closures (anchor, node, match) place their nodes as the chain
+    /// does relative to each other, within a closure's own noise (3σ) and the chain's drift
+    /// between them.
+    fn agree(
+        &self,
+        trust: &ClosureTrust,
+        a: &(usize, usize, Match),
+        b: &(usize, usize, Match),
+    ) -> bool {
+        let c = &self.config;
+        let placed = |s: &(usize, usize, Match)| self.graph.poses[s.0].compose(&s.2.pose);
+        let by_matches = placed(a).inverse().compose(&placed(b));
+        let by_chain = self.graph.poses[a.1]
+            .inverse()
+            .compose(&self.graph.poses[b.1]);
+        let between = (self.nodes[a.1].travelled - self.nodes[b.1].travelled).abs();
+        let d = by_chain.inverse().compose(&by_matches);
+        d.position().length() <= 3.0 * c.closure_sigma + trust.trust_linear_per_metre * between
+            && d.theta.abs() <= 3.0 * c.closure_sigma_angle
     }
 
     /// Node `node`'s scan matched against `submap` within `window` of where the graph puts it,
@@ -440,6 +575,19 @@ impl LoopClosing {
 
     /// Adds the closure `m` from submap anchor `anchor` to `node`.
     fn add_closure(&mut self, anchor: usize, node: usize, m: &Match) {
+        if tracing_closures() {
+            let chain = self.graph.poses[anchor]
+                .inverse()
+                .compose(&self.graph.poses[node]);
+            let off = chain.inverse().compose(&m.pose);
+            eprintln!(
+                "CLOSURE node {node} scan {} anchor {anchor}: score {:.3}, off {:.3} m {:.1}°",
+                self.nodes[node].scan,
+                m.score,
+                off.position().length(),
+                off.theta.to_degrees()
+            );
+        }
         let information = self.closure_information(&m.curvature);
         self.graph.add_edge(Edge {
             from: anchor,
@@ -597,6 +745,13 @@ impl LoopClosing {
     }
 }
 
+/// Whether `AGENT_GRAPH_TRACE` is set: a line per closure taken on standard error, for looking
+/// into what the graph did.
+fn tracing_closures() -> bool {
+    static TRACE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *TRACE.get_or_init(|| std::env::var_os("AGENT_GRAPH_TRACE").is_some())
+}
+
 /// Valid returns shorter than `max_range`, in the robot frame, every k-th beam so that at
 /// most about 360 remain.
 fn robot_points(scan: &LaserScan, mount: Pose2, max_range: f64) -> Vec<DVec2> {
@@ -606,4 +761,89 @@ fn robot_points(scan: &LaserScan, mount: Pose2, max_range: f64) -> Vec<DVec2> {
         .into_iter()
         .map(|p| mount.transform_point(p))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A graph trusting as `ClosureTrust::default()` says, whose chain runs straight along x,
+    /// a node every 0.25 m, with one finished submap anchored at node 0.
+    fn straight_graph(nodes: usize) -> LoopClosing {
+        let mut g = LoopClosing::new(GraphConfig::default()).with_trust(ClosureTrust::default());
+        for k in 0..nodes {
+            let pose = Pose2::new(0.25 * k as f64, 0.0, 0.0);
+            g.graph.add_node(pose);
+            g.nodes.push(Node {
+                scan: 10 * k,
+                tracker: pose,
+                travelled: 0.25 * k as f64,
+                points: Vec::new(),
+            });
+        }
+        g.travelled = 0.25 * (nodes - 1) as f64;
+        g.submaps.push(Submap {
+            anchor: 0,
+            last: 29,
+            tied_at: g.travelled,
+            field: LikelihoodField::from_cells(&[(0, 0)], 0.05, 0.05).unwrap(),
+            centre: DVec2::ZERO,
+            radius: 7.0,
+        });
+        g
+    }
+
+    /// Node `node` matched against the submap at node 0 with the chain's pose moved by `off`
+    /// (in the node's frame), at `score`.
+    fn matched(g: &LoopClosing, node: usize, off: Pose2, score: f64) -> (usize, Match) {
+        let chain = g.graph.poses[0].inverse().compose(&g.graph.poses[node]);
+        (
+            0,
+            Match {
+                pose: chain.compose(&off),
+                score,
+                curvature: DMat3::IDENTITY,
+            },
+        )
+    }
+
+    #[test]
+    fn a_closure_far_from_the_chain_waits_for_others_that_agree_with_it() {
+        let mut g = straight_graph(60);
+        // Near where the chain has the node: taken as found.
+        let near = matched(&g, 40, Pose2::new(0.1, 0.05, 0.01), 0.7);
+        assert_eq!(g.trusted(40, vec![near]).len(), 1);
+        // A metre off the chain at a middling score: a like-looking place, never taken.
+        let weak = matched(&g, 42, Pose2::new(1.0, 0.0, 0.0), 0.7);
+        assert!(g.trusted(42, vec![weak]).is_empty());
+        assert!(g.surprises.is_empty());
+        // A metre off at a high score waits; one that places its node otherwise does not back
+        // it; the second that agrees brings both in.
+        let off = Pose2::new(1.0, 0.0, 0.0);
+        let first = matched(&g, 44, off, 0.9);
+        assert!(g.trusted(44, vec![first]).is_empty());
+        let elsewhere = matched(&g, 46, Pose2::new(-1.0, 0.5, 0.0), 0.9);
+        assert!(g.trusted(46, vec![elsewhere]).is_empty());
+        let second = matched(&g, 48, off, 0.9);
+        assert!(g.trusted(48, vec![second]).is_empty());
+        let edges = g.graph.edges.len();
+        let third = matched(&g, 50, off, 0.9);
+        let taken = g.trusted(50, vec![third]);
+        assert_eq!(taken.len(), 1, "the third agreeing closure is taken");
+        assert_eq!(g.graph.edges.len(), edges + 2, "with the two that waited");
+        assert_eq!(g.stats.surprises, 5);
+        assert_eq!(g.stats.surprises_taken, 3);
+        // The one that disagreed is still waiting, until it has waited too long.
+        assert_eq!(g.surprises.len(), 1);
+        assert!(g.trusted(46 + 41, Vec::new()).is_empty());
+        assert!(g.surprises.is_empty());
+    }
+
+    #[test]
+    fn without_trust_every_closure_is_taken_as_found() {
+        let mut g = straight_graph(60);
+        g.trust = None;
+        let far = matched(&g, 44, Pose2::new(2.0, 0.0, 0.3), 0.65);
+        assert_eq!(g.trusted(44, vec![far]).len(), 1);
+    }
 }
