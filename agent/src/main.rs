@@ -36,6 +36,17 @@ enum TrackerChoice {
     Mbicp,
 }
 
+/// Where a node is on the ROS 2 graph.
+#[derive(clap::Args, Debug)]
+struct Ros2Graph {
+    /// The node's namespace (with `--ros2`): relative topics (scan, odom, cmd_vel) are in it.
+    #[arg(long, default_value = "/")]
+    namespace: String,
+    /// The DDS domain (ROS_DOMAIN_ID; with `--ros2`).
+    #[arg(long, default_value_t = 0)]
+    domain_id: u16,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Make this robot's identity (key pair and certificate) in DIR; prints its fingerprint last.
@@ -108,9 +119,31 @@ enum Command {
         /// serial:/dev/ttyACM0 (USB). With no `--robot`, a laser carried by hand: map only.
         #[arg(long, conflicts_with_all = ["config", "seed"])]
         laser: Option<agent::sense::hokuyo::driver::LaserAddress>,
-        /// The body the laser is on (`robot.toml`, as `agent robot-config` prints it).
-        #[arg(long, requires = "laser")]
+        /// The body the laser (or the ROS 2 robot) is (`robot.toml`, as `agent robot-config`
+        /// prints it).
+        #[arg(long)]
         robot: Option<PathBuf>,
+        /// A ROS 2 robot instead of the simulator, over DDS (no ROS installation needed): its
+        /// scans and odometry in, velocity commands out on cmd_vel. With no `--robot`, a small
+        /// base with its laser at base_link.
+        #[arg(long, conflicts_with_all = ["laser", "scip_laser", "config", "seed"])]
+        ros2: bool,
+        #[command(flatten)]
+        graph: Ros2Graph,
+        /// With `--ros2`: the laser's topic (`sensor_msgs/LaserScan`).
+        #[arg(long, default_value = "scan")]
+        scan: String,
+        /// With `--ros2`: the wheel odometry's topic (`nav_msgs/Odometry`); `none` where the
+        /// robot has none (the tracker then goes by the scans alone).
+        #[arg(long, default_value = "odom")]
+        odom: String,
+        /// With `--ros2`: the base's velocity command topic.
+        #[arg(long, default_value = "cmd_vel")]
+        cmd_vel: String,
+        /// With `--ros2`: commands as `geometry_msgs/TwistStamped` (Jazzy's Nav2) rather than
+        /// `Twist`.
+        #[arg(long)]
+        twist_stamped: bool,
         /// The simulated robot, its laser played as this Hokuyo model (urg-04lx, utm-30lx,
         /// utm-30lx-ew, ust-10lx, ust-20lx) over SCIP 2.0 on loopback and read back by the real driver: the loop drives
         /// a robot whose laser comes through the driver, clock estimate and all.
@@ -270,12 +303,8 @@ enum Command {
         /// Stop after this many seconds (default: run until interrupted).
         #[arg(long)]
         duration: Option<f64>,
-        /// The node's namespace: its topics are NAMESPACE/scan, NAMESPACE/odom, NAMESPACE/cmd_vel.
-        #[arg(long, default_value = "/")]
-        namespace: String,
-        /// The DDS domain (ROS_DOMAIN_ID).
-        #[arg(long, default_value_t = 0)]
-        domain_id: u16,
+        #[command(flatten)]
+        graph: Ros2Graph,
         /// A cmd_vel older than this many seconds stops the base.
         #[arg(long, default_value_t = 0.5)]
         command_timeout: f64,
@@ -520,6 +549,12 @@ fn main() -> ExitCode {
             world,
             laser,
             robot,
+            ros2,
+            graph,
+            scan,
+            odom,
+            cmd_vel,
+            twist_stamped,
             scip_laser,
             listen,
             identity,
@@ -543,6 +578,16 @@ fn main() -> ExitCode {
                 laser,
                 robot,
                 scip_laser,
+                ros2: ros2.then(|| agent::platform::ros2::Ros2Config {
+                    namespace: graph.namespace,
+                    domain_id: graph.domain_id,
+                    topics: agent::platform::ros2::Ros2Topics {
+                        scan,
+                        odom: (odom != "none").then_some(odom),
+                        cmd_vel,
+                        twist_stamped,
+                    },
+                }),
             },
         )),
         Command::Export {
@@ -765,8 +810,7 @@ fn main() -> ExitCode {
             seed,
             config,
             duration,
-            namespace,
-            domain_id,
+            graph,
             command_timeout,
         } => report(agent::commands::sim_robot::sim_robot(
             &agent::commands::sim_robot::SimRobotOptions {
@@ -774,8 +818,8 @@ fn main() -> ExitCode {
                 seed,
                 config,
                 duration,
-                namespace,
-                domain_id,
+                namespace: graph.namespace,
+                domain_id: graph.domain_id,
                 command_timeout,
             },
         )),

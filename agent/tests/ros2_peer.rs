@@ -1,6 +1,7 @@
-//! `agent sim-robot --ros2` against a DDS nobody here wrote: Cyclone DDS (PyPI `cyclonedds`,
-//! beneath ROS 2's `rmw_cyclonedds_cpp`) reads its scan and odometry under the ROS 2 type
-//! names, drives it by `cmd_vel`, and sees its watchdog stop it when the commands stop.
+//! The agent's ROS 2 side against a DDS nobody here wrote, Cyclone DDS (PyPI `cyclonedds`,
+//! beneath ROS 2's `rmw_cyclonedds_cpp`): it reads `agent sim-robot --ros2`'s scan and odometry
+//! under the ROS 2 type names, drives it by `cmd_vel`, and sees its watchdog stop it when the
+//! commands stop; and it plays a real laser log as a ROS 2 robot for `agent serve --ros2`.
 //! Discovery is by multicast, so both run in a network namespace of their own (`unshare -n`,
 //! as root, with only `lo`): no packet leaves the machine. `.ci/run` installs `cyclonedds` into
 //! `.venv-peers`; the test does if it is missing, and fails, saying why, if it cannot.
@@ -10,17 +11,12 @@ use std::process::{Command, Stdio};
 
 mod common;
 
-#[test]
-fn cyclone_dds_reads_the_simulated_robot_and_drives_it_by_cmd_vel() {
-    let python = common::peers::python_with("cyclonedds", "11.0.1", &[]);
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/ros2_robot_drive.py");
-    let agent = env!("CARGO_BIN_EXE_agent");
+/// Runs `command` (the peer, which starts the agent) in a network namespace of its own, with
+/// multicast on its loopback so that discovery goes as on a robot's network; what the peer
+/// printed, as JSON.
+fn in_own_network(command: &str) -> serde_json::Value {
     let inside = format!(
-        // Multicast on loopback, so that discovery goes as it does on a robot's network.
-        "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo && \
-         exec {} {} 7 {agent} sim-robot --ros2 --world arena --domain-id 7 --duration 30",
-        python.display(),
-        script.display()
+        "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo && exec {command}"
     );
     let output = Command::new("unshare")
         .args(["-n", "sh", "-c", &inside])
@@ -36,12 +32,31 @@ fn cyclone_dds_reads_the_simulated_robot_and_drives_it_by_cmd_vel() {
         "the ROS 2 peer test could not run in a network namespace of its own (it needs root \
          for `unshare -n`, and iproute2's `ip`): {stderr}"
     );
-    let seen: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap_or_else(|e| {
+    serde_json::from_slice(&output.stdout).unwrap_or_else(|e| {
         panic!(
             "the Cyclone peer printed {:?} ({e}); stderr: {stderr}",
             String::from_utf8_lossy(&output.stdout)
         )
-    });
+    })
+}
+
+fn peer(script: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/peers")
+        .join(script)
+        .display()
+        .to_string()
+}
+
+#[test]
+fn cyclone_dds_reads_the_simulated_robot_and_drives_it_by_cmd_vel() {
+    let python = common::peers::python_with("cyclonedds", "11.0.1", &[]);
+    let agent = env!("CARGO_BIN_EXE_agent");
+    let seen = in_own_network(&format!(
+        "{} {} 7 {agent} sim-robot --ros2 --world arena --domain-id 7 --duration 30",
+        python.display(),
+        peer("ros2_robot_drive.py")
+    ));
     println!("{seen}");
 
     // The laser at its rate (40 Hz in the default configuration), beams and bearings whole.
@@ -107,4 +122,132 @@ fn cyclone_dds_reads_the_simulated_robot_and_drives_it_by_cmd_vel() {
         after.iter().all(|v| v.as_f64().unwrap().abs() < 0.02),
         "still moving after cmd_vel stopped: {seen}"
     );
+}
+
+/// Seconds of the Intel log the peer plays.
+const PLAYED: f64 = 60.0;
+
+#[test]
+fn the_agent_maps_a_ros_2_robot_played_by_cyclone_dds_from_a_real_log() {
+    let python = common::peers::python_with("cyclonedds", "11.0.1", &[]);
+    let agent = env!("CARGO_BIN_EXE_agent");
+    let log = common::shared_data("intel/intel.clf");
+    let dir = tempfile::tempdir().unwrap();
+    let identity = dir.path().join("identity");
+    let status = Command::new(agent)
+        .arg("keygen")
+        .arg(&identity)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let authorized = dir.path().join("authorized");
+    std::fs::write(&authorized, "").unwrap();
+    let recording = dir.path().join("ros2.mcap");
+    // The agent runs past the log: discovery first, then the log at its own rate.
+    let seen = in_own_network(&format!(
+        "{} {} 8 {} {PLAYED} {agent} serve --ros2 --domain-id 8 --identity {} --authorized {} \
+         --duration {} --record {}",
+        python.display(),
+        peer("ros2_log_robot.py"),
+        log.display(),
+        identity.display(),
+        authorized.display(),
+        PLAYED + 10.0,
+        recording.display()
+    ));
+    let sent = &seen["sent"];
+    let stdout = seen["stdout"].as_str().unwrap();
+    let stderr = seen["stderr"].as_str().unwrap();
+    println!(
+        "sent {sent}, {} s; agent: {stdout}{stderr}",
+        seen["seconds"]
+    );
+    assert_eq!(seen["agent_status"], 0, "{seen}");
+
+    // Every scan the robot published tracked, the broken one counted by name and left out.
+    let scans = sent["scans"].as_u64().unwrap();
+    assert!(scans > 250, "{seen}");
+    let tracked: u64 = stdout
+        .split(" scans tracked")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no scan count in {stdout}"));
+    assert_eq!(tracked, scans, "{stdout}");
+    assert!(
+        stderr.contains("bad input on scan: ranges that do not match its angles, 1 times"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("another clock"), "{stderr}");
+
+    // Nobody drove it: what the agent said on cmd_vel was stop, and it said it.
+    assert!(seen["cmd_vel"].as_u64().unwrap() > 0, "{seen}");
+    assert_eq!(seen["cmd_vel_moving"], 0, "{seen}");
+
+    // The recording replays identically.
+    let replay = Command::new(agent)
+        .arg("replay")
+        .arg(&recording)
+        .output()
+        .unwrap();
+    let replayed = String::from_utf8_lossy(&replay.stdout);
+    assert!(
+        replay.status.success() && replayed.contains("identical to the recording"),
+        "{replayed}{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+
+    // SLAM's path, scan by scan, scored against the log's relations (each scan at its log time).
+    let trajectory = dir.path().join("trajectory.txt");
+    let export = Command::new(agent)
+        .arg("export")
+        .arg(&recording)
+        .arg("--trajectory")
+        .arg(&trajectory)
+        .output()
+        .unwrap();
+    assert!(export.status.success(), "{export:?}");
+    let poses: Vec<String> = std::fs::read_to_string(&trajectory)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(String::from)
+        .collect();
+    let times = seen["scan_log_times"].as_array().unwrap();
+    assert_eq!(poses.len(), times.len(), "a pose for every scan sent");
+    let at_log_times: String = poses
+        .iter()
+        .zip(times)
+        .map(|(line, t)| {
+            let pose: Vec<&str> = line.split_whitespace().skip(1).collect();
+            format!("{:.6} {}\n", t.as_f64().unwrap(), pose.join(" "))
+        })
+        .collect();
+    let scored = dir.path().join("at_log_times.txt");
+    std::fs::write(&scored, at_log_times).unwrap();
+    let eval = Command::new(agent)
+        .arg("eval")
+        .arg("--trajectory")
+        .arg(&scored)
+        .arg("--relations")
+        .arg(common::shared_data("intel/intel.relations"))
+        .output()
+        .unwrap();
+    let figures = String::from_utf8_lossy(&eval.stdout);
+    println!("{figures}");
+    let figure = |label: &str| -> f64 {
+        figures
+            .lines()
+            .find(|l| l.starts_with(label))
+            .and_then(|l| l[label.len()..].split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no {label} in {figures}"))
+    };
+    let matched = figure("relations matched");
+    assert!(matched >= 3.0, "{figures}");
+    // Offline `agent slam` on the same scans: 0.045 m, 0.29°; the live loop is held to what
+    // it reaches today with room for run-to-run noise (see the note of issue 22).
+    assert!(figure("translation error") <= 0.25, "{figures}");
+    assert!(figure("rotation error") <= 6.0, "{figures}");
 }

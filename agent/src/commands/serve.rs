@@ -1,12 +1,14 @@
 //! `agent serve`: the robot loop, served over QUIC, on a simulated body at the pace of the wall
-//! clock (its laser over SCIP 2.0 with `--scip-laser`) or on a real laser (`--laser`: a Hokuyo
-//! with no base, which maps only).
+//! clock (its laser over SCIP 2.0 with `--scip-laser`), on a real laser (`--laser`: a Hokuyo
+//! with no base, which maps only), or on a ROS 2 robot over DDS (`--ros2`).
 
 use crate::link::{Link, LinkConfig};
 use crate::platform::Platform;
 use crate::platform::devices::DevicePlatform;
+use crate::platform::ros2::{Ros2Config, Ros2Platform};
 use crate::platform::sim::{Pacing, SimPlatform};
 use crate::record::{RecordSink, Recorder};
+use crate::robot::RobotDescription;
 use crate::robot_loop::{self, Ending, LoopSettings, RunOptions};
 use crate::sense::hokuyo::driver::LaserAddress;
 use crate::sense::hokuyo::emulator::{self, EmulatorConfig};
@@ -47,6 +49,8 @@ pub struct ServeOptions {
     /// The simulated robot with its laser played as this Hokuyo over SCIP 2.0 and read back by
     /// the driver.
     pub scip_laser: Option<Model>,
+    /// A ROS 2 robot over DDS instead of the simulator.
+    pub ros2: Option<Ros2Config>,
 }
 
 /// Runs the robot and its server.
@@ -55,6 +59,32 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
         Some(path) => LoopSettings::load(path)?,
         None => LoopSettings::default(),
     };
+    if let Some(ros2) = &options.ros2 {
+        let description = options
+            .robot
+            .as_deref()
+            .map(RobotDescription::load)
+            .transpose()?;
+        let mut platform = Ros2Platform::open(ros2, description)?;
+        let what = format!(
+            "{} on ROS 2 domain {}, namespace {} (scans on {}, commands on {})",
+            platform.description().name,
+            ros2.domain_id,
+            ros2.namespace,
+            ros2.topics.scan,
+            ros2.topics.cmd_vel
+        );
+        let served = serve_on(&mut platform, &what, options, &settings);
+        let bad = platform.bad_input();
+        for ((topic, what), count) in &bad.counts {
+            eprintln!("bad input on {topic}: {what}, {count} times");
+        }
+        return served;
+    }
+    anyhow::ensure!(
+        options.robot.is_none() || options.laser.is_some(),
+        "--robot describes a real body: give it with --laser or --ros2"
+    );
     if let Some(address) = &options.laser {
         let mut platform = DevicePlatform::open(address, options.robot.as_deref())?;
         let what = format!("{} on {address}", platform.description().name);

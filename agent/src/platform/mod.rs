@@ -8,6 +8,7 @@
 pub mod devices;
 pub mod merge;
 pub mod recording;
+pub mod ros2;
 pub mod sim;
 pub mod simulated;
 

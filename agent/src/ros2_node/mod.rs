@@ -21,6 +21,13 @@ pub const RELIABLE: QosProfile = QosProfile::publisher_default()
     .durability(Durability::Volatile)
     .history(History::KeepLast { depth: 10 });
 
+/// Sensor data as a subscriber takes it (REP 2003): best effort, so that a best-effort driver
+/// and a reliable one alike serve it, and only the latest few kept (old scans are no use).
+pub const SENSOR_DATA: QosProfile = QosProfile::subscription_default()
+    .reliability_best_effort()
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 5 });
+
 /// A ROS 2 topic could not be set up.
 #[derive(Debug, thiserror::Error)]
 #[error("ROS 2: {what}: {why}")]

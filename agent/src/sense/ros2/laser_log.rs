@@ -153,7 +153,7 @@ fn stamp(header: &msgs::Header, log_time: f64, stamps: bool) -> f64 {
 }
 
 /// Whether a scan's geometry can be used: a finite, non-zero step and a range window.
-fn usable(m: &msgs::LaserScan) -> bool {
+pub fn usable(m: &msgs::LaserScan) -> bool {
     m.angle_increment.is_finite()
         && m.angle_increment != 0.0
         && m.angle_min.is_finite()
@@ -163,8 +163,9 @@ fn usable(m: &msgs::LaserScan) -> bool {
         && !m.ranges.is_empty()
 }
 
-/// One ROS scan as ours: bearings counter-clockwise from the laser's x, beams in that order.
-fn scan(m: &msgs::LaserScan, time: f64, upside_down: bool) -> LaserScan {
+/// One ROS scan as ours, taken at `time`: bearings counter-clockwise from the laser's x, beams
+/// in that order.
+pub fn scan(m: &msgs::LaserScan, time: f64, upside_down: bool) -> LaserScan {
     let n = m.ranges.len();
     let (mut start, mut step) = (f64::from(m.angle_min), f64::from(m.angle_increment));
     if upside_down {
@@ -187,6 +188,33 @@ fn scan(m: &msgs::LaserScan, time: f64, upside_down: bool) -> LaserScan {
         // valid, so the limit moves a hair out.
         range_max: f64::from(m.range_max) * (1.0 + 1e-6),
         ranges,
+    }
+}
+
+/// One ROS odometry message as ours, taken at `time`: the pose in the plane (yaw from its
+/// quaternion; an unset, zero one is no turn), forward speed and turn rate.
+pub fn odometry(o: &msgs::Odometry, time: f64) -> Odometry {
+    let [x, y, z, w] = o.pose.pose.orientation;
+    let q = DQuat::from_xyzw(x, y, z, w);
+    let yaw = if q.length() > 1e-9 {
+        let (_, _, yaw) = Pose3 {
+            translation: DVec3::ZERO,
+            rotation: q.normalize(),
+        }
+        .roll_pitch_yaw();
+        yaw
+    } else {
+        0.0
+    };
+    Odometry {
+        time,
+        pose: Pose2 {
+            x: o.pose.pose.position[0],
+            y: o.pose.pose.position[1],
+            theta: yaw,
+        },
+        linear_velocity: o.twist.twist.linear[0],
+        angular_velocity: o.twist.twist.angular[2],
     }
 }
 
@@ -219,33 +247,8 @@ pub fn laser_log(bag: &Ros2Bag, given_mount: Option<Pose2>) -> LaserLog {
         ));
     }
     for m in &bag.odometry {
-        let o = &m.message;
-        let time = stamp(&o.header, m.log_time, stamps);
-        let [x, y, z, w] = o.pose.pose.orientation;
-        let q = DQuat::from_xyzw(x, y, z, w);
-        let yaw = if q.length() > 1e-9 {
-            let (_, _, yaw) = Pose3 {
-                translation: DVec3::ZERO,
-                rotation: q.normalize(),
-            }
-            .roll_pitch_yaw();
-            yaw
-        } else {
-            0.0
-        };
-        timed.push((
-            time,
-            CarmenRecord::Odometry(Odometry {
-                time,
-                pose: Pose2 {
-                    x: o.pose.pose.position[0],
-                    y: o.pose.pose.position[1],
-                    theta: yaw,
-                },
-                linear_velocity: o.twist.twist.linear[0],
-                angular_velocity: o.twist.twist.angular[2],
-            }),
-        ));
+        let time = stamp(&m.message.header, m.log_time, stamps);
+        timed.push((time, CarmenRecord::Odometry(odometry(&m.message, time))));
     }
     // Stable: a scan and odometry of one time keep the file's order.
     timed.sort_by(|a, b| a.0.total_cmp(&b.0));

@@ -270,6 +270,15 @@ pub struct Twist {
     pub angular: [f64; 3],
 }
 
+/// `geometry_msgs/msg/TwistStamped`: a velocity command as Jazzy's Nav2 sends it.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct TwistStamped {
+    /// When it was asked, and the frame of the velocities (the body's).
+    pub header: Header,
+    /// The velocities.
+    pub twist: Twist,
+}
+
 /// `geometry_msgs/msg/TwistWithCovariance`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TwistWithCovariance {

@@ -1,0 +1,632 @@
+//! A ROS 2 robot behind the seam: its laser's `sensor_msgs/LaserScan` and, where it has wheel
+//! odometry, `nav_msgs/Odometry` come in over DDS (taken best effort, as REP 2003 asks of a
+//! subscriber to sensor data) and are merged in time order like any device's readings; the loop's
+//! velocity commands go out on `cmd_vel` (`geometry_msgs/Twist`, or `TwistStamped` as Jazzy's
+//! Nav2 sends them). The loop does not know the robot is a ROS 2 one.
+//!
+//! What the robot's side gets wrong is counted by name and told the operators, never a panic:
+//! a scan whose ranges do not match its angles or whose geometry is unusable, a message that
+//! does not decode as its type, stamps from another clock (placed by the offset between that
+//! clock and ours instead). A topic that goes quiet is noticed by the merger as a laser's is.
+
+use super::merge::{Merger, Notice, SourceSender};
+use super::{CommandError, Platform, PlatformError, PlatformEvent};
+use crate::geom::Pose2;
+use crate::robot::{LaserPlacement, Limits, RobotDescription, Timeouts};
+use crate::ros2_node::{RELIABLE, Ros2Error, Ros2Node, SENSOR_DATA, convert};
+use crate::sense::ros2::{laser_log, msgs};
+use crate::sense::{SensorEvent, Twist};
+use proto::messages::Severity;
+use ros2_client::{Publisher, Subscription};
+use serde::de::DeserializeOwned;
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// The longest the merger holds a reading for the other topics (see `devices::MAX_WAIT`).
+const MAX_WAIT: Duration = Duration::from_millis(100);
+
+/// How often a subscription's thread looks for messages: a few milliseconds' delay on a 40 Hz
+/// laser, and a thread that can be stopped (a blocking take could not).
+const POLL: Duration = Duration::from_millis(2);
+
+/// Stamps this far from the time a message arrived (s) are taken to be of another clock (a
+/// robot whose clock is not synchronised with ours, or simulated time).
+pub const OTHER_CLOCK: f64 = 1.0;
+
+/// The same bad input is told the operators at most this often.
+const BAD_TOLD_EVERY: Duration = Duration::from_secs(2);
+
+/// How often the latest non-zero command is sent again: a base's command watchdog (0.5 s on
+/// many) must not stop a robot the loop is still driving.
+const REPEAT_EVERY: f64 = 0.1;
+
+/// A stop is sent again for this long (s), then nothing, so that the agent does not fight
+/// another node (a joystick) that drives the robot while the agent holds it still.
+const STOP_REPEATED_FOR: f64 = 0.5;
+
+/// The loop must have asked for an event this recently (s) for its last command to be sent
+/// again: a loop that hangs leaves the robot to its base's watchdog, not driving on.
+const LOOP_ALIVE: f64 = 0.3;
+
+/// The topics of a ROS 2 robot (`[ros2]` of the robot's settings, or the `serve --ros2` flags).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ros2Topics {
+    /// The laser's scans.
+    pub scan: String,
+    /// Wheel odometry (None: the robot has none, and the tracker goes by the scans alone).
+    pub odom: Option<String>,
+    /// Velocity commands to the base.
+    pub cmd_vel: String,
+    /// Commands as `geometry_msgs/TwistStamped` rather than `Twist`.
+    pub twist_stamped: bool,
+}
+
+impl Default for Ros2Topics {
+    fn default() -> Self {
+        Self {
+            scan: "scan".into(),
+            odom: Some("odom".into()),
+            cmd_vel: "cmd_vel".into(),
+            twist_stamped: false,
+        }
+    }
+}
+
+/// Where the robot is on the ROS 2 graph.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ros2Config {
+    /// Its namespace (`/`, `/robot1`): relative topic names are in it.
+    pub namespace: String,
+    /// The DDS domain.
+    pub domain_id: u16,
+    /// Its topics.
+    pub topics: Ros2Topics,
+}
+
+/// Bad input from the robot's side, counted by what was wrong and where.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BadInput {
+    /// (topic, what was wrong) → how many.
+    pub counts: BTreeMap<(String, String), u64>,
+}
+
+impl BadInput {
+    /// All of them.
+    pub fn total(&self) -> u64 {
+        self.counts.values().sum()
+    }
+}
+
+/// Places the robot's stamps on our clock. A robot's stamps are the robot's clock: where it is
+/// ours (within [`OTHER_CLOCK`] of arrival), a stamp is used as it is; where it is not, every
+/// topic's stamps are moved by one offset, the least delay from stamp to arrival seen on any of
+/// them, so that readings keep their order and spacing (one clock for them all, as in a bag).
+#[derive(Clone, Debug, Default)]
+pub struct StampClock {
+    /// Our clock minus the robot's, once its stamps were found to be of another clock.
+    offset: Option<f64>,
+}
+
+impl StampClock {
+    /// A message stamped `stamp` (s, the robot's clock) arrived at `arrived` (s, ours): its time
+    /// on our clock, and whether its stamp was of another clock. A stamp of zero or less (a
+    /// driver that never set it) is taken as the arrival time.
+    pub fn place(&mut self, stamp: f64, arrived: f64) -> (f64, bool) {
+        if !stamp.is_finite() || stamp <= 0.0 {
+            return (arrived, true);
+        }
+        let delay = arrived - stamp;
+        if self.offset.is_none() && delay.abs() <= OTHER_CLOCK {
+            return (stamp, false);
+        }
+        let offset = self.offset.map_or(delay, |o| o.min(delay));
+        self.offset = Some(offset);
+        (stamp + offset, true)
+    }
+}
+
+/// Why a scan cannot be used, if it cannot: its geometry, or ranges that do not match its
+/// angles (`angle_max` must be `angle_min` plus a step per beam after the first, within half
+/// a step).
+pub fn scan_fault(m: &msgs::LaserScan) -> Option<&'static str> {
+    if !laser_log::usable(m) {
+        return Some("unusable geometry (no angle step, or no range window)");
+    }
+    let n = m.ranges.len();
+    let span = f64::from(m.angle_max) - f64::from(m.angle_min);
+    let expected = f64::from(m.angle_increment) * (n - 1) as f64;
+    if (span - expected).abs() > 0.5 * f64::from(m.angle_increment).abs() {
+        return Some("ranges that do not match its angles");
+    }
+    None
+}
+
+/// What the command thread sends now, if anything: the latest command `(twist, when it was
+/// set)` again every [`REPEAT_EVERY`] while it drives and the loop is alive (it last asked for
+/// an event at `loop_seen`); a stop for [`STOP_REPEATED_FOR`] after it was set, or at once when
+/// the loop has gone quiet while a drive command stands.
+pub fn command_due(
+    latest: (Twist, f64),
+    loop_seen: f64,
+    last_sent: f64,
+    now: f64,
+) -> Option<Twist> {
+    let (twist, set_at) = latest;
+    if now - last_sent < REPEAT_EVERY {
+        return None;
+    }
+    if twist == Twist::ZERO {
+        return (now - set_at <= STOP_REPEATED_FOR).then_some(Twist::ZERO);
+    }
+    if now - loop_seen > LOOP_ALIVE {
+        // The loop stopped asking: stop the robot rather than drive on its last word. Sent
+        // while the stale command stands, as a stop would be.
+        return (now - loop_seen <= LOOP_ALIVE + STOP_REPEATED_FOR).then_some(Twist::ZERO);
+    }
+    Some(twist)
+}
+
+/// What the command thread and the platform share.
+struct Commands {
+    latest: (Twist, f64),
+    loop_seen: f64,
+}
+
+/// The publisher of velocity commands, of whichever type the base takes.
+enum CommandPublisher {
+    Twist(Publisher<msgs::Twist>),
+    Stamped(Publisher<msgs::TwistStamped>),
+}
+
+impl CommandPublisher {
+    fn send(&self, twist: Twist, epoch: f64, now: f64) -> Result<(), String> {
+        let body = msgs::Twist {
+            linear: [twist.linear, 0.0, 0.0],
+            angular: [0.0, 0.0, twist.angular],
+        };
+        match self {
+            Self::Twist(p) => p.publish(body).map_err(|e| e.to_string()),
+            Self::Stamped(p) => p
+                .publish(msgs::TwistStamped {
+                    header: msgs::Header {
+                        stamp: convert::stamp(epoch + now),
+                        frame_id: "base_link".into(),
+                    },
+                    twist: body,
+                })
+                .map_err(|e| e.to_string()),
+        }
+    }
+}
+
+/// The robot's body as a ROS 2 robot shows it to the agent when no `robot.toml` says more: a
+/// base, its laser at `base_link` (the scans' own frame), a footprint and limits of a small
+/// research robot (TurtleBot class), the laser silent too long after half a second.
+pub fn default_description() -> RobotDescription {
+    RobotDescription {
+        name: "ROS 2 robot".into(),
+        footprint_radius: 0.25,
+        control_period: 0.05,
+        has_base: true,
+        laser: LaserPlacement {
+            x: 0.0,
+            y: 0.0,
+            z: 0.2,
+            yaw: 0.0,
+        },
+        limits: Limits {
+            max_linear: 0.5,
+            max_angular: 1.5,
+        },
+        timeouts: Timeouts {
+            laser: 0.5,
+            imu: 1.0,
+        },
+        arm: None,
+    }
+}
+
+/// What the subscription threads share.
+#[derive(Clone)]
+struct Shared {
+    origin: Instant,
+    epoch: f64,
+    clock: Arc<Mutex<StampClock>>,
+    bad: Arc<Mutex<BadInput>>,
+    told: Arc<Mutex<BTreeMap<(String, String), Instant>>>,
+    notices: Sender<Notice>,
+    stop: Arc<AtomicBool>,
+}
+
+impl Shared {
+    fn now(&self) -> f64 {
+        self.origin.elapsed().as_secs_f64()
+    }
+
+    /// Counts bad input on `topic`, telling the operators (at most every [`BAD_TOLD_EVERY`]).
+    fn bad(&self, source: &'static str, topic: &str, what: &str) {
+        let key = (topic.to_string(), what.to_string());
+        let count = {
+            let mut bad = self.bad.lock().unwrap_or_else(|p| p.into_inner());
+            let count = bad.counts.entry(key.clone()).or_default();
+            *count += 1;
+            *count
+        };
+        let mut told = self.told.lock().unwrap_or_else(|p| p.into_inner());
+        let now = Instant::now();
+        if told.get(&key).is_some_and(|t| now - *t < BAD_TOLD_EVERY) {
+            return;
+        }
+        told.insert(key, now);
+        let _ = self.notices.send(Notice {
+            source,
+            severity: Severity::Warning,
+            text: format!("{topic}: {what} ({count} so far)"),
+        });
+    }
+
+    /// The time on our clock of a message stamped `stamp` on `topic`.
+    fn place(&self, source: &'static str, topic: &str, stamp: &msgs::Time) -> f64 {
+        let arrived = self.now();
+        let robot = stamp.seconds() - self.epoch;
+        let (time, other) = self
+            .clock
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .place(robot, arrived);
+        if other {
+            self.bad(
+                source,
+                topic,
+                "stamps from another clock, placed by its offset",
+            );
+        }
+        // Never in the future: a reading cannot be later than its arrival.
+        time.min(arrived)
+    }
+}
+
+/// A ROS 2 robot's laser, odometry and base.
+pub struct Ros2Platform {
+    description: RobotDescription,
+    merger: Merger,
+    shared: Shared,
+    commands: Arc<Mutex<Commands>>,
+    threads: Vec<JoinHandle<()>>,
+    /// Last: the node outlives its subscriptions' threads.
+    _node: Ros2Node,
+}
+
+impl Ros2Platform {
+    /// Joins the ROS 2 graph as `config` says, the body `description` (else
+    /// [`default_description`]).
+    pub fn open(
+        config: &Ros2Config,
+        description: Option<RobotDescription>,
+    ) -> Result<Self, Ros2Error> {
+        let description = description.unwrap_or_else(default_description);
+        let mut node = Ros2Node::open("rescue_agent", &config.namespace, config.domain_id)?;
+        let origin = Instant::now();
+        let epoch = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+        let idle = Duration::from_secs_f64((2.0 * description.control_period).clamp(0.02, 0.1));
+        let mut merger = Merger::with_origin(MAX_WAIT, origin).idle_after(idle);
+        let shared = Shared {
+            origin,
+            epoch,
+            clock: Arc::default(),
+            bad: Arc::default(),
+            told: Arc::default(),
+            notices: merger.notices(),
+            stop: Arc::default(),
+        };
+        let sensor_qos = SENSOR_DATA;
+        let topics = &config.topics;
+        let mut threads = Vec::new();
+        let scans: Subscription<msgs::LaserScan> =
+            node.subscription(&topics.scan, "sensor_msgs", "LaserScan", &sensor_qos)?;
+        let sender =
+            merger.add_source("laser", Duration::from_secs_f64(description.timeouts.laser));
+        let topic = topics.scan.clone();
+        threads.push(listen(
+            scans,
+            "laser",
+            topic,
+            sender,
+            shared.clone(),
+            |m, s, topic| {
+                if let Some(fault) = scan_fault(&m) {
+                    s.bad("laser", topic, fault);
+                    return None;
+                }
+                let time = s.place("laser", topic, &m.header.stamp);
+                Some(SensorEvent::Laser(laser_log::scan(&m, time, false)))
+            },
+        )?);
+        if let Some(odom) = &topics.odom {
+            let readings: Subscription<msgs::Odometry> =
+                node.subscription(odom, "nav_msgs", "Odometry", &sensor_qos)?;
+            // As quiet as the laser may be: the tracker leans on it as on the scans.
+            let sender = merger.add_source(
+                "odometry",
+                Duration::from_secs_f64(description.timeouts.laser),
+            );
+            threads.push(listen(
+                readings,
+                "odometry",
+                odom.clone(),
+                sender,
+                shared.clone(),
+                |m, s, topic| {
+                    let o = &m.pose.pose;
+                    if !(o
+                        .position
+                        .iter()
+                        .chain(&o.orientation)
+                        .all(|v| v.is_finite()))
+                    {
+                        s.bad("odometry", topic, "a pose that is not finite");
+                        return None;
+                    }
+                    let time = s.place("odometry", topic, &m.header.stamp);
+                    Some(SensorEvent::Odometry(laser_log::odometry(&m, time)))
+                },
+            )?);
+        }
+        let publisher = if topics.twist_stamped {
+            CommandPublisher::Stamped(node.publisher(
+                &topics.cmd_vel,
+                "geometry_msgs",
+                "TwistStamped",
+                &RELIABLE,
+            )?)
+        } else {
+            CommandPublisher::Twist(node.publisher(
+                &topics.cmd_vel,
+                "geometry_msgs",
+                "Twist",
+                &RELIABLE,
+            )?)
+        };
+        let commands = Arc::new(Mutex::new(Commands {
+            latest: (Twist::ZERO, 0.0),
+            loop_seen: 0.0,
+        }));
+        if description.has_base {
+            threads.push(send_commands(
+                publisher,
+                Arc::clone(&commands),
+                shared.clone(),
+                topics.cmd_vel.clone(),
+            )?);
+        }
+        Ok(Self {
+            description,
+            merger,
+            shared,
+            commands,
+            threads,
+            _node: node,
+        })
+    }
+
+    /// The bad input counted so far.
+    pub fn bad_input(&self) -> BadInput {
+        self.shared
+            .bad
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
+    }
+
+    /// Readings the merger handed on out of time order.
+    pub fn late_readings(&self) -> u64 {
+        self.merger.late
+    }
+}
+
+impl Drop for Ros2Platform {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        for thread in self.threads.drain(..) {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// Starts the thread that takes `subscription`'s messages, turns each into a reading with
+/// `reading` (None: bad input, counted there) and sends it to the merger as `source`.
+fn listen<M: DeserializeOwned + Send + 'static>(
+    subscription: Subscription<M>,
+    source: &'static str,
+    topic: String,
+    sender: SourceSender,
+    shared: Shared,
+    reading: impl Fn(M, &Shared, &str) -> Option<SensorEvent> + Send + 'static,
+) -> Result<JoinHandle<()>, Ros2Error> {
+    std::thread::Builder::new()
+        .name(format!("ros2 {topic}"))
+        .spawn(move || {
+            while !shared.stop.load(Ordering::Relaxed) {
+                match subscription.take() {
+                    Ok(Some((message, _))) => {
+                        if let Some(event) = reading(message, &shared, &topic)
+                            && sender.send(event).is_err()
+                        {
+                            return;
+                        }
+                    }
+                    Ok(None) => std::thread::sleep(POLL),
+                    Err(e) => shared.bad(
+                        source,
+                        &topic,
+                        &format!("a message that does not decode: {e}"),
+                    ),
+                }
+            }
+        })
+        .map_err(|e| Ros2Error {
+            what: format!("the thread for {source}"),
+            why: e.to_string(),
+        })
+}
+
+/// Starts the thread that sends the base its commands (see [`command_due`]).
+fn send_commands(
+    publisher: CommandPublisher,
+    commands: Arc<Mutex<Commands>>,
+    shared: Shared,
+    topic: String,
+) -> Result<JoinHandle<()>, Ros2Error> {
+    std::thread::Builder::new()
+        .name("ros2 cmd_vel".into())
+        .spawn(move || {
+            let mut last_sent = f64::NEG_INFINITY;
+            while !shared.stop.load(Ordering::Relaxed) {
+                let now = shared.now();
+                let due = {
+                    let c = commands.lock().unwrap_or_else(|p| p.into_inner());
+                    command_due(c.latest, c.loop_seen, last_sent, now)
+                };
+                if let Some(twist) = due {
+                    last_sent = now;
+                    if let Err(e) = publisher.send(twist, shared.epoch, now) {
+                        shared.bad("motors", &topic, &format!("a command not sent: {e}"));
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            // Whatever ended it, the robot is left standing.
+            let _ = publisher.send(Twist::ZERO, shared.epoch, shared.now());
+        })
+        .map_err(|e| Ros2Error {
+            what: "the thread for cmd_vel".into(),
+            why: e.to_string(),
+        })
+}
+
+impl Platform for Ros2Platform {
+    fn description(&self) -> &RobotDescription {
+        &self.description
+    }
+
+    fn next_event(&mut self) -> Result<Option<PlatformEvent>, PlatformError> {
+        let now = self.shared.now();
+        self.commands
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .loop_seen = now;
+        Ok(self.merger.next_event())
+    }
+
+    fn set_twist(&mut self, twist: Twist) -> Result<(), CommandError> {
+        if !self.description.has_base {
+            return if twist == Twist::ZERO {
+                Ok(())
+            } else {
+                Err(CommandError {
+                    command: "twist",
+                    reason: "there is no base to drive".into(),
+                })
+            };
+        }
+        let now = self.shared.now();
+        let mut c = self.commands.lock().unwrap_or_else(|p| p.into_inner());
+        c.latest = (twist, now);
+        c.loop_seen = now;
+        Ok(())
+    }
+
+    fn aim_arm(&mut self, _joints: Option<[f64; 4]>) -> Result<(), CommandError> {
+        Err(CommandError {
+            command: "arm",
+            reason: "the ROS 2 robot's arm is not driven yet".into(),
+        })
+    }
+
+    fn request_rgbd(&mut self) -> Result<(), CommandError> {
+        Err(CommandError {
+            command: "rgbd",
+            reason: "the ROS 2 robot's camera is not read yet".into(),
+        })
+    }
+
+    fn truth(&self) -> Option<Pose2> {
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ros_scan(angle_max: f32, beams: usize) -> msgs::LaserScan {
+        msgs::LaserScan {
+            angle_min: -1.0,
+            angle_max,
+            angle_increment: 0.5,
+            range_min: 0.1,
+            range_max: 10.0,
+            ranges: vec![1.0; beams],
+            ..msgs::LaserScan::default()
+        }
+    }
+
+    #[test]
+    fn a_scan_whose_ranges_do_not_match_its_angles_is_refused_by_name() {
+        assert_eq!(scan_fault(&ros_scan(1.0, 5)), None);
+        assert_eq!(
+            scan_fault(&ros_scan(1.0, 7)),
+            Some("ranges that do not match its angles")
+        );
+        let mut flat = ros_scan(1.0, 5);
+        flat.angle_increment = 0.0;
+        assert!(scan_fault(&flat).unwrap().contains("geometry"));
+    }
+
+    #[test]
+    fn stamps_of_our_clock_are_kept_and_another_clocks_moved_by_one_offset() {
+        let mut ours = StampClock::default();
+        assert_eq!(ours.place(100.0, 100.05), (100.0, false));
+        // Simulated time from zero, arriving 1000 s into our clock: laser 50 ms late,
+        // odometry 5 ms; both moved by the least delay, so they keep their spacing.
+        let mut sim = StampClock::default();
+        let (laser, other) = sim.place(10.0, 1010.05);
+        assert!(other && (laser - 1010.05).abs() < 1e-9);
+        let (odometry, _) = sim.place(10.02, 1010.025);
+        assert!((odometry - 1010.025).abs() < 1e-9);
+        let (next_laser, _) = sim.place(10.1, 1010.15);
+        assert!((next_laser - odometry - 0.08).abs() < 1e-9, "{next_laser}");
+        // An unset stamp is its arrival.
+        assert_eq!(StampClock::default().place(0.0, 5.0), (5.0, true));
+    }
+
+    #[test]
+    fn a_drive_command_is_repeated_while_the_loop_lives_and_a_stop_only_briefly() {
+        let drive = Twist {
+            linear: 0.3,
+            angular: 0.0,
+        };
+        // Repeated every tenth of a second while the loop asks for events.
+        assert_eq!(
+            command_due((drive, 1.0), 1.0, f64::NEG_INFINITY, 1.0),
+            Some(drive)
+        );
+        assert_eq!(command_due((drive, 1.0), 1.05, 1.0, 1.05), None);
+        assert_eq!(command_due((drive, 1.0), 1.1, 1.0, 1.1), Some(drive));
+        // The loop hangs: a stop, then silence (the base's watchdog holds it).
+        assert_eq!(command_due((drive, 1.0), 1.1, 1.1, 1.5), Some(Twist::ZERO));
+        assert_eq!(command_due((drive, 1.0), 1.1, 1.5, 2.5), None);
+        // A stop is sent for half a second, then the agent keeps quiet.
+        assert_eq!(
+            command_due((Twist::ZERO, 3.0), 3.0, 2.9, 3.2),
+            Some(Twist::ZERO)
+        );
+        assert_eq!(command_due((Twist::ZERO, 3.0), 4.0, 3.4, 4.0), None);
+    }
+}
