@@ -296,7 +296,10 @@ pub struct Ros2Platform {
     merger: Merger,
     shared: Shared,
     commands: Arc<Mutex<Commands>>,
-    threads: Vec<JoinHandle<()>>,
+    /// The command thread, joined on drop so that its last stop goes out. The subscriptions'
+    /// threads end on the stop flag (or when the merger is gone) and are not waited for: one
+    /// may be blocked on the merger's full queue until the merger is dropped.
+    commander: Option<JoinHandle<()>>,
     /// Last: the node outlives its subscriptions' threads.
     _node: Ros2Node,
 }
@@ -327,13 +330,12 @@ impl Ros2Platform {
         };
         let sensor_qos = SENSOR_DATA;
         let topics = &config.topics;
-        let mut threads = Vec::new();
         let scans: Subscription<msgs::LaserScan> =
             node.subscription(&topics.scan, "sensor_msgs", "LaserScan", &sensor_qos)?;
         let sender =
             merger.add_source("laser", Duration::from_secs_f64(description.timeouts.laser));
         let topic = topics.scan.clone();
-        threads.push(listen(
+        listen(
             scans,
             "laser",
             topic,
@@ -347,7 +349,7 @@ impl Ros2Platform {
                 let time = s.place("laser", topic, &m.header.stamp);
                 Some(SensorEvent::Laser(laser_log::scan(&m, time, false)))
             },
-        )?);
+        )?;
         if let Some(odom) = &topics.odom {
             let readings: Subscription<msgs::Odometry> =
                 node.subscription(odom, "nav_msgs", "Odometry", &sensor_qos)?;
@@ -356,7 +358,7 @@ impl Ros2Platform {
                 "odometry",
                 Duration::from_secs_f64(description.timeouts.laser),
             );
-            threads.push(listen(
+            listen(
                 readings,
                 "odometry",
                 odom.clone(),
@@ -376,7 +378,7 @@ impl Ros2Platform {
                     let time = s.place("odometry", topic, &m.header.stamp);
                     Some(SensorEvent::Odometry(laser_log::odometry(&m, time)))
                 },
-            )?);
+            )?;
         }
         let publisher = if topics.twist_stamped {
             CommandPublisher::Stamped(node.publisher(
@@ -397,20 +399,23 @@ impl Ros2Platform {
             latest: (Twist::ZERO, 0.0),
             loop_seen: 0.0,
         }));
-        if description.has_base {
-            threads.push(send_commands(
-                publisher,
-                Arc::clone(&commands),
-                shared.clone(),
-                topics.cmd_vel.clone(),
-            )?);
-        }
+        let commander = description
+            .has_base
+            .then(|| {
+                send_commands(
+                    publisher,
+                    Arc::clone(&commands),
+                    shared.clone(),
+                    topics.cmd_vel.clone(),
+                )
+            })
+            .transpose()?;
         Ok(Self {
             description,
             merger,
             shared,
             commands,
-            threads,
+            commander,
             _node: node,
         })
     }
@@ -433,13 +438,13 @@ impl Ros2Platform {
 impl Drop for Ros2Platform {
     fn drop(&mut self) {
         self.shared.stop.store(true, Ordering::Relaxed);
-        for thread in self.threads.drain(..) {
+        if let Some(thread) = self.commander.take() {
             let _ = thread.join();
         }
     }
 }
 
-/// Starts the thread that takes `subscription`'s messages, turns each into a reading with
+/// Starts the thread (left to end on the stop flag) that takes `subscription`'s messages, turns each into a reading with
 /// `reading` (None: bad input, counted there) and sends it to the merger as `source`.
 fn listen<M: DeserializeOwned + Send + 'static>(
     subscription: Subscription<M>,
@@ -448,7 +453,7 @@ fn listen<M: DeserializeOwned + Send + 'static>(
     sender: SourceSender,
     shared: Shared,
     reading: impl Fn(M, &Shared, &str) -> Option<SensorEvent> + Send + 'static,
-) -> Result<JoinHandle<()>, Ros2Error> {
+) -> Result<(), Ros2Error> {
     std::thread::Builder::new()
         .name(format!("ros2 {topic}"))
         .spawn(move || {
@@ -474,6 +479,7 @@ fn listen<M: DeserializeOwned + Send + 'static>(
             what: format!("the thread for {source}"),
             why: e.to_string(),
         })
+        .map(drop)
 }
 
 /// Starts the thread that sends the base its commands (see [`command_due`]).
