@@ -328,10 +328,9 @@ impl Ros2Platform {
             notices: merger.notices(),
             stop: Arc::default(),
         };
-        let sensor_qos = SENSOR_DATA;
         let topics = &config.topics;
         let scans: Subscription<msgs::LaserScan> =
-            node.subscription(&topics.scan, "sensor_msgs", "LaserScan", &sensor_qos)?;
+            node.subscription(&topics.scan, "sensor_msgs", "LaserScan", &SENSOR_DATA)?;
         let sender =
             merger.add_source("laser", Duration::from_secs_f64(description.timeouts.laser));
         let topic = topics.scan.clone();
@@ -352,7 +351,7 @@ impl Ros2Platform {
         )?;
         if let Some(odom) = &topics.odom {
             let readings: Subscription<msgs::Odometry> =
-                node.subscription(odom, "nav_msgs", "Odometry", &sensor_qos)?;
+                node.subscription(odom, "nav_msgs", "Odometry", &SENSOR_DATA)?;
             // As quiet as the laser may be: the tracker leans on it as on the scans.
             let sender = merger.add_source(
                 "odometry",
@@ -427,11 +426,6 @@ impl Ros2Platform {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .clone()
-    }
-
-    /// Readings the merger handed on out of time order.
-    pub fn late_readings(&self) -> u64 {
-        self.merger.late
     }
 }
 
