@@ -586,6 +586,7 @@ fn main() -> ExitCode {
                         odom: (odom != "none").then_some(odom),
                         cmd_vel,
                         twist_stamped,
+                        ..agent::platform::ros2::Ros2Topics::default()
                     },
                 }),
             },

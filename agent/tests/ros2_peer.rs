@@ -198,16 +198,88 @@ fn the_agent_maps_a_ros_2_robot_played_by_cyclone_dds_from_a_real_log() {
         String::from_utf8_lossy(&replay.stderr)
     );
 
-    // SLAM's path, scan by scan, scored against the log's relations (each scan at its log time).
+    // SLAM's path, scan by scan, scored against the log's relations (each scan at its log time);
+    // and its map as map_server files.
     let trajectory = dir.path().join("trajectory.txt");
+    let map_yaml = dir.path().join("map.yaml");
     let export = Command::new(agent)
         .arg("export")
         .arg(&recording)
         .arg("--trajectory")
         .arg(&trajectory)
+        .arg("--map")
+        .arg(&map_yaml)
         .output()
         .unwrap();
     assert!(export.status.success(), "{export:?}");
+
+    // What the team's ROS 2 tools saw, read back by Cyclone.
+    let outputs = &seen["outputs"];
+    let quiet = |v: &serde_json::Value| {
+        let mut v = v.clone();
+        for key in ["map", "late_map"] {
+            if let Some(m) = v.get_mut(key).and_then(|m| m.as_object_mut()) {
+                m.remove("cells");
+            }
+        }
+        v
+    };
+    println!("outputs {}", quiet(outputs));
+    // A pose for every scan tracked, stamped as the scan was (so matched to it by stamp).
+    let poses = outputs["poses"].as_u64().unwrap();
+    assert!(poses >= scans, "{poses} poses of {scans} scans");
+    assert_eq!(outputs["poses_matched"].as_u64().unwrap(), poses);
+    let p50 = outputs["latency_p50_s"].as_f64().unwrap();
+    let p99 = outputs["latency_p99_s"].as_f64().unwrap();
+    println!("scan written to its pose read back: p50 {p50:.4} s, p99 {p99:.4} s");
+    assert!(p50 < 0.15 && p99 < 0.5, "p50 {p50} s, p99 {p99} s");
+    // The robot has odometry: map→odom, in the odometry's own frame names, once per pose.
+    let tf = &outputs["transforms"]["map>odom"];
+    assert!(
+        tf["count"].as_u64().unwrap() >= scans * 9 / 10,
+        "{}",
+        outputs["transforms"]
+    );
+    assert!(outputs["transforms"].get("map>base_link").is_none());
+    // No landmarks: one array that clears the display.
+    assert!(outputs["marker_arrays"].as_u64().unwrap() >= 1);
+    assert_eq!(
+        outputs["markers"].as_array().unwrap().len(),
+        1,
+        "{}",
+        outputs["markers"]
+    );
+    assert_eq!(outputs["markers"][0]["action"], 3);
+    // The map, once a second, in the map frame, trinary as map_server writes it; its cells are
+    // those of the map the recording ends with (the last round is up to a second older).
+    assert!(
+        outputs["maps"].as_f64().unwrap() >= PLAYED / 2.0,
+        "{}",
+        outputs["maps"]
+    );
+    let map = &outputs["map"];
+    assert_eq!(map["frame"], "map");
+    assert_eq!(map["other"], 0, "cells other than 100, 0 and -1");
+    assert!(
+        map["occupied"].as_u64().unwrap() > 500,
+        "{}",
+        quiet(outputs)
+    );
+    let agreement = common::map_agreement(map, &map_yaml);
+    println!("the last /map against the recording's map: {agreement:?}");
+    assert!(
+        agreement.same >= 0.97,
+        "the /map Cyclone read and the agent's map: {agreement:?}"
+    );
+    // An RViz started late is handed the map at once (transient local).
+    let late = &seen["late_map"];
+    assert!(
+        late.is_object(),
+        "a late reader got no map: {}",
+        seen["late_map_wait_s"]
+    );
+    assert!(seen["late_map_wait_s"].as_f64().unwrap() < 2.0);
+    assert!(common::map_agreement(late, &map_yaml).same >= 0.97);
     let poses: Vec<String> = std::fs::read_to_string(&trajectory)
         .unwrap()
         .lines()

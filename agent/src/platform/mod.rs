@@ -15,6 +15,8 @@ pub mod simulated;
 use crate::geom::Pose2;
 use crate::robot::RobotDescription;
 use crate::sense::{SensorEvent, Twist};
+use crate::slam::grid::OccupancyGrid;
+use proto::messages::Landmark;
 
 /// What a platform hands the loop.
 #[derive(Clone, Debug, PartialEq)]
@@ -61,6 +63,21 @@ impl PlatformEvent {
     }
 }
 
+/// What the robot has made of the world, as the loop shows it to a body that passes it on to
+/// others (a ROS 2 robot's `/map`, `/tf`, pose and markers): after each event that changed any
+/// of it, only what changed.
+#[derive(Clone, Debug)]
+pub struct Shown<'a> {
+    /// The latest scan's robot time (s).
+    pub time: f64,
+    /// The robot's pose in the map at that scan, when it is a new scan's.
+    pub pose: Option<Pose2>,
+    /// The map, at each of the rounds the stations are sent it in (every map period).
+    pub map: Option<&'a OccupancyGrid>,
+    /// Every landmark, when one was marked, moved, edited or deleted.
+    pub landmarks: Option<Vec<&'a Landmark>>,
+}
+
 /// A platform could not give the next event.
 #[derive(Debug, thiserror::Error)]
 #[error("{source_name}: {reason}")]
@@ -99,6 +116,10 @@ pub trait Platform {
 
     /// Takes one RGB-D frame as soon as it can, whatever the camera's own period.
     fn request_rgbd(&mut self) -> Result<(), CommandError>;
+
+    /// Passes on what the robot has made of the world, where the body has others to show it
+    /// to (most have not). Never fails the loop: a body that cannot pass it on says so itself.
+    fn show(&mut self, _shown: &Shown<'_>) {}
 
     /// Where the robot truly is, for scoring and tests, where the body knows it (a simulator);
     /// the loop never hands it to a stage.

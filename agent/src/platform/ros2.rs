@@ -10,10 +10,10 @@
 //! clock and ours instead). A topic that goes quiet is noticed by the merger as a laser's is.
 
 use super::merge::{Merger, Notice, SourceSender};
-use super::{CommandError, Platform, PlatformError, PlatformEvent};
+use super::{CommandError, Platform, PlatformError, PlatformEvent, Shown};
 use crate::geom::Pose2;
 use crate::robot::{LaserPlacement, Limits, RobotDescription, Timeouts};
-use crate::ros2_node::{RELIABLE, Ros2Error, Ros2Node, SENSOR_DATA, convert};
+use crate::ros2_node::{MAP, RELIABLE, Ros2Error, Ros2Node, SENSOR_DATA, convert, msgs as out};
 use crate::sense::ros2::{laser_log, msgs};
 use crate::sense::{SensorEvent, Twist};
 use proto::messages::Severity;
@@ -63,6 +63,15 @@ pub struct Ros2Topics {
     pub cmd_vel: String,
     /// Commands as `geometry_msgs/TwistStamped` rather than `Twist`.
     pub twist_stamped: bool,
+    /// The map out (`nav_msgs/OccupancyGrid`, transient local).
+    pub map: String,
+    /// The robot's pose in the map out (`geometry_msgs/PoseStamped`).
+    pub pose: String,
+    /// Landmarks (victims, hazards, points of interest) out (`visualization_msgs/MarkerArray`,
+    /// transient local).
+    pub landmarks: String,
+    /// Transforms out (`tf2_msgs/TFMessage`): map→odom, or map→base_link with no odometry.
+    pub tf: String,
 }
 
 impl Default for Ros2Topics {
@@ -72,6 +81,10 @@ impl Default for Ros2Topics {
             odom: Some("odom".into()),
             cmd_vel: "cmd_vel".into(),
             twist_stamped: false,
+            map: "map".into(),
+            pose: "pose".into(),
+            landmarks: "landmarks".into(),
+            tf: "/tf".into(),
         }
     }
 }
@@ -126,6 +139,62 @@ impl StampClock {
         let offset = self.offset.map_or(delay, |o| o.min(delay));
         self.offset = Some(offset);
         (stamp + offset, true)
+    }
+
+    /// A time on our clock (s) back on the robot's, as its stamps are: what the agent
+    /// publishes is stamped so, that the robot's tools line it up with its own data.
+    pub fn unplace(&self, time: f64) -> f64 {
+        time - self.offset.unwrap_or(0.0)
+    }
+}
+
+/// The robot's own odometry of the last few seconds, to give `/tf` the map→odom transform at a
+/// scan's time: the frames it names, and its poses by time (our clock, s).
+#[derive(Clone, Debug, Default)]
+pub struct OdometryTrail {
+    /// The odometry's frame and the body's (`odom`, `base_link`), from its messages.
+    pub frames: Option<(String, String)>,
+    poses: std::collections::VecDeque<(f64, Pose2)>,
+}
+
+/// How much odometry the trail keeps (s): more than a scan takes to reach the loop.
+const TRAIL: f64 = 2.0;
+
+/// The odometry at a time this far (s) past its newest reading is taken to be that reading (a
+/// robot standing, or a reading on its way).
+const TRAIL_AHEAD: f64 = 0.2;
+
+impl OdometryTrail {
+    /// Adds a reading at `time` (in time order; an older one is dropped).
+    pub fn push(&mut self, time: f64, pose: Pose2) {
+        if self.poses.back().is_some_and(|(t, _)| *t >= time) {
+            return;
+        }
+        self.poses.push_back((time, pose));
+        while self.poses.front().is_some_and(|(t, _)| time - t > TRAIL) {
+            self.poses.pop_front();
+        }
+    }
+
+    /// The odometry pose at `time`, between the readings around it; None outside what the
+    /// trail holds (beyond [`TRAIL_AHEAD`] of its newest).
+    pub fn at(&self, time: f64) -> Option<Pose2> {
+        let after = self.poses.iter().position(|(t, _)| *t >= time);
+        match after {
+            Some(0) => {
+                let (t, p) = self.poses[0];
+                (t == time).then_some(p)
+            }
+            Some(i) => {
+                let ((t0, p0), (t1, p1)) = (self.poses[i - 1], self.poses[i]);
+                Some(p0.blend(&p1, (time - t0) / (t1 - t0)))
+            }
+            None => self
+                .poses
+                .back()
+                .filter(|(t, _)| time - t <= TRAIL_AHEAD)
+                .map(|(_, p)| *p),
+        }
     }
 }
 
@@ -230,6 +299,23 @@ pub fn default_description() -> RobotDescription {
     }
 }
 
+/// The frame of the map the agent builds.
+pub const MAP_FRAME: &str = "map";
+
+/// The body's frame where the robot has no odometry to name it.
+pub const BASE_FRAME: &str = "base_link";
+
+/// What the agent publishes for the team's ROS 2 tools.
+struct Outputs {
+    map: Publisher<out::OccupancyGrid>,
+    pose: Publisher<out::PoseStamped>,
+    landmarks: Publisher<out::MarkerArray>,
+    tf: Publisher<msgs::TfMessage>,
+    /// Whether the robot has odometry (`/tf` then gives map→odom, else map→base_link).
+    with_odometry: bool,
+    topics: Ros2Topics,
+}
+
 /// What the subscription threads share.
 #[derive(Clone)]
 struct Shared {
@@ -240,6 +326,7 @@ struct Shared {
     told: Arc<Mutex<BTreeMap<(String, String), Instant>>>,
     notices: Sender<Notice>,
     stop: Arc<AtomicBool>,
+    odometry: Arc<Mutex<OdometryTrail>>,
 }
 
 impl Shared {
@@ -300,6 +387,7 @@ pub struct Ros2Platform {
     /// threads end on the stop flag (or when the merger is gone) and are not waited for: one
     /// may be blocked on the merger's full queue until the merger is dropped.
     commander: Option<JoinHandle<()>>,
+    outputs: Outputs,
     /// Last: the node outlives its subscriptions' threads.
     _node: Ros2Node,
 }
@@ -327,6 +415,7 @@ impl Ros2Platform {
             told: Arc::default(),
             notices: merger.notices(),
             stop: Arc::default(),
+            odometry: Arc::default(),
         };
         let topics = &config.topics;
         let scans: Subscription<msgs::LaserScan> =
@@ -375,7 +464,13 @@ impl Ros2Platform {
                         return None;
                     }
                     let time = s.place("odometry", topic, &m.header.stamp);
-                    Some(SensorEvent::Odometry(laser_log::odometry(&m, time)))
+                    let reading = laser_log::odometry(&m, time);
+                    let mut trail = s.odometry.lock().unwrap_or_else(|p| p.into_inner());
+                    if trail.frames.is_none() {
+                        trail.frames = Some((m.header.frame_id.clone(), m.child_frame_id.clone()));
+                    }
+                    trail.push(time, reading.pose);
+                    Some(SensorEvent::Odometry(reading))
                 },
             )?;
         }
@@ -409,12 +504,26 @@ impl Ros2Platform {
                 )
             })
             .transpose()?;
+        let outputs = Outputs {
+            map: node.publisher(&topics.map, "nav_msgs", "OccupancyGrid", &MAP)?,
+            pose: node.publisher(&topics.pose, "geometry_msgs", "PoseStamped", &RELIABLE)?,
+            landmarks: node.publisher(
+                &topics.landmarks,
+                "visualization_msgs",
+                "MarkerArray",
+                &MAP,
+            )?,
+            tf: node.publisher(&topics.tf, "tf2_msgs", "TFMessage", &RELIABLE)?,
+            with_odometry: topics.odom.is_some(),
+            topics: topics.clone(),
+        };
         Ok(Self {
             description,
             merger,
             shared,
             commands,
             commander,
+            outputs,
             _node: node,
         })
     }
@@ -556,6 +665,70 @@ impl Platform for Ros2Platform {
         })
     }
 
+    fn show(&mut self, shown: &Shown<'_>) {
+        let robot_time = self
+            .shared
+            .clock
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .unplace(shown.time);
+        let at = convert::stamp(self.shared.epoch + robot_time);
+        let o = &self.outputs;
+        let mut failed = Vec::new();
+        if let Some(pose) = shown.pose {
+            let stamped = out::PoseStamped {
+                header: msgs::Header {
+                    stamp: at,
+                    frame_id: MAP_FRAME.into(),
+                },
+                pose: convert::pose(pose),
+            };
+            if let Err(e) = o.pose.publish(stamped) {
+                failed.push((&o.topics.pose, e.to_string()));
+            }
+            let transform = if o.with_odometry {
+                let trail = self
+                    .shared
+                    .odometry
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner());
+                // Until the odometry is heard at the scan's time, nothing: a made-up map→odom
+                // would throw the robot's tree off.
+                trail
+                    .at(shown.time)
+                    .zip(trail.frames.clone())
+                    .map(|(odometry, (odom, _))| {
+                        convert::transform(MAP_FRAME, &odom, pose.compose(&odometry.inverse()), at)
+                    })
+            } else {
+                Some(convert::transform(MAP_FRAME, BASE_FRAME, pose, at))
+            };
+            if let Some(t) = transform
+                && let Err(e) = o.tf.publish(msgs::TfMessage {
+                    transforms: vec![t],
+                })
+            {
+                failed.push((&o.topics.tf, e.to_string()));
+            }
+        }
+        if let Some(map) = shown.map
+            && let Err(e) = o.map.publish(convert::occupancy_grid(map, MAP_FRAME, at))
+        {
+            failed.push((&o.topics.map, e.to_string()));
+        }
+        if let Some(landmarks) = &shown.landmarks
+            && let Err(e) = o
+                .landmarks
+                .publish(convert::landmark_markers(landmarks, MAP_FRAME, at))
+        {
+            failed.push((&o.topics.landmarks, e.to_string()));
+        }
+        for (topic, why) in failed {
+            self.shared
+                .bad("outputs", topic, &format!("not published: {why}"));
+        }
+    }
+
     fn truth(&self) -> Option<Pose2> {
         None
     }
@@ -604,6 +777,29 @@ mod tests {
         assert!((next_laser - odometry - 0.08).abs() < 1e-9, "{next_laser}");
         // An unset stamp is its arrival.
         assert_eq!(StampClock::default().place(0.0, 5.0), (5.0, true));
+        // What the agent publishes goes back on the robot's clock.
+        assert!((sim.unplace(next_laser) - 10.1).abs() < 1e-9);
+        assert_eq!(ours.unplace(100.0), 100.0);
+    }
+
+    #[test]
+    fn the_odometry_at_a_scans_time_is_between_the_readings_around_it() {
+        let mut trail = OdometryTrail::default();
+        assert_eq!(trail.at(1.0), None);
+        trail.push(1.0, Pose2::new(0.0, 0.0, 0.0));
+        trail.push(1.1, Pose2::new(0.1, 0.0, 0.2));
+        // An older reading is no news.
+        trail.push(1.05, Pose2::new(5.0, 5.0, 0.0));
+        let halfway = trail.at(1.05).unwrap();
+        assert!((halfway.x - 0.05).abs() < 1e-9 && (halfway.theta - 0.1).abs() < 1e-9);
+        assert_eq!(trail.at(1.0), Some(Pose2::new(0.0, 0.0, 0.0)));
+        // Before the trail, nothing; a little past its newest, the newest; long past, nothing.
+        assert_eq!(trail.at(0.9), None);
+        assert_eq!(trail.at(1.2), Some(Pose2::new(0.1, 0.0, 0.2)));
+        assert_eq!(trail.at(1.5), None);
+        // It keeps a couple of seconds.
+        trail.push(4.0, Pose2::new(1.0, 0.0, 0.0));
+        assert_eq!(trail.at(1.05), None);
     }
 
     #[test]

@@ -35,6 +35,11 @@ impl LandmarkStore {
         self.revision
     }
 
+    /// The latest revision: it changes with every mark, move, edit and deletion.
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
     /// Marks a new landmark by `author` at `now`; the message to send everyone.
     pub fn mark(
         &mut self,

@@ -25,7 +25,7 @@ use crate::control::{Hold, Twist};
 use crate::explore::gaze::aim;
 use crate::geom::{Pose2, Pose3};
 use crate::mission::MissionScan;
-use crate::platform::{Platform, PlatformEvent};
+use crate::platform::{Platform, PlatformEvent, Shown};
 use crate::record::{Record, RecordSink};
 use crate::robot::RobotDescription;
 use crate::sense::{LaserScan, RgbdFrame, SensorEvent};
@@ -252,6 +252,19 @@ pub struct RobotLoop {
     kept_scans: Vec<MissionScan>,
     /// Landmarks placed along the SLAM path, by landmark id.
     anchored: std::collections::BTreeMap<u64, Anchored>,
+    /// What the body was last shown.
+    shown: ShownSoFar,
+}
+
+/// What the body was last shown (see [`RobotLoop::news`]).
+struct ShownSoFar {
+    /// Scans whose pose it has.
+    scans: u64,
+    /// A map round it has not been shown yet.
+    map_round: bool,
+    /// The landmarks' revision it has (None: it has not been shown them, not even that
+    /// there are none).
+    landmarks: Option<u64>,
 }
 
 impl RobotLoop {
@@ -309,8 +322,38 @@ impl RobotLoop {
             taken: Vec::new(),
             kept_scans: Vec::new(),
             anchored: Default::default(),
+            shown: ShownSoFar {
+                scans: 0,
+                map_round: false,
+                landmarks: None,
+            },
             settings,
         }
+    }
+
+    /// What the body has not been shown yet: the pose of a new scan, a map round, landmarks
+    /// changed; None when nothing is new.
+    fn news(&mut self, now: f64) -> Option<Shown<'_>> {
+        let pose = (self.report.scans != self.shown.scans).then(|| self.here.map_pose());
+        self.shown.scans = self.report.scans;
+        let map_round = std::mem::take(&mut self.shown.map_round);
+        let revision = self.stores.landmarks.revision();
+        let landmarks = self.shown.landmarks != Some(revision);
+        self.shown.landmarks = Some(revision);
+        if pose.is_none() && !map_round && !landmarks {
+            return None;
+        }
+        Some(Shown {
+            time: self.scan_times.last().copied().unwrap_or(now),
+            pose,
+            map: self
+                .here
+                .estimate
+                .as_ref()
+                .filter(|_| map_round)
+                .map(|e| &e.map),
+            landmarks: landmarks.then(|| self.stores.landmarks.landmarks().collect()),
+        })
     }
 
     /// What the run did so far.
@@ -1010,6 +1053,7 @@ impl RobotLoop {
             self.map_due = now + rates.map_period;
             if let Some(e) = &self.here.estimate {
                 self.stores.map.refresh(&e.map);
+                self.shown.map_round = true;
                 let (index, hash) = (e.index, self.stores.map.map_hash());
                 self.record(stages, now, false, || Record::Map { index, hash });
             }
@@ -1096,6 +1140,9 @@ pub fn run<P: Platform>(
                 severity: Severity::Warning,
                 text: format!("the camera: {e}"),
             }));
+        }
+        if let Some(news) = robot.news(now) {
+            platform.show(&news);
         }
         let Some(mut step) = step else {
             continue;

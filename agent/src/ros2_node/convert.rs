@@ -1,8 +1,12 @@
 //! Our readings and commands as ROS 2 messages, and back (REP-103 frames: x forward, y left,
 //! z up; REP-105 names: `odom`, `base_link`).
 
+use super::msgs as out;
+use crate::geom::Pose2;
 use crate::sense::ros2::msgs;
 use crate::sense::{LaserScan, Odometry, Twist};
+use crate::slam::grid::{DECIDED, OccupancyGrid};
+use proto::messages::{Landmark, LandmarkKind, VictimState};
 
 /// A stamp `seconds` after the Unix epoch.
 pub fn stamp(seconds: f64) -> msgs::Time {
@@ -86,6 +90,143 @@ pub fn odometry(odometry: &Odometry, at: msgs::Time) -> msgs::Odometry {
     }
 }
 
+/// A planar pose as `geometry_msgs/Pose` (z up, turned about z).
+pub fn pose(p: Pose2) -> msgs::Pose {
+    let (s, c) = (0.5 * p.theta).sin_cos();
+    msgs::Pose {
+        position: [p.x, p.y, 0.0],
+        orientation: [0.0, 0.0, s, c],
+    }
+}
+
+/// Where `child` lies in `parent`, as `geometry_msgs/TransformStamped`.
+pub fn transform(parent: &str, child: &str, p: Pose2, at: msgs::Time) -> msgs::TransformStamped {
+    let pose = pose(p);
+    msgs::TransformStamped {
+        header: msgs::Header {
+            stamp: at,
+            frame_id: parent.into(),
+        },
+        child_frame_id: child.into(),
+        translation: pose.position,
+        rotation: pose.orientation,
+    }
+}
+
+/// The map as `nav_msgs/OccupancyGrid` in frame `frame`, cells as map_server writes a trinary
+/// map (what Nav2's static layer reads): 100 occupied, 0 free, -1 undecided or never seen, by
+/// the same [`DECIDED`] threshold as every other map the agent hands out.
+pub fn occupancy_grid(grid: &OccupancyGrid, frame: &str, at: msgs::Time) -> out::OccupancyGrid {
+    let ((x0, y0), (x1, y1)) = grid.cell_bounds().unwrap_or(((0, 0), (-1, -1)));
+    let (width, height) = ((x1 - x0 + 1).max(0), (y1 - y0 + 1).max(0));
+    let mut data = Vec::with_capacity((width * height) as usize);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let l = grid.log_odds((x, y));
+            data.push(if l > DECIDED {
+                100
+            } else if l < -DECIDED {
+                0
+            } else {
+                -1
+            });
+        }
+    }
+    let r = grid.resolution();
+    out::OccupancyGrid {
+        header: msgs::Header {
+            stamp: at,
+            frame_id: frame.into(),
+        },
+        info: out::MapMetaData {
+            map_load_time: at,
+            resolution: r as f32,
+            width: width as u32,
+            height: height as u32,
+            origin: pose(Pose2::new(f64::from(x0) * r, f64::from(y0) * r, 0.0)),
+        },
+        data,
+    }
+}
+
+/// What a landmark's marker says: its kind, number and (for a victim) state.
+fn label(landmark: &Landmark) -> String {
+    let kind = match landmark.kind {
+        LandmarkKind::Victim => "victim",
+        LandmarkKind::Hazard => "hazard",
+        LandmarkKind::PointOfInterest => "point of interest",
+    };
+    let state = match (landmark.kind, landmark.victim_state) {
+        (LandmarkKind::Victim, VictimState::Conscious) => " (conscious)",
+        (LandmarkKind::Victim, VictimState::Unconscious) => " (unconscious)",
+        (LandmarkKind::Victim, VictimState::Deceased) => " (deceased)",
+        _ => "",
+    };
+    format!("{kind} {}{state}", landmark.id)
+}
+
+/// The landmarks as `visualization_msgs/MarkerArray` in frame `frame`: a delete-all first (so
+/// a landmark deleted since goes too), then for each a coloured post (victims red, hazards
+/// orange, the rest blue) and its label above it, both numbered by the landmark's id.
+pub fn landmark_markers(landmarks: &[&Landmark], frame: &str, at: msgs::Time) -> out::MarkerArray {
+    let header = msgs::Header {
+        stamp: at,
+        frame_id: frame.into(),
+    };
+    let mut markers = vec![out::Marker {
+        header: header.clone(),
+        action: out::Marker::DELETEALL,
+        ..out::Marker::default()
+    }];
+    const HEIGHT: f64 = 0.5;
+    for l in landmarks {
+        let (r, g, b) = match l.kind {
+            LandmarkKind::Victim => (0.9, 0.1, 0.1),
+            LandmarkKind::Hazard => (1.0, 0.55, 0.0),
+            LandmarkKind::PointOfInterest => (0.2, 0.4, 1.0),
+        };
+        let ns = match l.kind {
+            LandmarkKind::Victim => "victims",
+            LandmarkKind::Hazard => "hazards",
+            LandmarkKind::PointOfInterest => "points_of_interest",
+        };
+        let at_height = |z: f64| msgs::Pose {
+            position: [l.position.x, l.position.y, z],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+        };
+        let id = i32::try_from(l.id).unwrap_or(i32::MAX);
+        markers.push(out::Marker {
+            header: header.clone(),
+            ns: ns.into(),
+            id,
+            r#type: out::Marker::CYLINDER,
+            action: out::Marker::ADD,
+            pose: at_height(l.position.z + 0.5 * HEIGHT),
+            scale: [0.3, 0.3, HEIGHT],
+            color: out::ColorRgba { r, g, b, a: 0.9 },
+            ..out::Marker::default()
+        });
+        markers.push(out::Marker {
+            header: header.clone(),
+            ns: format!("{ns}_labels"),
+            id,
+            r#type: out::Marker::TEXT_VIEW_FACING,
+            action: out::Marker::ADD,
+            pose: at_height(l.position.z + HEIGHT + 0.25),
+            scale: [0.0, 0.0, 0.25],
+            color: out::ColorRgba {
+                r: 1.0,
+                g: 1.0,
+                b: 1.0,
+                a: 1.0,
+            },
+            text: label(l),
+            ..out::Marker::default()
+        });
+    }
+    out::MarkerArray { markers }
+}
+
 /// A `geometry_msgs/Twist` as the base's command: forward speed and turn rate. A command that
 /// is not finite is no command (None).
 pub fn twist(message: &msgs::Twist) -> Option<Twist> {
@@ -96,6 +237,62 @@ pub fn twist(message: &msgs::Twist) -> Option<Twist> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_map_goes_out_trinary_from_its_lowest_cell_rows_along_y() {
+        let mut grid = OccupancyGrid::new(0.05);
+        let model = crate::slam::grid::LogOdds::default();
+        for _ in 0..5 {
+            grid.integrate_beam(
+                glam::DVec2::new(-1.0, 0.52),
+                glam::DVec2::new(1.02, 0.52),
+                true,
+                &model,
+            );
+        }
+        let m = occupancy_grid(&grid, "map", stamp(3.0));
+        let ((x0, y0), (x1, y1)) = grid.cell_bounds().unwrap();
+        assert_eq!(m.info.width as i32, x1 - x0 + 1);
+        assert_eq!(m.info.height as i32, y1 - y0 + 1);
+        assert_eq!(m.data.len(), (m.info.width * m.info.height) as usize);
+        assert!((m.info.origin.position[0] - f64::from(x0) * 0.05).abs() < 1e-9);
+        assert!((m.info.origin.position[1] - f64::from(y0) * 0.05).abs() < 1e-9);
+        let at = |p: glam::DVec2| {
+            let (x, y) = grid.cell_of(p);
+            m.data[((y - y0) * m.info.width as i32 + (x - x0)) as usize]
+        };
+        assert_eq!(at(glam::DVec2::new(1.02, 0.52)), 100);
+        assert_eq!(at(glam::DVec2::new(0.0, 0.52)), 0);
+        assert_eq!(at(glam::DVec2::new(0.0, 1.5)), -1);
+        assert_eq!(m.data.iter().filter(|&&v| v == 100).count(), 1);
+    }
+
+    #[test]
+    fn landmarks_go_out_after_a_delete_all_each_as_a_post_and_a_label() {
+        let victim = Landmark {
+            id: 4,
+            revision: 9,
+            kind: LandmarkKind::Victim,
+            position: proto::geometry::Point3 {
+                x: 2.0,
+                y: -1.0,
+                z: 0.0,
+            },
+            victim_state: VictimState::Conscious,
+            note: String::new(),
+            author: "agent".into(),
+            created: 1.0,
+            evidence: Vec::new(),
+        };
+        let m = landmark_markers(&[&victim], "map", stamp(1.0));
+        assert_eq!(m.markers.len(), 3);
+        assert_eq!(m.markers[0].action, out::Marker::DELETEALL);
+        let (post, label) = (&m.markers[1], &m.markers[2]);
+        assert_eq!((post.id, post.r#type), (4, out::Marker::CYLINDER));
+        assert_eq!(post.pose.position[..2], [2.0, -1.0]);
+        assert_eq!(label.text, "victim 4 (conscious)");
+        assert!(label.pose.position[2] > post.pose.position[2]);
+    }
 
     #[test]
     fn a_scan_keeps_its_bearings_and_no_return_is_infinite() {

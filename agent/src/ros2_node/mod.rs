@@ -5,6 +5,7 @@
 //! get it) and taken best effort.
 
 pub mod convert;
+pub mod msgs;
 
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
@@ -20,6 +21,13 @@ pub const RELIABLE: QosProfile = QosProfile::publisher_default()
     .reliability_reliable(WhenFull::DEFAULT)
     .durability(Durability::Volatile)
     .history(History::KeepLast { depth: 10 });
+
+/// The map (REP 2003's map QoS): reliable and transient local, the latest kept, so that an
+/// RViz or Nav2 started late is handed the map at once.
+pub const MAP: QosProfile = QosProfile::publisher_default()
+    .reliability_reliable(WhenFull::DEFAULT)
+    .durability(Durability::TransientLocal)
+    .history(History::KeepLast { depth: 1 });
 
 /// Sensor data as a subscriber takes it (REP 2003): best effort, so that a best-effort driver
 /// and a reliable one alike serve it, and only the latest few kept (old scans are no use).

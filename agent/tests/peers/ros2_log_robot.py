@@ -23,6 +23,7 @@ from cyclonedds.topic import Topic
 
 from ros2_msgs import (Header, LaserScan, Odometry, Point, Pose, PoseWithCovariance, Quaternion,
                        Time, Twist, TwistWithCovariance, Vector3)
+from ros2_watch import Watch, map_summary, valid
 
 # A CARMEN FLASER is the front laser's 180° (the SICK of the Radish logs); no return is 81.9 m.
 FOV = math.pi
@@ -91,6 +92,7 @@ def main():
     scans = DataWriter(dp, Topic(dp, "rt/scan", LaserScan), qos=reliable)
     odoms = DataWriter(dp, Topic(dp, "rt/odom", Odometry), qos=reliable)
     commands = DataReader(dp, Topic(dp, "rt/cmd_vel", Twist), qos=reliable)
+    watch = Watch(dp)
     got = []
     # The agent's subscriptions, found by discovery, before the log starts.
     give_up = time.monotonic() + 30
@@ -103,13 +105,15 @@ def main():
         time.sleep(0.05)
     sent = {"scans": 0, "odom": 0, "bad_scans": 0}
     scan_times = []
+    scan_sent_at = {}  # stamp -> wall time written
     odom_path, last = 0.0, None
     start_log, start_wall = records[0][0], time.time()
     bad_at = len(records) // 2
     for k, (t, kind, data) in enumerate(records):
         due = start_wall + (t - start_log)
         while time.time() < due:
-            got.extend(c for c in commands.take(20))
+            got.extend(valid(commands.take(20), Twist))
+            watch.poll()
             time.sleep(min(0.005, max(0.0, due - time.time())))
         now = time.time()
         if kind == "scan":
@@ -118,7 +122,10 @@ def main():
                 broken.ranges = data + [1.0]
                 scans.write(broken)
                 sent["bad_scans"] += 1
-            scans.write(scan_message(data, now))
+            message = scan_message(data, now)
+            scans.write(message)
+            scan_sent_at[message.header.stamp.sec + message.header.stamp.nanosec * 1e-9] = \
+                time.time()
             sent["scans"] += 1
             scan_times.append(t)
         else:
@@ -127,8 +134,16 @@ def main():
             if last is not None:
                 odom_path += math.hypot(data[0] - last[0], data[1] - last[1])
             last = data
+    # The last poses and map round, then an RViz that joins late.
+    settle = time.monotonic() + 2.5
+    while time.monotonic() < settle:
+        watch.poll()
+        time.sleep(0.01)
+    late, late_wait = watch.late_map()
     out, err = agent.communicate(timeout=120)
-    got.extend(c for c in commands.take(100))
+    got.extend(valid(commands.take(100), Twist))
+    watch.poll()
+    seen = watch.summary(scan_sent_at)
     print(json.dumps({
         "sent": sent,
         "seconds": records[-1][0] - start_log,
@@ -136,6 +151,9 @@ def main():
         "scan_log_times": scan_times,
         "cmd_vel": len(got),
         "cmd_vel_moving": sum(1 for c in got if c.linear.x != 0.0 or c.angular.z != 0.0),
+        "outputs": seen,
+        "late_map": map_summary(late) if late is not None else None,
+        "late_map_wait_s": late_wait,
         "agent_status": agent.returncode,
         "stdout": out,
         "stderr": err,

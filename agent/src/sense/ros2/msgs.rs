@@ -344,8 +344,9 @@ impl Odometry {
     }
 }
 
-/// `geometry_msgs/msg/TransformStamped`: where `child_frame_id` lies in `header.frame_id`.
-#[derive(Debug, Clone, PartialEq, Default)]
+/// `geometry_msgs/msg/TransformStamped`: where `child_frame_id` lies in `header.frame_id`. The
+/// nested `Transform` (a `Vector3` and a `Quaternion`) is laid out flat, as CDR writes it.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct TransformStamped {
     /// Stamp and the parent frame.
     pub header: Header,
@@ -358,7 +359,7 @@ pub struct TransformStamped {
 }
 
 /// `tf2_msgs/msg/TFMessage`: a batch of transforms.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct TfMessage {
     /// The transforms.
     pub transforms: Vec<TransformStamped>,
