@@ -265,7 +265,7 @@ fn the_agent_maps_a_ros_2_robot_played_by_cyclone_dds_from_a_real_log() {
         "{}",
         quiet(outputs)
     );
-    let agreement = common::map_agreement(map, &map_yaml);
+    let agreement = common::peers::map_agreement(map, &map_yaml);
     println!("the last /map against the recording's map: {agreement:?}");
     assert!(
         agreement.same >= 0.97,
@@ -279,7 +279,7 @@ fn the_agent_maps_a_ros_2_robot_played_by_cyclone_dds_from_a_real_log() {
         seen["late_map_wait_s"]
     );
     assert!(seen["late_map_wait_s"].as_f64().unwrap() < 2.0);
-    assert!(common::map_agreement(late, &map_yaml).same >= 0.97);
+    assert!(common::peers::map_agreement(late, &map_yaml).same >= 0.97);
     let poses: Vec<String> = std::fs::read_to_string(&trajectory)
         .unwrap()
         .lines()

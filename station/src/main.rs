@@ -75,7 +75,7 @@ struct Cli {
     #[arg(long)]
     stats: Option<PathBuf>,
     /// Take control and drive: "LINEAR ANGULAR DURATIONs; ..."; a segment "scan [DURATIONs]" asks
-    /// for a keyframe and stands.
+    /// for a keyframe and stands, "estop [DURATIONs]" presses the e-stop and stands.
     #[arg(long)]
     teleop: Option<String>,
     /// Take control and let the robot explore on its own: left or right (wall following), or
@@ -410,8 +410,9 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
         link.send(CommandBody::SetMode(Mode::Autonomy(strategy)));
     }
     let mut driving = segments.is_some();
-    // Renewed well within the agent's 300 ms deadman.
-    let teleop_period = Duration::from_millis(100);
+    // Renewed well within the agent's 250 ms deadman (20 Hz, a joystick's rate): a cut link
+    // stops the robot at most 250 ms after the last command arrived.
+    let teleop_period = Duration::from_millis(50);
     let mut next_teleop = Instant::now();
     let mut segment = None;
     while start.elapsed().as_secs_f64() < cli.duration {
@@ -428,6 +429,9 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
                 segment = Some(i);
                 if s.scan_here {
                     link.send(CommandBody::ScanHere);
+                }
+                if s.estop {
+                    link.send(CommandBody::EStop);
                 }
             }
             link.send(CommandBody::Teleop(Teleop { linear, angular }));

@@ -1,5 +1,6 @@
-//! Teleop scripts: `"0.3 0.0 5s; 0 0.5 2s; scan 4s"` drives 0.3 m/s straight for 5 s, turns at
-//! 0.5 rad/s for 2 s, then asks for a keyframe ("scan here") and waits 4 s standing.
+//! Teleop scripts: `"0.3 0.0 5s; 0 0.5 2s; scan 4s; estop 1s"` drives 0.3 m/s straight for 5 s,
+//! turns at 0.5 rad/s for 2 s, then asks for a keyframe ("scan here") and waits 4 s standing,
+//! then presses the e-stop and waits 1 s (what follows tries to drive a latched robot).
 
 use std::fmt;
 
@@ -14,6 +15,8 @@ pub struct Segment {
     pub duration: f64,
     /// Ask "scan here" as the segment starts (then stand for its duration).
     pub scan_here: bool,
+    /// Press the e-stop as the segment starts (then stand for its duration).
+    pub estop: bool,
 }
 
 /// A script that does not parse, with the segment and what is wrong.
@@ -31,7 +34,7 @@ impl fmt::Display for ScriptError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "teleop script, segment {} ({:?}): {}; expected \"LINEAR ANGULAR DURATIONs\" or \"scan [DURATIONs]\", e.g. \"0.3 0.0 5s; scan 3s\"",
+            "teleop script, segment {} ({:?}): {}; expected \"LINEAR ANGULAR DURATIONs\", \"scan [DURATIONs]\" or \"estop [DURATIONs]\", e.g. \"0.3 0.0 5s; scan 3s\"",
             self.segment, self.text, self.reason
         )
     }
@@ -42,8 +45,11 @@ impl std::error::Error for ScriptError {}
 /// How long a `scan` segment stands by default (s): braking, the frame, and a margin.
 const SCAN_STAND: f64 = 3.0;
 
-/// Parses a script: segments separated by `;`, each `linear angular duration` or
-/// `scan [duration]`, with durations in seconds, `s` optional.
+/// How long an `estop` segment stands by default (s).
+const ESTOP_STAND: f64 = 1.0;
+
+/// Parses a script: segments separated by `;`, each `linear angular duration`,
+/// `scan [duration]` or `estop [duration]`, with durations in seconds, `s` optional.
 pub fn parse(text: &str) -> Result<Vec<Segment>, ScriptError> {
     let mut segments = Vec::new();
     for (i, part) in text.split(';').enumerate() {
@@ -64,17 +70,23 @@ pub fn parse(text: &str) -> Result<Vec<Segment>, ScriptError> {
                 .filter(|d| d.is_finite() && *d >= 0.0)
                 .ok_or_else(|| error("the duration is not a number of seconds"))
         };
-        if fields.first() == Some(&"scan") {
+        let standing = match fields.first() {
+            Some(&"scan") => Some((true, SCAN_STAND, "scan takes at most a duration")),
+            Some(&"estop") => Some((false, ESTOP_STAND, "estop takes at most a duration")),
+            _ => None,
+        };
+        if let Some((scan_here, stand, too_many)) = standing {
             let duration = match fields[1..] {
-                [] => SCAN_STAND,
+                [] => stand,
                 [d] => seconds(d)?,
-                _ => return Err(error("scan takes at most a duration")),
+                _ => return Err(error(too_many)),
             };
             segments.push(Segment {
                 linear: 0.0,
                 angular: 0.0,
                 duration,
-                scan_here: true,
+                scan_here,
+                estop: !scan_here,
             });
             continue;
         }
@@ -90,6 +102,7 @@ pub fn parse(text: &str) -> Result<Vec<Segment>, ScriptError> {
             angular,
             duration,
             scan_here: false,
+            estop: false,
         });
     }
     Ok(segments)
@@ -114,15 +127,19 @@ mod tests {
 
     #[test]
     fn scripts_parse_and_bad_ones_say_which_segment() {
-        let s = parse("0.3 0.0 5s; 0 0.5 2; scan; scan 1s").unwrap();
-        assert_eq!(s.len(), 4);
+        let s = parse("0.3 0.0 5s; 0 0.5 2; scan; scan 1s; estop; 0.3 0 1").unwrap();
+        assert_eq!(s.len(), 6);
+        assert!(s[4].estop && !s[4].scan_here && s[4].duration == 1.0);
+        assert!(!s[5].estop && !s[2].estop);
+        assert!(parse("estop 1 2").is_err());
         let velocity = |t| at(&s, t).map(|(_, g)| (g.linear, g.angular));
         assert_eq!(velocity(4.9), Some((0.3, 0.0)));
         assert_eq!(velocity(6.0), Some((0.0, 0.5)));
         let (i, scan) = at(&s, 7.1).unwrap();
         assert_eq!((i, scan.scan_here, scan.duration), (2, true, 3.0));
         assert_eq!(at(&s, 10.5).unwrap().0, 3);
-        assert_eq!(at(&s, 11.1), None);
+        assert_eq!(at(&s, 11.1).unwrap().0, 4);
+        assert_eq!(at(&s, 13.1), None);
         assert!(parse("scan 2 3").is_err());
         assert!(parse("scan soon").is_err());
         let e = parse("0.3 0 1s; fast 0 2s").unwrap_err();

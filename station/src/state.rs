@@ -213,6 +213,10 @@ pub struct StatsReport {
     pub bytes_per_keyframe: Option<f64>,
     /// Whether the mirror's map equals the agent's as of its latest map round (`null` before).
     pub map_hash_equal: Option<bool>,
+    /// The hash of the map held.
+    pub map_hash: u64,
+    /// Whether the e-stop was latched as of the agent's latest word (`null` before any).
+    pub estop_latched: Option<bool>,
     /// Commands refused by the agent.
     pub commands_refused: usize,
     /// What autonomy said it was doing last (`null` if it never ran).
@@ -252,6 +256,8 @@ impl Mirror {
             bytes_per_keyframe: (s.keyframes > 0)
                 .then(|| s.keyframe_bytes as f64 / s.keyframes as f64),
             map_hash_equal: self.map_equal(),
+            map_hash: self.map_hash(),
+            estop_latched: self.control.as_ref().map(|c| c.estop_latched),
             commands_refused: self
                 .acks
                 .iter()

@@ -75,6 +75,10 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
             ros2.topics.cmd_vel
         );
         let served = serve_on(&mut platform, &what, options, &settings);
+        let dropped = platform.dropped_scans();
+        if dropped > 0 {
+            eprintln!("{dropped} scans dropped while the loop was behind");
+        }
         let bad = platform.bad_input();
         for ((topic, what), count) in &bad.counts {
             eprintln!("bad input on {topic}: {what}, {count} times");

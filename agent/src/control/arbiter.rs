@@ -14,7 +14,10 @@ pub type StationId = u64;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ArbiterConfig {
-    /// A teleop command drives the robot for this long (s) unless renewed.
+    /// A teleop command drives the robot for this long (s) unless renewed: a quarter second, so
+    /// that a link cut a moment after a command arrived has the base told to stop within 0.3 s
+    /// (the loop's next step and the body's command path take the rest), while a station's
+    /// 10 Hz teleop may lose one packet without a stutter.
     pub deadman: f64,
     /// Fastest forward or backward speed a command may ask (m/s).
     pub max_linear: f64,
@@ -28,7 +31,7 @@ pub struct ArbiterConfig {
 impl Default for ArbiterConfig {
     fn default() -> Self {
         Self {
-            deadman: 0.3,
+            deadman: 0.25,
             max_linear: 0.5,
             max_angular: 1.5,
             autonomy_without_link: true,
@@ -347,8 +350,8 @@ mod tests {
             Some(AckResult::Done)
         );
         assert_eq!(a.velocity(1.2, None).0.linear, 0.3);
-        assert_eq!(a.velocity(1.29, None).0.linear, 0.3);
-        assert_eq!(a.velocity(1.31, None), (Twist::ZERO, Some(Hold::Deadman)));
+        assert_eq!(a.velocity(1.24, None).0.linear, 0.3);
+        assert_eq!(a.velocity(1.26, None), (Twist::ZERO, Some(Hold::Deadman)));
         // Too fast is clamped; an old sequence number is refused and changes nothing.
         a.handle(1, "op", 2.0, &drive(4, 9.0));
         assert_eq!(a.velocity(2.0, None).0.linear, 0.5);

@@ -47,6 +47,12 @@ struct Source {
     last_heard: Instant,
     quiet: bool,
     ended: bool,
+    /// Drop waiting readings older than the newest by more than this (s): a live sensor's
+    /// backlog is stale, and the robot must act on what it sees now; None: keep all.
+    stale_after: Option<f64>,
+    /// Readings dropped so, and how many of them were told the operators.
+    dropped: u64,
+    dropped_told: u64,
 }
 
 impl Source {
@@ -97,7 +103,12 @@ pub struct Merger {
     /// The devices' notices, and the end their drivers send into.
     notices: Receiver<Notice>,
     notify: Sender<Notice>,
+    /// When dropped readings were last told.
+    drops_told_at: Option<Instant>,
 }
+
+/// Dropped readings are told the operators at most this often.
+pub const DROPS_TOLD_EVERY: Duration = Duration::from_secs(2);
 
 impl Merger {
     /// A merger that holds an event at most `max_wait` for the other sources.
@@ -120,6 +131,7 @@ impl Merger {
             last_time: f64::NEG_INFINITY,
             idle_after: None,
             last_out: origin,
+            drops_told_at: None,
         }
     }
 
@@ -142,8 +154,74 @@ impl Merger {
             last_heard: Instant::now(),
             quiet: false,
             ended: false,
+            stale_after: None,
+            dropped: 0,
+            dropped_told: 0,
         });
         sender
+    }
+
+    /// Adds a source as [`Merger::add_source`] does, whose waiting readings more than
+    /// `stale_after` older than its newest are dropped: when the loop falls behind (a hard scan
+    /// to match) they are counted and told the operators (at most every
+    /// [`DROPS_TOLD_EVERY`]), so that the robot acts on what its sensor sees now rather than
+    /// on a backlog of seconds. A burst of readings close in time is kept whole.
+    pub fn add_live_source(
+        &mut self,
+        name: &'static str,
+        timeout: Duration,
+        stale_after: Duration,
+    ) -> SourceSender {
+        let sender = self.add_source(name, timeout);
+        if let Some(source) = self.sources.last_mut() {
+            source.stale_after = Some(stale_after.as_secs_f64());
+        }
+        sender
+    }
+
+    /// Readings dropped from each live source's backlog so far.
+    pub fn dropped(&self) -> Vec<(&'static str, u64)> {
+        self.sources
+            .iter()
+            .filter(|s| s.stale_after.is_some())
+            .map(|s| (s.name, s.dropped))
+            .collect()
+    }
+
+    /// Drops what a live source holds beyond what it keeps; a notice when drops are due to be
+    /// told.
+    fn shed(&mut self, now: Instant) -> Option<Notice> {
+        let due = self
+            .drops_told_at
+            .is_none_or(|t| now - t >= DROPS_TOLD_EVERY);
+        let mut notice = None;
+        for s in &mut self.sources {
+            let Some(stale) = s.stale_after else { continue };
+            let Some(newest) = s.waiting.back().map(SensorEvent::time) else {
+                continue;
+            };
+            while s.waiting.front().is_some_and(|e| newest - e.time() > stale) {
+                s.waiting.pop_front();
+                s.dropped += 1;
+            }
+            if due && notice.is_none() && s.dropped > s.dropped_told {
+                notice = Some(Notice {
+                    source: s.name,
+                    severity: Severity::Warning,
+                    text: format!(
+                        "{} readings dropped ({} so far): the loop fell behind and went on \
+                         from the newest",
+                        s.dropped - s.dropped_told,
+                        s.dropped
+                    ),
+                });
+                s.dropped_told = s.dropped;
+            }
+        }
+        if notice.is_some() {
+            self.drops_told_at = Some(now);
+        }
+        notice
     }
 
     /// Where a driver sends its notices; they are handed on between the readings.
@@ -175,6 +253,14 @@ impl Merger {
             let now = Instant::now();
             for s in &mut self.sources {
                 s.take(now);
+            }
+            if let Some(n) = self.shed(now) {
+                return Some(PlatformEvent::Notice {
+                    time: self.said_at(now),
+                    source: n.source,
+                    severity: n.severity,
+                    text: n.text,
+                });
             }
             if let Ok(n) = self.notices.try_recv() {
                 return Some(PlatformEvent::Notice {
@@ -320,6 +406,34 @@ mod tests {
         assert_eq!(times.len(), 110);
         assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
         assert_eq!(merger.late, 0);
+    }
+
+    #[test]
+    fn a_live_source_behind_the_loop_goes_on_from_its_newest_readings_and_says_so() {
+        let mut merger = Merger::new(Duration::from_millis(5));
+        let laser =
+            merger.add_live_source("laser", Duration::from_secs(1), Duration::from_millis(150));
+        // Ten scans 0.1 s apart pile up while the loop is busy elsewhere, the last two with a
+        // third in a burst beside them.
+        for k in 0..10 {
+            laser.send(imu(0.1 * f64::from(k))).unwrap();
+        }
+        laser.send(imu(0.905)).unwrap();
+        drop(laser);
+        let mut seen = Vec::new();
+        let mut told = Vec::new();
+        while let Some(event) = merger.next_event() {
+            match event {
+                PlatformEvent::Sensor(e) => seen.push(e.time()),
+                PlatformEvent::Notice { source, text, .. } => told.push((source, text)),
+                other => panic!("{other:?}"),
+            }
+        }
+        assert_eq!(seen, vec![0.8, 0.9, 0.905]);
+        assert_eq!(told.len(), 1, "{told:?}");
+        assert_eq!(told[0].0, "laser");
+        assert!(told[0].1.starts_with("8 readings dropped"), "{told:?}");
+        assert_eq!(merger.dropped(), vec![("laser", 8)]);
     }
 
     #[test]

@@ -33,6 +33,11 @@ const MAX_WAIT: Duration = Duration::from_millis(100);
 /// laser, and a thread that can be stopped (a blocking take could not).
 const POLL: Duration = Duration::from_millis(2);
 
+/// How far behind the newest scan an older one waiting for the loop may be: when the loop
+/// falls behind (a hard scan to match), older ones are dropped (told the operators) rather than
+/// acted on seconds late. At 0.5 m/s the robot moves 7.5 cm in that time.
+const STALE_AFTER: Duration = Duration::from_millis(150);
+
 /// Stamps this far from the time a message arrived (s) are taken to be of another clock (a
 /// robot whose clock is not synchronised with ours, or simulated time).
 pub const OTHER_CLOCK: f64 = 1.0;
@@ -214,29 +219,32 @@ pub fn scan_fault(m: &msgs::LaserScan) -> Option<&'static str> {
     None
 }
 
-/// What the command thread sends now, if anything: the latest command `(twist, when it was
-/// set)` again every [`REPEAT_EVERY`] while it drives and the loop is alive (it last asked for
-/// an event at `loop_seen`); a stop for [`STOP_REPEATED_FOR`] after it was set, or at once when
-/// the loop has gone quiet while a drive command stands.
+/// What the command thread sends now, if anything: a new command at once; the latest again
+/// every [`REPEAT_EVERY`] while it drives and the loop is alive (it last asked for an event at
+/// `loop_seen`); a stop for [`STOP_REPEATED_FOR`] after it was set, or after the loop went quiet
+/// while a drive command stood. `latest` is the command and when it was set, `last_sent` what
+/// went out last and when.
 pub fn command_due(
     latest: (Twist, f64),
     loop_seen: f64,
-    last_sent: f64,
+    last_sent: Option<(Twist, f64)>,
     now: f64,
 ) -> Option<Twist> {
     let (twist, set_at) = latest;
-    if now - last_sent < REPEAT_EVERY {
+    // What the base should do now, and since when: drive only while the loop lives, rather than
+    // on a hung loop's last word.
+    let (wanted, since) = if twist != Twist::ZERO && now - loop_seen > LOOP_ALIVE {
+        (Twist::ZERO, loop_seen + LOOP_ALIVE)
+    } else {
+        (twist, set_at)
+    };
+    if wanted == Twist::ZERO && now - since > STOP_REPEATED_FOR {
         return None;
     }
-    if twist == Twist::ZERO {
-        return (now - set_at <= STOP_REPEATED_FOR).then_some(Twist::ZERO);
+    match last_sent {
+        Some((sent, at)) if sent == wanted && now - at < REPEAT_EVERY => None,
+        _ => Some(wanted),
     }
-    if now - loop_seen > LOOP_ALIVE {
-        // The loop stopped asking: stop the robot rather than drive on its last word. Sent
-        // while the stale command stands, as a stop would be.
-        return (now - loop_seen <= LOOP_ALIVE + STOP_REPEATED_FOR).then_some(Twist::ZERO);
-    }
-    Some(twist)
 }
 
 /// What the command thread and the platform share.
@@ -405,7 +413,9 @@ impl Ros2Platform {
         let epoch = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .map_or(0.0, |d| d.as_secs_f64());
-        let idle = Duration::from_secs_f64((2.0 * description.control_period).clamp(0.02, 0.1));
+        // The loop steps at least this often with every topic silent, so that a station's
+        // lost deadman is seen soon and the stop goes out.
+        let idle = Duration::from_secs_f64(description.control_period.clamp(0.02, 0.05));
         let mut merger = Merger::with_origin(MAX_WAIT, origin).idle_after(idle);
         let shared = Shared {
             origin,
@@ -420,8 +430,11 @@ impl Ros2Platform {
         let topics = &config.topics;
         let scans: Subscription<msgs::LaserScan> =
             node.subscription(&topics.scan, "sensor_msgs", "LaserScan", &SENSOR_DATA)?;
-        let sender =
-            merger.add_source("laser", Duration::from_secs_f64(description.timeouts.laser));
+        let sender = merger.add_live_source(
+            "laser",
+            Duration::from_secs_f64(description.timeouts.laser),
+            STALE_AFTER,
+        );
         let topic = topics.scan.clone();
         listen(
             scans,
@@ -528,6 +541,11 @@ impl Ros2Platform {
         })
     }
 
+    /// Scans dropped because the loop fell behind, so far.
+    pub fn dropped_scans(&self) -> u64 {
+        self.merger.dropped().iter().map(|(_, n)| n).sum()
+    }
+
     /// The bad input counted so far.
     pub fn bad_input(&self) -> BadInput {
         self.shared
@@ -595,7 +613,7 @@ fn send_commands(
     std::thread::Builder::new()
         .name("ros2 cmd_vel".into())
         .spawn(move || {
-            let mut last_sent = f64::NEG_INFINITY;
+            let mut last_sent = None;
             while !shared.stop.load(Ordering::Relaxed) {
                 let now = shared.now();
                 let due = {
@@ -603,7 +621,7 @@ fn send_commands(
                     command_due(c.latest, c.loop_seen, last_sent, now)
                 };
                 if let Some(twist) = due {
-                    last_sent = now;
+                    last_sent = Some((twist, now));
                     if let Err(e) = publisher.send(twist, shared.epoch, now) {
                         shared.bad("motors", &topic, &format!("a command not sent: {e}"));
                     }
@@ -803,26 +821,41 @@ mod tests {
     }
 
     #[test]
-    fn a_drive_command_is_repeated_while_the_loop_lives_and_a_stop_only_briefly() {
+    fn a_new_command_goes_at_once_a_drive_is_repeated_while_the_loop_lives_a_stop_briefly() {
         let drive = Twist {
             linear: 0.3,
             angular: 0.0,
         };
-        // Repeated every tenth of a second while the loop asks for events.
+        // A new command goes at once, and again every tenth of a second while the loop asks for
+        // events.
+        assert_eq!(command_due((drive, 1.0), 1.0, None, 1.0), Some(drive));
+        let sent = Some((drive, 1.0));
+        assert_eq!(command_due((drive, 1.05), 1.05, sent, 1.05), None);
+        assert_eq!(command_due((drive, 1.05), 1.1, sent, 1.1), Some(drive));
+        // A stop goes at once, however lately the drive went.
         assert_eq!(
-            command_due((drive, 1.0), 1.0, f64::NEG_INFINITY, 1.0),
-            Some(drive)
-        );
-        assert_eq!(command_due((drive, 1.0), 1.05, 1.0, 1.05), None);
-        assert_eq!(command_due((drive, 1.0), 1.1, 1.0, 1.1), Some(drive));
-        // The loop hangs: a stop, then silence (the base's watchdog holds it).
-        assert_eq!(command_due((drive, 1.0), 1.1, 1.1, 1.5), Some(Twist::ZERO));
-        assert_eq!(command_due((drive, 1.0), 1.1, 1.5, 2.5), None);
-        // A stop is sent for half a second, then the agent keeps quiet.
-        assert_eq!(
-            command_due((Twist::ZERO, 3.0), 3.0, 2.9, 3.2),
+            command_due((Twist::ZERO, 1.12), 1.12, Some((drive, 1.1)), 1.12),
             Some(Twist::ZERO)
         );
-        assert_eq!(command_due((Twist::ZERO, 3.0), 4.0, 3.4, 4.0), None);
+        // The loop hangs: a stop, then silence (the base's watchdog holds it).
+        let sent = Some((drive, 1.1));
+        assert_eq!(
+            command_due((drive, 1.0), 1.1, sent, 1.45),
+            Some(Twist::ZERO)
+        );
+        let stopped = Some((Twist::ZERO, 1.45));
+        assert_eq!(command_due((drive, 1.0), 1.1, stopped, 1.5), None);
+        assert_eq!(
+            command_due((drive, 1.0), 1.1, stopped, 1.6),
+            Some(Twist::ZERO)
+        );
+        assert_eq!(command_due((drive, 1.0), 1.1, stopped, 2.5), None);
+        // A stop is sent for half a second, then the agent keeps quiet.
+        let stopped = Some((Twist::ZERO, 3.1));
+        assert_eq!(
+            command_due((Twist::ZERO, 3.0), 3.0, stopped, 3.2),
+            Some(Twist::ZERO)
+        );
+        assert_eq!(command_due((Twist::ZERO, 3.0), 4.0, stopped, 4.0), None);
     }
 }

@@ -96,7 +96,7 @@ mod tests {
         .unwrap();
         let s = LoopSettings::load(&path).unwrap();
         assert!(!s.arbiter.autonomy_without_link);
-        assert_eq!(s.arbiter.deadman, 0.3);
+        assert_eq!(s.arbiter.deadman, 0.25);
         assert_eq!(s.live.map_period, 2.0);
         assert_eq!(s.live.telemetry_rate, 5.0);
         std::fs::write(&path, "[safety]\nstop_distance = 0.2\n").unwrap();

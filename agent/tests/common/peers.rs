@@ -61,3 +61,80 @@ pub fn python_with(package: &str, version: &str, also: &[&str]) -> PathBuf {
     }
     python
 }
+
+/// How a map read from `/map` (as the peers print it: `width`, `height`, `resolution`,
+/// `origin`, row-major `cells` of 100, 0 and -1) agrees with a map_server map on disk.
+#[derive(Debug)]
+pub struct MapAgreement {
+    /// Cells decided (occupied or free) in either map.
+    pub decided: usize,
+    /// The share of those with the same state in both.
+    pub same: f64,
+}
+
+/// Compares a `/map` as a peer printed it with the map_server map `yaml`, cell by cell in
+/// the map frame (the two may span different cells).
+pub fn map_agreement(map: &serde_json::Value, yaml: &std::path::Path) -> MapAgreement {
+    let disk = agent::sense::sim::world::read_map_server(yaml)
+        .unwrap_or_else(|e| panic!("{}: {e}", yaml.display()));
+    let resolution = map["resolution"].as_f64().expect("a resolution");
+    assert!(
+        (resolution - disk.resolution).abs() < 1e-6,
+        "/map at {resolution} m, the file at {} m",
+        disk.resolution
+    );
+    let (width, height) = (
+        map["width"].as_i64().unwrap(),
+        map["height"].as_i64().unwrap(),
+    );
+    let cells: Vec<i64> = map["cells"]
+        .as_array()
+        .expect("the cells")
+        .iter()
+        .map(|c| c.as_i64().unwrap())
+        .collect();
+    assert_eq!(cells.len() as i64, width * height);
+    let corner = |x: f64| (x / resolution).round() as i64;
+    let (mx, my) = (
+        corner(map["origin"][0].as_f64().unwrap()),
+        corner(map["origin"][1].as_f64().unwrap()),
+    );
+    let (dx, dy) = (corner(disk.origin.x), corner(disk.origin.y));
+    let of_map = |x: i64, y: i64| -> Option<bool> {
+        let (c, r) = (x - mx, y - my);
+        if c < 0 || r < 0 || c >= width || r >= height {
+            return None;
+        }
+        match cells[(r * width + c) as usize] {
+            100 => Some(true),
+            0 => Some(false),
+            _ => None,
+        }
+    };
+    let of_disk = |x: i64, y: i64| -> Option<bool> {
+        let (c, r) = (x - dx, y - dy);
+        if c < 0 || r < 0 || c >= i64::from(disk.width) || r >= i64::from(disk.height) {
+            return None;
+        }
+        disk.cell(c as u32, r as u32)
+    };
+    let (x0, y0) = (mx.min(dx), my.min(dy));
+    let (x1, y1) = (
+        (mx + width).max(dx + i64::from(disk.width)),
+        (my + height).max(dy + i64::from(disk.height)),
+    );
+    let (mut decided, mut same) = (0usize, 0usize);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let (a, b) = (of_map(x, y), of_disk(x, y));
+            if a.is_some() || b.is_some() {
+                decided += 1;
+                same += usize::from(a == b);
+            }
+        }
+    }
+    MapAgreement {
+        decided,
+        same: same as f64 / decided.max(1) as f64,
+    }
+}

@@ -65,7 +65,8 @@ class Watch:
                                     qos=MAP_QOS)
         self.map_count = 0
         self.last_map = None
-        self.pose_arrivals = []  # (stamp, arrival wall time, x, y, yaw)
+        # (stamp, when the agent published it (wall clock), x, y, yaw)
+        self.pose_arrivals = []
         self.transforms = {}  # (parent, child) -> count
         self.last_transform = {}
         self.marker_arrays = 0
@@ -77,7 +78,10 @@ class Watch:
             self.map_count += 1
             self.last_map = m
         for p in valid(self.poses.take(100), PoseStamped):
-            self.pose_arrivals.append((seconds(p.header.stamp), now, p.pose.position.x,
+            # When the agent published it (its writer's stamp), else when it came.
+            info = getattr(p, "sample_info", None)
+            source = info.source_timestamp * 1e-9 if info and info.source_timestamp > 0 else now
+            self.pose_arrivals.append((seconds(p.header.stamp), source, p.pose.position.x,
                                        p.pose.position.y, yaw(p.pose.orientation)))
         for batch in valid(self.tf.take(100), TFMessage):
             for t in batch.transforms:
@@ -100,8 +104,8 @@ class Watch:
         return None, wait
 
     def latencies(self, sent):
-        """Seconds from each scan being written (`sent`: stamp -> wall time) to the agent's pose
-        of it arriving here, for the poses matched to a scan by stamp."""
+        """(scan stamp, seconds) from each scan being written (`sent`: stamp -> wall time) to
+        the agent publishing its pose, for the poses matched to a scan by stamp."""
         stamps = sorted(sent)
         out = []
         for stamp, arrived, *_ in self.pose_arrivals:
@@ -112,11 +116,14 @@ class Watch:
                 continue
             k = min(near, key=lambda k: abs(stamps[k] - stamp))
             if abs(stamps[k] - stamp) < 1e-3:
-                out.append(arrived - sent[stamps[k]])
+                out.append((stamp, arrived - sent[stamps[k]]))
         return out
 
     def summary(self, sent):
-        lat = sorted(self.latencies(sent))
+        matched = self.latencies(sent)
+        lat = sorted(d for _, d in matched)
+        first = min(sent) if sent else 0.0
+        worst = sorted(matched, key=lambda m: -m[1])[:10]
 
         def pct(p):
             return lat[min(len(lat) - 1, int(p * len(lat)))] if lat else None
@@ -142,6 +149,7 @@ class Watch:
             "poses_matched": len(lat),
             "latency_p50_s": pct(0.5),
             "latency_p99_s": pct(0.99),
+            "latency_worst": [[round(t - first, 3), round(d, 4)] for t, d in worst],
             "last_pose": list(self.pose_arrivals[-1][2:]) if self.pose_arrivals else None,
             "transforms": transforms,
             "marker_arrays": self.marker_arrays,

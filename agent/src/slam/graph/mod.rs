@@ -154,7 +154,9 @@ pub struct ClosureTrust {
     /// A closure that would move its node from where the chain has it by more than
     /// `trust_linear` + `trust_linear_per_metre` × the path since the chain was last tied to the
     /// submap (m), or turn it by more than `trust_angular` (rad), is a surprise, taken only once
-    /// [`ClosureTrust::surprise_support`] others agree with it…
+    /// [`ClosureTrust::surprise_support`] others agree with it… FastSLAM's path is within a few
+    /// centimetres of the truth in the arena; a closure 0.29 m off at a score of 0.71 there was
+    /// false, and its correction moved the robot 0.13 m the wrong way.
     pub trust_linear: f64,
     /// …(m/m)…
     pub trust_linear_per_metre: f64,
@@ -174,7 +176,7 @@ pub struct ClosureTrust {
 impl Default for ClosureTrust {
     fn default() -> Self {
         Self {
-            trust_linear: 0.3,
+            trust_linear: 0.15,
             trust_linear_per_metre: 0.02,
             trust_angular: 5f64.to_radians(),
             surprise_min_score: 0.8,
