@@ -130,16 +130,19 @@ enum Command {
         ros2: bool,
         #[command(flatten)]
         graph: Ros2Graph,
-        /// With `--ros2`: the laser's topic (`sensor_msgs/LaserScan`).
-        #[arg(long, default_value = "scan")]
-        scan: String,
+        /// With `--ros2`: the laser's topic (`sensor_msgs/LaserScan`) [default: robot.toml's
+        /// `[ros2] scan`, else scan].
+        #[arg(long)]
+        scan: Option<String>,
         /// With `--ros2`: the wheel odometry's topic (`nav_msgs/Odometry`); `none` where the
-        /// robot has none (the tracker then goes by the scans alone).
-        #[arg(long, default_value = "odom")]
-        odom: String,
-        /// With `--ros2`: the base's velocity command topic.
-        #[arg(long, default_value = "cmd_vel")]
-        cmd_vel: String,
+        /// robot has none (the tracker then goes by the scans alone) [default: robot.toml's
+        /// `[ros2] odom`, else odom].
+        #[arg(long)]
+        odom: Option<String>,
+        /// With `--ros2`: the base's velocity command topic [default: robot.toml's
+        /// `[ros2] cmd_vel`, else cmd_vel].
+        #[arg(long)]
+        cmd_vel: Option<String>,
         /// With `--ros2`: commands as `geometry_msgs/TwistStamped` (Jazzy's Nav2) rather than
         /// `Twist`.
         #[arg(long)]
@@ -581,14 +584,15 @@ fn main() -> ExitCode {
                 ros2: ros2.then(|| agent::platform::ros2::Ros2Config {
                     namespace: graph.namespace,
                     domain_id: graph.domain_id,
-                    topics: agent::platform::ros2::Ros2Topics {
-                        scan,
-                        odom: (odom != "none").then_some(odom),
-                        cmd_vel,
-                        twist_stamped,
-                        ..agent::platform::ros2::Ros2Topics::default()
-                    },
+                    topics: agent::platform::ros2::Ros2Topics::default(),
                 }),
+                ros2_names: agent::robot::Ros2Names {
+                    scan,
+                    odom,
+                    cmd_vel,
+                    twist_stamped: twist_stamped.then_some(true),
+                    ..agent::robot::Ros2Names::default()
+                },
             },
         )),
         Command::Export {

@@ -8,7 +8,7 @@ use crate::platform::devices::DevicePlatform;
 use crate::platform::ros2::{Ros2Config, Ros2Platform};
 use crate::platform::sim::{Pacing, SimPlatform};
 use crate::record::{RecordSink, Recorder};
-use crate::robot::RobotDescription;
+use crate::robot::{RobotDescription, Ros2Names};
 use crate::robot_loop::{self, Ending, LoopSettings, RunOptions};
 use crate::sense::hokuyo::driver::LaserAddress;
 use crate::sense::hokuyo::emulator::{self, EmulatorConfig};
@@ -51,6 +51,9 @@ pub struct ServeOptions {
     pub scip_laser: Option<Model>,
     /// A ROS 2 robot over DDS instead of the simulator.
     pub ros2: Option<Ros2Config>,
+    /// Its topics as the command line names them: over `robot.toml`'s `[ros2]`, which is over
+    /// `ros2`'s.
+    pub ros2_names: Ros2Names,
 }
 
 /// Runs the robot and its server.
@@ -65,6 +68,12 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
             .as_deref()
             .map(RobotDescription::load)
             .transpose()?;
+        let mut ros2 = ros2.clone();
+        if let Some(names) = description.as_ref().and_then(|d| d.ros2.as_ref()) {
+            ros2.topics = ros2.topics.named(names);
+        }
+        ros2.topics = ros2.topics.named(&options.ros2_names);
+        let ros2 = &ros2;
         let mut platform = Ros2Platform::open(ros2, description)?;
         let what = format!(
             "{} on ROS 2 domain {}, namespace {} (scans on {}, commands on {})",

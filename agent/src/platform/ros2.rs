@@ -12,7 +12,7 @@
 use super::merge::{Merger, Notice, SourceSender};
 use super::{CommandError, Platform, PlatformError, PlatformEvent, Shown};
 use crate::geom::Pose2;
-use crate::robot::{LaserPlacement, Limits, RobotDescription, Timeouts};
+use crate::robot::{LaserPlacement, Limits, RobotDescription, Ros2Names, Timeouts};
 use crate::ros2_node::{MAP, RELIABLE, Ros2Error, Ros2Node, SENSOR_DATA, convert, msgs as out};
 use crate::sense::ros2::{laser_log, msgs};
 use crate::sense::{SensorEvent, Twist};
@@ -91,6 +91,30 @@ impl Default for Ros2Topics {
             landmarks: "landmarks".into(),
             tf: "/tf".into(),
         }
+    }
+}
+
+impl Ros2Topics {
+    /// These topics with those `names` gives renamed (`odom = "none"`: no odometry).
+    pub fn named(mut self, names: &Ros2Names) -> Self {
+        let set = |topic: &mut String, name: &Option<String>| {
+            if let Some(name) = name {
+                topic.clone_from(name);
+            }
+        };
+        set(&mut self.scan, &names.scan);
+        set(&mut self.cmd_vel, &names.cmd_vel);
+        set(&mut self.map, &names.map);
+        set(&mut self.pose, &names.pose);
+        set(&mut self.landmarks, &names.landmarks);
+        set(&mut self.tf, &names.tf);
+        if let Some(odom) = &names.odom {
+            self.odom = (odom != "none").then(|| odom.clone());
+        }
+        if let Some(stamped) = names.twist_stamped {
+            self.twist_stamped = stamped;
+        }
+        self
     }
 }
 
@@ -304,6 +328,7 @@ pub fn default_description() -> RobotDescription {
             imu: 1.0,
         },
         arm: None,
+        ros2: None,
     }
 }
 
@@ -798,6 +823,42 @@ mod tests {
         // What the agent publishes goes back on the robot's clock.
         assert!((sim.unplace(next_laser) - 10.1).abs() < 1e-9);
         assert_eq!(ours.unplace(100.0), 100.0);
+    }
+
+    #[test]
+    fn robot_toml_renames_topics_and_the_command_line_renames_them_again() {
+        let toml = RobotDescription::from_toml(
+            &format!(
+                "{}\n[ros2]\nscan = \"front/scan\"\nodom = \"none\"\ntwist_stamped = true\n",
+                default_description().to_toml()
+            ),
+            "robot.toml",
+        )
+        .unwrap();
+        let names = toml.ros2.clone().unwrap();
+        let topics = Ros2Topics::default().named(&names);
+        assert_eq!(topics.scan, "front/scan");
+        assert_eq!(topics.odom, None);
+        assert!(topics.twist_stamped);
+        assert_eq!(topics.cmd_vel, "cmd_vel");
+        let flags = Ros2Names {
+            scan: Some("scan_filtered".into()),
+            odom: Some("wheel/odom".into()),
+            ..Ros2Names::default()
+        };
+        let topics = topics.named(&flags);
+        assert_eq!(topics.scan, "scan_filtered");
+        assert_eq!(topics.odom.as_deref(), Some("wheel/odom"));
+        let wrong = RobotDescription::from_toml(
+            &format!(
+                "{}\n[ros2]\nscans = \"x\"\n",
+                default_description().to_toml()
+            ),
+            "robot.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(wrong.contains("scans"), "{wrong}");
     }
 
     #[test]

@@ -70,6 +70,32 @@ pub struct RobotDescription {
     pub timeouts: Timeouts,
     /// The camera arm, if the robot has one.
     pub arm: Option<ArmGeometry>,
+    /// On a ROS 2 robot, its topics' names where they are not ROS 2's usual ones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ros2: Option<Ros2Names>,
+}
+
+/// The topics of a ROS 2 robot (`[ros2]` of `robot.toml`), each where it is not the usual name:
+/// `agent serve --ros2`'s flags override them.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Ros2Names {
+    /// The laser's scans (`sensor_msgs/LaserScan`; `scan`).
+    pub scan: Option<String>,
+    /// Wheel odometry (`nav_msgs/Odometry`; `odom`), `none` where there is none.
+    pub odom: Option<String>,
+    /// Velocity commands to the base (`cmd_vel`).
+    pub cmd_vel: Option<String>,
+    /// Commands as `geometry_msgs/TwistStamped` (Jazzy's Nav2) rather than `Twist`.
+    pub twist_stamped: Option<bool>,
+    /// The map out (`map`).
+    pub map: Option<String>,
+    /// The pose out (`pose`).
+    pub pose: Option<String>,
+    /// The landmarks' markers out (`landmarks`).
+    pub landmarks: Option<String>,
+    /// Transforms out (`/tf`).
+    pub tf: Option<String>,
 }
 
 fn yes() -> bool {
@@ -122,6 +148,7 @@ impl RobotDescription {
                 imu: 1.0,
             },
             arm: None,
+            ros2: None,
         }
     }
 
@@ -177,7 +204,11 @@ pub fn documented(description: &RobotDescription) -> String {
          #   [timeouts]        laser, imu: how long each may go quiet before the robot stops (s)\n\
          #   [arm]             the camera arm, if any: base [x, y, z] in base_link (m), four\n\
          #                     Denavit-Hartenberg links {d, a, alpha}, camera_offset [x, y, z]\n\
-         #                     on the last link (m), rest joint angles (rad)\n\n",
+         #                     on the last link (m), rest joint angles (rad)\n\
+         #   [ros2]            on a ROS 2 robot, topics not named as usual (all optional;\n\
+         #                     serve's flags win): scan, odom (\"none\": no odometry),\n\
+         #                     cmd_vel, twist_stamped (true: TwistStamped), map, pose,\n\
+         #                     landmarks, tf\n\n",
     );
     out.push_str(&description.to_toml());
     out
