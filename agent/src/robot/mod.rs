@@ -70,9 +70,10 @@ pub struct RobotDescription {
     pub timeouts: Timeouts,
     /// The camera arm, if the robot has one.
     pub arm: Option<ArmGeometry>,
-    /// On a ROS 2 robot, its topics' names where they are not ROS 2's usual ones.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ros2: Option<Ros2Names>,
+    /// On a ROS 2 robot, its topics' names where they are not ROS 2's usual ones (boxed: few
+    /// bodies have them, and every recording's first record holds the description).
+    #[serde(default)]
+    pub ros2: Option<Box<Ros2Names>>,
 }
 
 /// The topics of a ROS 2 robot (`[ros2]` of `robot.toml`), each where it is not the usual name:
