@@ -339,7 +339,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
     let trace = std::env::var_os("AGENT_EXPLORE_TRACE").is_some();
     let mut evaluation = 0.0;
     let (mut near, mut near_misses) = (false, 0u64);
-    let (mut last_contacts, mut last_contact_time, mut collisions) = (0, f64::NEG_INFINITY, 0u64);
+    let mut collisions = crate::eval::Collisions::default();
     let mut path = Vec::new();
     let mut next_sample = 0.0;
     let mut pose_errors: Vec<(f64, f64)> = Vec::new();
@@ -378,22 +378,13 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
                     coverage.see(scan, truth.robot.to_pose2().compose(&mount), 2);
                 }
             }
-            // The simulator counts every physics step in contact; one contact that lasts is one
-            // collision (a new one starts after a second free of contact).
-            let contacts = platform.simulator().robot().collisions();
-            if contacts != last_contacts {
-                if now - last_contact_time > 1.0 {
-                    collisions += 1;
-                    if trace {
-                        eprintln!(
-                            "{now:7.1} s  COLLISION at {:?}, commanded {:?}, hold {:?}",
-                            step.truth, step.commanded, step.hold
-                        );
-                    }
-                }
-                last_contact_time = now;
+            // The simulator counts every physics step in contact.
+            if collisions.update(platform.simulator().robot().collisions(), now) && trace {
+                eprintln!(
+                    "{now:7.1} s  COLLISION at {:?}, commanded {:?}, hold {:?}",
+                    step.truth, step.commanded, step.hold
+                );
             }
-            last_contacts = contacts;
             let error = || {
                 platform
                     .truth_in_map()
@@ -486,7 +477,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         duration_s: end,
         finished,
         path_length_m: report.distance,
-        collisions,
+        collisions: collisions.count,
         contact_steps: platform.simulator().robot().collisions(),
         struck_while_still: platform.simulator().robot().struck(),
         near_misses,

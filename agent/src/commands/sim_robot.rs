@@ -4,8 +4,11 @@
 //! (`nav_msgs/Odometry`, `odom` → `base_link`), both reliable as REP 2003 asks of a driver (a
 //! best-effort subscriber gets them too), and drives the base by `cmd_vel`
 //! (`geometry_msgs/Twist`, reliable). A `cmd_vel` older than the
-//! command timeout stops the base, as a real base driver's watchdog does.
+//! command timeout stops the base, as a real base driver's watchdog does. When it stops it says
+//! how the robot did, by the simulator's truth (what no ROS 2 software it serves ever sees):
+//! the share of the world seen, collisions and the path, as `agent explore` scores a run.
 
+use crate::eval::coverage::Coverage;
 use crate::ros2_node::{RELIABLE, Ros2Node, convert};
 use crate::sense::SensorEvent;
 use crate::sense::Twist;
@@ -51,7 +54,12 @@ pub fn sim_robot(options: &SimRobotOptions) -> Result<()> {
     config.thermal.enabled = false;
     let world = load_world(&options.world, &config.robot)?;
     let scan_time = 1.0 / config.laser.spec().rate_hz.max(1.0);
+    let mount = crate::platform::sim::describe(&config).laser_mount();
     let mut sim = Simulator::new(world, config, options.seed);
+    let run = crate::commands::explore::RunConfig::default();
+    let mut coverage = Coverage::new(sim.reachable().clone(), run.seen_range);
+    let mut collisions = crate::eval::Collisions::default();
+    let (mut path, mut last_truth, mut scans_seen, mut next_sample) = (0.0, None, 0u64, 0.0);
     // Standing until told to move: not on the world's route.
     sim.set_command(Twist::ZERO);
     let mut node = Ros2Node::open("sim_robot", &options.namespace, options.domain_id)?;
@@ -95,6 +103,23 @@ pub fn sim_robot(options: &SimRobotOptions) -> Result<()> {
         if let Some(wait) = due.checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
         }
+        // The truth, for the report only.
+        let truth = event.truth.robot.to_pose2();
+        if let Some(before) = last_truth.replace(truth) {
+            path += truth.position().distance(before.position());
+        }
+        collisions.update(sim.robot().collisions(), time);
+        if let SensorEvent::Laser(scan) = &event.sensor {
+            scans_seen += 1;
+            // Every fourth scan, as `agent explore` scores coverage.
+            if scans_seen.is_multiple_of(4) {
+                coverage.see(scan, truth.compose(&mount), 2);
+            }
+        }
+        if time >= next_sample {
+            coverage.sample(time);
+            next_sample += 5.0;
+        }
         let at = convert::stamp(epoch + time);
         let sent = match &event.sensor {
             SensorEvent::Laser(scan) => scans
@@ -111,5 +136,15 @@ pub fn sim_robot(options: &SimRobotOptions) -> Result<()> {
         }
     }
     println!("published {published} messages, took {taken} commands");
+    let seconds = |t: Option<f64>| t.map_or("not reached".into(), |t| format!("{t:.0} s"));
+    println!(
+        "by the simulator's truth: coverage {:.1} % of {:.0} m² (T90 {}, T99 {}), path {path:.1} m, \
+         {} collisions",
+        100.0 * coverage.fraction(),
+        coverage.reachable_area(),
+        seconds(coverage.time_to(0.9)),
+        seconds(coverage.time_to(0.99)),
+        collisions.count
+    );
     Ok(())
 }

@@ -4,6 +4,43 @@
 pub mod coverage;
 pub mod plot;
 
+/// Collisions counted from the simulator's contact steps: one contact that lasts is one
+/// collision; a new one starts after a second free of contact.
+#[derive(Clone, Debug)]
+pub struct Collisions {
+    last_contacts: u64,
+    last_contact_time: f64,
+    /// Collisions so far.
+    pub count: u64,
+}
+
+impl Default for Collisions {
+    fn default() -> Self {
+        Self {
+            last_contacts: 0,
+            last_contact_time: f64::NEG_INFINITY,
+            count: 0,
+        }
+    }
+}
+
+impl Collisions {
+    /// The simulator has counted `contacts` steps in contact by `now` (s); whether a new
+    /// collision began.
+    pub fn update(&mut self, contacts: u64, now: f64) -> bool {
+        let mut began = false;
+        if contacts != self.last_contacts {
+            if now - self.last_contact_time > 1.0 {
+                self.count += 1;
+                began = true;
+            }
+            self.last_contact_time = now;
+        }
+        self.last_contacts = contacts;
+        began
+    }
+}
+
 use crate::geom::{Pose2, normalize_angle};
 use anyhow::{Context, Result, bail};
 use std::path::Path;

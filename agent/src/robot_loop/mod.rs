@@ -33,7 +33,7 @@ use autonomy::{AutonomyStage, scan_points};
 use keyframes as keyframe;
 use landmarks::{victims_in_view, victims_seen};
 use mapping::{Estimate, LANDMARK_ANCHOR, TrackedScan};
-use motion::{ScanHere, motor_command};
+use motion::{FRAME_WAIT, ScanHere, motor_command};
 use perception::Perception;
 use proto::messages::{
     AgentMessage, Event, LandmarkKind, Mode, PoseUpdate, Severity, Telemetry, Teleop,
@@ -331,6 +331,17 @@ impl RobotLoop {
         }
     }
 
+    /// A "scan here" at `at`: the robot stands for a keyframe, where it has a camera (on its
+    /// arm) to take one; false where it has none, and nothing is done.
+    fn ask_scan(&mut self, at: f64) -> bool {
+        if self.description.arm.is_none() {
+            return false;
+        }
+        self.scan
+            .asked(at, &self.settings.safety, &self.settings.arbiter);
+        true
+    }
+
     /// What the body has not been shown yet: the pose of a new scan, a map round, landmarks
     /// changed; None when nothing is new.
     fn news(&mut self, now: f64) -> Option<Shown<'_>> {
@@ -618,8 +629,13 @@ impl RobotLoop {
                 now,
                 &mut self.report,
             ) {
-                self.scan
-                    .asked(at, &self.settings.safety, &self.settings.arbiter);
+                if !self.ask_scan(at) {
+                    stages.stations.broadcast(&AgentMessage::Event(Event {
+                        stamp: now,
+                        severity: Severity::Warning,
+                        text: "scan here: this robot has no camera to scan with".into(),
+                    }));
+                }
             }
         }
         self.take_corrections(stages, now);
@@ -697,8 +713,7 @@ impl RobotLoop {
                 self.aiming = true;
             }
             if decision.scan_here {
-                self.scan
-                    .asked(now, &self.settings.safety, &self.settings.arbiter);
+                self.ask_scan(now);
             }
             if let Some(text) = &decision.event {
                 stages.stations.broadcast(&AgentMessage::Event(Event {
@@ -742,6 +757,15 @@ impl RobotLoop {
         if self.scan.frame_due(now) {
             body.frame = true;
             self.record(stages, now, false, || Record::FrameRequested);
+        }
+        if self.scan.given_up(now) {
+            stages.stations.broadcast(&AgentMessage::Event(Event {
+                stamp: now,
+                severity: Severity::Warning,
+                text: format!(
+                    "scan here: no frame from the camera in {FRAME_WAIT} s; going on without it"
+                ),
+            }));
         }
         let hold = failure.or(arbiter_hold).or(safety_hold);
         if safe != self.commanded {
@@ -971,8 +995,7 @@ impl RobotLoop {
         }
         // A victim seen in a keyframe is in it already.
         if stop && !keyframe {
-            self.scan
-                .asked(now, &self.settings.safety, &self.settings.arbiter);
+            self.ask_scan(now);
         }
     }
 
@@ -1349,6 +1372,19 @@ mod tests {
         fn timing(&self) -> crate::record::SlamTiming {
             crate::record::SlamTiming::Inline
         }
+    }
+
+    #[test]
+    fn a_body_with_no_camera_is_never_held_for_a_scan() {
+        let mut description =
+            crate::platform::sim::describe(&crate::sense::sim::SimConfig::default());
+        let mut with_camera = RobotLoop::new(&description, &LoopSettings::default());
+        assert!(with_camera.ask_scan(1.0));
+        assert!(with_camera.scan.under_way());
+        description.arm = None;
+        let mut without = RobotLoop::new(&description, &LoopSettings::default());
+        assert!(!without.ask_scan(1.0));
+        assert!(!without.scan.under_way());
     }
 
     #[test]

@@ -59,7 +59,13 @@ pub struct ScanHere {
     /// When to take the frame (s), while a scan is under way.
     frame_at: Option<f64>,
     requested: bool,
+    /// When the frame was asked for (s).
+    requested_at: Option<f64>,
 }
+
+/// How long the robot stands for a keyframe's frame once it is asked (s): a camera that does
+/// not answer (unplugged, or none on the body) must not hold the robot for ever.
+pub const FRAME_WAIT: f64 = 3.0;
 
 impl ScanHere {
     /// A scan was asked at `now`.
@@ -84,6 +90,17 @@ impl ScanHere {
     pub fn frame_due(&mut self, now: f64) -> bool {
         if self.frame_at.is_some_and(|t| now >= t) && !self.requested {
             self.requested = true;
+            self.requested_at = Some(now);
+            return true;
+        }
+        false
+    }
+
+    /// Whether the frame asked for has not come within [`FRAME_WAIT`]: the scan is then given
+    /// up, and the robot may move again.
+    pub fn given_up(&mut self, now: f64) -> bool {
+        if self.requested_at.is_some_and(|t| now - t > FRAME_WAIT) {
+            self.done();
             return true;
         }
         false
@@ -102,5 +119,33 @@ impl ScanHere {
     /// The keyframe is taken: the robot may move again.
     pub fn done(&mut self) {
         *self = Self::default();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scan_whose_frame_never_comes_is_given_up_and_the_robot_moves_on() {
+        let (safety, arbiter) = (SafetyConfig::default(), ArbiterConfig::default());
+        let mut scan = ScanHere::default();
+        scan.asked(0.0, &safety, &arbiter);
+        let drive = Twist {
+            linear: 0.3,
+            angular: 0.0,
+        };
+        assert_eq!(scan.hold(drive, None).1, Some(Hold::Scanning));
+        // Braked, the frame is asked for once.
+        let asked_at = (0..200)
+            .map(|k| f64::from(k) * 0.05)
+            .find(|&t| scan.frame_due(t))
+            .expect("the frame asked for");
+        assert!(!scan.frame_due(asked_at + 0.05));
+        assert!(!scan.given_up(asked_at + FRAME_WAIT - 0.1));
+        assert!(scan.under_way());
+        assert!(scan.given_up(asked_at + FRAME_WAIT + 0.1));
+        assert!(!scan.under_way());
+        assert_eq!(scan.hold(drive, None), (drive, None));
     }
 }
