@@ -628,14 +628,13 @@ impl RobotLoop {
                 link_event,
                 now,
                 &mut self.report,
-            ) {
-                if !self.ask_scan(at) {
-                    stages.stations.broadcast(&AgentMessage::Event(Event {
-                        stamp: now,
-                        severity: Severity::Warning,
-                        text: "scan here: this robot has no camera to scan with".into(),
-                    }));
-                }
+            ) && !self.ask_scan(at)
+            {
+                stages.stations.broadcast(&AgentMessage::Event(Event {
+                    stamp: now,
+                    severity: Severity::Warning,
+                    text: "scan here: this robot has no camera to scan with".into(),
+                }));
             }
         }
         self.take_corrections(stages, now);
