@@ -8,7 +8,6 @@ use agent::sense::hokuyo::model::Model;
 use agent::sense::sim::world::load_world;
 use agent::sense::sim::{SimConfig, Simulator};
 use std::collections::HashMap;
-use std::path::Path;
 use std::process::{Command, Stdio};
 
 mod common;
@@ -50,7 +49,7 @@ fn hokuyolx_reads_the_scans_the_emulator_took() {
         .expect("the emulator listens on loopback")
         .port();
 
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/hokuyolx_read.py");
+    let script = common::peers::script("hokuyolx_read.py");
     // Both pipes read to their ends together (wait_with_output), so a chatty peer cannot
     // block on a full pipe; its stderr is shown before any of its output is judged.
     let output = Command::new(python)

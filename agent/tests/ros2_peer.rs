@@ -6,7 +6,6 @@
 //! as root, with only `lo`): no packet leaves the machine. `.ci/run` installs `cyclonedds` into
 //! `.venv-peers`; the test does if it is missing, and fails, saying why, if it cannot.
 
-use std::path::Path;
 use std::process::{Command, Stdio};
 
 mod common;
@@ -40,14 +39,6 @@ fn in_own_network(command: &str) -> serde_json::Value {
     })
 }
 
-fn peer(script: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/peers")
-        .join(script)
-        .display()
-        .to_string()
-}
-
 #[test]
 fn cyclone_dds_reads_the_simulated_robot_and_drives_it_by_cmd_vel() {
     let python = common::peers::python_with("cyclonedds", "11.0.1", &[]);
@@ -55,7 +46,7 @@ fn cyclone_dds_reads_the_simulated_robot_and_drives_it_by_cmd_vel() {
     let seen = in_own_network(&format!(
         "{} {} 7 {agent} sim-robot --ros2 --world arena --domain-id 7 --duration 30",
         python.display(),
-        peer("ros2_robot_drive.py")
+        common::peers::script("ros2_robot_drive.py")
     ));
     println!("{seen}");
 
@@ -149,7 +140,7 @@ fn the_agent_maps_a_ros_2_robot_played_by_cyclone_dds_from_a_real_log() {
         "{} {} 8 {} {PLAYED} {agent} serve --ros2 --domain-id 8 --identity {} --authorized {} \
          --duration {} --record {}",
         python.display(),
-        peer("ros2_log_robot.py"),
+        common::peers::script("ros2_log_robot.py"),
         log.display(),
         identity.display(),
         authorized.display(),

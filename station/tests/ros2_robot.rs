@@ -55,14 +55,6 @@ laser = 0.25
 imu = 1.0
 ";
 
-fn peer(script: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../agent/tests/peers")
-        .join(script)
-        .display()
-        .to_string()
-}
-
 /// Runs this very test again inside a network namespace of its own, multicast on its loopback,
 /// and fails as it fails.
 fn again_in_own_network(test: &str) {
@@ -189,7 +181,7 @@ fn an_operator_drives_a_ros_2_robot_and_the_team_sees_the_map_it_builds() {
     };
     let agent = std::thread::spawn(move || serve(&options).map_err(|e| format!("{e:#}")));
     let output = Command::new(&python)
-        .arg(peer("ros2_log_robot.py"))
+        .arg(peers::script("ros2_log_robot.py"))
         .args([&DOMAIN.to_string(), &log.display().to_string()])
         .arg(PLAYED.to_string())
         .arg("--side")

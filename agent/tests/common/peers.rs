@@ -5,6 +5,16 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
+/// The path of the peer script `name` (`agent/tests/peers/`), from whichever crate's tests
+/// include this file.
+pub fn script(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../agent/tests/peers")
+        .join(name)
+        .display()
+        .to_string()
+}
+
 /// Whether `python` has `package` at `version`.
 fn has(python: &Path, package: &str, version: &str) -> bool {
     Command::new(python)
