@@ -21,6 +21,50 @@ fn parse_mount(text: &str) -> Result<agent::geom::Pose2, String> {
     }
 }
 
+/// A ROS 2 robot's topics as `serve --ros2`'s flags name them (over robot.toml's `[ros2]`).
+#[derive(clap::Args, Debug)]
+struct Ros2TopicFlags {
+    /// With `--ros2`: the laser's topic (`sensor_msgs/LaserScan`) [default: robot.toml's
+    /// `[ros2] scan`, else scan].
+    #[arg(long)]
+    scan: Option<String>,
+    /// With `--ros2`: the wheel odometry's topic (`nav_msgs/Odometry`); `none` where the
+    /// robot has none (the tracker then goes by the scans alone) [default: robot.toml's
+    /// `[ros2] odom`, else odom].
+    #[arg(long)]
+    odom: Option<String>,
+    /// With `--ros2`: the base's velocity command topic [default: robot.toml's
+    /// `[ros2] cmd_vel`, else cmd_vel].
+    #[arg(long)]
+    cmd_vel: Option<String>,
+    /// With `--ros2`: commands as `geometry_msgs/TwistStamped` (Jazzy's Nav2) rather than
+    /// `Twist`.
+    #[arg(long)]
+    twist_stamped: bool,
+    /// With `--ros2`: the IMU's topic (`sensor_msgs/Imu`) [default: robot.toml's
+    /// `[ros2] imu`, else none].
+    #[arg(long)]
+    imu: Option<String>,
+    /// With `--ros2`: the RGB-D camera's colour images (`sensor_msgs/Image`), `none` to
+    /// leave it unread [default: robot.toml's `[ros2] color`, else
+    /// camera/color/image_raw where the body has a camera].
+    #[arg(long)]
+    color: Option<String>,
+    /// With `--ros2`: its depth images, registered to colour [default: robot.toml's
+    /// `[ros2] depth`, else camera/aligned_depth_to_color/image_raw].
+    #[arg(long)]
+    depth: Option<String>,
+    /// With `--ros2`: its intrinsics (`sensor_msgs/CameraInfo`) [default: robot.toml's
+    /// `[ros2] camera_info`, else camera/color/camera_info].
+    #[arg(long)]
+    camera_info: Option<String>,
+    /// With `--ros2`: the arm's joints (`sensor_msgs/JointState`), `none` to place frames by
+    /// its rest pose [default: robot.toml's `[ros2] joint_states`, else joint_states where
+    /// the body has an arm].
+    #[arg(long)]
+    joint_states: Option<String>,
+}
+
 #[derive(Parser)]
 #[command(name = "agent", version, about = "The rescue robot's onboard program")]
 struct Cli {
@@ -130,23 +174,8 @@ enum Command {
         ros2: bool,
         #[command(flatten)]
         graph: Ros2Graph,
-        /// With `--ros2`: the laser's topic (`sensor_msgs/LaserScan`) [default: robot.toml's
-        /// `[ros2] scan`, else scan].
-        #[arg(long)]
-        scan: Option<String>,
-        /// With `--ros2`: the wheel odometry's topic (`nav_msgs/Odometry`); `none` where the
-        /// robot has none (the tracker then goes by the scans alone) [default: robot.toml's
-        /// `[ros2] odom`, else odom].
-        #[arg(long)]
-        odom: Option<String>,
-        /// With `--ros2`: the base's velocity command topic [default: robot.toml's
-        /// `[ros2] cmd_vel`, else cmd_vel].
-        #[arg(long)]
-        cmd_vel: Option<String>,
-        /// With `--ros2`: commands as `geometry_msgs/TwistStamped` (Jazzy's Nav2) rather than
-        /// `Twist`.
-        #[arg(long)]
-        twist_stamped: bool,
+        #[command(flatten)]
+        topics: Box<Ros2TopicFlags>,
         /// The simulated robot, its laser played as this Hokuyo model (urg-04lx, utm-30lx,
         /// utm-30lx-ew, ust-10lx, ust-20lx) over SCIP 2.0 on loopback and read back by the real driver: the loop drives
         /// a robot whose laser comes through the driver, clock estimate and all.
@@ -311,6 +340,11 @@ enum Command {
         /// A cmd_vel older than this many seconds stops the base.
         #[arg(long, default_value_t = 0.5)]
         command_timeout: f64,
+        /// Publish the arm's RGB-D camera too, a frame every this many seconds (colour rgb8,
+        /// depth 16UC1 in mm, camera info, the arm's joint states), and obey the arm's
+        /// trajectory commands; rendering costs CPU (default: no camera).
+        #[arg(long)]
+        camera_every: Option<f64>,
     },
     /// Print the simulator's default robot and sensor configuration (TOML): a starting point for
     /// `agent sim --config`.
@@ -554,10 +588,7 @@ fn main() -> ExitCode {
             robot,
             ros2,
             graph,
-            scan,
-            odom,
-            cmd_vel,
-            twist_stamped,
+            topics,
             scip_laser,
             listen,
             identity,
@@ -587,10 +618,15 @@ fn main() -> ExitCode {
                     topics: agent::platform::ros2::Ros2Topics::default(),
                 }),
                 ros2_names: agent::robot::Ros2Names {
-                    scan,
-                    odom,
-                    cmd_vel,
-                    twist_stamped: twist_stamped.then_some(true),
+                    scan: topics.scan,
+                    odom: topics.odom,
+                    cmd_vel: topics.cmd_vel,
+                    twist_stamped: topics.twist_stamped.then_some(true),
+                    imu: topics.imu,
+                    color: topics.color,
+                    depth: topics.depth,
+                    camera_info: topics.camera_info,
+                    joint_states: topics.joint_states,
                     ..agent::robot::Ros2Names::default()
                 },
             },
@@ -817,6 +853,7 @@ fn main() -> ExitCode {
             duration,
             graph,
             command_timeout,
+            camera_every,
         } => report(agent::commands::sim_robot::sim_robot(
             &agent::commands::sim_robot::SimRobotOptions {
                 world,
@@ -826,6 +863,7 @@ fn main() -> ExitCode {
                 namespace: graph.namespace,
                 domain_id: graph.domain_id,
                 command_timeout,
+                camera_every,
             },
         )),
         Command::Sim {

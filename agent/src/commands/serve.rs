@@ -69,6 +69,10 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
             .map(RobotDescription::load)
             .transpose()?;
         let mut ros2 = ros2.clone();
+        let body = description
+            .clone()
+            .unwrap_or_else(crate::platform::ros2::default_description);
+        ros2.topics = ros2.topics.for_body(&body);
         if let Some(names) = description.as_ref().and_then(|d| d.ros2.as_ref()) {
             ros2.topics = ros2.topics.named(names);
         }

@@ -53,6 +53,9 @@ struct Source {
     /// Readings dropped so, and how many of them were told the operators.
     dropped: u64,
     dropped_told: u64,
+    /// Whether the merger holds others' readings for this source's: not for one that speaks
+    /// seldom (a camera passing on a frame a second), which would hold every scan back.
+    ordered: bool,
 }
 
 impl Source {
@@ -80,7 +83,7 @@ impl Source {
 
     /// Whether the merger must wait for this source before handing on an event.
     fn awaited(&self) -> bool {
-        !self.quiet && !self.ended && self.waiting.is_empty()
+        self.ordered && !self.quiet && !self.ended && self.waiting.is_empty()
     }
 }
 
@@ -157,7 +160,19 @@ impl Merger {
             stale_after: None,
             dropped: 0,
             dropped_told: 0,
+            ordered: true,
         });
+        sender
+    }
+
+    /// Adds a source as [`Merger::add_source`] does that speaks seldom (a camera's frame now and
+    /// then): its readings go out in time order with what is held, but nothing is held waiting
+    /// for it, so a frame may come after later scans (counted in [`Merger::late`]).
+    pub fn add_occasional_source(&mut self, name: &'static str, timeout: Duration) -> SourceSender {
+        let sender = self.add_source(name, timeout);
+        if let Some(source) = self.sources.last_mut() {
+            source.ordered = false;
+        }
         sender
     }
 
@@ -406,6 +421,30 @@ mod tests {
         assert_eq!(times.len(), 110);
         assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
         assert_eq!(merger.late, 0);
+    }
+
+    #[test]
+    fn a_seldom_source_holds_no_reading_back_yet_its_own_go_out_in_order() {
+        // A long wait: were the camera awaited, the scan would be held for the whole second.
+        let mut merger = Merger::new(Duration::from_secs(1));
+        let laser = merger.add_source("laser", Duration::from_secs(5));
+        let camera = merger.add_occasional_source("rgbd", Duration::from_secs(5));
+        laser.send(imu(1.0)).unwrap();
+        let start = Instant::now();
+        let first = merger.next_event();
+        assert!(
+            start.elapsed() < Duration::from_millis(500),
+            "held for the camera"
+        );
+        assert!(matches!(first, Some(PlatformEvent::Sensor(e)) if e.time() == 1.0));
+        // Held with a later scan, the camera's frame goes first.
+        camera.send(imu(1.5)).unwrap();
+        laser.send(imu(2.0)).unwrap();
+        drop((laser, camera));
+        let rest: Vec<f64> = std::iter::from_fn(|| merger.next_event())
+            .map(|e| e.time())
+            .collect();
+        assert_eq!(rest, vec![1.5, 2.0]);
     }
 
     #[test]

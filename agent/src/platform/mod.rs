@@ -12,9 +12,9 @@ pub mod ros2;
 pub mod sim;
 pub mod simulated;
 
-use crate::geom::Pose2;
+use crate::geom::{Pose2, Pose3};
 use crate::robot::RobotDescription;
-use crate::sense::{SensorEvent, Twist};
+use crate::sense::{RgbdFrame, SensorEvent, Twist};
 use crate::slam::grid::OccupancyGrid;
 use proto::messages::Landmark;
 
@@ -76,6 +76,20 @@ pub struct Shown<'a> {
     pub map: Option<&'a OccupancyGrid>,
     /// Every landmark, when one was marked, moved, edited or deleted.
     pub landmarks: Option<Vec<&'a Landmark>>,
+    /// A keyframe taken since the last showing.
+    pub keyframe: Option<ShownKeyframe>,
+}
+
+/// A keyframe as the loop shows it: the frame, and where its camera was in the map when it
+/// was taken.
+#[derive(Clone, Debug)]
+pub struct ShownKeyframe {
+    /// The keyframe's id, as the stations know it.
+    pub id: u64,
+    /// The RGB-D frame.
+    pub frame: Box<RgbdFrame>,
+    /// The camera's optical frame (z forward, x right, y down) in the map.
+    pub camera: Pose3,
 }
 
 /// A platform could not give the next event.

@@ -111,7 +111,7 @@ impl RecordingPlatform {
                     mode,
                 },
             )) => {
-                platform.description = description;
+                platform.description = *description;
                 platform.slam = slam;
                 platform.mode = mode;
             }

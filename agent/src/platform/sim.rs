@@ -43,6 +43,7 @@ pub fn describe(config: &SimConfig) -> RobotDescription {
             imu: 10.0 / config.imu.rate_hz.max(1.0),
         },
         arm: Some(config.arm.geometry()),
+        camera: None,
         ros2: None,
     }
 }

@@ -33,8 +33,8 @@ pub enum SlamTiming {
 pub enum Record {
     /// How the loop ran: the first record.
     Session {
-        /// The body: the robot's description.
-        description: RobotDescription,
+        /// The body: the robot's description (boxed: the other records are small).
+        description: Box<RobotDescription>,
         /// How its SLAM stage was timed.
         slam: SlamTiming,
         /// The mode it was let loose in, where it was (a robot exploring on its own).

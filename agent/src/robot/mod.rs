@@ -6,8 +6,9 @@
 pub mod arm;
 
 use crate::config_file::{FileError, load_toml, parse_toml};
-use crate::geom::Pose2;
+use crate::geom::{Pose2, Pose3};
 use arm::ArmGeometry;
+use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -23,6 +24,37 @@ pub struct LaserPlacement {
     pub z: f64,
     /// Turned counter-clockwise from the robot's heading (rad).
     pub yaw: f64,
+}
+
+/// A camera fixed to the body (`[camera]`; a RealSense on a TurtleBot), where it is not on an
+/// arm: its body frame (REP-103: x along the optical axis, y left, z up) in `base_link`.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CameraMount {
+    /// Forward of the base's centre (m).
+    pub x: f64,
+    /// Left of it (m).
+    pub y: f64,
+    /// Above the floor (m).
+    pub z: f64,
+    /// About its x (rad).
+    pub roll: f64,
+    /// About its y (rad; positive looks down).
+    pub pitch: f64,
+    /// About z (rad; positive looks left).
+    pub yaw: f64,
+}
+
+impl CameraMount {
+    /// The pose of the camera's optical frame (z forward, x right, y down) in `base_link`.
+    pub fn optical_in_base(&self) -> Pose3 {
+        let body = Pose3::from_xyz_rpy(self.x, self.y, self.z, self.roll, self.pitch, self.yaw);
+        // Optical z = body x, optical x = −body y, optical y = −body z.
+        body.compose(&Pose3::from_parts(
+            DVec3::ZERO,
+            DMat3::from_cols(DVec3::NEG_Y, DVec3::NEG_Z, DVec3::X),
+        ))
+    }
 }
 
 /// How fast the body may be driven (`[limits]`): the arbiter never asks more.
@@ -70,6 +102,9 @@ pub struct RobotDescription {
     pub timeouts: Timeouts,
     /// The camera arm, if the robot has one.
     pub arm: Option<ArmGeometry>,
+    /// A camera fixed to the body, where it is not on an arm.
+    #[serde(default)]
+    pub camera: Option<CameraMount>,
     /// On a ROS 2 robot, its topics' names where they are not ROS 2's usual ones (boxed: few
     /// bodies have them, and every recording's first record holds the description).
     #[serde(default)]
@@ -97,6 +132,28 @@ pub struct Ros2Names {
     pub landmarks: Option<String>,
     /// Transforms out (`/tf`).
     pub tf: Option<String>,
+    /// Keyframes' coloured clouds out (`sensor_msgs/PointCloud2`; `keyframes`).
+    pub keyframes: Option<String>,
+    /// The IMU (`sensor_msgs/Imu`), read only where named.
+    pub imu: Option<String>,
+    /// The RGB-D camera's colour images (`sensor_msgs/Image`; on a body with a camera,
+    /// `camera/color/image_raw`), `none` to leave the camera unread.
+    pub color: Option<String>,
+    /// Its depth images, registered to colour (`16UC1` mm or `32FC1` m;
+    /// `camera/aligned_depth_to_color/image_raw`).
+    pub depth: Option<String>,
+    /// Its intrinsics (`sensor_msgs/CameraInfo`; `camera/color/camera_info`).
+    pub camera_info: Option<String>,
+    /// The arm's joints (`sensor_msgs/JointState`; on a body with an arm, `joint_states`),
+    /// `none` to place frames by the arm's rest pose.
+    pub joint_states: Option<String>,
+    /// The arm's four joints' names in those joint states, base to wrist (else the first
+    /// four positions).
+    pub arm_joints: Option<[String; 4]>,
+    /// Where the arm is aimed (`trajectory_msgs/JointTrajectory`, as ros2_control's joint
+    /// trajectory controller takes it; on a body with an arm,
+    /// `arm_controller/joint_trajectory`), `none` to leave it unaimed.
+    pub arm_command: Option<String>,
 }
 
 fn yes() -> bool {
@@ -149,7 +206,23 @@ impl RobotDescription {
                 imu: 1.0,
             },
             arm: None,
+            camera: None,
             ros2: None,
+        }
+    }
+
+    /// Whether the body carries an RGB-D camera (on its arm, or fixed).
+    pub fn has_camera(&self) -> bool {
+        self.arm.is_some() || self.camera.is_some()
+    }
+
+    /// The camera's optical frame in `base_link` when the arm's joints read `joints` (a fixed
+    /// camera ignores them); None on a body with no camera.
+    pub fn camera_in_base(&self, joints: [f64; 4]) -> Option<Pose3> {
+        match (&self.arm, &self.camera) {
+            (Some(arm), _) => Some(arm.camera_in_base(joints)),
+            (None, Some(fixed)) => Some(fixed.optical_in_base()),
+            (None, None) => None,
         }
     }
 
@@ -185,6 +258,23 @@ impl RobotDescription {
         if ![l.x, l.y, l.z, l.yaw].iter().all(|v| v.is_finite()) {
             return Err(bad("laser", "the laser's placement must be finite numbers"));
         }
+        if let Some(c) = &self.camera {
+            if ![c.x, c.y, c.z, c.roll, c.pitch, c.yaw]
+                .iter()
+                .all(|v| v.is_finite())
+            {
+                return Err(bad(
+                    "camera",
+                    "the camera's placement must be finite numbers",
+                ));
+            }
+            if self.arm.is_some() {
+                return Err(bad(
+                    "camera",
+                    "a body has its camera on the arm or fixed, not both: leave one out",
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -206,10 +296,16 @@ pub fn documented(description: &RobotDescription) -> String {
          #   [arm]             the camera arm, if any: base [x, y, z] in base_link (m), four\n\
          #                     Denavit-Hartenberg links {d, a, alpha}, camera_offset [x, y, z]\n\
          #                     on the last link (m), rest joint angles (rad)\n\
+         #   [camera]          a camera fixed to the body instead of an arm: x, y, z (m),\n\
+         #                     roll, pitch, yaw (rad) of its body frame (x along the lens)\n\
          #   [ros2]            on a ROS 2 robot, topics not named as usual (all optional;\n\
          #                     serve's flags win): scan, odom (\"none\": no odometry),\n\
          #                     cmd_vel, twist_stamped (true: TwistStamped), map, pose,\n\
-         #                     landmarks, tf\n\n",
+         #                     landmarks, tf, keyframes (clouds out); imu (read only\n\
+         #                     where named); color, depth (registered to colour),\n\
+         #                     camera_info (read where the body has a camera),\n\
+         #                     joint_states, arm_joints (four names), arm_command (where\n\
+         #                     it has an arm); \"none\" leaves one out\n\n",
     );
     out.push_str(&description.to_toml());
     out

@@ -25,7 +25,7 @@ use crate::control::{Hold, Twist};
 use crate::explore::gaze::aim;
 use crate::geom::{Pose2, Pose3};
 use crate::mission::MissionScan;
-use crate::platform::{Platform, PlatformEvent, Shown};
+use crate::platform::{Platform, PlatformEvent, Shown, ShownKeyframe};
 use crate::record::{Record, RecordSink};
 use crate::robot::RobotDescription;
 use crate::sense::{LaserScan, RgbdFrame, SensorEvent};
@@ -207,6 +207,12 @@ struct BodyCommands {
     frame: bool,
 }
 
+/// Whether the robot may move only while `source` speaks: the laser, odometry and IMU that
+/// track it do; the cameras, which only look, do not.
+fn moves_on(source: &str) -> bool {
+    !matches!(source, "rgbd" | "thermal")
+}
+
 fn wall_time() -> f64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -265,6 +271,8 @@ struct ShownSoFar {
     /// The landmarks' revision it has (None: it has not been shown them, not even that
     /// there are none).
     landmarks: Option<u64>,
+    /// A keyframe taken since it was last shown.
+    keyframe: Option<ShownKeyframe>,
 }
 
 impl RobotLoop {
@@ -326,6 +334,7 @@ impl RobotLoop {
                 scans: 0,
                 map_round: false,
                 landmarks: None,
+                keyframe: None,
             },
             settings,
         }
@@ -334,7 +343,7 @@ impl RobotLoop {
     /// A "scan here" at `at`: the robot stands for a keyframe, where it has a camera (on its
     /// arm) to take one; false where it has none, and nothing is done.
     fn ask_scan(&mut self, at: f64) -> bool {
-        if self.description.arm.is_none() {
+        if !self.description.has_camera() {
             return false;
         }
         self.scan
@@ -351,10 +360,12 @@ impl RobotLoop {
         let revision = self.stores.landmarks.revision();
         let landmarks = self.shown.landmarks != Some(revision);
         self.shown.landmarks = Some(revision);
-        if pose.is_none() && !map_round && !landmarks {
+        let keyframe = self.shown.keyframe.take();
+        if pose.is_none() && !map_round && !landmarks && keyframe.is_none() {
             return None;
         }
         Some(Shown {
+            keyframe,
             time: self.scan_times.last().copied().unwrap_or(now),
             pose,
             map: self
@@ -655,6 +666,15 @@ impl RobotLoop {
                 return (body, None);
             }
             PlatformEvent::Idle { .. } => {}
+            // A camera that goes quiet holds back keyframes, not the motors: the laser keeps
+            // the robot safe.
+            PlatformEvent::Quiet { source, .. } if !moves_on(source) => {
+                stages.stations.broadcast(&AgentMessage::Event(Event {
+                    stamp: now,
+                    severity: Severity::Warning,
+                    text: format!("the {source} has gone quiet: no keyframes until it speaks"),
+                }));
+            }
             PlatformEvent::Quiet { source, .. } => {
                 if !self.quiet.contains(source) {
                     self.quiet.push(source);
@@ -706,7 +726,8 @@ impl RobotLoop {
         let explorer_stepped = decision.is_some();
         if let Some(decision) = decision {
             let gaze = &self.settings.explorer.gaze;
-            if gaze.enabled {
+            // Only an arm can be aimed; a fixed camera looks where the robot does.
+            if gaze.enabled && self.description.arm.is_some() {
                 let joints = aim(gaze, map_pose, decision.waypoint, now);
                 body.aim = Some(Some(joints));
                 self.aiming = true;
@@ -890,10 +911,11 @@ impl RobotLoop {
 
     /// An RGB-D frame: a keyframe if one is due, and always what perception makes of it.
     fn rgbd(&mut self, frame: &RgbdFrame, stages: &mut Stages<'_>, now: f64) {
-        let camera_in_base = match &self.description.arm {
-            Some(arm) => arm.camera_in_base(frame.arm.joints),
-            None => Pose3::default(),
-        };
+        // A frame from a body said to have no camera: taken as seen from the base's origin.
+        let camera_in_base = self
+            .description
+            .camera_in_base(frame.arm.joints)
+            .unwrap_or_default();
         let keyframe = self.scan.waiting_for_frame();
         if keyframe {
             self.report.keyframes += 1;
@@ -913,6 +935,11 @@ impl RobotLoop {
                         camera_pose: k.header.camera_pose,
                     });
                     self.stores.keyframes.add(k, camera_in_base, robot);
+                    self.shown.keyframe = Some(ShownKeyframe {
+                        id,
+                        frame: Box::new(frame.clone()),
+                        camera: keyframe::camera_pose(robot, camera_in_base).into(),
+                    });
                     let job = KeyframeJob {
                         id,
                         frame: frame.clone(),
@@ -1132,7 +1159,7 @@ pub fn run<P: Platform>(
             session_recorded = true;
             let slam = stages.slam.timing();
             robot.record(&stages, now, true, || Record::Session {
-                description: description.clone(),
+                description: Box::new(description.clone()),
                 slam,
                 mode: options.mode,
             });

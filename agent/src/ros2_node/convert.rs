@@ -2,9 +2,9 @@
 //! z up; REP-105 names: `odom`, `base_link`).
 
 use super::msgs as out;
-use crate::geom::Pose2;
+use crate::geom::{Pose2, Pose3};
 use crate::sense::ros2::msgs;
-use crate::sense::{LaserScan, Odometry, Twist};
+use crate::sense::{LaserScan, Odometry, RgbdFrame, Twist};
 use crate::slam::grid::{DECIDED, OccupancyGrid};
 use proto::messages::{Landmark, LandmarkKind, VictimState};
 
@@ -14,6 +14,77 @@ pub fn stamp(seconds: f64) -> msgs::Time {
     msgs::Time {
         sec: nanos.div_euclid(1_000_000_000) as i32,
         nanosec: nanos.rem_euclid(1_000_000_000) as u32,
+    }
+}
+
+/// A keyframe's pixels are taken every this many along each axis for its cloud: 19 200 points
+/// of a 640 × 480 frame, a few centimetres apart at the camera's range, as much as a viewer
+/// shows of it.
+pub const CLOUD_STRIDE: usize = 4;
+
+/// `sensor_msgs/PointField`'s FLOAT32.
+const FLOAT32: u8 = 7;
+
+/// An RGB-D frame's points placed by `camera` (its optical frame in `frame`), as a
+/// `sensor_msgs/PointCloud2` with x, y, z and the colour packed in a float32's bits
+/// (0x00RRGGBB), the layout PCL and RViz read; every [`CLOUD_STRIDE`]th pixel with a depth.
+pub fn keyframe_cloud(
+    rgbd: &RgbdFrame,
+    camera: &Pose3,
+    frame: &str,
+    at: msgs::Time,
+) -> out::PointCloud2 {
+    let k = &rgbd.intrinsics;
+    let (width, height) = (k.width as usize, k.height as usize);
+    let mut data = Vec::new();
+    let mut points = 0u32;
+    if rgbd.sizes_agree() {
+        for v in (0..height).step_by(CLOUD_STRIDE) {
+            for u in (0..width).step_by(CLOUD_STRIDE) {
+                let i = v * width + u;
+                let z = f64::from(rgbd.depth[i]);
+                if !(z.is_finite() && z > 0.0) {
+                    continue;
+                }
+                let optical = glam::DVec3::new(
+                    (u as f64 - k.cx) / k.fx * z,
+                    (v as f64 - k.cy) / k.fy * z,
+                    z,
+                );
+                let p = camera.transform_point(optical);
+                let [r, g, b] = rgbd.rgb[i];
+                let rgb = u32::from_be_bytes([0, r, g, b]);
+                for value in [p.x as f32, p.y as f32, p.z as f32, f32::from_bits(rgb)] {
+                    data.extend(value.to_le_bytes());
+                }
+                points += 1;
+            }
+        }
+    }
+    let field = |name: &str, offset| out::PointField {
+        name: name.into(),
+        offset,
+        datatype: FLOAT32,
+        count: 1,
+    };
+    out::PointCloud2 {
+        header: msgs::Header {
+            stamp: at,
+            frame_id: frame.into(),
+        },
+        height: 1,
+        width: points,
+        fields: vec![
+            field("x", 0),
+            field("y", 4),
+            field("z", 8),
+            field("rgb", 12),
+        ],
+        is_bigendian: false,
+        point_step: 16,
+        row_step: 16 * points,
+        data,
+        is_dense: true,
     }
 }
 

@@ -7,6 +7,18 @@
 pub mod convert;
 pub mod msgs;
 
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn dds_names_read_as_ros_2_writes_them() {
+        assert_eq!(super::ros_topic("rt/robot1/scan"), "/robot1/scan");
+        assert_eq!(
+            super::ros_type("sensor_msgs::msg::dds_::LaserScan_"),
+            "sensor_msgs/msg/LaserScan"
+        );
+    }
+}
+
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
     Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
@@ -28,6 +40,13 @@ pub const MAP: QosProfile = QosProfile::publisher_default()
     .reliability_reliable(WhenFull::DEFAULT)
     .durability(Durability::TransientLocal)
     .history(History::KeepLast { depth: 1 });
+
+/// Keyframes' clouds: reliable and transient local, the latest few kept, so that a viewer
+/// started late is handed the newest clouds at once (each is some 300 kB).
+pub const KEYFRAMES: QosProfile = QosProfile::publisher_default()
+    .reliability_reliable(WhenFull::DEFAULT)
+    .durability(Durability::TransientLocal)
+    .history(History::KeepLast { depth: 20 });
 
 /// Sensor data as a subscriber takes it (REP 2003): best effort, so that a best-effort driver
 /// and a reliable one alike serve it, and only the latest few kept (old scans are no use).
@@ -56,6 +75,63 @@ fn failed(what: impl Into<String>) -> impl FnOnce(String) -> Ros2Error {
 pub struct Ros2Node {
     node: Node,
     namespace: String,
+    /// The graph as discovered, and the (DDS topic, DDS type) of each topic the node reads.
+    types: TypeWatch,
+}
+
+/// Watches the graph for publishers of another type under a name the node reads (a driver
+/// that publishes `PointCloud2` on `scan`): DDS never matches them, so the topic would only
+/// seem quiet.
+#[derive(Clone)]
+pub struct TypeWatch {
+    participant: rustdds::DomainParticipant,
+    read: Vec<(String, String)>,
+}
+
+/// A publisher of another type under a topic the node reads.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct WrongType {
+    /// The topic, as ROS 2 names it (`/scan`).
+    pub topic: String,
+    /// The type it publishes (`sensor_msgs/msg/PointCloud2`).
+    pub found: String,
+    /// The type read (`sensor_msgs/msg/LaserScan`).
+    pub expected: String,
+    /// The publisher (its DDS GUID), to tell one from another.
+    pub writer: String,
+}
+
+impl TypeWatch {
+    /// The publishers on the graph now whose type is not the one read under their topic.
+    pub fn wrong_types(&self) -> Vec<WrongType> {
+        self.participant
+            .discovered_writers()
+            .into_iter()
+            .filter_map(|w| {
+                let t = &w.publication_topic_data;
+                let (_, expected) = self.read.iter().find(|(topic, _)| *topic == t.topic_name)?;
+                (*expected != t.type_name).then(|| WrongType {
+                    topic: ros_topic(&t.topic_name),
+                    found: ros_type(&t.type_name),
+                    expected: ros_type(expected),
+                    writer: format!("{:?}", w.writer_proxy.remote_writer_guid),
+                })
+            })
+            .collect()
+    }
+}
+
+/// A DDS topic name as ROS 2 names it: `rt/robot1/scan` is `/robot1/scan`.
+fn ros_topic(dds: &str) -> String {
+    dds.strip_prefix("rt").unwrap_or(dds).to_string()
+}
+
+/// A DDS type name as ROS 2 names it: `sensor_msgs::msg::dds_::LaserScan_` is
+/// `sensor_msgs/msg/LaserScan`.
+fn ros_type(dds: &str) -> String {
+    dds.replace("::dds_::", "::")
+        .trim_end_matches('_')
+        .replace("::", "/")
 }
 
 impl Ros2Node {
@@ -82,17 +158,27 @@ impl Ros2Node {
         Ok(Self {
             node,
             namespace: namespace.to_string(),
+            types: TypeWatch {
+                participant: context.domain_participant(),
+                read: Vec::new(),
+            },
         })
     }
 
+    /// A watch on the graph for publishers of another type under the topics read so far.
+    pub fn type_watch(&self) -> TypeWatch {
+        self.types.clone()
+    }
+
     /// `topic` resolved as ROS 2 resolves it: a relative name is in the node's namespace.
+    /// (`camera/color/image_raw` in `/robot1` is `/robot1/camera/color/image_raw`).
     fn name(&self, topic: &str) -> Result<Name, Ros2Error> {
-        if topic.starts_with('/') {
-            Name::parse(topic)
+        let absolute = if topic.starts_with('/') {
+            topic.to_string()
         } else {
-            Name::new(&self.namespace, topic)
-        }
-        .map_err(|e| failed(format!("topic name {topic}"))(e.to_string()))
+            format!("{}/{topic}", self.namespace.trim_end_matches('/'))
+        };
+        Name::parse(&absolute).map_err(|e| failed(format!("topic name {topic}"))(e.to_string()))
     }
 
     /// The DDS topic of `package/msg/type_name` named `topic`.
@@ -135,6 +221,10 @@ impl Ros2Node {
         qos: &QosProfile,
     ) -> Result<Subscription<M>, Ros2Error> {
         let t = self.topic(topic, package, type_name, qos)?;
+        self.types.read.push((
+            rustdds::TopicDescription::name(&t),
+            MessageTypeName::new(package, type_name).dds_msg_type(),
+        ));
         self.node
             .create_subscription(&t, Some(qos.clone()))
             .map_err(|e| failed(format!("subscription to {topic}"))(e.to_string()))

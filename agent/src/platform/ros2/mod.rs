@@ -1,21 +1,33 @@
-//! A ROS 2 robot behind the seam: its laser's `sensor_msgs/LaserScan` and, where it has wheel
-//! odometry, `nav_msgs/Odometry` come in over DDS (taken best effort, as REP 2003 asks of a
-//! subscriber to sensor data) and are merged in time order like any device's readings; the loop's
-//! velocity commands go out on `cmd_vel` (`geometry_msgs/Twist`, or `TwistStamped` as Jazzy's
-//! Nav2 sends them). The loop does not know the robot is a ROS 2 one.
+//! A ROS 2 robot behind the seam: its laser's `sensor_msgs/LaserScan` and, where it has them,
+//! wheel odometry (`nav_msgs/Odometry`), an IMU (`sensor_msgs/Imu`) and an RGB-D camera (colour
+//! and registered depth `sensor_msgs/Image`, `sensor_msgs/CameraInfo`, the arm's
+//! `sensor_msgs/JointState`) come in over DDS (taken best effort, as REP 2003 asks of a
+//! subscriber to sensor data) and are merged in time order like any device's readings; the
+//! loop's velocity commands go out on `cmd_vel` (`geometry_msgs/Twist`, or `TwistStamped` as
+//! Jazzy's Nav2 sends them) and its arm's aim as a `trajectory_msgs/JointTrajectory`. What the
+//! robot builds goes out for the team's tools: the map, `/tf`, the pose, the landmarks'
+//! markers and each keyframe's cloud. The loop does not know the robot is a ROS 2 one.
 //!
 //! What the robot's side gets wrong is counted by name and told the operators, never a panic:
-//! a scan whose ranges do not match its angles or whose geometry is unusable, a message that
-//! does not decode as its type, stamps from another clock (placed by the offset between that
-//! clock and ours instead). A topic that goes quiet is noticed by the merger as a laser's is.
+//! a scan whose ranges do not match its angles or whose geometry is unusable, an image whose
+//! size does not match its encoding, a message that does not decode as its type, stamps from
+//! another clock (placed by the offset between that clock and ours instead), a publisher of
+//! another type under a topic read. A topic that goes quiet is noticed by the merger as a
+//! laser's is.
+
+pub mod camera;
+pub mod readings;
 
 use super::merge::{Merger, Notice, SourceSender};
 use super::{CommandError, Platform, PlatformError, PlatformEvent, Shown};
 use crate::geom::Pose2;
 use crate::robot::{LaserPlacement, Limits, RobotDescription, Ros2Names, Timeouts};
-use crate::ros2_node::{MAP, RELIABLE, Ros2Error, Ros2Node, SENSOR_DATA, convert, msgs as out};
+use crate::ros2_node::{
+    KEYFRAMES, MAP, RELIABLE, Ros2Error, Ros2Node, SENSOR_DATA, TypeWatch, convert, msgs as out,
+};
 use crate::sense::ros2::{laser_log, msgs};
 use crate::sense::{SensorEvent, Twist};
+use camera::{CameraStream, Part};
 use proto::messages::Severity;
 use ros2_client::{Publisher, Subscription};
 use serde::de::DeserializeOwned;
@@ -77,6 +89,42 @@ pub struct Ros2Topics {
     pub landmarks: String,
     /// Transforms out (`tf2_msgs/TFMessage`): map→odom, or map→base_link with no odometry.
     pub tf: String,
+    /// Each keyframe's coloured cloud out, in the map frame (`sensor_msgs/PointCloud2`,
+    /// transient local).
+    pub keyframes: String,
+    /// The IMU (`sensor_msgs/Imu`), if it is read.
+    pub imu: Option<String>,
+    /// The RGB-D camera (colour and registered depth `sensor_msgs/Image`, and
+    /// `sensor_msgs/CameraInfo`), if it is read.
+    pub camera: Option<CameraTopics>,
+    /// The arm's joint states (`sensor_msgs/JointState`), if they are read.
+    pub joint_states: Option<String>,
+    /// The arm's four joints' names there, base to wrist (None: the first four positions).
+    pub arm_joints: Option<[String; 4]>,
+    /// Where the arm is aimed (`trajectory_msgs/JointTrajectory`), if it is.
+    pub arm_command: Option<String>,
+}
+
+/// The topics of an RGB-D camera.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CameraTopics {
+    /// Colour images.
+    pub color: String,
+    /// Depth images registered to colour.
+    pub depth: String,
+    /// The colour camera's intrinsics.
+    pub info: String,
+}
+
+impl Default for CameraTopics {
+    /// The names the RealSense and Orbbec drivers give them.
+    fn default() -> Self {
+        Self {
+            color: "camera/color/image_raw".into(),
+            depth: "camera/aligned_depth_to_color/image_raw".into(),
+            info: "camera/color/camera_info".into(),
+        }
+    }
 }
 
 impl Default for Ros2Topics {
@@ -90,12 +138,34 @@ impl Default for Ros2Topics {
             pose: "pose".into(),
             landmarks: "landmarks".into(),
             tf: "/tf".into(),
+            keyframes: "keyframes".into(),
+            imu: None,
+            camera: None,
+            joint_states: None,
+            arm_joints: None,
+            arm_command: None,
         }
     }
 }
 
 impl Ros2Topics {
-    /// These topics with those `names` gives renamed (`odom = "none"`: no odometry).
+    /// These topics with what `body` carries read at the usual names where nothing is named
+    /// yet: a camera's (RealSense's names), an arm's joint states and its trajectory command.
+    pub fn for_body(mut self, body: &RobotDescription) -> Self {
+        if body.has_camera() && self.camera.is_none() {
+            self.camera = Some(CameraTopics::default());
+        }
+        if body.arm.is_some() {
+            self.joint_states
+                .get_or_insert_with(|| "joint_states".into());
+            self.arm_command
+                .get_or_insert_with(|| "arm_controller/joint_trajectory".into());
+        }
+        self
+    }
+
+    /// These topics with those `names` gives renamed (`"none"`: not there, for odometry, the
+    /// IMU, the camera, the joint states and the arm's command).
     pub fn named(mut self, names: &Ros2Names) -> Self {
         let set = |topic: &mut String, name: &Option<String>| {
             if let Some(name) = name {
@@ -108,8 +178,28 @@ impl Ros2Topics {
         set(&mut self.pose, &names.pose);
         set(&mut self.landmarks, &names.landmarks);
         set(&mut self.tf, &names.tf);
-        if let Some(odom) = &names.odom {
-            self.odom = (odom != "none").then(|| odom.clone());
+        set(&mut self.keyframes, &names.keyframes);
+        let optional = |topic: &mut Option<String>, name: &Option<String>| {
+            if let Some(name) = name {
+                *topic = (name != "none").then(|| name.clone());
+            }
+        };
+        optional(&mut self.odom, &names.odom);
+        optional(&mut self.imu, &names.imu);
+        optional(&mut self.joint_states, &names.joint_states);
+        optional(&mut self.arm_command, &names.arm_command);
+        if names.arm_joints.is_some() {
+            self.arm_joints.clone_from(&names.arm_joints);
+        }
+        // The camera's three are one: any named opens it, "none" for colour closes it.
+        if names.color.as_deref() == Some("none") {
+            self.camera = None;
+        } else if names.color.is_some() || names.depth.is_some() || names.camera_info.is_some() {
+            let mut camera = self.camera.take().unwrap_or_default();
+            set(&mut camera.color, &names.color);
+            set(&mut camera.depth, &names.depth);
+            set(&mut camera.info, &names.camera_info);
+            self.camera = Some(camera);
         }
         if let Some(stamped) = names.twist_stamped {
             self.twist_stamped = stamped;
@@ -328,6 +418,7 @@ pub fn default_description() -> RobotDescription {
             imu: 1.0,
         },
         arm: None,
+        camera: None,
         ros2: None,
     }
 }
@@ -344,6 +435,9 @@ struct Outputs {
     pose: Publisher<out::PoseStamped>,
     landmarks: Publisher<out::MarkerArray>,
     tf: Publisher<msgs::TfMessage>,
+    keyframes: Publisher<out::PointCloud2>,
+    /// The arm's trajectory command, where the body has an arm and it is aimed.
+    arm: Option<Publisher<out::JointTrajectory>>,
     /// Whether the robot has odometry (`/tf` then gives map→odom, else map→base_link).
     with_odometry: bool,
     topics: Ros2Topics,
@@ -421,6 +515,8 @@ pub struct Ros2Platform {
     /// may be blocked on the merger's full queue until the merger is dropped.
     commander: Option<JoinHandle<()>>,
     outputs: Outputs,
+    /// The camera's stream, where it is read: asked for a frame by [`Platform::request_rgbd`].
+    camera: Option<Arc<Mutex<CameraStream>>>,
     /// Last: the node outlives its subscriptions' threads.
     _node: Ros2Node,
 }
@@ -512,6 +608,88 @@ impl Ros2Platform {
                 },
             )?;
         }
+        if let Some(imu) = &topics.imu {
+            let readings: Subscription<out::Imu> =
+                node.subscription(imu, "sensor_msgs", "Imu", &SENSOR_DATA)?;
+            let sender =
+                merger.add_source("imu", Duration::from_secs_f64(description.timeouts.imu));
+            listen(
+                readings,
+                "imu",
+                imu.clone(),
+                sender,
+                shared.clone(),
+                |m, s, topic| {
+                    let time = s.place("imu", topic, &m.header.stamp);
+                    match readings::imu(&m, time) {
+                        Ok(reading) => Some(SensorEvent::Imu(reading)),
+                        Err(why) => {
+                            s.bad("imu", topic, &why);
+                            None
+                        }
+                    }
+                },
+            )?;
+        }
+        let camera = match &topics.camera {
+            Some(camera_topics) => {
+                let rest = description.arm.as_ref().map_or([0.0; 4], |a| a.rest);
+                let stream = Arc::new(Mutex::new(CameraStream::new(
+                    topics.joint_states.is_some(),
+                    rest,
+                )));
+                let subscriptions = CameraSubscriptions {
+                    colour: node.subscription(
+                        &camera_topics.color,
+                        "sensor_msgs",
+                        "Image",
+                        &SENSOR_DATA,
+                    )?,
+                    depth: node.subscription(
+                        &camera_topics.depth,
+                        "sensor_msgs",
+                        "Image",
+                        &SENSOR_DATA,
+                    )?,
+                    info: node.subscription(
+                        &camera_topics.info,
+                        "sensor_msgs",
+                        "CameraInfo",
+                        &SENSOR_DATA,
+                    )?,
+                    joints: topics
+                        .joint_states
+                        .as_ref()
+                        .map(|t| node.subscription(t, "sensor_msgs", "JointState", &SENSOR_DATA))
+                        .transpose()?,
+                };
+                // Frames come a second apart unasked: quiet after a few of them missed.
+                let sender = merger.add_occasional_source(
+                    "rgbd",
+                    Duration::from_secs_f64(3.0 * camera::FRAME_EVERY),
+                );
+                watch_camera(
+                    subscriptions,
+                    CameraNames {
+                        topics: camera_topics.clone(),
+                        joints: topics.joint_states.clone().unwrap_or_default(),
+                        arm_joints: topics.arm_joints.clone(),
+                    },
+                    Arc::clone(&stream),
+                    sender,
+                    shared.clone(),
+                )?;
+                Some(stream)
+            }
+            None => None,
+        };
+        let arm_command = match (&topics.arm_command, &description.arm) {
+            (Some(topic), Some(_)) => {
+                Some(node.publisher(topic, "trajectory_msgs", "JointTrajectory", &RELIABLE)?)
+            }
+            _ => None,
+        };
+        watch_types(node.type_watch(), shared.clone())?;
         let publisher = if topics.twist_stamped {
             CommandPublisher::Stamped(node.publisher(
                 &topics.cmd_vel,
@@ -552,6 +730,13 @@ impl Ros2Platform {
                 &MAP,
             )?,
             tf: node.publisher(&topics.tf, "tf2_msgs", "TFMessage", &RELIABLE)?,
+            keyframes: node.publisher(
+                &topics.keyframes,
+                "sensor_msgs",
+                "PointCloud2",
+                &KEYFRAMES,
+            )?,
+            arm: arm_command,
             with_odometry: topics.odom.is_some(),
             topics: topics.clone(),
         };
@@ -562,6 +747,7 @@ impl Ros2Platform {
             commands,
             commander,
             outputs,
+            camera,
             _node: node,
         })
     }
@@ -623,6 +809,163 @@ fn listen<M: DeserializeOwned + Send + 'static>(
         })
         .map_err(|e| Ros2Error {
             what: format!("the thread for {source}"),
+            why: e.to_string(),
+        })
+        .map(drop)
+}
+
+/// How often the graph is looked over for publishers of the wrong type.
+const TYPES_CHECKED_EVERY: Duration = Duration::from_secs(1);
+
+/// Starts the thread (left to end on the stop flag) that tells, once for each, of a publisher
+/// of another type under a topic read: DDS does not match it, so it is never heard.
+fn watch_types(watch: TypeWatch, shared: Shared) -> Result<(), Ros2Error> {
+    std::thread::Builder::new()
+        .name("ros2 types".into())
+        .spawn(move || {
+            let mut told = std::collections::BTreeSet::new();
+            let mut next = Instant::now();
+            while !shared.stop.load(Ordering::Relaxed) {
+                if Instant::now() >= next {
+                    next += TYPES_CHECKED_EVERY;
+                    for w in watch.wrong_types() {
+                        if told.insert(w.writer.clone()) {
+                            shared.bad(
+                                "graph",
+                                &w.topic,
+                                &format!(
+                                    "a publisher of {} under this name, where {} is read: \
+                                     it is not heard",
+                                    w.found, w.expected
+                                ),
+                            );
+                        }
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        })
+        .map_err(|e| Ros2Error {
+            what: "the thread that watches the graph's types".into(),
+            why: e.to_string(),
+        })
+        .map(drop)
+}
+
+/// The camera's subscriptions.
+struct CameraSubscriptions {
+    colour: Subscription<out::Image>,
+    depth: Subscription<out::Image>,
+    info: Subscription<out::CameraInfo>,
+    joints: Option<Subscription<out::JointState>>,
+}
+
+/// The names bad camera input is told under.
+struct CameraNames {
+    topics: CameraTopics,
+    joints: String,
+    arm_joints: Option<[String; 4]>,
+}
+
+impl CameraNames {
+    fn of(&self, part: Part) -> &str {
+        match part {
+            Part::Colour => &self.topics.color,
+            Part::Depth => &self.topics.depth,
+            Part::Info => &self.topics.info,
+            Part::Joints => &self.joints,
+        }
+    }
+}
+
+/// Takes every message `subscription` holds, handing each to `each`; true if there was any.
+fn drain<M: DeserializeOwned + 'static>(
+    subscription: &Subscription<M>,
+    topic: &str,
+    shared: &Shared,
+    mut each: impl FnMut(M),
+) -> bool {
+    let mut any = false;
+    loop {
+        match subscription.take() {
+            Ok(Some((message, _))) => {
+                any = true;
+                each(message);
+            }
+            Ok(None) => return any,
+            Err(e) => shared.bad(
+                "rgbd",
+                topic,
+                &format!("a message that does not decode: {e}"),
+            ),
+        }
+    }
+}
+
+/// Starts the thread (left to end on the stop flag) that pairs the camera's images into
+/// frames and sends the merger those due (see [`CameraStream`]).
+fn watch_camera(
+    subscriptions: CameraSubscriptions,
+    names: CameraNames,
+    stream: Arc<Mutex<CameraStream>>,
+    sender: SourceSender,
+    shared: Shared,
+) -> Result<(), Ros2Error> {
+    std::thread::Builder::new()
+        .name("ros2 camera".into())
+        .spawn(move || {
+            let s = &shared;
+            while !s.stop.load(Ordering::Relaxed) {
+                let mut camera = stream.lock().unwrap_or_else(|p| p.into_inner());
+                let topics = &names.topics;
+                let mut any = drain(&subscriptions.colour, &topics.color, s, |m| {
+                    let time = s.place("rgbd", &topics.color, &m.header.stamp);
+                    camera.colour(time, m);
+                });
+                any |= drain(&subscriptions.depth, &topics.depth, s, |m| {
+                    let time = s.place("rgbd", &topics.depth, &m.header.stamp);
+                    camera.depth(time, m);
+                });
+                any |= drain(
+                    &subscriptions.info,
+                    &topics.info,
+                    s,
+                    |m| match readings::intrinsics(&m) {
+                        Ok(k) => camera.intrinsics(k),
+                        Err(why) => s.bad("rgbd", &topics.info, &why),
+                    },
+                );
+                if let Some(joints) = &subscriptions.joints {
+                    any |= drain(joints, &names.joints, s, |m| {
+                        match readings::arm_joints(&m, names.arm_joints.as_ref()) {
+                            Ok(j) => {
+                                let time = s.place("rgbd", &names.joints, &m.header.stamp);
+                                camera.joints(time, j);
+                            }
+                            Err(why) => s.bad("rgbd", &names.joints, &why),
+                        }
+                    });
+                }
+                let mut frames = Vec::new();
+                while let Some(made) = camera.next_frame() {
+                    match made {
+                        Ok(frame) => frames.push(frame),
+                        Err((part, why)) => s.bad("rgbd", names.of(part), &why),
+                    }
+                }
+                drop(camera);
+                for frame in frames {
+                    if sender.send(SensorEvent::Rgbd(Box::new(frame))).is_err() {
+                        return;
+                    }
+                }
+                if !any {
+                    std::thread::sleep(POLL);
+                }
+            }
+        })
+        .map_err(|e| Ros2Error {
+            what: "the thread for the camera".into(),
             why: e.to_string(),
         })
         .map(drop)
@@ -694,18 +1037,46 @@ impl Platform for Ros2Platform {
         Ok(())
     }
 
-    fn aim_arm(&mut self, _joints: Option<[f64; 4]>) -> Result<(), CommandError> {
-        Err(CommandError {
+    fn aim_arm(&mut self, joints: Option<[f64; 4]>) -> Result<(), CommandError> {
+        let (Some(publisher), Some(arm)) = (&self.outputs.arm, &self.description.arm) else {
+            return Err(CommandError {
+                command: "arm",
+                reason: "no arm, or no arm command topic, on this ROS 2 robot".into(),
+            });
+        };
+        let names = self
+            .outputs
+            .topics
+            .arm_joints
+            .clone()
+            .unwrap_or_else(|| std::array::from_fn(|k| format!("joint{}", k + 1)));
+        // At the arm's own pace: it is there when it can be (the controller limits it).
+        let trajectory = out::JointTrajectory {
+            header: msgs::Header::default(),
+            joint_names: names.to_vec(),
+            points: vec![out::JointTrajectoryPoint {
+                positions: joints.unwrap_or(arm.rest).to_vec(),
+                time_from_start: out::Duration {
+                    sec: 0,
+                    nanosec: 200_000_000,
+                },
+                ..out::JointTrajectoryPoint::default()
+            }],
+        };
+        publisher.publish(trajectory).map_err(|e| CommandError {
             command: "arm",
-            reason: "the ROS 2 robot's arm is not driven yet".into(),
+            reason: e.to_string(),
         })
     }
 
     fn request_rgbd(&mut self) -> Result<(), CommandError> {
-        Err(CommandError {
+        let camera = self.camera.as_ref().ok_or(CommandError {
             command: "rgbd",
-            reason: "the ROS 2 robot's camera is not read yet".into(),
-        })
+            reason: "no camera is read on this ROS 2 robot".into(),
+        })?;
+        let now = self.shared.now();
+        camera.lock().unwrap_or_else(|p| p.into_inner()).ask(now);
+        Ok(())
     }
 
     fn show(&mut self, shown: &Shown<'_>) {
@@ -758,6 +1129,16 @@ impl Platform for Ros2Platform {
             && let Err(e) = o.map.publish(convert::occupancy_grid(map, MAP_FRAME, at))
         {
             failed.push((&o.topics.map, e.to_string()));
+        }
+        if let Some(keyframe) = &shown.keyframe
+            && let Err(e) = o.keyframes.publish(convert::keyframe_cloud(
+                &keyframe.frame,
+                &keyframe.camera,
+                MAP_FRAME,
+                at,
+            ))
+        {
+            failed.push((&o.topics.keyframes, e.to_string()));
         }
         if let Some(landmarks) = &shown.landmarks
             && let Err(e) = o
