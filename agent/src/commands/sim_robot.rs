@@ -204,8 +204,16 @@ pub fn sim_robot(options: &SimRobotOptions) -> Result<()> {
     let statics = node.publisher::<msgs::TfMessage>("/tf_static", "tf2_msgs", "TFMessage", &MAP)?;
     let stop = super::interrupt::stop_on_interrupt()?;
     println!(
-        "simulated robot in {} on ROS 2 domain {}, namespace {}: publishing scan and odom, driven by cmd_vel",
-        options.world, options.domain_id, options.namespace
+        "simulated robot in {} on ROS 2 domain {}, namespace {}: publishing scan, odom, imu{}, \
+         driven by cmd_vel",
+        options.world,
+        options.domain_id,
+        options.namespace,
+        if camera.is_some() {
+            ", the arm's camera and joint_states, aimed by arm_controller/joint_trajectory"
+        } else {
+            ""
+        }
     );
     let started = Instant::now();
     let epoch = SystemTime::now()
