@@ -1,7 +1,8 @@
 //! A ROS 2 robot's IMU, RGB-D camera and arm as the agent reads them, against a DDS nobody here
 //! wrote: Cyclone DDS (PyPI `cyclonedds`) publishes them as their drivers do (a RealSense's
-//! names; colour and depth of one stamp; joint states; an IMU), breaks its colour images for two
-//! seconds and puts a topic of the wrong type under `joint_states`; the agent's ROS 2 platform
+//! names; colour and depth of one stamp; joint states; an IMU; the laser's mount on
+//! `/tf_static`, elsewhere than the agent's description has it), breaks its colour images for
+//! two seconds and puts a topic of the wrong type under `joint_states`; the agent's ROS 2 platform
 //! (in this process) pairs the frames, asks for one, aims the arm, shows a keyframe's cloud, and
 //! Cyclone reads the cloud and the arm's trajectory back. Discovery is by multicast, so the test
 //! runs itself again inside a network namespace of its own (`unshare -n`, as root).
@@ -202,6 +203,14 @@ fn a_ros_2_robots_imu_camera_and_arm_are_read_and_its_keyframes_go_out_as_clouds
     );
     assert!(
         notices.iter().any(|n| n.contains("camera/color/image_raw")),
+        "{notices:?}"
+    );
+
+    // The robot's /tf_static puts the laser elsewhere than the description: told.
+    assert!(
+        notices
+            .iter()
+            .any(|n| n.contains("/tf_static puts the laser at x 0.300")),
         "{notices:?}"
     );
 

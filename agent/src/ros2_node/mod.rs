@@ -48,6 +48,13 @@ pub const KEYFRAMES: QosProfile = QosProfile::publisher_default()
     .durability(Durability::TransientLocal)
     .history(History::KeepLast { depth: 20 });
 
+/// `/tf_static` as a subscriber takes it: reliable and transient local, so that the transforms
+/// a robot's state publisher sent once, long before the agent joined, are handed to it.
+pub const STATIC_TRANSFORMS: QosProfile = QosProfile::subscription_default()
+    .reliability_reliable(WhenFull::DEFAULT)
+    .durability(Durability::TransientLocal)
+    .history(History::KeepLast { depth: 100 });
+
 /// Sensor data as a subscriber takes it (REP 2003): best effort, so that a best-effort driver
 /// and a reliable one alike serve it, and only the latest few kept (old scans are no use).
 pub const SENSOR_DATA: QosProfile = QosProfile::subscription_default()

@@ -1,7 +1,7 @@
 """Cyclone DDS (PyPI cyclonedds) as a ROS 2 robot's IMU, RGB-D camera and arm, as their drivers
 publish them (a RealSense's topic names): colour rgb8 and registered depth 16UC1 of one stamp
 with their CameraInfo at 30 Hz, the arm's JointState at 50 Hz, an Imu at 100 Hz, a LaserScan at
-10 Hz. For two seconds in the middle every colour image is short of its size (a broken driver),
+10 Hz, and the laser's mount on /tf_static. For two seconds in the middle every colour image is short of its size (a broken driver),
 and a node publishes std_msgs/String under joint_states (a topic of the wrong type). It reads
 back what the agent sends: keyframe clouds (sensor_msgs/PointCloud2, transient local) and the
 arm's trajectory commands. Prints one JSON object. Run inside a network namespace of its own.
@@ -21,7 +21,8 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 
 from ros2_msgs import (CameraInfo, Header, Image, Imu, JointState, JointTrajectory, LaserScan,
-                       PointCloud2, Quaternion, RegionOfInterest, String, Time, Vector3)
+                       PointCloud2, Quaternion, RegionOfInterest, String, TFMessage, Time,
+                       Transform, TransformStamped, Vector3)
 
 WIDTH, HEIGHT = 64, 48
 FX = FY = 50.0
@@ -30,6 +31,8 @@ DEPTH_MM = 2000
 JOINTS = [0.1, 0.2, 0.3, 0.4]
 ROLL, PITCH, YAW_RATE = 0.1, -0.05, 0.2
 BAD_FROM, BAD_UNTIL = 4.0, 6.0
+# Where the robot's URDF puts its laser: not where the agent's description does.
+LASER_X = 0.30
 
 RELIABLE = Qos(Policy.Reliability.Reliable(0), Policy.History.KeepLast(10))
 LATCHED = Qos(Policy.Reliability.Reliable(0), Policy.Durability.TransientLocal,
@@ -82,6 +85,13 @@ def main():
     # Another participant, as another node would be, with the wrong type under joint_states.
     other = DomainParticipant(domain)
     wrong = DataWriter(other, Topic(other, "rt/joint_states", String), qos=RELIABLE)
+    # Sent once, before the agent joins, as a robot state publisher does.
+    statics = DataWriter(dp, Topic(dp, "rt/tf_static", TFMessage),
+                         qos=Qos(Policy.Reliability.Reliable(0), Policy.Durability.TransientLocal,
+                                 Policy.History.KeepLast(1)))
+    statics.write(TFMessage([TransformStamped(
+        Header(stamp(time.time()), "base_link"), "laser",
+        Transform(Vector3(LASER_X, 0.0, 0.3), Quaternion(0.0, 0.0, 0.0, 1.0)))]))
     clouds = DataReader(dp, Topic(dp, "rt/keyframes", PointCloud2), qos=LATCHED)
     arm = DataReader(dp, Topic(dp, "rt/arm_controller/joint_trajectory", JointTrajectory),
                      qos=RELIABLE)

@@ -16,6 +16,7 @@
 //! laser's is.
 
 pub mod camera;
+pub mod mounts;
 pub mod readings;
 
 use super::merge::{Merger, Notice, SourceSender};
@@ -23,7 +24,8 @@ use super::{CommandError, Platform, PlatformError, PlatformEvent, Shown};
 use crate::geom::Pose2;
 use crate::robot::{LaserPlacement, Limits, RobotDescription, Ros2Names, Timeouts};
 use crate::ros2_node::{
-    KEYFRAMES, MAP, RELIABLE, Ros2Error, Ros2Node, SENSOR_DATA, TypeWatch, convert, msgs as out,
+    KEYFRAMES, MAP, RELIABLE, Ros2Error, Ros2Node, SENSOR_DATA, STATIC_TRANSFORMS, TypeWatch,
+    convert, msgs as out,
 };
 use crate::sense::ros2::{laser_log, msgs};
 use crate::sense::{SensorEvent, Twist};
@@ -454,6 +456,8 @@ struct Shared {
     notices: Sender<Notice>,
     stop: Arc<AtomicBool>,
     odometry: Arc<Mutex<OdometryTrail>>,
+    /// The laser's frame, as its first scan names it.
+    laser_frame: Arc<Mutex<Option<String>>>,
 }
 
 impl Shared {
@@ -547,6 +551,7 @@ impl Ros2Platform {
             notices: merger.notices(),
             stop: Arc::default(),
             odometry: Arc::default(),
+            laser_frame: Arc::default(),
         };
         let topics = &config.topics;
         let scans: Subscription<msgs::LaserScan> =
@@ -569,6 +574,11 @@ impl Ros2Platform {
                     return None;
                 }
                 let time = s.place("laser", topic, &m.header.stamp);
+                let mut frame = s.laser_frame.lock().unwrap_or_else(|p| p.into_inner());
+                if frame.is_none() {
+                    *frame = Some(m.header.frame_id.clone());
+                }
+                drop(frame);
                 Some(SensorEvent::Laser(laser_log::scan(&m, time, false)))
             },
         )?;
@@ -689,6 +699,9 @@ impl Ros2Platform {
             }
             _ => None,
         };
+        let statics =
+            node.subscription("/tf_static", "tf2_msgs", "TFMessage", &STATIC_TRANSFORMS)?;
+        watch_mount(statics, description.laser, shared.clone())?;
         watch_types(node.type_watch(), shared.clone())?;
         let publisher = if topics.twist_stamped {
             CommandPublisher::Stamped(node.publisher(
@@ -814,6 +827,69 @@ fn listen<M: DeserializeOwned + Send + 'static>(
         .map(drop)
 }
 
+/// How long `/tf_static` is listened to for the laser's mount once the laser has named its
+/// frame (s): a robot's state publisher has long sent it by then.
+const MOUNT_LISTENED: Duration = Duration::from_secs(30);
+
+/// Starts the thread (left to end on the stop flag) that checks the laser's mount in the
+/// body's description against `/tf_static` and tells the operators once whether they agree.
+fn watch_mount(
+    statics: Subscription<msgs::TfMessage>,
+    placement: LaserPlacement,
+    shared: Shared,
+) -> Result<(), Ros2Error> {
+    std::thread::Builder::new()
+        .name("ros2 tf_static".into())
+        .spawn(move || {
+            let mut tree = mounts::StaticTree::default();
+            let mut named_at = None;
+            while !shared.stop.load(Ordering::Relaxed) {
+                drain(
+                    &statics,
+                    "laser",
+                    "/tf_static",
+                    &shared,
+                    |m: msgs::TfMessage| tree.add(&m),
+                );
+                let frame = shared
+                    .laser_frame
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .clone();
+                if let Some(frame) = frame {
+                    let since = *named_at.get_or_insert_with(Instant::now);
+                    if let Some((base, found)) = tree.in_base(&frame) {
+                        let (severity, text) = match mounts::disagreement(&placement, base, &found)
+                        {
+                            Some(wrong) => (Severity::Warning, wrong),
+                            None => (
+                                Severity::Info,
+                                format!(
+                                    "/tf_static agrees with the description on {frame}'s mount"
+                                ),
+                            ),
+                        };
+                        let _ = shared.notices.send(Notice {
+                            source: "laser",
+                            severity,
+                            text,
+                        });
+                        return;
+                    }
+                    if since.elapsed() > MOUNT_LISTENED {
+                        return;
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        })
+        .map_err(|e| Ros2Error {
+            what: "the thread for /tf_static".into(),
+            why: e.to_string(),
+        })
+        .map(drop)
+}
+
 /// How often the graph is looked over for publishers of the wrong type.
 const TYPES_CHECKED_EVERY: Duration = Duration::from_secs(1);
 
@@ -881,6 +957,7 @@ impl CameraNames {
 /// Takes every message `subscription` holds, handing each to `each`; true if there was any.
 fn drain<M: DeserializeOwned + 'static>(
     subscription: &Subscription<M>,
+    source: &'static str,
     topic: &str,
     shared: &Shared,
     mut each: impl FnMut(M),
@@ -894,7 +971,7 @@ fn drain<M: DeserializeOwned + 'static>(
             }
             Ok(None) => return any,
             Err(e) => shared.bad(
-                "rgbd",
+                source,
                 topic,
                 &format!("a message that does not decode: {e}"),
             ),
@@ -918,33 +995,34 @@ fn watch_camera(
             while !s.stop.load(Ordering::Relaxed) {
                 let mut camera = stream.lock().unwrap_or_else(|p| p.into_inner());
                 let topics = &names.topics;
-                let mut any = drain(&subscriptions.colour, &topics.color, s, |m| {
+                let mut any = drain(&subscriptions.colour, "rgbd", &topics.color, s, |m| {
                     let time = s.place("rgbd", &topics.color, &m.header.stamp);
                     camera.colour(time, m);
                 });
-                any |= drain(&subscriptions.depth, &topics.depth, s, |m| {
+                any |= drain(&subscriptions.depth, "rgbd", &topics.depth, s, |m| {
                     let time = s.place("rgbd", &topics.depth, &m.header.stamp);
                     camera.depth(time, m);
                 });
-                any |= drain(
-                    &subscriptions.info,
-                    &topics.info,
-                    s,
-                    |m| match readings::intrinsics(&m) {
+                any |= drain(&subscriptions.info, "rgbd", &topics.info, s, |m| {
+                    match readings::intrinsics(&m) {
                         Ok(k) => camera.intrinsics(k),
                         Err(why) => s.bad("rgbd", &topics.info, &why),
-                    },
-                );
+                    }
+                });
                 if let Some(joints) = &subscriptions.joints {
-                    any |= drain(joints, &names.joints, s, |m| {
-                        match readings::arm_joints(&m, names.arm_joints.as_ref()) {
+                    any |= drain(
+                        joints,
+                        "rgbd",
+                        &names.joints,
+                        s,
+                        |m| match readings::arm_joints(&m, names.arm_joints.as_ref()) {
                             Ok(j) => {
                                 let time = s.place("rgbd", &names.joints, &m.header.stamp);
                                 camera.joints(time, j);
                             }
                             Err(why) => s.bad("rgbd", &names.joints, &why),
-                        }
-                    });
+                        },
+                    );
                 }
                 let mut frames = Vec::new();
                 while let Some(made) = camera.next_frame() {
