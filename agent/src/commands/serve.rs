@@ -197,9 +197,14 @@ fn serve_on<P: Platform>(
     if let Some(recorder) = recorder {
         recorder.finish()?;
     }
+    // Only a simulator knows how far the robot truly drove.
+    let driven = match platform.truth() {
+        Some(_) => format!("drove {:.1} m, ", report.distance),
+        None => String::new(),
+    };
     println!(
-        "ran {:.1} s: drove {:.1} m, {} scans tracked (a pose sent for each), {} commands, {} map tiles sent",
-        report.seconds, report.distance, report.scans, report.commands, report.tiles_sent
+        "ran {:.1} s: {driven}{} scans tracked (a pose sent for each), {} commands, {} map tiles sent",
+        report.seconds, report.scans, report.commands, report.tiles_sent
     );
     Ok(())
 }
