@@ -16,9 +16,6 @@ use agent::sense::{Imu, RgbdFrame, SensorEvent};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Set when the test runs inside its own network namespace.
-const INSIDE: &str = "RESCUE_TEST_IN_OWN_NETWORK";
-
 /// The DDS domain (alone in the namespace, any would do).
 const DOMAIN: u16 = 14;
 
@@ -34,31 +31,11 @@ const WIDTH: usize = 64;
 const JOINTS: [f64; 4] = [0.1, 0.2, 0.3, 0.4];
 const AIMED: [f64; 4] = [0.5, 0.4, 0.3, 0.2];
 
-/// Runs this very test again inside a network namespace of its own, multicast on its loopback.
-fn again_in_own_network(test: &str) {
-    let exe = std::env::current_exe().expect("the test's own path");
-    let inside = format!(
-        "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo && exec {} --exact {test} --nocapture --test-threads 1",
-        exe.display()
-    );
-    let status = Command::new("unshare")
-        .args(["-n", "sh", "-c", &inside])
-        .env(INSIDE, "1")
-        .status()
-        .expect("unshare runs (util-linux)");
-    assert!(
-        status.success(),
-        "the ROS 2 input test failed inside its network namespace (see above), or could not \
-         make one: it needs root for `unshare -n`, and iproute2's `ip`"
-    );
-}
-
 #[test]
 fn a_ros_2_robots_imu_camera_and_arm_are_read_and_its_keyframes_go_out_as_clouds() {
-    if std::env::var_os(INSIDE).is_none() {
-        again_in_own_network(
-            "a_ros_2_robots_imu_camera_and_arm_are_read_and_its_keyframes_go_out_as_clouds",
-        );
+    if common::peers::rerun_in_own_network(
+        "a_ros_2_robots_imu_camera_and_arm_are_read_and_its_keyframes_go_out_as_clouds",
+    ) {
         return;
     }
     let python = common::peers::python_with("cyclonedds", "11.0.1", &[]);

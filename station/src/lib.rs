@@ -9,6 +9,7 @@ pub mod app;
 pub mod demo;
 pub mod link;
 pub mod panels;
+pub mod radio;
 pub mod render;
 pub mod review;
 pub mod robot;

@@ -101,6 +101,10 @@ enum Command {
     /// Time seeks anywhere in a long session (a recorded one played several times end to
     /// end); prints the median and the worst.
     BenchSeek(bench::SeekOptions),
+    /// A bad radio on loopback: relay stations on LISTEN to the agent at --agent through a
+    /// radio profile (good, edge, behind-concrete, outage), seeded; prints what it did to the
+    /// datagrams every 5 s.
+    Radio(station::radio::RadioOptions),
 }
 
 fn main() -> ExitCode {
@@ -121,6 +125,7 @@ fn main() -> ExitCode {
     let bench = match &cli.command {
         Some(Command::BenchRender(options)) => Some(bench::run(options)),
         Some(Command::BenchSeek(options)) => Some(bench::seek(options)),
+        Some(Command::Radio(options)) => Some(station::radio::run(options)),
         _ => None,
     };
     if let Some(result) = bench {

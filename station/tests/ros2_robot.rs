@@ -17,9 +17,6 @@ use std::process::Command;
 /// Seconds of the simulator's log the robot plays.
 const PLAYED: f64 = 120.0;
 
-/// Set when the test runs inside its own network namespace.
-const INSIDE: &str = "RESCUE_TEST_IN_OWN_NETWORK";
-
 /// The DDS domain and the agent's QUIC port (alone in the namespace, any would do).
 const DOMAIN: u16 = 12;
 const PORT: u16 = 7461;
@@ -54,26 +51,6 @@ max_angular = 1.5
 laser = 0.25
 imu = 1.0
 ";
-
-/// Runs this very test again inside a network namespace of its own, multicast on its loopback,
-/// and fails as it fails.
-fn again_in_own_network(test: &str) {
-    let exe = std::env::current_exe().expect("the test's own path");
-    let inside = format!(
-        "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo && exec {} --exact {test} --nocapture --test-threads 1",
-        exe.display()
-    );
-    let status = Command::new("unshare")
-        .args(["-n", "sh", "-c", &inside])
-        .env(INSIDE, "1")
-        .status()
-        .expect("unshare runs (util-linux)");
-    assert!(
-        status.success(),
-        "the ROS 2 robot test failed inside its network namespace (see above), or could not \
-         make one: it needs root for `unshare -n`, and iproute2's `ip`"
-    );
-}
 
 /// Makes an identity in `dir` with the agent's or the station's keygen; its fingerprint.
 fn identity(dir: &Path, name: &str) -> String {
@@ -111,10 +88,10 @@ fn poses_published(outputs: &serde_json::Value) -> u64 {
 
 #[test]
 fn an_operator_drives_a_ros_2_robot_and_the_team_sees_the_map_it_builds() {
-    if std::env::var_os(INSIDE).is_none() {
-        return again_in_own_network(
-            "an_operator_drives_a_ros_2_robot_and_the_team_sees_the_map_it_builds",
-        );
+    if peers::rerun_in_own_network(
+        "an_operator_drives_a_ros_2_robot_and_the_team_sees_the_map_it_builds",
+    ) {
+        return;
     }
     let python = peers::python_with("cyclonedds", "11.0.1", &[]);
     let dir = tempfile::tempdir().unwrap();

@@ -258,7 +258,7 @@ pub struct ExplorationReport {
     pub coverage_over_time: Vec<(f64, f64)>,
     /// Position error of the pose used at the end (m; 0 with the true pose).
     pub final_pose_error_m: f64,
-    /// Largest position error of the pose used, over the samples (m).
+    /// Largest position error of the pose used, over the samples and the end (m).
     pub max_pose_error_m: f64,
     /// (time s, position error m) of the pose used, every few seconds.
     pub pose_error_over_time: Vec<(f64, f64)>,
@@ -454,6 +454,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
     let end = robot.report().seconds;
     coverage.sample(end);
     let final_truth = platform.truth_in_map().unwrap_or_default();
+    let final_error = robot.map_pose().position().distance(final_truth.position());
     let map = robot
         .estimate()
         .map(|e| e.map.clone())
@@ -515,8 +516,9 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         },
         wall_s: started.elapsed().as_secs_f64(),
         coverage_over_time: coverage.samples.clone(),
-        final_pose_error_m: robot.map_pose().position().distance(final_truth.position()),
-        max_pose_error_m: pose_errors.iter().map(|e| e.1).fold(0.0, f64::max),
+        final_pose_error_m: final_error,
+        // The end is a sample too: the largest is never below the final.
+        max_pose_error_m: pose_errors.iter().map(|e| e.1).fold(final_error, f64::max),
         pose_error_over_time: pose_errors,
         loop_closures: report.graph.map_or(0, |g| g.closures),
         corrections: report.corrections,

@@ -148,3 +148,32 @@ pub fn map_agreement(map: &serde_json::Value, yaml: &std::path::Path) -> MapAgre
         same: same as f64 / decided.max(1) as f64,
     }
 }
+
+/// Set when a test runs inside the network namespace [`rerun_in_own_network`] made for it.
+const INSIDE: &str = "RESCUE_TEST_IN_OWN_NETWORK";
+
+/// Whether the test `test` (its full name) has been run again inside a network namespace of its
+/// own, with multicast on its loopback (DDS discovers peers by multicast, and no packet may
+/// leave the machine): true outside the namespace, once the run inside has passed (it fails as
+/// that run fails); false inside, where the test goes on.
+pub fn rerun_in_own_network(test: &str) -> bool {
+    if std::env::var_os(INSIDE).is_some() {
+        return false;
+    }
+    let exe = std::env::current_exe().expect("the test's own path");
+    let inside = format!(
+        "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo && exec {} --exact {test} --nocapture --test-threads 1",
+        exe.display()
+    );
+    let status = Command::new("unshare")
+        .args(["-n", "sh", "-c", &inside])
+        .env(INSIDE, "1")
+        .status()
+        .expect("unshare runs (util-linux)");
+    assert!(
+        status.success(),
+        "{test} failed inside its network namespace (see above), or could not make one: it \
+         needs root for `unshare -n`, and iproute2's `ip`"
+    );
+    true
+}
