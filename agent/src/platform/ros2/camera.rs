@@ -21,8 +21,10 @@ pub const JOINTS_WITHIN: f64 = 0.05;
 /// A frame is passed on this often (s) when none is asked for.
 pub const FRAME_EVERY: f64 = 1.0;
 
-/// Images older than the newest by more than this (s) are let go unpaired.
-const KEPT: f64 = 1.0;
+/// Images older than the newest by more than this (s) are let go unpaired: enough for the
+/// other stream and the joints to catch up, and no more (a second of 640 × 480 colour and depth
+/// at 30 Hz would hold 45 MB that no frame is ever made of: a frame is the newest pair).
+const KEPT: f64 = 0.25;
 
 /// Which of the camera's messages a fault is in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
