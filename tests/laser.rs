@@ -138,6 +138,7 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
                 robot.path_at_end().to_vec(),
                 platform.laser_status(),
                 platform.late_readings(),
+                platform.dropped_scans(),
             )
         })
     };
@@ -176,7 +177,7 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
         }
     }
     stop.store(true, Ordering::Relaxed);
-    let (scans, path, status, late) = agent.join().unwrap();
+    let (scans, path, status, late, dropped) = agent.join().unwrap();
     let watched = watched.lock().unwrap();
 
     // No base: the station is told so, and driving is refused in words.
@@ -224,7 +225,7 @@ fn a_hokuyo_with_no_base_maps_through_a_pulled_cable_and_the_station_holds_the_s
         .find(|&t| t > unplugged + UNPLUGGED.as_secs_f64())
         .expect("no scan after the cable came back");
     println!(
-        "cable pulled at {unplugged:.2} s: held at {first_hold:.2} s ({:.0} ms later); the first scan after, {back:.2} s; {} connections, {} losses",
+        "cable pulled at {unplugged:.2} s: held at {first_hold:.2} s ({:.0} ms later); the first scan after, {back:.2} s; {} connections, {} losses; {scans} scans tracked, {dropped} dropped (the loop behind)",
         noticed * 1e3,
         status.connections,
         status.losses

@@ -5,7 +5,7 @@
 //! base (a laser carried by hand or pushed on a trolley: the loop maps only) or as the laser of
 //! the simulated robot, whose other parts the simulator plays ([`SimulatedParts`]).
 
-use super::merge::{Merger, Notice, SourceSender};
+use super::merge::{LASER_STALE_AFTER, Merger, Notice, SourceSender};
 use super::simulated::{PartsCommand, SimulatedParts};
 use super::{CommandError, Platform, PlatformError, PlatformEvent};
 use crate::geom::Pose2;
@@ -170,7 +170,9 @@ impl DevicePlatform {
     /// Starts a Hokuyo driver as the body's laser.
     fn add_hokuyo(&mut self, config: DriverConfig) {
         let timeout = Duration::from_secs_f64(self.description.timeouts.laser);
-        let scans = self.merger.add_source("laser", timeout);
+        let scans = self
+            .merger
+            .add_live_source("laser", timeout, LASER_STALE_AFTER);
         let notify = self.merger.notices();
         let state = Arc::clone(&self.laser);
         let address = config.address.clone();
@@ -197,6 +199,11 @@ impl DevicePlatform {
     /// Readings the merger handed on out of time order (a device later than the bounded wait).
     pub fn late_readings(&self) -> u64 {
         self.merger.late
+    }
+
+    /// Scans dropped because the loop fell behind, so far.
+    pub fn dropped_scans(&self) -> u64 {
+        self.merger.dropped().iter().map(|(_, n)| n).sum()
     }
 }
 

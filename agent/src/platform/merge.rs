@@ -24,6 +24,12 @@ use std::time::{Duration, Instant};
 /// Readings a source may have waiting before its thread blocks.
 const QUEUE: usize = 256;
 
+/// How far behind the newest scan an older one waiting for the loop may be, for every real
+/// laser: when the loop falls behind (a hard scan to match, a slow machine), older ones are
+/// dropped (told the operators) rather than acted on seconds late. At 0.5 m/s the robot moves
+/// 7.5 cm in that time.
+pub const LASER_STALE_AFTER: Duration = Duration::from_millis(150);
+
 /// One device's sending end: its thread pushes readings into it.
 pub type SourceSender = SyncSender<SensorEvent>;
 

@@ -19,7 +19,7 @@ pub mod camera;
 pub mod mounts;
 pub mod readings;
 
-use super::merge::{Merger, Notice, SourceSender};
+use super::merge::{LASER_STALE_AFTER, Merger, Notice, SourceSender};
 use super::{CommandError, Platform, PlatformError, PlatformEvent, Shown};
 use crate::geom::Pose2;
 use crate::robot::{LaserPlacement, Limits, RobotDescription, Ros2Names, Timeouts};
@@ -46,11 +46,6 @@ const MAX_WAIT: Duration = Duration::from_millis(100);
 /// How often a subscription's thread looks for messages: a few milliseconds' delay on a 40 Hz
 /// laser, and a thread that can be stopped (a blocking take could not).
 const POLL: Duration = Duration::from_millis(2);
-
-/// How far behind the newest scan an older one waiting for the loop may be: when the loop
-/// falls behind (a hard scan to match), older ones are dropped (told the operators) rather than
-/// acted on seconds late. At 0.5 m/s the robot moves 7.5 cm in that time.
-const STALE_AFTER: Duration = Duration::from_millis(150);
 
 /// Stamps this far from the time a message arrived (s) are taken to be of another clock (a
 /// robot whose clock is not synchronised with ours, or simulated time).
@@ -559,7 +554,7 @@ impl Ros2Platform {
         let sender = merger.add_live_source(
             "laser",
             Duration::from_secs_f64(description.timeouts.laser),
-            STALE_AFTER,
+            LASER_STALE_AFTER,
         );
         let topic = topics.scan.clone();
         listen(
