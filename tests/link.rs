@@ -54,7 +54,7 @@ impl Agent {
                 identity: Identity::generate("agent").unwrap(),
                 authorized: file,
                 robot_name: "test robot".into(),
-                idle_timeout: 2.0,
+                idle_timeout: agent::link::IDLE_TIMEOUT,
             })
             .unwrap(),
         );
@@ -855,4 +855,105 @@ fn gdal_reads(path: &std::path::Path, pixel: f64, x0: f64, y0: f64) {
             );
         }
     }
+}
+
+/// The agent behind a bad radio: a relay on loopback between it and the stations, both ways
+/// through `profile`, its chance from `seed`; the runtime that runs it goes with it.
+fn behind_radio(
+    agent: &Agent,
+    profile: &str,
+    seed: u64,
+) -> (tokio::runtime::Runtime, station::radio::relay::Relay) {
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let channel = station::radio::profile(profile, 0.0, 0.0).unwrap().channel;
+    let relay = runtime
+        .block_on(station::radio::relay::Relay::start(
+            "127.0.0.1:0".parse().unwrap(),
+            agent.link.local_addr(),
+            channel.clone(),
+            channel,
+            seed,
+        ))
+        .unwrap();
+    (runtime, relay)
+}
+
+#[test]
+fn through_an_edge_radio_the_e_stop_stops_the_robot_within_the_delay_and_two_round_trips() {
+    let station_id = Identity::generate("station").unwrap();
+    let agent = Agent::start(&[&station_id]);
+    let (_runtime, relay) = behind_radio(&agent, "edge", 5);
+    let mut link = StationLink::connect(ConnectConfig {
+        agent: relay.address(),
+        identity: station_id.clone(),
+        name: "operator".into(),
+        agent_pin: None,
+        idle_timeout: agent::link::IDLE_TIMEOUT,
+        connect_timeout: 10.0,
+        holdings: Holdings::default(),
+        protocol_version: proto::PROTOCOL_VERSION,
+    })
+    .expect("a station connects through the edge radio");
+    let mut mirror = Mirror::default();
+    // Control, however many tries the radio takes.
+    let start = Instant::now();
+    while !mirror
+        .control
+        .as_ref()
+        .is_some_and(|c| c.you_control && c.mode == Mode::Teleop)
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "no control through the radio"
+        );
+        link.send(CommandBody::TakeControl);
+        link.send(CommandBody::SetMode(Mode::Teleop));
+        gather(&link, &mut mirror, Duration::from_millis(500));
+    }
+    drive(&mut link, &mut mirror, 0.3, 3.0);
+    // The press, on the robot's clock: the loop's latest step.
+    let pressed = agent.steps().last().unwrap().time;
+    link.send(CommandBody::EStop);
+    // Teleop goes on, as an operator's hand would still be on the stick.
+    drive(&mut link, &mut mirror, 0.3, 3.0);
+    let steps = agent.steps();
+    let held = steps
+        .iter()
+        .find(|s| s.time >= pressed && s.hold == Some(Hold::EStop))
+        .expect("the e-stop never reached the robot");
+    let took = held.time - pressed;
+    let edge = station::radio::profile("edge", 0.0, 0.0).unwrap().channel;
+    let (delay, round_trip) = (edge.delay + edge.jitter, 2.0 * (edge.delay + edge.jitter));
+    println!(
+        "e-stop through the edge radio: {:.0} ms from the press to the motors at zero; the radio lost {} datagrams up, {} down",
+        took * 1e3,
+        relay.stats().up.lost,
+        relay.stats().down.lost
+    );
+    assert!(
+        took <= delay + 2.0 * round_trip,
+        "the e-stop took {took:.3} s through the edge radio"
+    );
+    assert_eq!(held.commanded.linear, 0.0);
+    // Latched: nothing drove the robot after it.
+    assert!(
+        steps
+            .iter()
+            .filter(|s| s.time >= held.time)
+            .all(|s| s.commanded.linear == 0.0 && s.commanded.angular == 0.0)
+    );
+    // The station is told of the latch (the control state goes on the control stream).
+    let told = Instant::now();
+    while !mirror.control.as_ref().unwrap().estop_latched
+        && told.elapsed() < Duration::from_secs(10)
+    {
+        gather(&link, &mut mirror, Duration::from_millis(100));
+    }
+    assert!(
+        mirror.control.as_ref().unwrap().estop_latched,
+        "the station was never told of the latch"
+    );
+    // The radio did its part: datagrams lost both ways.
+    let stats = relay.stats();
+    assert!(stats.up.lost > 0 && stats.down.lost > 0, "{stats:?}");
 }

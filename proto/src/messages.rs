@@ -131,6 +131,16 @@ pub enum CommandBody {
     ReleaseControl,
 }
 
+impl CommandBody {
+    /// Whether the command may also come as a datagram, ahead of the control stream: the
+    /// e-stop (a copy of the one on the stream, resent until answered, so a lost packet never
+    /// holds it back) and teleop (superseded by the next one, so a lost one is not waited for).
+    /// The agent takes each sequence number once, whichever way it came.
+    pub fn may_travel_as_datagram(&self) -> bool {
+        matches!(self, CommandBody::EStop | CommandBody::Teleop(_))
+    }
+}
+
 /// Who drives.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Mode {

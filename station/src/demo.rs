@@ -72,7 +72,7 @@ pub fn start(
         identity: agent_identity,
         authorized,
         robot_name: format!("demo robot ({})", options.world),
-        idle_timeout: 3.0,
+        idle_timeout: agent::link::IDLE_TIMEOUT,
     })?);
     let mut config = SimConfig::default();
     // As `agent serve`: the depth and thermal cameras look twice a second.
@@ -127,7 +127,7 @@ pub fn start(
         identity: station,
         name: station_name.to_string(),
         agent_pin: Some(agent_fingerprint),
-        idle_timeout: 3.0,
+        idle_timeout: agent::link::IDLE_TIMEOUT,
         connect_timeout: 5.0,
         holdings: proto::messages::Holdings::default(),
         protocol_version: proto::PROTOCOL_VERSION,

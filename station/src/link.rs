@@ -8,6 +8,7 @@ use proto::identity::{Fingerprint, Identity};
 use proto::messages::{AgentMessage, Command, CommandBody, Holdings, StationMessage};
 use proto::tls::{AgentPin, client_config};
 use std::net::SocketAddr;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -77,6 +78,14 @@ pub struct Incoming {
     pub wall_time: f64,
 }
 
+/// How often the e-stop's datagram is sent again while unanswered: a few times within the
+/// radio's round trip, so a burst of loss costs that burst and no more.
+pub const ESTOP_RESEND: Duration = Duration::from_millis(50);
+
+/// How long the e-stop's datagram is resent without an answer (the control stream's copy goes
+/// on being retransmitted by QUIC after that).
+const ESTOP_RESEND_FOR: Duration = Duration::from_secs(10);
+
 /// Seconds since the UNIX epoch.
 pub fn wall_time() -> f64 {
     SystemTime::now()
@@ -92,6 +101,8 @@ pub struct StationLink {
     commands: tokio::sync::mpsc::Sender<StationMessage>,
     incoming: mpsc::Receiver<Incoming>,
     closed: Arc<Mutex<Option<String>>>,
+    /// The e-stop's sequence number while it waits for the agent's answer (0: none waits).
+    estop_unanswered: Arc<AtomicU64>,
     next_seq: u64,
     /// The robot's name, from its welcome.
     pub robot_name: String,
@@ -126,11 +137,7 @@ impl StationLink {
         let crypto = quinn::crypto::rustls::QuicClientConfig::try_from(tls)
             .map_err(|e| unreachable(format!("QUIC: {e}")))?;
         let mut client = quinn::ClientConfig::new(Arc::new(crypto));
-        let mut transport = quinn::TransportConfig::default();
-        let idle = Duration::from_secs_f64(config.idle_timeout.max(0.2));
-        transport.max_idle_timeout(quinn::IdleTimeout::try_from(idle).ok());
-        transport.keep_alive_interval(Some(idle / 4));
-        client.transport_config(Arc::new(transport));
+        client.transport_config(Arc::new(agent::link::transport(config.idle_timeout)));
         let own_fingerprint = config.identity.fingerprint();
         let refusal = |error: &quinn::ConnectionError| -> ConnectError {
             match (config.agent_pin, pin.seen()) {
@@ -149,6 +156,7 @@ impl StationLink {
         let timeout = Duration::from_secs_f64(config.connect_timeout.max(0.1));
         let (tx, incoming) = mpsc::channel();
         let closed: Arc<Mutex<Option<String>>> = Arc::default();
+        let estop_unanswered: Arc<AtomicU64> = Arc::default();
         // Bounded: a link that cannot take commands slows the sender rather than piling them up.
         let (commands, mut commands_rx) = tokio::sync::mpsc::channel::<StationMessage>(1024);
         let (endpoint, connection, robot_name) = runtime.block_on(async {
@@ -198,7 +206,13 @@ impl StationLink {
                     });
                 }
             };
-            tokio::spawn(read_control(recv, offset, tx.clone(), closed.clone()));
+            tokio::spawn(read_control(
+                recv,
+                offset,
+                tx.clone(),
+                closed.clone(),
+                estop_unanswered.clone(),
+            ));
             tokio::spawn(read_datagrams(connection.clone(), tx.clone()));
             tokio::spawn(accept_bulk_streams(connection.clone(), tx));
             tokio::spawn(async move {
@@ -217,19 +231,57 @@ impl StationLink {
             commands,
             incoming,
             closed,
+            estop_unanswered,
             next_seq: 1,
             robot_name,
         })
     }
 
-    /// Sends a command; returns its sequence number.
+    /// Sends a command; returns its sequence number. Teleop goes as a datagram (a lost one is
+    /// superseded by the next, never waited for); the e-stop goes on the control stream and, as
+    /// well, as a datagram every [`ESTOP_RESEND`] until the agent answers it, so that neither a
+    /// lost packet nor the stream's retransmission timer holds it back.
     pub fn send(&mut self, body: CommandBody) -> u64 {
         let seq = self.next_seq;
         self.next_seq += 1;
+        let (teleop, estop) = (
+            matches!(body, CommandBody::Teleop(_)),
+            body == CommandBody::EStop,
+        );
+        let message = StationMessage::Command(Command { seq, body });
+        let datagram = codec::encode_datagram(&message).ok().filter(|d| {
+            self.connection
+                .max_datagram_size()
+                .is_some_and(|max| d.len() <= max)
+        });
+        match datagram {
+            Some(bytes) if teleop => {
+                let _ = self.connection.send_datagram(bytes.into());
+                return seq;
+            }
+            Some(bytes) if estop => {
+                self.estop_unanswered.store(seq, Ordering::SeqCst);
+                let (connection, unanswered) =
+                    (self.connection.clone(), Arc::clone(&self.estop_unanswered));
+                let bytes = bytes::Bytes::from(bytes);
+                if let Some(runtime) = &self.runtime {
+                    runtime.spawn(async move {
+                        let give_up = tokio::time::Instant::now() + ESTOP_RESEND_FOR;
+                        while unanswered.load(Ordering::SeqCst) == seq
+                            && tokio::time::Instant::now() < give_up
+                        {
+                            if connection.send_datagram(bytes.clone()).is_err() {
+                                return;
+                            }
+                            tokio::time::sleep(ESTOP_RESEND).await;
+                        }
+                    });
+                }
+            }
+            _ => {}
+        }
         // Fails only once the link is gone, which `closed` reports.
-        let _ = self
-            .commands
-            .blocking_send(StationMessage::Command(Command { seq, body }));
+        let _ = self.commands.blocking_send(message);
         seq
     }
 
@@ -291,11 +343,16 @@ async fn forward_frames(
     stream: &mut quinn::RecvStream,
     mut offset: u64,
     tx: &mpsc::Sender<Incoming>,
+    estop_unanswered: Option<&AtomicU64>,
 ) -> Result<(), String> {
     loop {
         let start = offset;
         match codec::read_frame::<AgentMessage, _>(stream, &mut offset).await {
             Ok(Some(message)) => {
+                if let (AgentMessage::Ack(ack), Some(unanswered)) = (&message, estop_unanswered) {
+                    let _ =
+                        unanswered.compare_exchange(ack.seq, 0, Ordering::SeqCst, Ordering::SeqCst);
+                }
                 let incoming = Incoming {
                     message,
                     bytes: (offset - start) as usize,
@@ -316,8 +373,9 @@ async fn read_control(
     offset: u64,
     tx: mpsc::Sender<Incoming>,
     closed: Arc<Mutex<Option<String>>>,
+    estop_unanswered: Arc<AtomicU64>,
 ) {
-    let why = match forward_frames(&mut recv, offset, &tx).await {
+    let why = match forward_frames(&mut recv, offset, &tx, Some(&estop_unanswered)).await {
         Ok(()) => "the agent closed the control stream".to_string(),
         Err(e) => e,
     };
@@ -330,7 +388,7 @@ async fn accept_bulk_streams(connection: quinn::Connection, tx: mpsc::Sender<Inc
     while let Ok(mut stream) = connection.accept_uni().await {
         let tx = tx.clone();
         tokio::spawn(async move {
-            let _ = forward_frames(&mut stream, 0, &tx).await;
+            let _ = forward_frames(&mut stream, 0, &tx, None).await;
         });
     }
 }

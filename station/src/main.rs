@@ -360,7 +360,7 @@ fn connect(cli: &Cli, addr: SocketAddr) -> anyhow::Result<(StationLink, ConnectC
         identity,
         name: cli.name.clone(),
         agent_pin: pinned,
-        idle_timeout: 3.0,
+        idle_timeout: agent::link::IDLE_TIMEOUT,
         connect_timeout: 5.0,
         holdings: proto::messages::Holdings::default(),
         protocol_version: proto::PROTOCOL_VERSION,

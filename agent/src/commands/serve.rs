@@ -162,7 +162,7 @@ fn serve_on<P: Platform>(
         identity,
         authorized: options.authorized.clone(),
         robot_name: platform.description().name.clone(),
-        idle_timeout: 3.0,
+        idle_timeout: crate::link::IDLE_TIMEOUT,
     })?;
     println!(
         "serving {what} on {} (agent certificate {fingerprint})",

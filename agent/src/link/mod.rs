@@ -3,10 +3,40 @@
 //! runtime, and sends what the runtime publishes: control traffic on each station's control
 //! stream, pose and telemetry as datagrams (latest wins).
 
+pub mod low_delay;
 pub mod map_sync;
+mod pacing;
 mod server;
 
 pub use server::{Link, LinkConfig, LinkError};
+
+use std::sync::Arc;
+use std::time::Duration;
+
+/// A link silent this long is gone (s): long enough to ride out a burst of loss behind concrete
+/// (QUIC's probes back off to seconds there), short enough that the operator knows within
+/// seconds. The robot's safety never waits on it: the deadman stops teleop within 0.25 s of the
+/// last command, whatever the link does.
+pub const IDLE_TIMEOUT: f64 = 10.0;
+
+/// Bytes of datagrams (poses, telemetry: about 120 bytes each, 40 a second) that may wait to be
+/// sent.
+const DATAGRAMS_WAITING: usize = 2_000;
+
+/// The QUIC transport both ends use: a link silent for `idle_timeout` (s) is gone, keep-alives
+/// go at a quarter of it, and the congestion controller keeps the radio's queue short
+/// ([`low_delay`]), so that poses and control never wait behind a buffer full of map tiles.
+pub fn transport(idle_timeout: f64) -> quinn::TransportConfig {
+    let mut t = quinn::TransportConfig::default();
+    let idle = Duration::from_secs_f64(idle_timeout.max(0.2));
+    t.max_idle_timeout(quinn::IdleTimeout::try_from(idle).ok());
+    t.keep_alive_interval(Some(idle / 4));
+    t.congestion_controller_factory(Arc::new(low_delay::LowDelayConfig));
+    // Poses waiting to be sent are dropped oldest first past this: a pose a third of a second
+    // old is superseded, not worth sending.
+    t.datagram_send_buffer_size(DATAGRAMS_WAITING);
+    t
+}
 
 use crate::control::arbiter::StationId;
 use proto::messages::{Command, Holdings};

@@ -1,6 +1,7 @@
 //! The QUIC server.
 
 use super::LinkEvent;
+use super::pacing::{self, Budget};
 use crate::control::arbiter::StationId;
 use proto::codec::{self, StreamError};
 use proto::handshake::{self, Hello, HelloPrefix, HelloReply, PROTOCOL_VERSION};
@@ -101,7 +102,7 @@ impl Link {
         let crypto = quinn::crypto::rustls::QuicServerConfig::try_from(tls)
             .map_err(|e| LinkError::Quic(e.to_string()))?;
         let mut server = quinn::ServerConfig::with_crypto(Arc::new(crypto));
-        server.transport_config(Arc::new(transport(config.idle_timeout)));
+        server.transport_config(Arc::new(super::transport(config.idle_timeout)));
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .thread_name("link")
@@ -240,17 +241,69 @@ impl Drop for Link {
     }
 }
 
-/// Writes every message of `queue` as a frame on a new unidirectional stream of `priority`.
+/// Writes every message of `queue` as a frame on a new unidirectional stream of `priority`, as
+/// fast as the station's bulk `budget` lets it.
 async fn write_stream(
     connection: quinn::Connection,
     mut queue: tokio::sync::mpsc::Receiver<AgentMessage>,
     priority: i32,
+    budget: Arc<Budget>,
 ) {
     let Ok(mut stream) = connection.open_uni().await else {
         return;
     };
     let _ = stream.set_priority(priority);
-    let _ = codec::write_frames(&mut queue, &mut stream).await;
+    let _ = pacing::write_frames(&mut queue, &mut stream, &budget).await;
+}
+
+/// The sequence numbers of a station's latest commands, whichever way they came.
+#[derive(Debug, Default)]
+struct SeenCommands(std::collections::BTreeSet<u64>);
+
+/// Commands remembered per station: more than a station sends in the seconds a copy may lag.
+const SEEN_COMMANDS: usize = 512;
+
+/// Whether command `seq` is new (and now seen); a copy of one taken already is not.
+fn first_time(seen: &Mutex<SeenCommands>, seq: u64) -> bool {
+    let mut seen = seen.lock().unwrap_or_else(|p| p.into_inner());
+    if seen.0.first().is_some_and(|&oldest| seq < oldest) && seen.0.len() >= SEEN_COMMANDS {
+        return false;
+    }
+    if !seen.0.insert(seq) {
+        return false;
+    }
+    while seen.0.len() > SEEN_COMMANDS {
+        seen.0.pop_first();
+    }
+    true
+}
+
+/// A station's datagrams: the commands that must not wait behind a lost packet of the control
+/// stream (the e-stop, sent both ways until answered, and teleop, which the next one supersedes).
+/// Anything else, or bytes that do not decode, is dropped: a datagram is only ever a faster copy.
+async fn read_datagrams(
+    connection: quinn::Connection,
+    id: StationId,
+    name: String,
+    events: mpsc::Sender<LinkEvent>,
+    seen: Arc<Mutex<SeenCommands>>,
+) {
+    while let Ok(bytes) = connection.read_datagram().await {
+        let Ok(StationMessage::Command(command)) = codec::decode::<StationMessage>(&bytes) else {
+            continue;
+        };
+        if !command.body.may_travel_as_datagram() || !first_time(&seen, command.seq) {
+            continue;
+        }
+        let event = LinkEvent::Command {
+            station: id,
+            name: name.clone(),
+            command,
+        };
+        if events.send(event).is_err() {
+            return;
+        }
+    }
 }
 
 /// Whether a stream error is just the station leaving (it closed the connection).
@@ -266,14 +319,6 @@ fn closed_by_peer(error: &StreamError) -> bool {
                 quinn::ReadError::ConnectionLost(quinn::ConnectionError::ApplicationClosed(_))
             )
         })
-}
-
-fn transport(idle_timeout: f64) -> quinn::TransportConfig {
-    let mut t = quinn::TransportConfig::default();
-    let idle = Duration::from_secs_f64(idle_timeout.max(0.2));
-    t.max_idle_timeout(quinn::IdleTimeout::try_from(idle).ok());
-    t.keep_alive_interval(Some(idle / 4));
-    t
 }
 
 async fn accept_loop(
@@ -361,14 +406,35 @@ async fn serve_station(
         holdings: hello.holdings,
     });
     // Bulk data on streams of their own, below control in priority, so a burst of tiles never
-    // delays an ack.
-    let map_writer = tokio::spawn(write_stream(connection.clone(), map_rx, -2));
-    let landmarks_writer = tokio::spawn(write_stream(connection.clone(), landmarks_rx, -1));
-    let keyframes_writer = tokio::spawn(write_stream(connection.clone(), keyframes_rx, -3));
+    // delays an ack, and paced under the path's rate, so a pose never waits for room behind
+    // them.
+    let budget = Budget::new(connection.clone());
+    let bulk = |queue, priority| {
+        tokio::spawn(write_stream(
+            connection.clone(),
+            queue,
+            priority,
+            Arc::clone(&budget),
+        ))
+    };
+    let map_writer = bulk(map_rx, -2);
+    let landmarks_writer = bulk(landmarks_rx, -1);
+    let keyframes_writer = bulk(keyframes_rx, -3);
     let writer = tokio::spawn(async move { codec::write_frames(&mut control_rx, &mut send).await });
+    let seen: Arc<Mutex<SeenCommands>> = Arc::default();
+    let datagrams = tokio::spawn(read_datagrams(
+        connection.clone(),
+        id,
+        name.clone(),
+        events.clone(),
+        Arc::clone(&seen),
+    ));
     let result = loop {
         match codec::read_frame::<StationMessage, _>(&mut recv, &mut offset).await {
             Ok(Some(StationMessage::Command(command))) => {
+                if !first_time(&seen, command.seq) {
+                    continue;
+                }
                 let _ = events.send(LinkEvent::Command {
                     station: id,
                     name: name.clone(),
@@ -391,6 +457,7 @@ async fn serve_station(
         }
     };
     writer.abort();
+    datagrams.abort();
     map_writer.abort();
     landmarks_writer.abort();
     keyframes_writer.abort();

@@ -171,6 +171,16 @@ impl Channel {
         self.queued_bytes
     }
 
+    /// How long a datagram offered at `now` (s) waits behind those queued before it (s).
+    pub fn queue_wait(&mut self, now: f64) -> f64 {
+        self.drain(now);
+        if self.queued.is_empty() {
+            0.0
+        } else {
+            (self.free_at - now).max(0.0)
+        }
+    }
+
     fn drain(&mut self, now: f64) {
         while let Some(&(left, bytes)) = self.queued.front() {
             if left > now {

@@ -17,7 +17,7 @@ use tokio::sync::mpsc;
 const DATAGRAM: usize = 65_535;
 
 /// What became of the datagrams one way.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct DirectionStats {
     /// Offered to the link.
     pub offered: u64,
@@ -31,9 +31,51 @@ pub struct DirectionStats {
     pub queue_full: u64,
     /// Dropped in an outage.
     pub outage: u64,
+    /// How long the datagrams offered waited in the radio's queue: counts in bins of
+    /// [`WAIT_BIN`] seconds, the last bin holding all longer waits.
+    pub queue_waits: [u64; WAIT_BINS],
+}
+
+/// The width of a queue-wait bin (s).
+pub const WAIT_BIN: f64 = 0.010;
+
+/// Queue-wait bins: 10 ms each up to 2 s.
+pub const WAIT_BINS: usize = 200;
+
+impl Default for DirectionStats {
+    fn default() -> Self {
+        Self {
+            offered: 0,
+            arrived: 0,
+            bytes_arrived: 0,
+            lost: 0,
+            queue_full: 0,
+            outage: 0,
+            queue_waits: [0; WAIT_BINS],
+        }
+    }
 }
 
 impl DirectionStats {
+    /// The `q` quantile of the waits in the radio's queue (s, to the bin's upper edge).
+    pub fn queue_wait(&self, q: f64) -> f64 {
+        let total: u64 = self.queue_waits.iter().sum();
+        let wanted = (q * total as f64).ceil() as u64;
+        let mut seen = 0;
+        for (bin, n) in self.queue_waits.iter().enumerate() {
+            seen += n;
+            if seen >= wanted.max(1) {
+                return (bin + 1) as f64 * WAIT_BIN;
+            }
+        }
+        0.0
+    }
+
+    fn waited(&mut self, wait: f64) {
+        let bin = ((wait / WAIT_BIN) as usize).min(WAIT_BINS - 1);
+        self.queue_waits[bin] += 1;
+    }
+
     fn count(&mut self, fate: Fate, bytes: usize) {
         self.offered += 1;
         match fate {
@@ -178,8 +220,12 @@ async fn run(
                     peers.insert(station, peer);
                 }
                 let Some(peer) = peers.get_mut(&station) else { continue };
+                let wait = peer.up.queue_wait(at);
                 let fate = peer.up.offer(at, n);
-                stats.lock().unwrap_or_else(|p| p.into_inner()).up.count(fate, n);
+                let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
+                s.up.count(fate, n);
+                s.up.waited(wait);
+                drop(s);
                 if let Fate::Arrives(at) = fate {
                     seq += 1;
                     pending.push(Reverse(Pending { at, seq, towards: Towards::Agent(Arc::clone(&peer.back)), data: buffer[..n].to_vec() }));
@@ -187,8 +233,12 @@ async fn run(
             }
             Some((station, data, at)) = from_agent.recv() => {
                 let Some(peer) = peers.get_mut(&station) else { continue };
+                let wait = peer.down.queue_wait(at);
                 let fate = peer.down.offer(at, data.len());
-                stats.lock().unwrap_or_else(|p| p.into_inner()).down.count(fate, data.len());
+                let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
+                s.down.count(fate, data.len());
+                s.down.waited(wait);
+                drop(s);
                 if let Fate::Arrives(at) = fate {
                     seq += 1;
                     pending.push(Reverse(Pending { at, seq, towards: Towards::Station(station), data }));
