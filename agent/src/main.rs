@@ -422,10 +422,11 @@ enum Command {
         /// Its layout.
         #[arg(long, value_enum, default_value = "tum")]
         format: agent::recon::frames::Layout,
-        /// Camera intrinsics fx,fy,cx,cy (px), where the folder does not give them.
+        /// Camera intrinsics fx,fy,cx,cy (px); they win over the folder's `intrinsics.txt` (read
+        /// as `fx fy cx cy`, `fx fy cx cy width height [depth_scale]` or a 3×3 camera matrix).
         #[arg(long, value_delimiter = ',', num_args = 1)]
         intrinsics: Option<Vec<f64>>,
-        /// Depth units per metre (TUM: 5000, slambook: 1000), where the folder does not say.
+        /// Depth units per metre (TUM: 5000, slambook: 1000); wins over what the folder says.
         #[arg(long)]
         depth_scale: Option<f64>,
         /// The coloured cloud (PLY); the planes go beside it as `<stem>_planes.ply`.

@@ -30,9 +30,9 @@ pub enum Layout {
 pub struct LoadOptions {
     /// Layout.
     pub layout: Layout,
-    /// fx, fy, cx, cy (px), where the folder does not say.
+    /// fx, fy, cx, cy (px): win over what the folder's `intrinsics.txt` says.
     pub intrinsics: Option<[f64; 4]>,
-    /// Depth units per metre, where the folder does not say.
+    /// Depth units per metre: win over what the folder says.
     pub depth_scale: Option<f64>,
     /// Read at most this many frames (evenly spread), if set.
     pub max_frames: Option<usize>,
@@ -309,24 +309,130 @@ fn intrinsics_for(options: &LoadOptions, w: u32, h: u32, source: &str) -> Result
     }
 }
 
-/// `fx fy cx cy width height depth_scale` as the simulator writes it.
-fn read_intrinsics_file(path: &Path) -> Result<(CameraIntrinsics, f64)> {
-    let text = read_text(path)?;
-    let (number, line) = data_lines(&text)
-        .next()
-        .ok_or_else(|| anyhow!("{}: no intrinsics line", path.display()))?;
-    let v = numbers(line, 7, path, number)?;
-    Ok((
-        CameraIntrinsics {
-            fx: v[0],
-            fy: v[1],
-            cx: v[2],
-            cy: v[3],
-            width: v[4] as u32,
-            height: v[5] as u32,
+/// What a folder's `intrinsics.txt` says: the pinhole always, the image size and depth scale
+/// where the form carries them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct FileIntrinsics {
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    size: Option<(u32, u32)>,
+    depth_scale: Option<f64>,
+}
+
+/// Reads the common forms of an intrinsics file: `fx fy cx cy` (the most common), `fx fy cx cy
+/// width height`, `fx fy cx cy width height depth_scale` (as the simulator writes it), or the
+/// 3×3 camera matrix `fx 0 cx / 0 fy cy / 0 0 1` on one line or three.
+fn read_intrinsics_file(path: &Path) -> Result<FileIntrinsics> {
+    parse_intrinsics(&read_text(path)?, path)
+}
+
+fn parse_intrinsics(text: &str, path: &Path) -> Result<FileIntrinsics> {
+    let mut values = Vec::new();
+    for (number, line) in data_lines(text) {
+        for token in line.split(|c: char| c.is_whitespace() || c == ',') {
+            if token.is_empty() {
+                continue;
+            }
+            let v = token
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| anyhow!("{}:{number}: '{token}' is not a number", path.display()))?;
+            values.push(v);
+        }
+    }
+    let size = |w: f64, h: f64| -> Result<(u32, u32)> {
+        if w >= 1.0 && h >= 1.0 && w.fract() == 0.0 && h.fract() == 0.0 {
+            Ok((w as u32, h as u32))
+        } else {
+            bail!(
+                "{}: the image size {w}×{h} is not whole pixels",
+                path.display()
+            )
+        }
+    };
+    let k = match values[..] {
+        [fx, fy, cx, cy] => FileIntrinsics {
+            fx,
+            fy,
+            cx,
+            cy,
+            size: None,
+            depth_scale: None,
         },
-        v[6],
-    ))
+        [fx, fy, cx, cy, w, h] => FileIntrinsics {
+            fx,
+            fy,
+            cx,
+            cy,
+            size: Some(size(w, h)?),
+            depth_scale: None,
+        },
+        [fx, fy, cx, cy, w, h, scale] => FileIntrinsics {
+            fx,
+            fy,
+            cx,
+            cy,
+            size: Some(size(w, h)?),
+            depth_scale: Some(scale),
+        },
+        [fx, s, cx, z0, fy, cy, z1, z2, one] => {
+            if s != 0.0 || z0 != 0.0 || z1 != 0.0 || z2 != 0.0 || one != 1.0 {
+                bail!(
+                    "{}: a camera matrix must read fx 0 cx / 0 fy cy / 0 0 1",
+                    path.display()
+                );
+            }
+            FileIntrinsics {
+                fx,
+                fy,
+                cx,
+                cy,
+                size: None,
+                depth_scale: None,
+            }
+        }
+        _ => bail!(
+            "{}: {} numbers: expected fx fy cx cy [width height [depth_scale]], or a 3×3 camera \
+             matrix",
+            path.display(),
+            values.len()
+        ),
+    };
+    if !(k.fx > 0.0 && k.fy > 0.0) {
+        bail!("{}: the focal lengths must be positive", path.display());
+    }
+    if k.depth_scale.is_some_and(|s| s <= 0.0) {
+        bail!("{}: the depth scale must be positive", path.display());
+    }
+    Ok(k)
+}
+
+/// The camera of a frame of `w`×`h` pixels: the user's `--intrinsics` win over the folder's
+/// file, which wins over the Kinect's nominal ones (said on standard error).
+fn camera_for(
+    options: &LoadOptions,
+    file: Option<&FileIntrinsics>,
+    w: u32,
+    h: u32,
+    source: &str,
+) -> Result<CameraIntrinsics> {
+    match (options.intrinsics, file) {
+        (None, Some(f)) => {
+            let (width, height) = f.size.unwrap_or((w, h));
+            Ok(CameraIntrinsics {
+                width,
+                height,
+                fx: f.fx,
+                fy: f.fy,
+                cx: f.cx,
+                cy: f.cy,
+            })
+        }
+        _ => intrinsics_for(options, w, h, source),
+    }
 }
 
 fn check_size(frame: &Frame, k: &CameraIntrinsics) -> Result<()> {
@@ -361,16 +467,17 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
     } else {
         Vec::new()
     };
+    // What the user says wins: a file the flags cover entirely is not even read.
     let file_intrinsics = dir.join("intrinsics.txt");
-    let (given, file_scale) = if file_intrinsics.exists() {
-        let (k, s) = read_intrinsics_file(&file_intrinsics)?;
-        (Some(k), Some(s))
+    let covered = options.intrinsics.is_some() && options.depth_scale.is_some();
+    let file = if file_intrinsics.exists() && !covered {
+        Some(read_intrinsics_file(&file_intrinsics)?)
     } else {
-        (None, None)
+        None
     };
     let scale = options
         .depth_scale
-        .or(file_scale)
+        .or(file.and_then(|f| f.depth_scale))
         .unwrap_or(crate::sense::tum::DEPTH_SCALE);
     // The simulator's robot layout: frames placed by the robot and the arm, as on the robot.
     let robot_file = dir.join("robot.txt");
@@ -422,10 +529,7 @@ fn load_tum(dir: &Path, options: &LoadOptions) -> Result<FrameSet> {
         let name = depth_file.display().to_string();
         let (w, h, depth) = read_depth(&dir.join(depth_file), scale)?;
         let (_, _, rgb) = read_rgb(&dir.join(colour_file))?;
-        let k = match given {
-            Some(k) => k,
-            None => intrinsics_for(options, w, h, &dir.display().to_string())?,
-        };
+        let k = camera_for(options, file.as_ref(), w, h, &dir.display().to_string())?;
         let true_camera = pose_at(&cameras, *time, 0.05);
         let mut laser = None;
         let (camera, robot, truth) = match &arm {
@@ -723,6 +827,45 @@ fn read_surfaces(path: &Path) -> Result<std::collections::HashMap<u16, TrueSurfa
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_common_forms_of_an_intrinsics_file_are_read_and_flags_win_over_them() {
+        let path = Path::new("intrinsics.txt");
+        let four = parse_intrinsics("# fx fy cx cy\n525 526 319.5 239.5\n", path).unwrap();
+        assert_eq!(
+            (four.fx, four.fy, four.cx, four.cy),
+            (525.0, 526.0, 319.5, 239.5)
+        );
+        assert_eq!((four.size, four.depth_scale), (None, None));
+        let seven = parse_intrinsics("525 525 320 240 640 480 5000", path).unwrap();
+        assert_eq!(
+            (seven.size, seven.depth_scale),
+            (Some((640, 480)), Some(5000.0))
+        );
+        let six = parse_intrinsics("525,525,320,240,640,480", path).unwrap();
+        assert_eq!(six.size, Some((640, 480)));
+        let matrix = parse_intrinsics("525 0 320\n0 526 240\n0 0 1\n", path).unwrap();
+        assert_eq!(
+            (matrix.fx, matrix.fy, matrix.cx, matrix.cy),
+            (525.0, 526.0, 320.0, 240.0)
+        );
+        for bad in [
+            "525 525 320",
+            "525 0 320 1 526 240 0 0 1",
+            "-1 525 320 240",
+            "a b c d",
+        ] {
+            let e = parse_intrinsics(bad, path).unwrap_err().to_string();
+            assert!(e.contains("intrinsics.txt"), "{bad}: {e}");
+        }
+        // The flag wins over the file; the file over the nominal camera.
+        let mut options = LoadOptions::new(Layout::Tum);
+        let k = camera_for(&options, Some(&four), 640, 480, "here").unwrap();
+        assert_eq!((k.fx, k.width, k.height), (525.0, 640, 480));
+        options.intrinsics = Some([600.0, 601.0, 300.0, 200.0]);
+        let k = camera_for(&options, Some(&seven), 640, 480, "here").unwrap();
+        assert_eq!((k.fx, k.fy, k.cx, k.cy), (600.0, 601.0, 300.0, 200.0));
+    }
 
     #[test]
     fn poses_are_interpolated_to_the_frame_and_not_made_up_beyond_the_poses() {
