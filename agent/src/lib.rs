@@ -8,6 +8,7 @@ pub mod control;
 pub mod eval;
 pub mod explore;
 pub mod export;
+pub mod files;
 pub mod geom;
 pub mod link;
 pub mod mission;

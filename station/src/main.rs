@@ -461,8 +461,7 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
     let json = serde_json::to_string_pretty(&report)?;
     println!("{json}");
     if let Some(path) = &cli.stats {
-        std::fs::write(path, &json)
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+        agent::files::write(path, &json)?;
     }
     Ok(())
 }

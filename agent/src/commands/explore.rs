@@ -609,8 +609,7 @@ pub fn command(options: &ExplorationOptions, outputs: &Outputs) -> Result<()> {
     );
     if let Some(path) = &report {
         let json = serde_json::to_string_pretty(r)?;
-        std::fs::write(path, json)
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+        crate::files::write(path, json)?;
     }
     if let Some(path) = &plot {
         coverage_plot(r)

@@ -209,7 +209,7 @@ pub fn write(
         create_parent(path)?;
         let bytes = geotiff::encode(&picture.geo_raster())
             .with_context(|| format!("cannot encode {}", path.display()))?;
-        std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))?;
+        crate::files::write(path, bytes)?;
         written.push((
             path.clone(),
             format!(
@@ -234,7 +234,7 @@ pub fn write(
             "html" => victims::html(title, &entries, mission.start_time),
             _ => victims::csv(&entries, mission.start_time),
         };
-        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        crate::files::write(path, text)?;
         written.push((
             path.clone(),
             format!(
@@ -253,10 +253,7 @@ pub fn write(
     }
     if let Some(path) = &options.trajectory {
         create_parent(path)?;
-        let mut out = std::io::BufWriter::new(
-            std::fs::File::create(path)
-                .with_context(|| format!("cannot create {}", path.display()))?,
-        );
+        let mut out = crate::files::AtomicFile::create(path)?;
         writeln!(
             out,
             "# timestamp x y theta (map frame; one line per scan SLAM took)"
@@ -264,8 +261,7 @@ pub fn write(
         for (t, p) in &mission.trajectory {
             writeln!(out, "{t:.6} {:.6} {:.6} {:.6}", p.x, p.y, p.theta)?;
         }
-        out.flush()
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        out.commit()?;
         written.push((path.clone(), format!("{} poses", mission.trajectory.len())));
     }
     if let Some(path) = &options.ply {

@@ -391,7 +391,7 @@ fn write_planes(path: &Path, planes: &[WorldPlane]) -> Result<()> {
         })
         .collect();
     let text = serde_json::to_string_pretty(&records).context("cannot describe the planes")?;
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    Ok(crate::files::write(path, text)?)
 }
 
 /// The frame's colour image with each plane's pixels tinted by a colour of its own, its

@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufReader, Write};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -380,15 +380,12 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
         (None, Some(f)) => f.best_trajectory(&tracker_poses),
         (None, None) => tracker_poses.clone(),
     };
-    let mut out = BufWriter::new(
-        File::create(&options.trajectory)
-            .with_context(|| format!("cannot create {}", options.trajectory.display()))?,
-    );
+    let mut out = crate::files::AtomicFile::create(&options.trajectory)?;
     writeln!(out, "# timestamp x y theta (one line per scan)")?;
     for (stamp, p) in stamps.iter().zip(&poses) {
         writeln!(out, "{stamp} {:.6} {:.6} {:.6}", p.x, p.y, p.theta)?;
     }
-    out.flush()?;
+    out.commit()?;
     if let Some(map_path) = &options.map {
         let grid = match (&filter, &loop_closing) {
             (Some(f), None) => f.best_map().clone(),

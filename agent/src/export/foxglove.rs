@@ -15,7 +15,6 @@ use glam::{DQuat, DVec3};
 use proto::messages::LandmarkKind;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
-use std::io::BufWriter;
 use std::path::Path;
 
 /// Every n-th pixel along rows and columns of a keyframe goes into its cloud.
@@ -177,11 +176,10 @@ fn grid(map: &OccupancyGrid, stamp: f64) -> Value {
 
 /// Writes `mission` to `path` as a Foxglove-ready MCAP; how many messages it holds.
 pub fn write(mission: &Mission, path: &Path) -> Result<usize> {
-    let file =
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let file = crate::files::AtomicFile::create(path)?;
     let mut writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
-        .create(BufWriter::new(file))
+        .create(file)
         .with_context(|| format!("cannot start {}", path.display()))?;
     let mut ids = BTreeMap::new();
     for c in CHANNELS {
@@ -346,6 +344,7 @@ pub fn write(mission: &Mission, path: &Path) -> Result<usize> {
     writer
         .finish()
         .with_context(|| format!("cannot finish {}", path.display()))?;
+    writer.into_inner().commit()?;
     Ok(messages.len())
 }
 

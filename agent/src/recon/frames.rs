@@ -353,30 +353,24 @@ fn parse_intrinsics(text: &str, path: &Path) -> Result<FileIntrinsics> {
             )
         }
     };
+    let pinhole = |fx, fy, cx, cy| FileIntrinsics {
+        fx,
+        fy,
+        cx,
+        cy,
+        size: None,
+        depth_scale: None,
+    };
     let k = match values[..] {
-        [fx, fy, cx, cy] => FileIntrinsics {
-            fx,
-            fy,
-            cx,
-            cy,
-            size: None,
-            depth_scale: None,
-        },
+        [fx, fy, cx, cy] => pinhole(fx, fy, cx, cy),
         [fx, fy, cx, cy, w, h] => FileIntrinsics {
-            fx,
-            fy,
-            cx,
-            cy,
             size: Some(size(w, h)?),
-            depth_scale: None,
+            ..pinhole(fx, fy, cx, cy)
         },
         [fx, fy, cx, cy, w, h, scale] => FileIntrinsics {
-            fx,
-            fy,
-            cx,
-            cy,
             size: Some(size(w, h)?),
             depth_scale: Some(scale),
+            ..pinhole(fx, fy, cx, cy)
         },
         [fx, s, cx, z0, fy, cy, z1, z2, one] => {
             if s != 0.0 || z0 != 0.0 || z1 != 0.0 || z2 != 0.0 || one != 1.0 {
@@ -385,14 +379,7 @@ fn parse_intrinsics(text: &str, path: &Path) -> Result<FileIntrinsics> {
                     path.display()
                 );
             }
-            FileIntrinsics {
-                fx,
-                fy,
-                cx,
-                cy,
-                size: None,
-                depth_scale: None,
-            }
+            pinhole(fx, fy, cx, cy)
         }
         _ => bail!(
             "{}: {} numbers: expected fx fy cx cy [width height [depth_scale]], or a 3×3 camera \

@@ -1,16 +1,14 @@
 //! PLY files (binary, little-endian) that MeshLab, CloudCompare, Open3D and Blender open: a
 //! coloured point cloud, and planes as a coloured triangle mesh.
 
-use anyhow::{Context, Result};
+use crate::files::AtomicFile;
+use anyhow::Result;
 use glam::DVec3;
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::Path;
 
-fn create(path: &Path) -> Result<BufWriter<File>> {
-    Ok(BufWriter::new(File::create(path).with_context(|| {
-        format!("cannot create {}", path.display())
-    })?))
+fn create(path: &Path) -> Result<AtomicFile> {
+    Ok(AtomicFile::create(path)?)
 }
 
 fn vertex(out: &mut impl Write, p: DVec3, c: [u8; 3]) -> std::io::Result<()> {
@@ -34,8 +32,7 @@ pub fn write_points(path: &Path, points: &[(DVec3, [u8; 3])]) -> Result<()> {
     for (p, c) in points {
         vertex(&mut out, *p, *c)?;
     }
-    out.flush()
-        .with_context(|| format!("cannot write {}", path.display()))
+    Ok(out.commit()?)
 }
 
 /// Writes planar polygons (each convex, in order) as a triangle mesh, each in its colour.
@@ -69,8 +66,7 @@ pub fn write_polygons(path: &Path, polygons: &[(Vec<DVec3>, [u8; 3])]) -> Result
         }
         first += polygon.len() as i32;
     }
-    out.flush()
-        .with_context(|| format!("cannot write {}", path.display()))
+    Ok(out.commit()?)
 }
 
 #[cfg(test)]
@@ -97,7 +93,9 @@ mod tests {
         write_points(&cloud, &points).unwrap();
         let parser = Parser::<DefaultElement>::new();
         let ply = parser
-            .read_ply(&mut std::io::BufReader::new(File::open(&cloud).unwrap()))
+            .read_ply(&mut std::io::BufReader::new(
+                std::fs::File::open(&cloud).unwrap(),
+            ))
             .unwrap();
         let vertices = &ply.payload["vertex"];
         assert_eq!(vertices.len(), 2);
@@ -109,7 +107,9 @@ mod tests {
         let square = vec![DVec3::ZERO, DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::Y];
         write_polygons(&mesh, &[(square, [0, 200, 0])]).unwrap();
         let ply = parser
-            .read_ply(&mut std::io::BufReader::new(File::open(&mesh).unwrap()))
+            .read_ply(&mut std::io::BufReader::new(
+                std::fs::File::open(&mesh).unwrap(),
+            ))
             .unwrap();
         assert_eq!(ply.payload["vertex"].len(), 4);
         let faces = &ply.payload["face"];

@@ -324,12 +324,12 @@ impl OccupancyGrid {
             }
         }
         let pgm_path = yaml.with_extension("pgm");
-        std::fs::write(&pgm_path, pgm)?;
+        crate::files::write(&pgm_path, pgm)?;
         let name = pgm_path
             .file_name()
             .and_then(|n| n.to_str())
             .unwrap_or("map.pgm");
-        std::fs::write(
+        crate::files::write(
             yaml,
             format!(
                 "image: {name}\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
@@ -337,7 +337,8 @@ impl OccupancyGrid {
                 f64::from(x0) * self.resolution,
                 f64::from(y0) * self.resolution
             ),
-        )
+        )?;
+        Ok(())
     }
 }
 
