@@ -105,6 +105,10 @@ enum Command {
     /// radio profile (good, edge, behind-concrete, outage), seeded; prints what it did to the
     /// datagrams every 5 s.
     Radio(station::radio::RadioOptions),
+    /// The operator's figures through each radio profile in one table: e-stop press to motors
+    /// at zero, driving interrupted by the deadman, pose latency, a scan-here keyframe, the map
+    /// equal after driving stops (and after a 30 s outage, reconnecting), bytes a second.
+    BenchRadio(station::radio::bench::BenchRadioOptions),
 }
 
 fn main() -> ExitCode {
@@ -126,6 +130,7 @@ fn main() -> ExitCode {
         Some(Command::BenchRender(options)) => Some(bench::run(options)),
         Some(Command::BenchSeek(options)) => Some(bench::seek(options)),
         Some(Command::Radio(options)) => Some(station::radio::run(options)),
+        Some(Command::BenchRadio(options)) => Some(station::radio::bench::run(options)),
         _ => None,
     };
     if let Some(result) = bench {

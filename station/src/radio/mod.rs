@@ -3,6 +3,7 @@
 //! seeded so that a run can be had again. The kernel here has no netem, so the impairment is
 //! in user space, and only on loopback addresses.
 
+pub mod bench;
 pub mod channel;
 pub mod relay;
 
