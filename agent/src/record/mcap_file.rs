@@ -161,11 +161,23 @@ pub fn for_each_message(
             reason: format!("not an MCAP recording: {e}"),
         }
     })?;
-    for message in stream {
+    let mut stream = stream;
+    while let Some(message) = next_guarded(&mut stream) {
         match message {
-            Ok(m) => take(&m)?,
-            Err(e) => return Ok(Some(e.to_string())),
+            Ok(Ok(m)) => take(&m)?,
+            Ok(Err(e)) => return Ok(Some(e.to_string())),
+            Err(()) => return Ok(Some("a record runs past the end of the file".into())),
         }
     }
     Ok(None)
+}
+
+/// The next item of an MCAP reader, a panic of the reader's own taken as the end of what can be
+/// read (`Some(Err(()))`): the mcap crate overflows on some hostile record lengths (found by
+/// fuzzing, `agent/fuzz/regressions/recording/`), and bad input must never bring the robot down.
+pub(crate) fn next_guarded<I: Iterator>(items: &mut I) -> Option<Result<I::Item, ()>> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| items.next())) {
+        Ok(item) => item.map(Ok),
+        Err(_) => Some(Err(())),
+    }
 }

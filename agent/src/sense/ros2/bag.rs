@@ -199,7 +199,10 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
     let mut wanted: HashMap<u16, Want> = HashMap::new();
     let (mut scans, mut odometry, mut static_transforms) = (Vec::new(), Vec::new(), Vec::new());
     let mut damage = None;
-    for record in reader {
+    let mut reader = reader;
+    while let Some(record) = crate::record::mcap_file::next_guarded(&mut reader) {
+        // A record the reader could not take runs past the end of the file.
+        let record = record.unwrap_or(Err(mcap::McapError::UnexpectedEof));
         let record = match record {
             Ok(r) => r,
             // A bag cut short keeps what came before the cut, once it has scans to give.
