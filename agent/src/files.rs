@@ -69,11 +69,6 @@ impl AtomicFile {
         })
     }
 
-    /// The file asked for.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// Flushes, syncs and puts the file in its place.
     pub fn commit(mut self) -> Result<(), FileError> {
         let fail = |action, error| FileError {

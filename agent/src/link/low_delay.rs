@@ -43,7 +43,7 @@ const FILTER_SHARE: f64 = 1.0;
 /// The shortest span of the latest round trips.
 const MIN_FILTER: Duration = Duration::from_millis(50);
 
-/// The fewest latest round trips: the least of 16 draws of a jitter is within a twentieth of its
+/// The fewest latest round trips: the least of 32 draws of a jitter is within a thirtieth of its
 /// range, on average, of the jitter's floor.
 const LATEST_SAMPLES: usize = 32;
 
@@ -87,8 +87,13 @@ pub struct LowDelay {
     mtu: u64,
     /// The least round trip of each [`BASE_BUCKET`], newest last: (bucket start, least).
     base: VecDeque<(Instant, Duration)>,
-    /// The latest round trips: (ack time, round trip).
-    latest: VecDeque<(Instant, Duration)>,
+    /// The latest round trips: (number, ack time, round trip).
+    latest: VecDeque<(u64, Instant, Duration)>,
+    /// Round trips sampled so far (each one's number).
+    samples: u64,
+    /// Their sliding minimum: the latest ones that no later one undercuts, increasing from front
+    /// to back (the least is at the front, found without a scan on every ack).
+    latest_least: VecDeque<(u64, Duration)>,
     /// Losses of packets sent before this are of the same event.
     recovery_start: Instant,
     /// Whether the queue has reached the target yet.
@@ -105,6 +110,8 @@ impl LowDelay {
             mtu: u64::from(current_mtu),
             base: VecDeque::new(),
             latest: VecDeque::new(),
+            latest_least: VecDeque::new(),
+            samples: 0,
             recovery_start: now,
             started: false,
             peak_in_flight: (0, now),
@@ -120,7 +127,7 @@ impl LowDelay {
         let mut minima: Vec<Duration> = self.base.iter().map(|b| b.1).collect();
         minima.sort_unstable();
         let base = *minima.get(BASE_SKIP.min(minima.len().saturating_sub(1) / 4))?;
-        let latest = self.latest.iter().map(|l| l.1).min()?;
+        let latest = self.latest_least.front()?.1;
         Some(latest.saturating_sub(base))
     }
 
@@ -141,15 +148,24 @@ impl LowDelay {
         }
         // The latest: those of the filter's span, and never fewer than enough to see through
         // the jitter when packets are few.
-        self.latest.push_back((now, rtt));
+        self.samples += 1;
+        self.latest.push_back((self.samples, now, rtt));
+        while self.latest_least.back().is_some_and(|(_, r)| *r >= rtt) {
+            self.latest_least.pop_back();
+        }
+        self.latest_least.push_back((self.samples, rtt));
         let span = smoothed.mul_f64(FILTER_SHARE).max(MIN_FILTER);
         while self.latest.len() > LATEST_SAMPLES
             && self
                 .latest
                 .front()
-                .is_some_and(|(at, _)| now.duration_since(*at) > span)
+                .is_some_and(|(_, at, _)| now.duration_since(*at) > span)
         {
-            self.latest.pop_front();
+            if let Some((gone, _, _)) = self.latest.pop_front()
+                && self.latest_least.front().is_some_and(|(n, _)| *n == gone)
+            {
+                self.latest_least.pop_front();
+            }
         }
     }
 
