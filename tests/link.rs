@@ -957,3 +957,50 @@ fn through_an_edge_radio_the_e_stop_stops_the_robot_within_the_delay_and_two_rou
     let stats = relay.stats();
     assert!(stats.up.lost > 0 && stats.down.lost > 0, "{stats:?}");
 }
+
+#[test]
+fn behind_concrete_the_link_holds_and_poses_keep_coming() {
+    // Both ends' windows full, each waiting for ACKs the other may not send (quinn holds ACKs
+    // back with the data a full window stops): before the controller let a packet out of a
+    // window shut in silence, this link died of silence within half a minute.
+    let station_id = Identity::generate("station").unwrap();
+    let agent = Agent::start_in(&[&station_id], ROOM, true);
+    let (_runtime, relay) = behind_radio(&agent, "behind-concrete", 1);
+    let mut link = StationLink::connect(ConnectConfig {
+        agent: relay.address(),
+        identity: station_id.clone(),
+        name: "operator".into(),
+        agent_pin: None,
+        idle_timeout: agent::link::IDLE_TIMEOUT,
+        connect_timeout: station::link::HANDSHAKE_TIMEOUT,
+        holdings: Holdings::default(),
+        protocol_version: proto::PROTOCOL_VERSION,
+    })
+    .expect("a station connects from behind concrete");
+    let mut mirror = Mirror::default();
+    link.send(CommandBody::TakeControl);
+    link.send(CommandBody::SetMode(Mode::Teleop));
+    let mut quiet_spans = Vec::new();
+    for span in 0..6 {
+        let before = mirror.stats.poses;
+        drive(&mut link, &mut mirror, 0.2, 5.0);
+        assert!(
+            link.closed().is_none(),
+            "the link died behind concrete after {} s: {:?}; the radio: {:?}",
+            (span + 1) * 5,
+            link.closed(),
+            relay.stats()
+        );
+        quiet_spans.extend((mirror.stats.poses == before).then_some(span));
+    }
+    println!(
+        "behind concrete, 30 s: {} poses, the radio lost {} datagrams up and {} down",
+        mirror.stats.poses,
+        relay.stats().up.lost,
+        relay.stats().down.lost
+    );
+    assert!(
+        quiet_spans.is_empty(),
+        "no pose for 5 s in spans {quiet_spans:?}"
+    );
+}

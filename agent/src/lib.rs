@@ -13,6 +13,7 @@ pub mod geom;
 pub mod link;
 pub mod mission;
 pub mod platform;
+pub mod process;
 pub mod recon;
 pub mod record;
 pub mod rng;

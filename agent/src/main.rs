@@ -206,6 +206,18 @@ enum Command {
         /// Record every sensor input, link event and output into this MCAP file.
         #[arg(long)]
         record: Option<PathBuf>,
+        /// The simulator as fast as the machine goes, not at the wall clock's pace: hours of a
+        /// mission in minutes, with stations attached (they see the robot's time).
+        #[arg(long, conflicts_with_all = ["laser", "ros2", "scip_laser"])]
+        lockstep: bool,
+        /// Let the robot loose on its own from the start: left or right (wall following with
+        /// loop escape), or frontier.
+        #[arg(long)]
+        autonomy: Option<agent::explore::explorer::Strategy>,
+        /// Print the process's memory, CPU by stage and the recording's size every this many
+        /// robot seconds (for long missions).
+        #[arg(long)]
+        figures_every: Option<f64>,
     },
     /// Rerun the pipeline on a recording's sensors and commands and check it gives the recorded
     /// outputs; says how much of a damaged recording could be recovered.
@@ -599,6 +611,9 @@ fn main() -> ExitCode {
             config,
             settings,
             record,
+            lockstep,
+            autonomy,
+            figures_every,
         } => report(agent::commands::serve::serve(
             &agent::commands::serve::ServeOptions {
                 world,
@@ -630,6 +645,9 @@ fn main() -> ExitCode {
                     joint_states: topics.joint_states,
                     ..agent::robot::Ros2Names::default()
                 },
+                lockstep,
+                autonomy,
+                figures_every,
             },
         )),
         Command::Export {

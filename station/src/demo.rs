@@ -128,7 +128,7 @@ pub fn start(
         name: station_name.to_string(),
         agent_pin: Some(agent_fingerprint),
         idle_timeout: agent::link::IDLE_TIMEOUT,
-        connect_timeout: 5.0,
+        connect_timeout: crate::link::HANDSHAKE_TIMEOUT,
         holdings: proto::messages::Holdings::default(),
         protocol_version: proto::PROTOCOL_VERSION,
     };

@@ -34,6 +34,10 @@ pub struct ConnectConfig {
     pub protocol_version: u32,
 }
 
+/// How long a handshake may take (s): as long as an established link may stay silent, since
+/// through a radio that loses 30 % in bursts at 600 ms round trips it takes seconds.
+pub const HANDSHAKE_TIMEOUT: f64 = agent::link::IDLE_TIMEOUT;
+
 /// Why a connection did not come about.
 #[derive(Debug, thiserror::Error)]
 pub enum ConnectError {

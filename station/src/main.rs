@@ -366,7 +366,7 @@ fn connect(cli: &Cli, addr: SocketAddr) -> anyhow::Result<(StationLink, ConnectC
         name: cli.name.clone(),
         agent_pin: pinned,
         idle_timeout: agent::link::IDLE_TIMEOUT,
-        connect_timeout: 5.0,
+        connect_timeout: station::link::HANDSHAKE_TIMEOUT,
         holdings: proto::messages::Holdings::default(),
         protocol_version: proto::PROTOCOL_VERSION,
     };

@@ -155,6 +155,9 @@ fn an_operator_drives_a_ros_2_robot_and_the_team_sees_the_map_it_builds() {
             topics: Ros2Topics::default(),
         }),
         ros2_names: Default::default(),
+        lockstep: false,
+        autonomy: None,
+        figures_every: None,
     };
     let agent = std::thread::spawn(move || serve(&options).map_err(|e| format!("{e:#}")));
     let output = Command::new(&python)

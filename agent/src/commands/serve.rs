@@ -2,6 +2,7 @@
 //! clock (its laser over SCIP 2.0 with `--scip-laser`), on a real laser (`--laser`: a Hokuyo
 //! with no base, which maps only), or on a ROS 2 robot over DDS (`--ros2`).
 
+use crate::explore::explorer::Strategy;
 use crate::link::{Link, LinkConfig};
 use crate::platform::Platform;
 use crate::platform::devices::DevicePlatform;
@@ -9,7 +10,7 @@ use crate::platform::ros2::{Ros2Config, Ros2Platform};
 use crate::platform::sim::{Pacing, SimPlatform};
 use crate::record::{RecordSink, Recorder};
 use crate::robot::{RobotDescription, Ros2Names};
-use crate::robot_loop::{self, Ending, LoopSettings, RunOptions};
+use crate::robot_loop::{self, Ending, LoopSettings, RobotLoop, RunOptions};
 use crate::sense::hokuyo::driver::LaserAddress;
 use crate::sense::hokuyo::emulator::{self, EmulatorConfig};
 use crate::sense::hokuyo::model::Model;
@@ -17,9 +18,11 @@ use crate::sense::sim::world::load_world;
 use crate::sense::sim::{SimConfig, Simulator};
 use anyhow::{Context, Result};
 use proto::identity::Identity;
+use proto::messages::Mode;
 use std::net::SocketAddr;
 use std::ops::ControlFlow;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// What `agent serve` was asked.
 #[derive(Clone, Debug)]
@@ -54,6 +57,14 @@ pub struct ServeOptions {
     /// Its topics as the command line names them: over `robot.toml`'s `[ros2]`, which is over
     /// `ros2`'s.
     pub ros2_names: Ros2Names,
+    /// The simulator as fast as the machine goes rather than at the wall clock's pace: hours of
+    /// a mission in minutes, stations attached (they see the robot's time).
+    pub lockstep: bool,
+    /// Let the robot loose on its own from the start, exploring by this strategy.
+    pub autonomy: Option<Strategy>,
+    /// Print what the process takes (memory, CPU by stage, the recording's size) every this
+    /// many robot seconds.
+    pub figures_every: Option<f64>,
 }
 
 /// Runs the robot and its server.
@@ -135,7 +146,12 @@ pub fn serve(options: &ServeOptions) -> Result<()> {
             serve_on(&mut platform, &what, options, &settings)
         }
         None => {
-            let mut platform = SimPlatform::new(sim, Pacing::WallClock);
+            let pacing = if options.lockstep {
+                Pacing::Lockstep
+            } else {
+                Pacing::WallClock
+            };
+            let mut platform = SimPlatform::new(sim, pacing);
             serve_on(&mut platform, &options.world, options, &settings)
         }
     }
@@ -178,6 +194,7 @@ fn serve_on<P: Platform>(
         .as_deref()
         .map(Recorder::create)
         .transpose()?;
+    let mut figures = options.figures_every.map(Figures::new);
     let (robot, ending) = robot_loop::run_live(
         platform,
         &link,
@@ -186,9 +203,15 @@ fn serve_on<P: Platform>(
         &RunOptions {
             duration: options.duration,
             stop: Some(&*stop),
+            mode: options.autonomy.map(autonomy_mode),
             ..RunOptions::default()
         },
-        |_, _, _, _| ControlFlow::Continue(()),
+        |step, _, robot, _| {
+            if let Some(figures) = figures.as_mut() {
+                figures.at(step.time, robot, options.record.as_deref());
+            }
+            ControlFlow::Continue(())
+        },
     );
     let report = robot.report();
     if let Ending::PlatformFailed(why) = &ending {
@@ -207,4 +230,62 @@ fn serve_on<P: Platform>(
         report.seconds, report.scans, report.commands, report.tiles_sent
     );
     Ok(())
+}
+
+/// The mode that explores by `strategy`.
+fn autonomy_mode(strategy: Strategy) -> Mode {
+    Mode::Autonomy(match strategy {
+        Strategy::Left => proto::messages::Strategy::WallFollowLeft,
+        Strategy::Right => proto::messages::Strategy::WallFollowRight,
+        Strategy::Frontier => proto::messages::Strategy::Frontier,
+    })
+}
+
+/// A line of figures every so many robot seconds: what a long mission takes of the machine.
+struct Figures {
+    every: f64,
+    next: f64,
+    started: Instant,
+    first: Option<f64>,
+}
+
+impl Figures {
+    fn new(every: f64) -> Self {
+        Self {
+            every: every.max(1.0),
+            next: 0.0,
+            started: Instant::now(),
+            first: None,
+        }
+    }
+
+    fn at(&mut self, time: f64, robot: &RobotLoop, recording: Option<&Path>) {
+        let first = *self.first.get_or_insert(time);
+        let robot_seconds = time - first;
+        if robot_seconds < self.next {
+            return;
+        }
+        self.next += self.every;
+        let mb = |b: Option<u64>| b.map_or("–".to_string(), |b| format!("{:.1}", b as f64 / 1e6));
+        let cpu = &robot.report().cpu;
+        let wall = self.started.elapsed().as_secs_f64();
+        println!(
+            "figures at {robot_seconds:.0} s (wall {wall:.0} s, {:.1}× real time): RSS {} MB, \
+             recording {} MB; CPU {} s (tracking {:.1}, SLAM {:.1}, explorer {:.1}, \
+             reconstruction {:.1}); {} scans, {} keyframes, {} tiles sent",
+            robot_seconds / wall.max(1e-9),
+            mb(crate::process::resident_memory()),
+            mb(recording
+                .and_then(|p| std::fs::metadata(p).ok())
+                .map(|m| m.len())),
+            crate::process::cpu_seconds().map_or("–".to_string(), |s| format!("{s:.0}")),
+            cpu.tracking,
+            cpu.slam,
+            cpu.explorer,
+            cpu.reconstruction,
+            robot.report().scans,
+            robot.report().keyframes,
+            robot.report().tiles_sent,
+        );
+    }
 }

@@ -236,14 +236,6 @@ impl fmt::Display for SlamSummary {
     }
 }
 
-/// Peak resident set size of this process (Linux), in bytes.
-pub fn peak_memory() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
-
 /// Runs the log through the tracker (and FastSLAM) and writes the outputs.
 pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     let file = File::open(&options.log)
@@ -427,6 +419,6 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
         updates: filter.as_ref().map_or(0, |f| f.updates()),
         resamplings: filter.as_ref().map_or(0, |f| f.resamplings()),
         graph: loop_closing.as_ref().map(LoopClosing::stats),
-        peak_memory: peak_memory(),
+        peak_memory: crate::process::peak_memory(),
     })
 }

@@ -10,6 +10,12 @@
 //! [`TARGET`] and shrinks in proportion once it is over. A loss halves the window only when the
 //! queue was building (the buffer overflowing); a loss with an empty queue is the air's, and
 //! costs a tenth.
+//!
+//! quinn (0.11) sends no ACK while its window is full and it has data waiting: the ACK rides
+//! in the packet the window holds back. On a lossy radio both ends can be shut out at once —
+//! each waits for the other's ACKs to free its window, neither may send them — and only QUIC's
+//! probes, backing off to seconds, break it: the link dies of silence. So a window shut with
+//! nothing heard or sent for a round trip lets one packet out (with its ACKs) each round trip.
 
 use quinn::congestion::{Controller, ControllerFactory};
 use quinn_proto::RttEstimator;
@@ -70,6 +76,13 @@ const PEAK_MEMORY: Duration = Duration::from_secs(1);
 /// The window quinn starts from (bytes), as its own controllers do.
 const INITIAL_WINDOW: u64 = 14_720;
 
+/// The round trip assumed before the first is measured (QUIC's initial RTT).
+const INITIAL_RTT: Duration = Duration::from_millis(333);
+
+/// A shut window lets a packet out after this long without an ACK heard or a packet sent, at
+/// the least (the round trip, when longer).
+const SHUT_OUT_AFTER: Duration = Duration::from_millis(50);
+
 /// Builds a [`LowDelay`] controller for each connection.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct LowDelayConfig;
@@ -100,6 +113,11 @@ pub struct LowDelay {
     started: bool,
     /// The most bytes in flight lately, and since when that is counted.
     peak_in_flight: (u64, Instant),
+    /// Bytes in flight: quinn's count at the last ACK, plus what went since, less what was lost.
+    in_flight: u64,
+    /// The last ACK heard or packet sent.
+    last_activity: Instant,
+    smoothed_rtt: Duration,
 }
 
 impl LowDelay {
@@ -115,6 +133,21 @@ impl LowDelay {
             recovery_start: now,
             started: false,
             peak_in_flight: (0, now),
+            in_flight: 0,
+            last_activity: now,
+            smoothed_rtt: INITIAL_RTT,
+        }
+    }
+
+    /// The window at `now`: the controller's, or room for one more packet when the window has
+    /// been shut with nothing heard or sent for a round trip (see the module's note).
+    pub fn window_at(&self, now: Instant) -> u64 {
+        let window = self.window as u64;
+        let silent = now.saturating_duration_since(self.last_activity);
+        if self.in_flight > 0 && silent >= self.smoothed_rtt.max(SHUT_OUT_AFTER) {
+            window.max(self.in_flight + 2 * self.mtu)
+        } else {
+            window
         }
     }
 
@@ -179,6 +212,8 @@ impl LowDelay {
         app_limited: bool,
         smoothed: Duration,
     ) {
+        self.last_activity = now;
+        self.smoothed_rtt = smoothed;
         self.sample(now, now.duration_since(sent), smoothed);
         let Some(queueing) = self.queueing() else {
             return;
@@ -204,6 +239,11 @@ impl LowDelay {
 }
 
 impl Controller for LowDelay {
+    fn on_sent(&mut self, now: Instant, bytes: u64, _last_packet_number: u64) {
+        self.in_flight += bytes;
+        self.last_activity = now;
+    }
+
     fn on_end_acks(
         &mut self,
         now: Instant,
@@ -211,6 +251,8 @@ impl Controller for LowDelay {
         _app_limited: bool,
         _largest_packet_num_acked: Option<u64>,
     ) {
+        self.in_flight = in_flight;
+        self.last_activity = now;
         let (peak, since) = self.peak_in_flight;
         self.peak_in_flight = if now.duration_since(since) > PEAK_MEMORY {
             (in_flight, now)
@@ -235,8 +277,9 @@ impl Controller for LowDelay {
         now: Instant,
         sent: Instant,
         is_persistent_congestion: bool,
-        _lost_bytes: u64,
+        lost_bytes: u64,
     ) {
+        self.in_flight = self.in_flight.saturating_sub(lost_bytes);
         if is_persistent_congestion {
             self.window = self.minimum_window();
             self.recovery_start = now;
@@ -261,7 +304,7 @@ impl Controller for LowDelay {
     }
 
     fn window(&self) -> u64 {
-        self.window as u64
+        self.window_at(Instant::now())
     }
 
     fn clone_box(&self) -> Box<dyn Controller> {
@@ -347,5 +390,38 @@ mod tests {
         assert_eq!(c.window(), (before as f64 * OVERFLOW_LOSS) as u64);
         c.on_congestion_event(now + ms(1), now, true, 12000);
         assert_eq!(c.window(), MINIMUM_PACKETS * 1200);
+    }
+
+    #[test]
+    fn a_window_shut_in_silence_lets_one_packet_out_each_round_trip() {
+        let start = Instant::now();
+        let ms = Duration::from_millis;
+        let mut c = LowDelay::new(start, 1200);
+        let now = ack(&mut c, start, 50, ms(5), ms(800));
+        let window = c.window_at(now);
+        // The window fills; every packet in it is lost on the air (a burst at its tail).
+        c.on_end_acks(now, 0, false, None);
+        c.on_sent(now, window, 1);
+        assert_eq!(
+            c.window_at(now + ms(400)),
+            window,
+            "shut: an ack may still come"
+        );
+        // A round trip without a word: room for one packet, with its ACKs.
+        let opened = c.window_at(now + ms(801));
+        assert_eq!(opened, window + 2 * 1200);
+        c.on_sent(now + ms(801), 1200, 2);
+        assert_eq!(
+            c.window_at(now + ms(802)),
+            window,
+            "one packet, then shut again"
+        );
+        assert!(
+            c.window_at(now + ms(1602)) > window + 1200,
+            "and one a round trip later"
+        );
+        // An ack frees the window: back to the controller's own.
+        c.on_end_acks(now + ms(1700), window / 2, false, Some(3));
+        assert_eq!(c.window_at(now + ms(1800)), c.window as u64);
     }
 }

@@ -3,10 +3,10 @@
 //! read back recovering everything before the first damaged chunk.
 
 use super::RecordingError;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc;
+use std::sync::{Arc, mpsc};
 use std::thread::JoinHandle;
 
 enum Item {
@@ -154,22 +154,103 @@ pub fn for_each_message(
         });
     }
     // A crashed writer leaves no end magic; a chunk whose CRC fails is where damage starts.
-    let options = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
-    let stream = mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| {
-        RecordingError::File {
-            path: path.to_path_buf(),
-            reason: format!("not an MCAP recording: {e}"),
-        }
-    })?;
-    let mut stream = stream;
-    while let Some(message) = next_guarded(&mut stream) {
-        match message {
-            Ok(Ok(m)) => take(&m)?,
+    let mut records = Records::new(&bytes, true, true);
+    let mut channels: HashMap<u16, Arc<mcap::Channel<'static>>> = HashMap::new();
+    while let Some(record) = next_guarded(&mut records) {
+        let record = match record {
+            Ok(Ok(record)) => record,
             Ok(Err(e)) => return Ok(Some(e.to_string())),
             Err(()) => return Ok(Some("a record runs past the end of the file".into())),
+        };
+        match record {
+            mcap::records::Record::Channel(c) => {
+                let channel = mcap::Channel {
+                    id: c.id,
+                    topic: c.topic,
+                    schema: None,
+                    message_encoding: c.message_encoding,
+                    metadata: c.metadata,
+                };
+                channels.insert(c.id, Arc::new(channel));
+            }
+            mcap::records::Record::Message { header, data } => {
+                let Some(channel) = channels.get(&header.channel_id) else {
+                    return Ok(Some(format!(
+                        "a message on channel {} before that channel's record",
+                        header.channel_id
+                    )));
+                };
+                take(&mcap::Message {
+                    channel: Arc::clone(channel),
+                    sequence: header.sequence,
+                    log_time: header.log_time,
+                    publish_time: header.publish_time,
+                    data,
+                })?;
+            }
+            mcap::records::Record::DataEnd(_) => break,
+            _ => {}
         }
     }
     Ok(None)
+}
+
+/// The most bytes one MCAP record may claim, within a chunk too: far above any message we or a
+/// ROS 2 bag write (a 4K depth image is 16 MB), far below what would exhaust memory. The mcap
+/// crate's readers that unpack chunks take any length, and overflow on some (found by fuzzing,
+/// `agent/fuzz/regressions/`); past this a length is an error, never an allocation.
+pub(crate) const RECORD_LIMIT: usize = 256 << 20;
+
+/// The records of an MCAP file in order, chunks' records unpacked, every length held to
+/// [`RECORD_LIMIT`]. After the first error it yields no more.
+pub(crate) struct Records<'a> {
+    rest: &'a [u8],
+    reader: mcap::sans_io::LinearReader,
+    failed: bool,
+}
+
+impl<'a> Records<'a> {
+    /// Reads `bytes` (a whole file, magic and all); `ignore_end_magic` for a file a crash may
+    /// have cut short, `validate_crcs` to find damage inside chunks.
+    pub(crate) fn new(bytes: &'a [u8], ignore_end_magic: bool, validate_crcs: bool) -> Self {
+        let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_record_length_limit(RECORD_LIMIT)
+            .with_skip_end_magic(ignore_end_magic)
+            .with_validate_chunk_crcs(validate_crcs);
+        Self {
+            rest: bytes,
+            reader: mcap::sans_io::LinearReader::new_with_options(options),
+            failed: false,
+        }
+    }
+}
+
+impl Iterator for Records<'_> {
+    type Item = Result<mcap::records::Record<'static>, mcap::McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.failed {
+            return None;
+        }
+        while let Some(event) = self.reader.next_event() {
+            let item = match event {
+                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
+                    let n = need.min(self.rest.len());
+                    self.reader.insert(n).copy_from_slice(&self.rest[..n]);
+                    self.reader.notify_read(n);
+                    self.rest = &self.rest[n..];
+                    continue;
+                }
+                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    mcap::parse_record(opcode, data).map(|r| r.into_owned())
+                }
+                Err(e) => Err(e),
+            };
+            self.failed = item.is_err();
+            return Some(item);
+        }
+        None
+    }
 }
 
 /// The next item of an MCAP reader, a panic of the reader's own taken as the end of what can be

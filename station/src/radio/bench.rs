@@ -148,7 +148,7 @@ impl Operator {
                 self.mirror.apply(m.message, m.bytes, m.wall_time);
             }
             if self.link.closed().is_some() {
-                self.reconnect(until);
+                self.reconnect();
             }
             if Instant::now() >= until {
                 return;
@@ -156,7 +156,7 @@ impl Operator {
         }
     }
 
-    fn reconnect(&mut self, until: Instant) {
+    fn reconnect(&mut self) {
         if let Some(reason) = self.link.closed()
             && self.since.elapsed() > Duration::from_millis(100)
         {
@@ -164,10 +164,6 @@ impl Operator {
         }
         let mut config = self.config.clone();
         config.holdings = self.mirror.holdings();
-        config.connect_timeout = until
-            .saturating_duration_since(Instant::now())
-            .as_secs_f64()
-            .clamp(0.5, 5.0);
         if let Ok(link) = StationLink::connect(config) {
             self.connected_for += self.since.elapsed().as_secs_f64();
             self.since = Instant::now();
@@ -249,7 +245,6 @@ fn bench_profile(
         options.seed,
     ))?;
     config.agent = relay.address();
-    config.connect_timeout = 20.0;
     let link = StationLink::connect(config.clone())?;
     let mut op = Operator {
         link,
