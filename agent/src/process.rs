@@ -38,12 +38,15 @@ mod tests {
         let rss = super::resident_memory().expect("VmRSS");
         let peak = super::peak_memory().expect("VmHWM");
         assert!(rss > 0 && peak >= rss, "rss {rss}, peak {peak}");
+        // Work until the kernel has counted a tick of it (10 ms), however loaded the machine.
         let spin = std::time::Instant::now();
         let mut x = 0u64;
-        while spin.elapsed().as_secs_f64() < 0.05 {
-            x = x.wrapping_add(std::hint::black_box(1));
+        while super::cpu_seconds().expect("stat") == 0.0 {
+            assert!(spin.elapsed().as_secs() < 30, "no CPU time counted in 30 s");
+            for _ in 0..100_000 {
+                x = x.wrapping_add(std::hint::black_box(1));
+            }
         }
         assert!(x > 0);
-        assert!(super::cpu_seconds().expect("stat") > 0.0);
     }
 }

@@ -32,12 +32,15 @@ pub struct Compared {
     pub differences: usize,
     /// Robot time of the first that differs or is missing on one side (s).
     pub first_difference: Option<f64>,
+    /// Replayed past the end of a recording cut short (a crash): their records were lost with
+    /// its last chunk, so they are not compared.
+    pub past_cut: usize,
 }
 
 impl Compared {
     /// Whether the replay gave exactly the recorded outputs of this kind.
     pub fn identical(&self) -> bool {
-        self.recorded == self.replayed && self.differences == 0
+        self.recorded + self.past_cut == self.replayed && self.differences == 0
     }
 }
 
@@ -53,6 +56,13 @@ impl std::fmt::Display for Compared {
         )?;
         if let Some(t) = self.first_difference {
             write!(f, " (first difference at {t:.3} s)")?;
+        }
+        if self.past_cut > 0 {
+            write!(
+                f,
+                ", {} past the cut (lost with the last chunk)",
+                self.past_cut
+            )?;
         }
         Ok(())
     }
@@ -93,8 +103,11 @@ impl std::fmt::Display for ReplayReport {
     }
 }
 
-/// Compares the outputs kind by kind, in order.
-fn compare(recorded: &[(f64, Record)], replayed: &[(f64, Record)]) -> Vec<Compared> {
+/// Compares the outputs kind by kind, in order. Of a recording `cut` short, what the replay
+/// gives beyond the recorded outputs of a kind is past the cut: an output is recorded when its
+/// stage gives it, after inputs of later times, so the last chunk can take outputs with it
+/// whose inputs were kept.
+fn compare(recorded: &[(f64, Record)], replayed: &[(f64, Record)], cut: bool) -> Vec<Compared> {
     let mut kinds: Vec<&'static str> = Vec::new();
     for (_, r) in recorded.iter().chain(replayed) {
         if !kinds.contains(&r.kind()) {
@@ -113,7 +126,13 @@ fn compare(recorded: &[(f64, Record)], replayed: &[(f64, Record)]) -> Vec<Compar
                 .filter(|(x, y)| x.1 != y.1)
                 .map(|(x, _)| x.0)
                 .collect();
+            let past_cut = if cut {
+                b.len().saturating_sub(a.len())
+            } else {
+                0
+            };
             let missing = match a.len().cmp(&b.len()) {
+                std::cmp::Ordering::Less if cut => None,
                 std::cmp::Ordering::Less => b.get(a.len()).map(|r| r.0),
                 std::cmp::Ordering::Greater => a.get(b.len()).map(|r| r.0),
                 std::cmp::Ordering::Equal => None,
@@ -129,6 +148,7 @@ fn compare(recorded: &[(f64, Record)], replayed: &[(f64, Record)]) -> Vec<Compar
                     .into_iter()
                     .chain(missing)
                     .reduce(f64::min),
+                past_cut,
             }
         })
         .collect()
@@ -236,7 +256,7 @@ pub fn rerun(
     let recorded = std::mem::take(&mut feed.borrow_mut().recorded);
     let report = ReplayReport {
         recording: extent.summary(),
-        outputs: compare(&recorded, &outputs.0.borrow()),
+        outputs: compare(&recorded, &outputs.0.borrow(), extent.damage.is_some()),
     };
     let (map, trajectory, placed) = slam.ended_with();
     let placed: HashMap<u64, Pose2> = placed.into_iter().collect();

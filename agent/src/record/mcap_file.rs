@@ -4,7 +4,7 @@
 
 use super::RecordingError;
 use std::collections::{BTreeMap, HashMap};
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, mpsc};
 use std::thread::JoinHandle;
@@ -29,64 +29,45 @@ impl ChunkedWriter {
     /// Starts writing `path` (replacing it) with this MCAP profile. At most `backlog` messages
     /// wait for the disk: beyond, the writer's callers wait, rather than lose messages.
     pub fn create(path: &Path, profile: &str, backlog: usize) -> Result<Self, RecordingError> {
+        let file = std::fs::File::create(path).map_err(|e| RecordingError::File {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        Self::start(BufWriter::new(file), path, profile, backlog)
+    }
+
+    /// Starts writing onto `out`, which is `path`.
+    fn start<W: Write + Seek + Send + 'static>(
+        out: W,
+        path: &Path,
+        profile: &str,
+        backlog: usize,
+    ) -> Result<Self, RecordingError> {
         let file_error = |reason: String| RecordingError::File {
             path: path.to_path_buf(),
             reason,
         };
-        let file = std::fs::File::create(path).map_err(|e| file_error(e.to_string()))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile(profile)
-            .create(BufWriter::new(file))
+            .create(out)
             .map_err(|e| file_error(e.to_string()))?;
         let (tx, rx) = mpsc::sync_channel::<Item>(backlog);
         let owned = path.to_path_buf();
         let thread = std::thread::Builder::new()
             .name("mcap writer".into())
             .spawn(move || {
-                let error = |e: mcap::McapError| RecordingError::File {
-                    path: owned.clone(),
-                    reason: e.to_string(),
-                };
-                let mut channels = BTreeMap::new();
-                let mut sequence = 0u32;
-                let mut chunk_start = f64::NEG_INFINITY;
-                while let Ok(item) = rx.recv() {
-                    match item {
-                        Item::Channel(key, topic, metadata) => {
-                            let id = writer
-                                .add_channel(0, &topic, "bincode", &metadata)
-                                .map_err(error)?;
-                            channels.insert(key, id);
-                        }
-                        Item::Message(key, time, bytes) => {
-                            let Some(&channel_id) = channels.get(&key) else {
-                                continue;
-                            };
-                            if time - chunk_start >= CHUNK_SECONDS {
-                                // Close the chunk: what is written survives a crash from here.
-                                writer.flush().map_err(error)?;
-                                chunk_start = time;
-                            }
-                            sequence += 1;
-                            let nanos = (time.max(0.0) * 1e9) as u64;
-                            writer
-                                .write_to_known_channel(
-                                    &mcap::records::MessageHeader {
-                                        channel_id,
-                                        sequence,
-                                        log_time: nanos,
-                                        publish_time: nanos,
-                                    },
-                                    &bytes,
-                                )
-                                .map_err(error)?;
-                        }
-                        Item::Finish => break,
-                    }
-                }
-                writer.finish().map_err(error)?;
-                Ok(())
+                let result = write_items(&mut writer, &rx);
+                let result = result.and_then(|()| writer.finish().map(drop));
+                result.map_err(|e| {
+                    let error = RecordingError::File {
+                        path: owned.clone(),
+                        reason: explain(&e),
+                    };
+                    // Said now, not only at the end: the operator may free space or stop.
+                    eprintln!("recording stopped: {error}");
+                    error
+                })
             })
             .map_err(|e| file_error(e.to_string()))?;
         Ok(Self {
@@ -136,25 +117,86 @@ impl Drop for ChunkedWriter {
     }
 }
 
-/// Hands each message of an MCAP file to `take`, in the order written, one chunk decompressed
-/// at a time. Stops at the first damaged chunk and says so in the result's second part (`None`:
+/// Writes what comes until told to finish (or every sender is gone), a chunk closed every
+/// [`CHUNK_SECONDS`] of the file's time.
+fn write_items<W: Write + Seek>(
+    writer: &mut mcap::Writer<W>,
+    rx: &mpsc::Receiver<Item>,
+) -> Result<(), mcap::McapError> {
+    let mut channels = BTreeMap::new();
+    let mut sequence = 0u32;
+    let mut chunk_start = f64::NEG_INFINITY;
+    while let Ok(item) = rx.recv() {
+        match item {
+            Item::Channel(key, topic, metadata) => {
+                let id = writer.add_channel(0, &topic, "bincode", &metadata)?;
+                channels.insert(key, id);
+            }
+            Item::Message(key, time, bytes) => {
+                let Some(&channel_id) = channels.get(&key) else {
+                    continue;
+                };
+                if time - chunk_start >= CHUNK_SECONDS {
+                    // Close the chunk: what is written survives a crash from here.
+                    writer.flush()?;
+                    chunk_start = time;
+                }
+                sequence += 1;
+                let nanos = (time.max(0.0) * 1e9) as u64;
+                writer.write_to_known_channel(
+                    &mcap::records::MessageHeader {
+                        channel_id,
+                        sequence,
+                        log_time: nanos,
+                        publish_time: nanos,
+                    },
+                    &bytes,
+                )?;
+            }
+            Item::Finish => break,
+        }
+    }
+    Ok(())
+}
+
+/// A writer's error in words: a full disk said as one, with what it leaves.
+fn explain(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) if io.kind() == std::io::ErrorKind::StorageFull => format!(
+            "the disk is full ({io}); the chunks written before it are kept (`agent replay` \
+             recovers them)"
+        ),
+        e => e.to_string(),
+    }
+}
+
+/// Hands each message of an MCAP file to `take`, in the order written, the file read one record
+/// at a time (a recording of hours is never in memory whole). Stops at the first damaged chunk and says so in the result's second part (`None`:
 /// the file is whole); an error from `take` stops the reading and is returned.
 pub fn for_each_message(
     path: &Path,
     mut take: impl FnMut(&mcap::Message<'_>) -> Result<(), RecordingError>,
 ) -> Result<Option<String>, RecordingError> {
-    let bytes = std::fs::read(path).map_err(|e| RecordingError::File {
+    let file_error = |e: std::io::Error| RecordingError::File {
         path: path.to_path_buf(),
         reason: e.to_string(),
-    })?;
-    if !bytes.starts_with(mcap::MAGIC) {
+    };
+    let mut file = std::fs::File::open(path).map_err(file_error)?;
+    let mut magic = [0u8; 8];
+    let starts_right = match std::io::Read::read_exact(&mut file, &mut magic) {
+        Ok(()) => &magic[..] == mcap::MAGIC,
+        Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => false,
+        Err(e) => return Err(file_error(e)),
+    };
+    if !starts_right {
         return Err(RecordingError::File {
             path: path.to_path_buf(),
             reason: "not an MCAP recording (it does not start with the MCAP magic)".into(),
         });
     }
+    file.seek(std::io::SeekFrom::Start(0)).map_err(file_error)?;
     // A crashed writer leaves no end magic; a chunk whose CRC fails is where damage starts.
-    let mut records = Records::new(&bytes, true, true);
+    let mut records = Records::new(std::io::BufReader::new(file), true, true);
     let mut channels: HashMap<u16, Arc<mcap::Channel<'static>>> = HashMap::new();
     while let Some(record) = next_guarded(&mut records) {
         let record = match record {
@@ -202,30 +244,31 @@ pub fn for_each_message(
 pub(crate) const RECORD_LIMIT: usize = 256 << 20;
 
 /// The records of an MCAP file in order, chunks' records unpacked, every length held to
-/// [`RECORD_LIMIT`]. After the first error it yields no more.
-pub(crate) struct Records<'a> {
-    rest: &'a [u8],
+/// [`RECORD_LIMIT`]; read from `source` as they are needed. After the first error it yields no
+/// more.
+pub(crate) struct Records<R> {
+    source: R,
     reader: mcap::sans_io::LinearReader,
     failed: bool,
 }
 
-impl<'a> Records<'a> {
-    /// Reads `bytes` (a whole file, magic and all); `ignore_end_magic` for a file a crash may
+impl<R: std::io::Read> Records<R> {
+    /// Reads `source` (a whole file, magic and all); `ignore_end_magic` for a file a crash may
     /// have cut short, `validate_crcs` to find damage inside chunks.
-    pub(crate) fn new(bytes: &'a [u8], ignore_end_magic: bool, validate_crcs: bool) -> Self {
+    pub(crate) fn new(source: R, ignore_end_magic: bool, validate_crcs: bool) -> Self {
         let options = mcap::sans_io::LinearReaderOptions::default()
             .with_record_length_limit(RECORD_LIMIT)
             .with_skip_end_magic(ignore_end_magic)
             .with_validate_chunk_crcs(validate_crcs);
         Self {
-            rest: bytes,
+            source,
             reader: mcap::sans_io::LinearReader::new_with_options(options),
             failed: false,
         }
     }
 }
 
-impl Iterator for Records<'_> {
+impl<R: std::io::Read> Iterator for Records<R> {
     type Item = Result<mcap::records::Record<'static>, mcap::McapError>;
 
     fn next(&mut self) -> Option<Self::Item> {
@@ -235,11 +278,14 @@ impl Iterator for Records<'_> {
         while let Some(event) = self.reader.next_event() {
             let item = match event {
                 Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
-                    let n = need.min(self.rest.len());
-                    self.reader.insert(n).copy_from_slice(&self.rest[..n]);
-                    self.reader.notify_read(n);
-                    self.rest = &self.rest[n..];
-                    continue;
+                    // Nothing read is the end of the file, as the reader takes it.
+                    match read_some(&mut self.source, self.reader.insert(need)) {
+                        Ok(n) => {
+                            self.reader.notify_read(n);
+                            continue;
+                        }
+                        Err(e) => Err(mcap::McapError::Io(e)),
+                    }
                 }
                 Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
                     mcap::parse_record(opcode, data).map(|r| r.into_owned())
@@ -253,6 +299,17 @@ impl Iterator for Records<'_> {
     }
 }
 
+/// Reads into `buf` what `source` has (at least a byte unless at its end), riding out
+/// interruptions.
+fn read_some(source: &mut impl std::io::Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    loop {
+        match source.read(buf) {
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            other => return other,
+        }
+    }
+}
+
 /// The next item of an MCAP reader, a panic of the reader's own taken as the end of what can be
 /// read (`Some(Err(()))`): the mcap crate overflows on some hostile record lengths (found by
 /// fuzzing, `agent/fuzz/regressions/recording/`), and bad input must never bring the robot down.
@@ -260,5 +317,84 @@ pub(crate) fn next_guarded<I: Iterator>(items: &mut I) -> Option<Result<I::Item,
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| items.next())) {
         Ok(item) => item.map(Ok),
         Err(_) => Some(Err(())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::fs::File;
+    use std::io::{self, SeekFrom};
+
+    /// A file on a disk with `room` bytes left.
+    struct SmallDisk {
+        file: File,
+        room: usize,
+    }
+
+    impl Write for SmallDisk {
+        fn write(&mut self, bytes: &[u8]) -> io::Result<usize> {
+            if self.room == 0 {
+                return Err(io::ErrorKind::StorageFull.into());
+            }
+            let n = bytes.len().min(self.room);
+            let n = self.file.write(&bytes[..n])?;
+            self.room -= n;
+            Ok(n)
+        }
+
+        fn flush(&mut self) -> io::Result<()> {
+            self.file.flush()
+        }
+    }
+
+    impl Seek for SmallDisk {
+        fn seek(&mut self, to: SeekFrom) -> io::Result<u64> {
+            self.file.seek(to)
+        }
+    }
+
+    /// Bytes zstd cannot shrink.
+    fn noise(n: usize, seed: u64) -> Vec<u8> {
+        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..n)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                x as u8
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_full_disk_is_said_and_keeps_the_chunks_written_before_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("full.mcap");
+        let disk = SmallDisk {
+            file: File::create(&path).unwrap(),
+            room: 250_000,
+        };
+        let writer = ChunkedWriter::start(BufWriter::new(disk), &path, "test", 16).unwrap();
+        writer.add_channel(0, "/scan", BTreeMap::new());
+        // 10 kB ten times a second: a chunk of 100 kB a second, a minute of them.
+        for i in 0..600u64 {
+            writer.write(0, i as f64 / 10.0, noise(10_000, i));
+        }
+        let error = writer.finish().unwrap_err().to_string();
+        assert!(error.contains("the disk is full"), "{error}");
+        assert!(error.contains("full.mcap"), "{error}");
+        let mut times = Vec::new();
+        let damage = for_each_message(&path, |m| {
+            times.push(m.log_time);
+            Ok(())
+        })
+        .unwrap();
+        assert!(damage.is_some(), "the cut-off end is reported");
+        // Whole seconds from the start, in order: every chunk that fitted before the disk did.
+        assert!(times.len() >= 10, "{} messages kept", times.len());
+        assert_eq!(times.len() % 10, 0, "{} messages: a chunk cut", times.len());
+        assert_eq!(times[0], 0);
+        assert!(times.windows(2).all(|w| w[1] > w[0]));
     }
 }

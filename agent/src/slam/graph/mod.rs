@@ -245,8 +245,9 @@ pub struct LoopClosing {
     graph: PoseGraph,
     nodes: Vec<Node>,
     submaps: Vec<Submap>,
-    /// Scans since the current submap's anchor, with their tracker poses and laser mounts.
-    pending: Vec<(LaserScan, Pose2, Pose2)>,
+    /// The current submap, drawn scan by scan in its anchor's frame (a robot standing still
+    /// for an hour adds nothing to it but the counts of its cells).
+    building: OccupancyGrid,
     current_anchor: usize,
     closures_since_optimize: usize,
     last_optimized: usize,
@@ -268,12 +269,12 @@ impl LoopClosing {
     /// An empty graph.
     pub fn new(config: GraphConfig) -> Self {
         Self {
+            building: OccupancyGrid::new(config.resolution),
             config,
             trust: None,
             graph: PoseGraph::default(),
             nodes: Vec::new(),
             submaps: Vec::new(),
-            pending: Vec::new(),
             current_anchor: 0,
             closures_since_optimize: 0,
             last_optimized: 0,
@@ -317,7 +318,6 @@ impl LoopClosing {
             self.lost_window.0 += 3.0 * self.config.lost_sigma;
             self.lost_window.1 += 3.0 * self.config.lost_sigma_angle;
         }
-        self.pending.push((scan.clone(), tracker, mount));
         let due = match self.nodes.last() {
             None => true,
             Some(last) => {
@@ -327,6 +327,7 @@ impl LoopClosing {
             }
         };
         if !due {
+            self.draw(scan, tracker, mount);
             return;
         }
         let points = robot_points(scan, mount, self.config.max_range);
@@ -356,8 +357,11 @@ impl LoopClosing {
             travelled: self.travelled,
             points,
         });
+        self.draw(scan, tracker, mount);
         if node - self.current_anchor >= self.config.submap_nodes {
             self.finish_submap(node);
+            // The next submap starts with the scan of its anchor.
+            self.draw(scan, tracker, mount);
         }
         if node % self.config.search_every.max(1) == 0 {
             self.search_closures(node);
@@ -386,22 +390,28 @@ impl LoopClosing {
         ))
     }
 
-    /// Draws the pending scans into a grid in the anchor's frame and starts the next submap at
+    /// Draws a scan into the current submap, in its anchor's frame.
+    fn draw(&mut self, scan: &LaserScan, tracker: Pose2, mount: Pose2) {
+        let anchor_tracker = self.nodes[self.current_anchor].tracker;
+        let laser = anchor_tracker.inverse().compose(&tracker).compose(&mount);
+        crate::slam::fastslam::integrate_scan(
+            &mut self.building,
+            scan,
+            laser,
+            self.config.max_range,
+            &self.log_odds,
+        );
+    }
+
+    /// Finishes the current submap (its scans drawn since its anchor) and starts the next at
     /// `last`.
     fn finish_submap(&mut self, last: usize) {
         let anchor = self.current_anchor;
         let anchor_tracker = self.nodes[anchor].tracker;
-        let mut grid = OccupancyGrid::new(self.config.resolution);
-        for (scan, tracker, mount) in &self.pending {
-            let laser = anchor_tracker.inverse().compose(tracker).compose(mount);
-            crate::slam::fastslam::integrate_scan(
-                &mut grid,
-                scan,
-                laser,
-                self.config.max_range,
-                &self.log_odds,
-            );
-        }
+        let grid = std::mem::replace(
+            &mut self.building,
+            OccupancyGrid::new(self.config.resolution),
+        );
         let positions: Vec<DVec2> = (anchor..=last)
             .map(|k| {
                 anchor_tracker
@@ -425,10 +435,6 @@ impl LoopClosing {
                 radius,
             });
         }
-        // The next submap starts with the scan of its anchor.
-        let keep = self.pending.pop();
-        self.pending.clear();
-        self.pending.extend(keep);
         self.current_anchor = last;
     }
 
