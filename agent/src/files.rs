@@ -45,7 +45,7 @@ pub struct AtomicFile {
 
 /// The temporary name of `path`: hidden, beside it (a rename stays on one file system), and
 /// this process's own.
-fn temporary_name(path: &Path) -> PathBuf {
+pub fn temporary_name(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())

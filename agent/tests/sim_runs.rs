@@ -174,6 +174,21 @@ fn the_same_seed_gives_identical_files_and_another_seed_does_not() {
     }
     let trees: Vec<_> = dirs.iter().map(|d| read_tree(d.path())).collect();
     assert!(trees[0].len() > 10, "{:?}", trees[0].keys());
+    // Every file in its place, none left under a temporary name.
+    for name in [
+        "laser.clf",
+        "truth.txt",
+        "imu.txt",
+        "rgbd/rgb.txt",
+        "rgbd/depth.txt",
+    ] {
+        assert!(trees[0].contains_key(name), "{name} missing");
+    }
+    assert!(
+        trees[0].keys().all(|n| !n.ends_with(".part")),
+        "{:?}",
+        trees[0].keys()
+    );
     assert_eq!(
         trees[0].keys().collect::<Vec<_>>(),
         trees[1].keys().collect::<Vec<_>>()

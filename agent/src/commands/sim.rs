@@ -2,6 +2,7 @@
 //! and what was true: a CARMEN laser log, the true trajectory, TUM-layout RGB-D frames with
 //! ground truth, and a top view of the world with the driven path.
 
+use crate::files::AtomicFile;
 use crate::geom::Pose2;
 use crate::sense::SensorEvent;
 use crate::sense::carmen::CarmenWriter;
@@ -14,8 +15,8 @@ use anyhow::{Context, Result};
 use glam::DVec2;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt;
-use std::fs::{self, File};
-use std::io::{BufWriter, Write};
+use std::fs;
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -116,12 +117,9 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
     let out = &options.out;
     fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
 
-    let open = |name: &str| -> Result<BufWriter<File>> {
-        let path = out.join(name);
-        Ok(BufWriter::new(File::create(&path).with_context(|| {
-            format!("cannot create {}", path.display())
-        })?))
-    };
+    // Each file under a temporary name until the run is done: one cut short leaves none that
+    // looks whole.
+    let open = |name: &str| -> Result<AtomicFile> { Ok(AtomicFile::create(&out.join(name))?) };
     let laser_position = sim.laser().config().position;
     let laser_offset = Pose2::new(laser_position[0], laser_position[1], 0.0);
     let spec = *sim.laser().spec();
@@ -152,8 +150,8 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
         writer.intrinsics(sim.rgbd().intrinsics(), "intrinsics.txt")?;
         writer.intrinsics(&sim.config().thermal.intrinsics(), "thermal_intrinsics.txt")?;
         write_surfaces(&sim, &dir.join("surfaces.txt"))?;
-        fs::write(
-            dir.join("arm.toml"),
+        crate::files::write(
+            &dir.join("arm.toml"),
             format!(
                 "# The arm that carries the cameras (Denavit–Hartenberg links, metres, radians)\n{}",
                 toml::to_string(&sim.config().arm.geometry()).context("cannot describe the arm")?
@@ -258,9 +256,9 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
         summary.simulated = time;
     }
     progress.finish_and_clear();
-    carmen.finish()?.flush()?;
-    truth.flush()?;
-    imu.flush()?;
+    carmen.finish()?.commit()?;
+    truth.commit()?;
+    imu.commit()?;
     if let Some(writer) = tum {
         writer.finish()?;
     }
@@ -277,18 +275,13 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
     sim.reachable()
         .write_map_server(out, "reachable")
         .with_context(|| format!("cannot write the reachable-area map in {}", out.display()))?;
-    let png = out.join("world.png");
-    view.image
-        .save(&png)
-        .with_context(|| format!("cannot write {}", png.display()))?;
+    crate::sense::tum::save_png(view.image, &out.join("world.png"))?;
     Ok(summary)
 }
 
 /// Writes the plane of every static face: `id owner nx ny nz d` (n·p + d = 0, world frame).
 fn write_surfaces(sim: &Simulator, path: &std::path::Path) -> Result<()> {
-    let mut out = BufWriter::new(
-        File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
-    );
+    let mut out = AtomicFile::create(path)?;
     writeln!(
         out,
         "# surface id, what it belongs to, plane n·p + d = 0 in the world\n# id owner nx ny nz d"
@@ -311,6 +304,6 @@ fn write_surfaces(sim: &Simulator, path: &std::path::Path) -> Result<()> {
             face.plane_offset()
         )?;
     }
-    out.flush()?;
+    out.commit()?;
     Ok(())
 }

@@ -2,21 +2,33 @@
 //! 5000 units per metre), `rgb.txt`, `depth.txt` and `groundtruth.txt` (camera poses,
 //! `timestamp tx ty tz qx qy qz qw`). Simulated runs add ground truth beside it.
 
+use crate::files::AtomicFile;
 use crate::geom::Pose3;
 use crate::sense::{CameraIntrinsics, RgbdFrame, ThermalFrame};
 use anyhow::{Context, Result};
-use image::{ImageBuffer, Luma, Rgb};
-use std::fs::{self, File};
-use std::io::{BufWriter, Write};
+use image::{DynamicImage, ImageBuffer, ImageFormat, Luma, Rgb};
+use std::fs;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Depth PNG units per metre, as in the TUM benchmark.
 pub const DEPTH_SCALE: f64 = 5000.0;
 
-fn create(path: &Path) -> Result<BufWriter<File>> {
-    Ok(BufWriter::new(File::create(path).with_context(|| {
-        format!("cannot create {}", path.display())
-    })?))
+/// An index file, put in its place only when the folder is finished: a run cut short leaves
+/// frames but no index that claims them whole.
+fn create(path: &Path) -> Result<AtomicFile> {
+    Ok(AtomicFile::create(path)?)
+}
+
+/// Writes an image as a PNG, whole or not at all.
+pub fn save_png(image: impl Into<DynamicImage>, path: &Path) -> Result<()> {
+    let mut bytes = Vec::new();
+    image
+        .into()
+        .write_to(&mut std::io::Cursor::new(&mut bytes), ImageFormat::Png)
+        .with_context(|| format!("cannot encode {}", path.display()))?;
+    crate::files::write(path, bytes)?;
+    Ok(())
 }
 
 fn pose_line(time: f64, pose: &Pose3) -> String {
@@ -31,13 +43,13 @@ fn pose_line(time: f64, pose: &Pose3) -> String {
 /// Writes frames into a TUM-layout folder.
 pub struct TumWriter {
     dir: PathBuf,
-    rgb_index: BufWriter<File>,
-    depth_index: BufWriter<File>,
-    groundtruth: BufWriter<File>,
-    surface_index: BufWriter<File>,
-    robot: BufWriter<File>,
-    arm: BufWriter<File>,
-    thermal_index: BufWriter<File>,
+    rgb_index: AtomicFile,
+    depth_index: AtomicFile,
+    groundtruth: AtomicFile,
+    surface_index: AtomicFile,
+    robot: AtomicFile,
+    arm: AtomicFile,
+    thermal_index: AtomicFile,
 }
 
 impl TumWriter {
@@ -94,6 +106,7 @@ impl TumWriter {
             "{} {} {} {} {} {} {}",
             k.fx, k.fy, k.cx, k.cy, k.width, k.height, DEPTH_SCALE
         )?;
+        out.commit()?;
         Ok(())
     }
 
@@ -111,8 +124,7 @@ impl TumWriter {
             ImageBuffer::from_raw(w, h, frame.rgb.iter().flatten().copied().collect())
                 .context("colour buffer has the wrong size")?;
         let path = self.dir.join("rgb").join(&name);
-        rgb.save(&path)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        save_png(rgb, &path)?;
         let depth: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(
             w,
             h,
@@ -124,9 +136,7 @@ impl TumWriter {
         )
         .context("depth buffer has the wrong size")?;
         let path = self.dir.join("depth").join(&name);
-        depth
-            .save(&path)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        save_png(depth, &path)?;
         let ids = surface_ids
             .iter()
             .map(|&i| u16::try_from(i))
@@ -139,8 +149,7 @@ impl TumWriter {
         let ids: ImageBuffer<Luma<u16>, Vec<u16>> =
             ImageBuffer::from_raw(w, h, ids).context("surface buffer has the wrong size")?;
         let path = self.dir.join("surface").join(&name);
-        ids.save(&path)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        save_png(ids, &path)?;
         writeln!(self.rgb_index, "{:.6} rgb/{name}", frame.time)?;
         writeln!(self.depth_index, "{:.6} depth/{name}", frame.time)?;
         writeln!(self.surface_index, "{:.6} surface/{name}", frame.time)?;
@@ -170,9 +179,7 @@ impl TumWriter {
         )
         .context("thermal buffer has the wrong size")?;
         let path = self.dir.join("thermal").join(&name);
-        image
-            .save(&path)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        save_png(image, &path)?;
         let pose = pose_line(frame.time, camera);
         let pose = pose.split_once(' ').map_or("", |(_, rest)| rest);
         writeln!(
@@ -183,18 +190,18 @@ impl TumWriter {
         Ok(())
     }
 
-    /// Flushes every index file.
-    pub fn finish(mut self) -> Result<()> {
+    /// Puts every index file in its place: the folder is whole from here.
+    pub fn finish(self) -> Result<()> {
         for out in [
-            &mut self.rgb_index,
-            &mut self.depth_index,
-            &mut self.groundtruth,
-            &mut self.surface_index,
-            &mut self.robot,
-            &mut self.arm,
-            &mut self.thermal_index,
+            self.rgb_index,
+            self.depth_index,
+            self.groundtruth,
+            self.surface_index,
+            self.robot,
+            self.arm,
+            self.thermal_index,
         ] {
-            out.flush()?;
+            out.commit()?;
         }
         Ok(())
     }

@@ -1,13 +1,15 @@
 //! Session recordings: every message each robot sent this station, as it arrived, in MCAP
 //! (one channel per robot, bincode messages, zstd chunks closed every second, so a crash loses
 //! at most the last second). `station --record S.mcap` writes one; `station --open S.mcap`
-//! reviews it.
+//! reviews it. The session is written as `.S.mcap.PID.part` beside its place and renamed to
+//! `S.mcap` when the station closes it: a crash leaves the hidden one (`--open` reviews it up to
+//! its last chunk), never a complete-looking `S.mcap`.
 
 pub use agent::record::RecordingError as SessionError;
 use agent::record::{ChunkedWriter, for_each_message};
 use proto::messages::AgentMessage;
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 const PROFILE: &str = "usar-station-session";
 /// Channel metadata key of the robot's name.
@@ -16,14 +18,19 @@ const NAME: &str = "robot_name";
 /// Writes a session on its own thread: the UI never waits for the disk.
 pub struct SessionRecorder {
     writer: ChunkedWriter,
+    path: PathBuf,
+    temporary: PathBuf,
 }
 
 impl SessionRecorder {
-    /// Starts a recording at `path` (replacing it).
+    /// Starts a recording for `path` (replacing it once finished).
     pub fn create(path: &Path) -> Result<Self, SessionError> {
+        let temporary = agent::files::temporary_name(path);
         // A disk that falls 8192 messages behind slows the UI rather than dropping messages.
         Ok(Self {
-            writer: ChunkedWriter::create(path, PROFILE, 8192)?,
+            writer: ChunkedWriter::create(&temporary, PROFILE, 8192)?,
+            path: path.to_path_buf(),
+            temporary,
         })
     }
 
@@ -41,9 +48,16 @@ impl SessionRecorder {
         }
     }
 
-    /// Closes the recording, writing its index.
+    /// Closes the recording, writing its index, and puts it in its place.
     pub fn finish(self) -> Result<(), SessionError> {
-        self.writer.finish()
+        self.writer.finish()?;
+        std::fs::rename(&self.temporary, &self.path).map_err(|e| SessionError::File {
+            path: self.path.clone(),
+            reason: format!(
+                "cannot put the finished session in its place ({e}): it is whole in {}",
+                self.temporary.display()
+            ),
+        })
     }
 }
 
@@ -140,7 +154,11 @@ mod tests {
         for i in 0..300u64 {
             recorder.record((i % 2) as usize, i as f64 * 0.05, &pose(i));
         }
+        // Until it is finished, nothing is under the session's name.
+        assert!(!path.exists());
         recorder.finish().unwrap();
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(left.len(), 1, "only the session is left: {left:?}");
         let session = read(&path).unwrap();
         assert_eq!(session.damage, None);
         assert_eq!(session.robots.len(), 2);

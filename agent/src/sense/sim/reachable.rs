@@ -106,14 +106,15 @@ impl ReachableArea {
             let cells = &self.cells[row * self.width..(row + 1) * self.width];
             pgm.extend(cells.iter().map(|&free| if free { 254u8 } else { 0 }));
         }
-        std::fs::write(dir.join(format!("{name}.pgm")), pgm)?;
-        std::fs::write(
-            dir.join(format!("{name}.yaml")),
+        crate::files::write(&dir.join(format!("{name}.pgm")), pgm)?;
+        crate::files::write(
+            &dir.join(format!("{name}.yaml")),
             format!(
                 "image: {name}.pgm\nresolution: {RESOLUTION}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
                 self.origin.x, self.origin.y
             ),
-        )
+        )?;
+        Ok(())
     }
 
     /// Whether the cell containing `p` is reachable.
