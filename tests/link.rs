@@ -878,22 +878,29 @@ fn behind_radio(
     (runtime, relay)
 }
 
+/// A station named "operator" connected through `relay`, given a handshake's full time.
+fn connect_through(
+    relay: &station::radio::relay::Relay,
+    identity: &Identity,
+) -> Result<StationLink, station::link::ConnectError> {
+    StationLink::connect(ConnectConfig {
+        agent: relay.address(),
+        identity: identity.clone(),
+        name: "operator".into(),
+        agent_pin: None,
+        idle_timeout: agent::link::IDLE_TIMEOUT,
+        connect_timeout: station::link::HANDSHAKE_TIMEOUT,
+        holdings: Holdings::default(),
+        protocol_version: proto::PROTOCOL_VERSION,
+    })
+}
+
 #[test]
 fn through_an_edge_radio_the_e_stop_stops_the_robot_within_the_delay_and_two_round_trips() {
     let station_id = Identity::generate("station").unwrap();
     let agent = Agent::start(&[&station_id]);
     let (_runtime, relay) = behind_radio(&agent, "edge", 5);
-    let mut link = StationLink::connect(ConnectConfig {
-        agent: relay.address(),
-        identity: station_id.clone(),
-        name: "operator".into(),
-        agent_pin: None,
-        idle_timeout: agent::link::IDLE_TIMEOUT,
-        connect_timeout: 10.0,
-        holdings: Holdings::default(),
-        protocol_version: proto::PROTOCOL_VERSION,
-    })
-    .expect("a station connects through the edge radio");
+    let mut link = connect_through(&relay, &station_id).expect("a station connects through edge");
     let mut mirror = Mirror::default();
     // Control, however many tries the radio takes.
     let start = Instant::now();
@@ -966,17 +973,8 @@ fn behind_concrete_the_link_holds_and_poses_keep_coming() {
     let station_id = Identity::generate("station").unwrap();
     let agent = Agent::start_in(&[&station_id], ROOM, true);
     let (_runtime, relay) = behind_radio(&agent, "behind-concrete", 1);
-    let mut link = StationLink::connect(ConnectConfig {
-        agent: relay.address(),
-        identity: station_id.clone(),
-        name: "operator".into(),
-        agent_pin: None,
-        idle_timeout: agent::link::IDLE_TIMEOUT,
-        connect_timeout: station::link::HANDSHAKE_TIMEOUT,
-        holdings: Holdings::default(),
-        protocol_version: proto::PROTOCOL_VERSION,
-    })
-    .expect("a station connects from behind concrete");
+    let mut link =
+        connect_through(&relay, &station_id).expect("a station connects from behind concrete");
     let mut mirror = Mirror::default();
     link.send(CommandBody::TakeControl);
     link.send(CommandBody::SetMode(Mode::Teleop));

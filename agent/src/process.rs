@@ -38,15 +38,18 @@ mod tests {
         let rss = super::resident_memory().expect("VmRSS");
         let peak = super::peak_memory().expect("VmHWM");
         assert!(rss > 0 && peak >= rss, "rss {rss}, peak {peak}");
-        // Work until the kernel has counted a tick of it (10 ms), however loaded the machine.
+        // Work until the kernel has counted more of it (a tick is 10 ms), however loaded the
+        // machine: the count grows with the work and never falls.
+        let before = super::cpu_seconds().expect("stat");
+        assert!(before >= 0.0);
         let spin = std::time::Instant::now();
         let mut x = 0u64;
-        while super::cpu_seconds().expect("stat") == 0.0 {
-            assert!(spin.elapsed().as_secs() < 30, "no CPU time counted in 30 s");
+        while super::cpu_seconds().expect("stat") <= before {
+            assert!(spin.elapsed().as_secs() < 30, "no CPU time counted in 30 s of work");
             for _ in 0..100_000 {
                 x = x.wrapping_add(std::hint::black_box(1));
             }
         }
-        assert!(x > 0);
+        std::hint::black_box(x);
     }
 }

@@ -196,7 +196,8 @@ pub fn for_each_message(
     }
     file.seek(std::io::SeekFrom::Start(0)).map_err(file_error)?;
     // A crashed writer leaves no end magic; a chunk whose CRC fails is where damage starts.
-    let mut records = Records::new(std::io::BufReader::new(file), true, true);
+    let size = file.metadata().map_err(file_error)?.len();
+    let mut records = Records::new(std::io::BufReader::new(file), size, true, true);
     let mut channels: HashMap<u16, Arc<mcap::Channel<'static>>> = HashMap::new();
     while let Some(record) = next_guarded(&mut records) {
         let record = match record {
@@ -243,6 +244,19 @@ pub fn for_each_message(
 /// `agent/fuzz/regressions/`); past this a length is an error, never an allocation.
 pub(crate) const RECORD_LIMIT: usize = 256 << 20;
 
+/// A record (a chunk unpacked included) claims at most this many times the bytes of its whole
+/// file: sensor data compresses 2–5 times, so a 50-byte file claiming a 256 MB chunk is
+/// hostile, and is refused before the reader makes room for it.
+const RECORD_PER_FILE_BYTE: u64 = 64;
+
+/// The record length limit for a file of `size` bytes.
+fn record_limit(size: u64) -> usize {
+    let limit = size.saturating_mul(RECORD_PER_FILE_BYTE).max(1 << 20);
+    usize::try_from(limit)
+        .unwrap_or(usize::MAX)
+        .min(RECORD_LIMIT)
+}
+
 /// The records of an MCAP file in order, chunks' records unpacked, every length held to
 /// [`RECORD_LIMIT`]; read from `source` as they are needed. After the first error it yields no
 /// more.
@@ -253,11 +267,11 @@ pub(crate) struct Records<R> {
 }
 
 impl<R: std::io::Read> Records<R> {
-    /// Reads `source` (a whole file, magic and all); `ignore_end_magic` for a file a crash may
-    /// have cut short, `validate_crcs` to find damage inside chunks.
-    pub(crate) fn new(source: R, ignore_end_magic: bool, validate_crcs: bool) -> Self {
+    /// Reads `source` (a whole file of `size` bytes, magic and all); `ignore_end_magic` for a
+    /// file a crash may have cut short, `validate_crcs` to find damage inside chunks.
+    pub(crate) fn new(source: R, size: u64, ignore_end_magic: bool, validate_crcs: bool) -> Self {
         let options = mcap::sans_io::LinearReaderOptions::default()
-            .with_record_length_limit(RECORD_LIMIT)
+            .with_record_length_limit(record_limit(size))
             .with_skip_end_magic(ignore_end_magic)
             .with_validate_chunk_crcs(validate_crcs);
         Self {

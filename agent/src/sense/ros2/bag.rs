@@ -192,7 +192,7 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
         at: at(messages, last),
         source,
     };
-    let reader = crate::record::mcap_file::Records::new(data, false, false);
+    let reader = crate::record::mcap_file::Records::new(data, data.len() as u64, false, false);
     // Schema id -> (name, encoding); channel id -> (topic, schema id).
     let mut schemas: HashMap<u16, (String, String)> = HashMap::new();
     let mut channels: BTreeMap<u16, (String, u16)> = BTreeMap::new();
