@@ -45,7 +45,10 @@ mod tests {
         let spin = std::time::Instant::now();
         let mut x = 0u64;
         while super::cpu_seconds().expect("stat") <= before {
-            assert!(spin.elapsed().as_secs() < 30, "no CPU time counted in 30 s of work");
+            assert!(
+                spin.elapsed().as_secs() < 30,
+                "no CPU time counted in 30 s of work"
+            );
             for _ in 0..100_000 {
                 x = x.wrapping_add(std::hint::black_box(1));
             }

@@ -302,7 +302,13 @@ impl<R: std::io::Read> Iterator for Records<R> {
                     }
                 }
                 Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
-                    mcap::parse_record(opcode, data).map(|r| r.into_owned())
+                    if !WANTED.contains(&opcode) {
+                        continue;
+                    }
+                    match lengths_fit(opcode, data) {
+                        Ok(()) => mcap::parse_record(opcode, data).map(|r| r.into_owned()),
+                        Err(len) => Err(mcap::McapError::RecordTooLarge { opcode, len }),
+                    }
                 }
                 Err(e) => Err(e),
             };
@@ -310,6 +316,46 @@ impl<R: std::io::Read> Iterator for Records<R> {
             return Some(item);
         }
         None
+    }
+}
+
+/// The records the readers use (schema, channel, message, data end); the others (header, indexes,
+/// statistics, attachments, metadata) are passed over unparsed.
+const WANTED: [u8; 4] = [0x03, 0x04, 0x05, 0x0F];
+
+/// Whether every length inside a record (its strings, byte fields and maps) fits in the record;
+/// else the length claimed. The mcap crate reserves a claimed length before reading it, so a
+/// 37-byte record claiming a 4 GB string would have it allocate 4 GB (found by fuzzing).
+fn lengths_fit(opcode: u8, data: &[u8]) -> Result<(), u64> {
+    /// Takes a u32 length and that many bytes off `rest`.
+    fn field(rest: &mut &[u8]) -> Result<(), u64> {
+        let bytes: [u8; 4] = rest.get(..4).and_then(|b| b.try_into().ok()).ok_or(4u64)?;
+        let n = u32::from_le_bytes(bytes);
+        *rest = rest[4..].get(n as usize..).ok_or(u64::from(n))?;
+        Ok(())
+    }
+    let fixed = |n: usize| data.get(n..).ok_or(n as u64);
+    match opcode {
+        // Schema: id, name, encoding, data.
+        0x03 => {
+            let mut rest = fixed(2)?;
+            (0..3).try_for_each(|_| field(&mut rest))
+        }
+        // Channel: id, schema id, topic, message encoding, metadata (strings in a map).
+        0x04 => {
+            let mut rest = fixed(4)?;
+            field(&mut rest)?;
+            field(&mut rest)?;
+            let map_start = rest;
+            field(&mut rest)?;
+            let mut map = &map_start[4..map_start.len() - rest.len()];
+            while !map.is_empty() {
+                field(&mut map)?;
+                field(&mut map)?;
+            }
+            Ok(())
+        }
+        _ => Ok(()),
     }
 }
 
@@ -379,6 +425,30 @@ mod tests {
                 x as u8
             })
             .collect()
+    }
+
+    #[test]
+    fn a_length_inside_a_record_past_its_end_is_refused_before_any_room_is_made() {
+        let string = |s: &str| [(s.len() as u32).to_le_bytes().as_slice(), s.as_bytes()].concat();
+        let map = [string("k"), string("v")].concat();
+        let channel = [
+            vec![1, 0, 0, 0],
+            string("/scan"),
+            string("bincode"),
+            (map.len() as u32).to_le_bytes().to_vec(),
+            map,
+        ]
+        .concat();
+        assert_eq!(lengths_fit(0x04, &channel), Ok(()));
+        let mut hostile = channel.clone();
+        hostile[4..8].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert_eq!(lengths_fit(0x04, &hostile), Err(u64::from(u32::MAX)));
+        // A string inside the metadata map that runs past the map.
+        let mut inside = channel.clone();
+        let at = channel.len() - 5;
+        inside[at..at + 4].copy_from_slice(&1000u32.to_le_bytes());
+        assert_eq!(lengths_fit(0x04, &inside), Err(1000));
+        assert!(lengths_fit(0x03, &[0, 0, 255, 255, 255, 255]).is_err());
     }
 
     #[test]
