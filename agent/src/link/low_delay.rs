@@ -114,6 +114,8 @@ pub struct LowDelay {
     /// The most bytes in flight lately, and since when that is counted.
     peak_in_flight: (u64, Instant),
     /// Bytes in flight: quinn's count at the last ACK, plus what went since, less what was lost.
+    /// ACK-only packets count too (quinn does not count them): an overestimate until the next
+    /// ACK, which at most makes the silence grant a packet larger.
     in_flight: u64,
     /// The last ACK heard or packet sent.
     last_activity: Instant,
