@@ -7,6 +7,7 @@
 
 pub mod app;
 pub mod demo;
+pub mod latencies;
 pub mod link;
 pub mod panels;
 pub mod radio;
@@ -14,5 +15,6 @@ pub mod render;
 pub mod review;
 pub mod robot;
 pub mod script;
+pub mod staleness;
 pub mod state;
 pub mod views;

@@ -109,6 +109,10 @@ enum Command {
     /// at zero, driving interrupted by the deadman, pose latency, a scan-here keyframe, the map
     /// equal after driving stops (and after a 30 s outage, reconnecting), bytes a second.
     BenchRadio(station::radio::bench::BenchRadioOptions),
+    /// The operator's window through each radio profile: frame times (input to triangles, the
+    /// 3D view left out) against the good radio's, and how often it said something was out of
+    /// date, while the demo's robot explores behind the relay.
+    BenchWindow(station::radio::window::BenchWindowOptions),
 }
 
 fn main() -> ExitCode {
@@ -131,6 +135,7 @@ fn main() -> ExitCode {
         Some(Command::BenchSeek(options)) => Some(bench::seek(options)),
         Some(Command::Radio(options)) => Some(station::radio::run(options)),
         Some(Command::BenchRadio(options)) => Some(station::radio::bench::run(options)),
+        Some(Command::BenchWindow(options)) => Some(station::radio::window::run(options)),
         _ => None,
     };
     if let Some(result) = bench {

@@ -3,6 +3,7 @@
 
 use crate::link::{ConnectConfig, StationLink};
 use crate::render::tiles::TileTextures;
+use crate::staleness::Stale;
 use crate::state::Mirror;
 use egui::Color32;
 use proto::messages::{CommandBody, Mode};
@@ -223,6 +224,15 @@ impl Robot {
         }
     }
 
+    /// What of it is out of date at `now` (s since the UNIX epoch), worst first; nothing for a
+    /// robot that never had a link (a review, a mirror alone), whose times are not this clock's.
+    pub fn staleness(&self, now: f64) -> Vec<Stale> {
+        if self.link.is_none() {
+            return Vec::new();
+        }
+        crate::staleness::assess(&self.mirror.heard, now)
+    }
+
     /// Whether commands can reach it.
     pub fn is_live(&self) -> bool {
         self.link.is_some() && self.closed.is_none()
@@ -235,8 +245,7 @@ impl Robot {
 
     /// Median latency of the latest poses (ms).
     pub fn latency_ms(&self) -> Option<f64> {
-        let l = &self.mirror.stats.pose_latencies_ms;
-        crate::state::quantile(&l[l.len().saturating_sub(40)..], 0.5)
+        self.mirror.stats.pose_latency.recent_median()
     }
 
     /// Whether this station holds control.

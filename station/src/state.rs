@@ -1,6 +1,8 @@
 //! The station's mirror of the robot: fed by the link (or, later, a recording), read by the UI
 //! and by the headless figures.
 
+use crate::latencies::Latencies;
+use crate::staleness::Heard;
 use proto::keyframe::Keyframe;
 use proto::messages::{
     Ack, AgentMessage, AutonomyState, ControlState, Event, Holdings, Landmark, Lane, LocalGrid,
@@ -51,6 +53,8 @@ pub struct Mirror {
     pub planes: BTreeMap<u64, PlaneSet>,
     /// Figures of the link.
     pub stats: LinkStats,
+    /// When each stream was last heard, for what the operator is told is out of date.
+    pub heard: Heard,
 }
 
 /// Distance between recorded path points (m).
@@ -62,7 +66,7 @@ pub struct LinkStats {
     /// Poses received.
     pub poses: u64,
     /// Pose latencies (ms): arrival minus the agent's sending time.
-    pub pose_latencies_ms: Vec<f64>,
+    pub pose_latency: Latencies,
     /// Bytes received per lane.
     pub bytes: BTreeMap<&'static str, u64>,
     /// Map tiles received.
@@ -89,12 +93,12 @@ impl Mirror {
     pub fn apply(&mut self, message: AgentMessage, bytes: usize, wall_time: f64) {
         let s = &mut self.stats;
         *s.bytes.entry(lane_name(message.lane())).or_default() += bytes as u64;
+        self.heard.any = Some(wall_time);
         match message {
             // Datagrams may arrive out of order: an older pose never replaces a newer one.
             AgentMessage::Pose(p) if self.pose.is_none_or(|old| p.seq > old.seq) => {
                 s.poses += 1;
-                s.pose_latencies_ms
-                    .push((wall_time - p.sent_wall_time) * 1000.0);
+                s.pose_latency.push((wall_time - p.sent_wall_time) * 1000.0);
                 let here = [p.pose.x, p.pose.y];
                 if self
                     .path
@@ -104,9 +108,11 @@ impl Mirror {
                     self.path.push(here);
                 }
                 self.pose = Some(p);
+                self.heard.pose = Some(wall_time);
             }
             AgentMessage::Telemetry(t) if self.telemetry.is_none_or(|old| t.seq > old.seq) => {
                 self.telemetry = Some(t);
+                self.heard.telemetry = Some(wall_time);
             }
             AgentMessage::Control(c) => self.control = Some(c),
             AgentMessage::Ack(a) => self.acks.push(a),
@@ -127,6 +133,7 @@ impl Mirror {
                     self.map_revision += 1;
                 }
                 self.map_info = Some(info);
+                self.heard.map = Some(wall_time);
             }
             // An older revision never replaces a newer one.
             AgentMessage::Landmark(l)
@@ -248,8 +255,8 @@ impl Mirror {
         StatsReport {
             duration_s,
             pose_rate_hz: s.poses as f64 / d,
-            pose_latency_p50_ms: quantile(&s.pose_latencies_ms, 0.5),
-            pose_latency_p99_ms: quantile(&s.pose_latencies_ms, 0.99),
+            pose_latency_p50_ms: s.pose_latency.quantile(0.5),
+            pose_latency_p99_ms: s.pose_latency.quantile(0.99),
             bytes_per_s: s.bytes.iter().map(|(k, v)| (*k, *v as f64 / d)).collect(),
             tiles_received: s.tiles,
             keyframes_received: s.keyframes,

@@ -10,6 +10,9 @@ use egui_kittest::kittest::Queryable;
 use proto::messages::{LandmarkKind, Mode, Strategy};
 use station::app::StationApp;
 use station::demo::{self, DemoOptions, DemoRobot};
+use station::link::StationLink;
+use station::radio::channel::ChannelConfig;
+use station::radio::relay::Relay;
 use station::robot::{ROBOT_COLOURS, Robot};
 use std::time::{Duration, Instant};
 
@@ -20,9 +23,16 @@ struct Session {
     harness: Harness<'static, StationApp>,
     robot: DemoRobot,
     _dir: tempfile::TempDir,
+    /// The radio between station and robot, where there is one (its runtime runs it).
+    _radio: Option<(tokio::runtime::Runtime, Relay)>,
 }
 
 fn start() -> Session {
+    start_through(None)
+}
+
+/// The operator's window on the demo robot, through `radio` where one is given.
+fn start_through(radio: Option<ChannelConfig>) -> Session {
     let dir = tempfile::tempdir().unwrap();
     let world = dir.path().join("room.toml");
     std::fs::write(&world, ROOM).unwrap();
@@ -32,7 +42,24 @@ fn start() -> Session {
         record: None,
         cameras: false,
     };
-    let (robot, link, config) = demo::start(&options, "test operator").expect("demo robot starts");
+    let (robot, mut link, mut config) =
+        demo::start(&options, "test operator").expect("demo robot starts");
+    let radio = radio.map(|channel| {
+        let runtime = tokio::runtime::Runtime::new().unwrap();
+        let relay = runtime
+            .block_on(Relay::start(
+                "127.0.0.1:0".parse().unwrap(),
+                config.agent,
+                channel.clone(),
+                channel,
+                1,
+            ))
+            .expect("the radio relay starts");
+        config.agent = relay.address();
+        link =
+            StationLink::connect(config.clone()).expect("the station connects through the radio");
+        (runtime, relay)
+    });
     let harness = Harness::builder()
         .with_size(egui::vec2(1280.0, 800.0))
         .build_eframe(move |cc| {
@@ -45,6 +72,7 @@ fn start() -> Session {
         harness,
         robot,
         _dir: dir,
+        _radio: radio,
     };
     // The welcome, the control state and the first poses.
     session.run_for(Duration::from_millis(800));
@@ -373,5 +401,62 @@ fn two_robots_show_in_their_own_colours_and_the_e_stop_stops_both() {
                 .is_some_and(|s| s.hold == Some(Hold::EStop) && s.commanded.linear == 0.0)
         )),
         "the e-stop stops both"
+    );
+}
+
+#[test]
+fn a_radio_gone_silent_is_told_as_out_of_date_until_it_comes_back() {
+    // A good radio, cut for 4 s from 3 s after it starts: the link outlives it (its idle
+    // timeout is 10 s), so nothing but the silence says the window is out of date.
+    let radio = station::radio::profile("outage", 3.0, 4.0)
+        .expect("the outage profile")
+        .channel;
+    let mut s = start_through(Some(radio));
+    let stale_words = |s: &Session| {
+        s.app().robots[0]
+            .staleness(station::link::wall_time())
+            .iter()
+            .map(|st| st.words())
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        s.run_until(Duration::from_secs(2), |s| s.app().robots[0]
+            .mirror
+            .pose
+            .is_some()
+            && stale_words(s).is_empty()),
+        "fresh before the outage: {:?}",
+        stale_words(&s)
+    );
+    // Into the outage: the pose first, then the link as a whole, said in the top bar.
+    assert!(
+        s.run_until(Duration::from_secs(5), |s| s
+            .harness
+            .query_by_label_contains("nothing heard for")
+            .is_some()),
+        "the silence was not told: {:?}",
+        stale_words(&s)
+    );
+    let told = stale_words(&s);
+    assert!(
+        told.iter()
+            .any(|w| w.starts_with("pose ") && w.ends_with(" s old")),
+        "{told:?}"
+    );
+    assert!(
+        s.app().robots[0].is_live(),
+        "the link outlives a 4 s outage"
+    );
+    // The radio back: fresh again, with nothing said.
+    assert!(
+        s.run_until(Duration::from_secs(8), |s| stale_words(s).is_empty()),
+        "still out of date after the outage: {:?}",
+        stale_words(&s)
+    );
+    assert!(
+        s.harness
+            .query_by_label_contains("nothing heard for")
+            .is_none(),
+        "the top bar still tells the silence"
     );
 }

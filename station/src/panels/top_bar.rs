@@ -3,6 +3,7 @@
 
 use super::Action;
 use crate::robot::Robot;
+use crate::views::map2d::severity_colour;
 use egui::{Color32, RichText, vec2};
 use proto::messages::{CommandBody, Mode, Strategy};
 
@@ -87,6 +88,13 @@ fn robot_state(
             "{latency} · {:.0} kB/s",
             robot.bandwidth() / 1000.0
         ));
+        // What the window shows that is out of date, worst first, on one line in the worst's
+        // colour (the bar keeps its height).
+        let stale = robot.staleness(crate::link::wall_time());
+        if let Some(worst) = stale.first() {
+            let words: Vec<String> = stale.iter().map(|s| s.words()).collect();
+            ui.label(RichText::new(words.join(" · ")).color(severity_colour(worst.severity)));
+        }
     });
     ui.vertical(|ui| {
         let control = robot.mirror.control.as_ref();

@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod channel;
 pub mod relay;
+pub mod window;
 
 use channel::{ChannelConfig, Loss};
 use std::net::SocketAddr;

@@ -22,7 +22,7 @@ struct RobotTimeline {
 fn take(mirror: &mut Mirror, message: &AgentMessage) {
     mirror.apply(message.clone(), NO_BYTES, 0.0);
     // Latencies mean nothing in review, and would make every snapshot grow.
-    mirror.stats.pose_latencies_ms.clear();
+    mirror.stats.pose_latency.clear();
 }
 
 impl RobotTimeline {

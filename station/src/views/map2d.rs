@@ -3,6 +3,7 @@
 //! victim (with the marking tool) or selects the landmark under it.
 
 use crate::robot::Robot;
+use crate::staleness::{Severity, Stream};
 use egui::{Align2, Color32, FontId, Pos2, Rect, Sense, Shape, Stroke, Vec2, pos2, vec2};
 use proto::messages::{LandmarkKind, VictimState};
 use proto::tiles::TILE_SIDE;
@@ -261,15 +262,42 @@ fn draw_robot(painter: &egui::Painter, view: &MapView, robot: &Robot, active: bo
     let corner = |x: f64, y: f64| view.to_screen([p.x + c * x - s * y, p.y + s * x + c * y]);
     let (l, w) = (ROBOT_LENGTH / 2.0, ROBOT_WIDTH / 2.0);
     let outline = vec![corner(l, w), corner(-l, w), corner(-l, -w), corner(l, -w)];
+    // A pose out of date is drawn as a ghost with its age: the robot is no longer there, or
+    // not known to be.
+    let stale = robot
+        .staleness(crate::link::wall_time())
+        .into_iter()
+        .find(|s| s.stream == Stream::Pose);
+    let (fill, edge) = match stale {
+        Some(_) => (colour.gamma_multiply(0.25), Color32::GRAY),
+        None => (colour.gamma_multiply(0.85), Color32::WHITE),
+    };
     painter.add(Shape::convex_polygon(
         outline,
-        colour.gamma_multiply(0.85),
-        Stroke::new(if active { 2.5 } else { 1.0 }, Color32::WHITE),
+        fill,
+        Stroke::new(if active { 2.5 } else { 1.0 }, edge),
     ));
     painter.line_segment(
         [corner(0.0, 0.0), corner(l * 1.6, 0.0)],
-        Stroke::new(2.5, Color32::WHITE),
+        Stroke::new(2.5, edge),
     );
+    if let Some(stale) = stale {
+        painter.text(
+            corner(0.0, 0.0) + Vec2::new(14.0, -14.0),
+            Align2::LEFT_BOTTOM,
+            stale.words(),
+            FontId::proportional(14.0),
+            severity_colour(stale.severity),
+        );
+    }
+}
+
+/// The colour a stale stream is told in: amber when late, red when lost.
+pub fn severity_colour(severity: Severity) -> Color32 {
+    match severity {
+        Severity::Late => Color32::from_rgb(255, 190, 60),
+        Severity::Lost => Color32::from_rgb(255, 80, 80),
+    }
 }
 
 /// The robot's footprint as drawn (m): the simulated robot's body; the agent does not send
