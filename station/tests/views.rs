@@ -40,6 +40,11 @@ fn room_cell(i: i32, j: i32) -> i8 {
 /// A 160 × 120 frame from a camera 0.5 m up at the origin looking along +x: the wall at x = 2.9
 /// in red and white stripes over a grey floor.
 fn keyframe() -> Keyframe {
+    keyframe_numbered(1)
+}
+
+/// [`keyframe`] under the id `id`.
+fn keyframe_numbered(id: u64) -> Keyframe {
     let (width, height) = (160u32, 120u32);
     let k = Intrinsics {
         fx: 130.0,
@@ -72,7 +77,7 @@ fn keyframe() -> Keyframe {
         }
     }
     let header = KeyframeHeader {
-        id: 1,
+        id,
         stamp: 10.0,
         camera_pose: camera_looking_along_x([0.0, 0.0, 0.5]),
         intrinsics: k,
@@ -267,4 +272,52 @@ fn a_slam_correction_moves_a_cloud_without_uploading_its_points_again() {
         .filter(|(a, b)| a != b)
         .count();
     assert!(differing > 2000, "only {differing} pixels changed");
+}
+
+#[test]
+fn keyframes_past_the_point_budget_are_thinned_oldest_first_and_none_is_dropped() {
+    let mut h = harness(Layout::Scene);
+    let full = h
+        .state()
+        .scene
+        .as_ref()
+        .unwrap()
+        .renderer
+        .cloud_points(1)
+        .expect("the first keyframe's cloud") as u64;
+    // Thirteen keyframes where five fit whole: hours of a mission, in small.
+    let budget = 5 * full;
+    h.state_mut().scene.as_mut().unwrap().point_budget = budget;
+    for id in 2..=13 {
+        h.state_mut().robots[0].mirror.apply(
+            AgentMessage::Keyframe(Box::new(keyframe_numbered(id))),
+            30_000,
+            0.0,
+        );
+    }
+    for _ in 0..40 {
+        h.step();
+    }
+    let renderer = &h.state().scene.as_ref().unwrap().renderer;
+    assert_eq!(renderer.cloud_ids().count(), 13, "every keyframe is held");
+    let held = renderer.point_count();
+    assert!(held <= budget, "{held} points held, over {budget}");
+    let points = |id| u64::from(renderer.cloud_points(id).unwrap());
+    for id in 10..=13 {
+        assert_eq!(
+            points(id),
+            full,
+            "keyframe {id}, among the newest, is whole"
+        );
+    }
+    assert!(
+        points(1) * 3 < full,
+        "the oldest thinned: {} of {full}",
+        points(1)
+    );
+    assert!(
+        (1..13).all(|id| points(id) <= points(id + 1)),
+        "thinner with age"
+    );
+    assert_eq!(renderer.point_bytes(), held * 16);
 }

@@ -395,6 +395,16 @@ impl SceneRenderer {
         }
     }
 
+    /// Whether the cloud of that id is shown (false when none is held).
+    pub fn cloud_visible(&self, id: u64) -> bool {
+        self.clouds.get(&id).is_some_and(|c| c.visible)
+    }
+
+    /// Points of the cloud of that id, if one is held.
+    pub fn cloud_points(&self, id: u64) -> Option<u32> {
+        self.clouds.get(&id).map(|c| c.count)
+    }
+
     /// Whether a cloud of that id is held.
     pub fn has_cloud(&self, id: u64) -> bool {
         self.clouds.contains_key(&id)

@@ -5,4 +5,5 @@ pub mod camera;
 pub mod cloud;
 pub mod gpu;
 pub mod meshes;
+pub mod thinning;
 pub mod tiles;

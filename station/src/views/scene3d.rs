@@ -6,6 +6,7 @@ use crate::render::camera::OrbitCamera;
 use crate::render::cloud::{deproject, pose_matrix};
 use crate::render::gpu::{MeshKind, MeshVertex, SceneRenderer};
 use crate::render::meshes;
+use crate::render::thinning;
 use crate::robot::Robot;
 use crate::views::map2d::{ROBOT_LENGTH, ROBOT_WIDTH, landmark_colour};
 use egui::{Align2, Color32, FontId, Rect, Sense, pos2, vec2};
@@ -46,6 +47,21 @@ pub struct SceneView {
     pub bad_keyframes: Vec<(usize, u64, String)>,
     /// Keyframes to upload ahead of being shown (a review's), by robot.
     preload: VecDeque<(usize, Arc<Keyframe>)>,
+    /// Each cloud held: how finely, and what to thin it from.
+    held: HashMap<u64, HeldCloud>,
+    /// Clouds uploaded so far: their order of arrival, the oldest thinned first.
+    arrivals: u64,
+    /// Keyframe points the GPU may hold ([`thinning::POINT_BUDGET`]).
+    pub point_budget: u64,
+}
+
+/// A cloud on the GPU, as the thinning sees it.
+struct HeldCloud {
+    keyframe: Arc<Keyframe>,
+    arrival: u64,
+    /// Its points at stride 1.
+    full_points: u64,
+    stride: u32,
 }
 
 /// A cloud's id on the GPU: the robot's index above the keyframe's own id.
@@ -76,6 +92,9 @@ impl SceneView {
             map_built: None,
             bad_keyframes: Vec::new(),
             preload: VecDeque::new(),
+            held: HashMap::new(),
+            arrivals: 0,
+            point_budget: thinning::POINT_BUDGET,
         }
     }
 
@@ -91,7 +110,7 @@ impl SceneView {
     }
 
     /// Uploads a keyframe's cloud unless it is held or failed before; says whether it did work.
-    fn upload(&mut self, robot: usize, keyframe: &Keyframe) -> bool {
+    fn upload(&mut self, robot: usize, keyframe: &Arc<Keyframe>) -> bool {
         let key = cloud_key(robot, keyframe.header.id);
         if self.renderer.has_cloud(key)
             || self
@@ -106,12 +125,59 @@ impl SceneView {
             Ok(points) => {
                 self.renderer.set_cloud(key, &points, pose_matrix(&pose));
                 self.poses.insert(key, pose);
+                self.arrivals += 1;
+                self.held.insert(
+                    key,
+                    HeldCloud {
+                        keyframe: Arc::clone(keyframe),
+                        arrival: self.arrivals,
+                        full_points: points.len() as u64,
+                        stride: 1,
+                    },
+                );
             }
             Err(e) => self
                 .bad_keyframes
                 .push((robot, keyframe.header.id, e.to_string())),
         }
         true
+    }
+
+    /// Holds the clouds within the point budget: those the thinning says must be coarser are
+    /// uploaded again at their stride, oldest first, while `started` leaves time this frame.
+    fn thin(&mut self, started: Instant) {
+        let mut order: Vec<(u64, u64)> = self.held.iter().map(|(k, c)| (c.arrival, *k)).collect();
+        order.sort_unstable();
+        let full: Vec<u64> = order
+            .iter()
+            .map(|(_, k)| self.held[k].full_points)
+            .collect();
+        let wanted = thinning::strides(&full, self.point_budget);
+        for ((_, key), stride) in order.into_iter().zip(wanted) {
+            if started.elapsed() >= UPLOAD_BUDGET {
+                return;
+            }
+            let cloud = &self.held[&key];
+            if stride <= cloud.stride {
+                continue;
+            }
+            // Decoded again from the keyframe: keeping every cloud's full points in memory
+            // would keep what the thinning is there to bound.
+            let Ok(points) = deproject(&cloud.keyframe, stride) else {
+                continue;
+            };
+            let visible = self.renderer.cloud_visible(key);
+            let pose = self
+                .poses
+                .get(&key)
+                .copied()
+                .unwrap_or(cloud.keyframe.header.camera_pose);
+            self.renderer.set_cloud(key, &points, pose_matrix(&pose));
+            self.renderer.set_cloud_visible(key, visible);
+            if let Some(cloud) = self.held.get_mut(&key) {
+                cloud.stride = stride;
+            }
+        }
     }
 
     /// Brings the GPU up to date with the robots' mirrors: new keyframes uploaded once, moved
@@ -155,6 +221,7 @@ impl SceneView {
                 self.renderer.set_cloud_visible(key, held);
             }
         }
+        self.thin(started);
         let revisions: Vec<u64> = robots.iter().map(|r| r.mirror.map_revision).collect();
         if revisions != self.map_revisions
             && self
@@ -309,15 +376,21 @@ impl SceneView {
             }
         }
         let points = self.renderer.visible_point_count();
+        let thinned = self.held.values().filter(|c| c.stride > 1).count();
         painter.text(
             rect.left_bottom() + vec2(8.0, -8.0),
             Align2::LEFT_BOTTOM,
             format!(
-                "{} keyframes, {:.2} M points, {:.1} MB",
+                "{} keyframes{}, {:.2} M points, {:.1} MB",
                 robots
                     .iter()
                     .map(|r| r.mirror.keyframes.len())
                     .sum::<usize>(),
+                if thinned > 0 {
+                    format!(" ({thinned} older thinned)")
+                } else {
+                    String::new()
+                },
                 points as f64 / 1e6,
                 (points * std::mem::size_of::<crate::render::gpu::PointVertex>() as u64) as f64
                     / 1e6
