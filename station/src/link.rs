@@ -82,6 +82,14 @@ pub struct Incoming {
     pub wall_time: f64,
 }
 
+/// How often teleop is renewed while the operator drives (40 Hz). A radio loses datagrams in
+/// bursts, and the agent's deadman stops the robot 250 ms after the last teleop it heard: at
+/// 20 Hz a burst of five lost in a row interrupts the driving, at 40 Hz it takes ten. Through
+/// the `edge` radio (seed 1, 40 s of driving) the robot was stopped by the deadman 15.1 times a
+/// minute at 20 Hz and 4.5 at 40 Hz, for 2.8 kB/s of datagrams towards the robot. A cut link
+/// still stops the robot within the deadman.
+pub const TELEOP_PERIOD: Duration = Duration::from_millis(25);
+
 /// How often the e-stop's datagram is sent again while unanswered: a few times within the
 /// radio's round trip, so a burst of loss costs that burst and no more.
 pub const ESTOP_RESEND: Duration = Duration::from_millis(50);

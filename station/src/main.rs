@@ -425,9 +425,9 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
         link.send(CommandBody::SetMode(Mode::Autonomy(strategy)));
     }
     let mut driving = segments.is_some();
-    // Renewed well within the agent's 250 ms deadman (20 Hz, a joystick's rate): a cut link
-    // stops the robot at most 250 ms after the last command arrived.
-    let teleop_period = Duration::from_millis(50);
+    // Renewed well within the agent's 250 ms deadman, often enough that a burst of loss does
+    // not stop the robot (see TELEOP_PERIOD); a cut link stops it within the deadman.
+    let teleop_period = station::link::TELEOP_PERIOD;
     let mut next_teleop = Instant::now();
     let mut segment = None;
     while start.elapsed().as_secs_f64() < cli.duration {

@@ -1,4 +1,4 @@
-//! Driving: the keyboard (WASD or arrows; held keys send commands at 20 Hz, release stops),
+//! Driving: the keyboard (WASD or arrows; held keys send commands at up to 40 Hz, release stops),
 //! an on-screen pad, the speed limit, the autonomy buttons and "scan here".
 
 use super::Action;
@@ -7,10 +7,9 @@ use egui::{Key, vec2};
 use proto::messages::{CommandBody, Mode, Strategy, Teleop};
 use std::time::{Duration, Instant};
 
-/// Teleop commands are renewed this often while driving (20 Hz, a joystick's rate): well
-/// inside the agent's 250 ms deadman, so a few lost frames never stop the robot, and a lost
-/// link stops it at once.
-pub const TELEOP_PERIOD: Duration = Duration::from_millis(50);
+/// Teleop commands are renewed this often while driving (at most; a window drawing at 60 Hz
+/// sends every second frame): see [`crate::link::TELEOP_PERIOD`].
+pub const TELEOP_PERIOD: Duration = crate::link::TELEOP_PERIOD;
 
 /// The operator's driving, as it stands.
 #[derive(Clone, Debug)]

@@ -1,6 +1,6 @@
 //! `station bench-radio`: the operator's figures through each radio profile, one after another,
 //! in one table. For each: the demo's robot (the one loop on the simulator at the wall clock's
-//! pace, cameras on) behind the relay, a station that drives it by teleop at 20 Hz, presses the
+//! pace, cameras on) behind the relay, a station that drives it by teleop at 40 Hz, presses the
 //! e-stop every few seconds (timed from the press to the robot's motors at zero, on the robot's
 //! own steps), asks for a keyframe, then stops and waits for its map to equal the agent's.
 //! Under `outage` the link is cut for 30 s while it drives: the station reconnects by itself
@@ -37,6 +37,9 @@ pub struct BenchRadioOptions {
     /// The robot's world.
     #[arg(long, default_value = "arena")]
     pub world: String,
+    /// Teleop commands a second (the station's own rate: `station::link::TELEOP_PERIOD`).
+    #[arg(long, default_value_t = 1.0 / crate::link::TELEOP_PERIOD.as_secs_f64())]
+    pub teleop_hz: f64,
 }
 
 /// One profile's figures.
@@ -203,7 +206,7 @@ impl Operator {
     }
 }
 
-/// Teleop at 20 Hz: forward, then a turn, over and over (the arena's walls keep it in; the
+/// Teleop: forward, then a turn, over and over (the arena's walls keep it in; the
 /// safety layer stops it short of them).
 fn teleop_at(t: f64) -> Teleop {
     if t % 8.0 < 5.0 {
@@ -218,8 +221,6 @@ fn teleop_at(t: f64) -> Teleop {
         }
     }
 }
-
-const TELEOP_PERIOD: Duration = Duration::from_millis(50);
 
 fn bench_profile(
     name: &str,
@@ -266,11 +267,12 @@ fn bench_profile(
     let mut was_held = false;
     let mut driving_seconds = 0.0;
     let mut scan_asked: Option<(Instant, u64)> = None;
+    let teleop_period = Duration::from_secs_f64(1.0 / options.teleop_hz.clamp(1.0, 200.0));
     while started.elapsed().as_secs_f64() < options.seconds {
         let t = started.elapsed().as_secs_f64();
         if t >= next_press {
             next_press += press_every;
-            match press_estop(&mut op, &robot) {
+            match press_estop(&mut op, &robot, teleop_period) {
                 Some(took) => figures.estop.push(took),
                 None => figures.estop_unreached += 1,
             }
@@ -297,8 +299,8 @@ fn bench_profile(
             figures.keyframe_after = Some(asked.elapsed().as_secs_f64());
         }
         op.link.send(CommandBody::Teleop(teleop_at(t)));
-        op.gather(TELEOP_PERIOD);
-        driving_seconds += TELEOP_PERIOD.as_secs_f64();
+        op.gather(teleop_period);
+        driving_seconds += teleop_period.as_secs_f64();
         let held = robot
             .latest_step()
             .is_some_and(|s| matches!(s.hold, Some(Hold::Deadman)));
@@ -340,10 +342,10 @@ fn bench_profile(
 
 /// Presses the e-stop while driving and times it to the robot's motors at zero (s, by the wall
 /// clock, polled every millisecond); `None` if it never got there in 10 s (the link down).
-fn press_estop(op: &mut Operator, robot: &DemoRobot) -> Option<f64> {
+fn press_estop(op: &mut Operator, robot: &DemoRobot, teleop_period: Duration) -> Option<f64> {
     let pressed = Instant::now();
     op.link.send(CommandBody::EStop);
-    let mut next_teleop = pressed + TELEOP_PERIOD;
+    let mut next_teleop = pressed + teleop_period;
     while pressed.elapsed() < Duration::from_secs(10) {
         if robot
             .latest_step()
@@ -353,7 +355,7 @@ fn press_estop(op: &mut Operator, robot: &DemoRobot) -> Option<f64> {
         }
         // The operator's hand stays on the stick.
         if Instant::now() >= next_teleop {
-            next_teleop += TELEOP_PERIOD;
+            next_teleop += teleop_period;
             op.link.send(CommandBody::Teleop(Teleop {
                 linear: 0.3,
                 angular: 0.0,
