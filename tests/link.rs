@@ -864,8 +864,17 @@ fn behind_radio(
     profile: &str,
     seed: u64,
 ) -> (tokio::runtime::Runtime, station::radio::relay::Relay) {
-    let runtime = tokio::runtime::Runtime::new().unwrap();
     let channel = station::radio::profile(profile, 0.0, 0.0).unwrap().channel;
+    behind_channel(agent, channel, seed)
+}
+
+/// The agent behind a relay whose both ways are `channel`.
+fn behind_channel(
+    agent: &Agent,
+    channel: station::radio::channel::ChannelConfig,
+    seed: u64,
+) -> (tokio::runtime::Runtime, station::radio::relay::Relay) {
+    let runtime = tokio::runtime::Runtime::new().unwrap();
     let relay = runtime
         .block_on(station::radio::relay::Relay::start(
             "127.0.0.1:0".parse().unwrap(),
@@ -883,6 +892,15 @@ fn connect_through(
     relay: &station::radio::relay::Relay,
     identity: &Identity,
 ) -> Result<StationLink, station::link::ConnectError> {
+    connect_through_holding(relay, identity, Holdings::default())
+}
+
+/// [`connect_through`], saying what the station holds already.
+fn connect_through_holding(
+    relay: &station::radio::relay::Relay,
+    identity: &Identity,
+    holdings: Holdings,
+) -> Result<StationLink, station::link::ConnectError> {
     StationLink::connect(ConnectConfig {
         agent: relay.address(),
         identity: identity.clone(),
@@ -890,9 +908,87 @@ fn connect_through(
         agent_pin: None,
         idle_timeout: agent::link::IDLE_TIMEOUT,
         connect_timeout: station::link::HANDSHAKE_TIMEOUT,
-        holdings: Holdings::default(),
+        holdings,
         protocol_version: proto::PROTOCOL_VERSION,
     })
+}
+
+#[test]
+fn after_an_outage_longer_than_the_idle_timeout_the_station_comes_back_to_the_agents_map() {
+    let station_id = Identity::generate("station").unwrap();
+    let agent = Agent::start(&[&station_id]);
+    // A good radio, cut for 12 s from 3 s after it starts: longer than the link's 10 s idle
+    // timeout, so the link dies and the station must make it again.
+    let (outage_at, outage) = (3.0, 12.0);
+    let channel = station::radio::profile("outage", outage_at, outage)
+        .unwrap()
+        .channel;
+    let (_runtime, relay) = behind_channel(&agent, channel, 1);
+    let radio_started = Instant::now();
+    let mut link = connect_through(&relay, &station_id).expect("a station connects");
+    let mut mirror = Mirror::default();
+    take_teleop(&mut link, &mut mirror);
+    // Driving into the outage, the operator's hand on the stick.
+    while radio_started.elapsed().as_secs_f64() < outage_at + 1.0 {
+        drive(&mut link, &mut mirror, 0.3, 0.1);
+    }
+    let held = agent.steps().last().cloned().expect("the robot runs");
+    assert!(
+        held.commanded.linear == 0.0 && held.hold == Some(Hold::Deadman),
+        "1 s into the outage the robot is not held by the deadman: {held:?}"
+    );
+    assert_eq!(mirror.map_equal(), Some(true), "the map before the outage");
+    // The link dies of silence; the station tries again every 2 s, saying what it holds.
+    let mut tries = 0;
+    let (link_again, reconnected) = loop {
+        if link.closed().is_some() {
+            tries += 1;
+            if let Ok(again) = connect_through_holding(&relay, &station_id, mirror.holdings()) {
+                break (again, Instant::now());
+            }
+            std::thread::sleep(Duration::from_secs(2));
+        } else {
+            drive(&mut link, &mut mirror, 0.3, 0.1);
+        }
+        assert!(
+            radio_started.elapsed() < Duration::from_secs(40),
+            "no link again 25 s after the outage ended ({tries} tries)"
+        );
+    };
+    let outage_end = Duration::from_secs_f64(outage_at + outage);
+    assert!(
+        radio_started.elapsed() >= outage_end,
+        "connected again before the outage ended"
+    );
+    let mut link = link_again;
+    let before = mirror.stats.tiles;
+    mirror.map_info = None;
+    while mirror.map_equal() != Some(true) && reconnected.elapsed() < Duration::from_secs(5) {
+        gather(&link, &mut mirror, Duration::from_millis(50));
+    }
+    println!(
+        "outage {outage} s: connected again {:.1} s after it ended ({tries} tries), map equal {:.2} s later, {} tiles sent again of {} held",
+        (reconnected - radio_started).as_secs_f64() - (outage_at + outage),
+        reconnected.elapsed().as_secs_f64(),
+        mirror.stats.tiles - before,
+        mirror.tiles.len()
+    );
+    assert_eq!(mirror.map_equal(), Some(true), "the map after the outage");
+    assert!(
+        (reconnected - radio_started) < outage_end + Duration::from_secs(5),
+        "the station came back {:?} after the radio",
+        (reconnected - radio_started).saturating_sub(outage_end)
+    );
+    // And the operator drives again.
+    take_teleop(&mut link, &mut mirror);
+    let moved_from = agent.steps().len();
+    drive(&mut link, &mut mirror, 0.3, 1.0);
+    assert!(
+        agent.steps()[moved_from..]
+            .iter()
+            .any(|s| s.commanded.linear > 0.0),
+        "no driving after the outage"
+    );
 }
 
 #[test]
