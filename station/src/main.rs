@@ -9,7 +9,7 @@ use proto::identity::{Fingerprint, Identity};
 use proto::messages::{CommandBody, Mode, Strategy, Teleop};
 use station::link::{ConnectConfig, ConnectError, StationLink};
 use station::script;
-use station::state::Mirror;
+use station::robot::{ROBOT_COLOURS, Robot};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -410,19 +410,16 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
         Some(text) => Some(script::parse(text)?),
         None => None,
     };
-    let (mut link, _) = connect(cli, addr)?;
-    let mut mirror = Mirror::default();
+    // A robot whose link is made again (every 2 s, saying what the station holds) when the
+    // radio drops it, as the window's are: a long mission outlives its outages.
+    let (link, config) = connect(cli, addr)?;
+    let mut robot = Robot::reconnecting(link, config, ROBOT_COLOURS[0]);
     let start = Instant::now();
-    if segments.is_some() {
-        link.send(CommandBody::TakeControl);
-        link.send(CommandBody::SetMode(Mode::Teleop));
-    }
     let strategy = parse_strategy(cli.autonomy.as_deref())?;
     if let Some(strategy) = strategy
         && segments.is_none()
     {
-        link.send(CommandBody::TakeControl);
-        link.send(CommandBody::SetMode(Mode::Autonomy(strategy)));
+        robot.command(CommandBody::SetMode(Mode::Autonomy(strategy)));
     }
     let mut driving = segments.is_some();
     // Renewed well within the agent's 250 ms deadman, often enough that a burst of loss does
@@ -430,6 +427,7 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
     let teleop_period = station::link::TELEOP_PERIOD;
     let mut next_teleop = Instant::now();
     let mut segment = None;
+    let mut was_live = true;
     while start.elapsed().as_secs_f64() < cli.duration {
         if let Some(segments) = &segments
             && driving
@@ -443,31 +441,31 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
             {
                 segment = Some(i);
                 if s.scan_here {
-                    link.send(CommandBody::ScanHere);
+                    robot.command(CommandBody::ScanHere);
                 }
                 if s.estop {
-                    link.send(CommandBody::EStop);
+                    robot.command(CommandBody::EStop);
                 }
             }
-            link.send(CommandBody::Teleop(Teleop { linear, angular }));
+            // Control and teleop mode are taken first, and again after a reconnection.
+            robot.command(CommandBody::Teleop(Teleop { linear, angular }));
             if now.is_none() {
                 let after = strategy.map_or(Mode::Stopped, Mode::Autonomy);
-                link.send(CommandBody::SetMode(after));
+                robot.command(CommandBody::SetMode(after));
                 driving = false;
             }
         }
-        if let Some(incoming) = link.receive_timeout(Duration::from_millis(10)) {
-            mirror.apply(incoming.message, incoming.bytes, incoming.wall_time);
+        robot.pump(|_| {});
+        let live = robot.is_live();
+        if live != was_live {
+            eprintln!("{}", robot.link_state());
+            was_live = live;
         }
-        for incoming in link.receive() {
-            mirror.apply(incoming.message, incoming.bytes, incoming.wall_time);
-        }
-        if let Some(reason) = link.closed() {
-            eprintln!("link closed: {reason}");
-            break;
-        }
+        std::thread::sleep(Duration::from_millis(5));
     }
-    let report = mirror.report(start.elapsed().as_secs_f64());
+    let mirror = &robot.mirror;
+    let mut report = mirror.report(start.elapsed().as_secs_f64());
+    report.reconnections = robot.reconnections;
     let json = serde_json::to_string_pretty(&report)?;
     println!("{json}");
     if let Some(path) = &cli.stats {

@@ -234,6 +234,8 @@ pub struct StatsReport {
     pub landmarks: usize,
     /// Of those, the victims the agent's thermal camera found.
     pub victims_found_by_agent: usize,
+    /// Links made again after the radio dropped one (set by whoever reconnects).
+    pub reconnections: u64,
 }
 
 /// The `p`-quantile (0 to 1) of `values` by the nearest-rank method.
@@ -278,6 +280,7 @@ impl Mirror {
                 .values()
                 .filter(|l| l.author == "agent" && l.kind == proto::messages::LandmarkKind::Victim)
                 .count(),
+            reconnections: 0,
         }
     }
 }
