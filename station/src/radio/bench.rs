@@ -67,6 +67,8 @@ pub struct RadioFigures {
     pub reconnections: u64,
     /// The radio's queue wait p99 towards the station (s).
     pub queue_wait_p99: f64,
+    /// The radio's own transit p99 towards the station (s): what a pose cannot beat.
+    pub transit_p99: f64,
 }
 
 /// Runs every profile asked and prints the table.
@@ -87,9 +89,9 @@ pub fn run(options: &BenchRadioOptions) -> anyhow::Result<()> {
     }
     println!();
     println!(
-        "| profile | e-stop p50 / p99 / worst (ms) | driving interrupted (/min) | pose p50 / p99 (ms) | pose Hz | keyframe after (s) | map equal after stop (s) | kB/s | reconnections | radio queue p99 (ms) |"
+        "| profile | e-stop p50 / p99 / worst (ms) | driving interrupted (/min) | pose p50 / p99 (ms) | pose Hz | keyframe after (s) | map equal after stop (s) | kB/s | reconnections | radio queue p99 (ms) | radio transit p99 (ms) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for f in &rows {
         print_row(f);
     }
@@ -105,7 +107,7 @@ fn print_row(f: &RadioFigures) {
         .copied()
         .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
     println!(
-        "| {} | {} / {} / {} of {}{} | {:.1} | {} / {} | {:.1} | {} | {} | {:.1} | {} | {:.0} |",
+        "| {} | {} / {} / {} of {}{} | {:.1} | {} / {} | {:.1} | {} | {} | {:.1} | {} | {:.0} | {:.0} |",
         f.profile,
         ms(quantile(&f.estop, 0.5).map(|v| v * 1e3)),
         ms(quantile(&f.estop, 0.99).map(|v| v * 1e3)),
@@ -124,7 +126,8 @@ fn print_row(f: &RadioFigures) {
         s(f.map_equal_after),
         f.bytes_per_s / 1e3,
         f.reconnections,
-        f.queue_wait_p99 * 1e3
+        f.queue_wait_p99 * 1e3,
+        f.transit_p99 * 1e3
     );
 }
 
@@ -337,6 +340,7 @@ fn bench_profile(
     figures.bytes_per_s = report.bytes_per_s.values().sum();
     figures.reconnections = op.reconnections;
     figures.queue_wait_p99 = relay.stats().down.queue_wait(0.99);
+    figures.transit_p99 = relay.stats().down.transit(0.99);
     Ok(figures)
 }
 

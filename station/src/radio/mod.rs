@@ -83,7 +83,8 @@ pub fn run(options: &RadioOptions) -> anyhow::Result<()> {
             for (way, d) in [("up", s.up), ("down", s.down)] {
                 println!(
                     "{seconds:6.1} s {way:>4}: {} offered, {} arrived ({:.1} kB/s), {} lost, {} \
-                     dropped by the full queue, {} in outages; queue wait p50 {:.0} ms, p99 {:.0} ms",
+                     dropped by the full queue, {} in outages; queue wait p50 {:.0} ms, p99 {:.0} ms; \
+                     transit p50 {:.0} ms, p99 {:.0} ms",
                     d.offered,
                     d.arrived,
                     d.bytes_arrived as f64 / seconds / 1e3,
@@ -92,6 +93,8 @@ pub fn run(options: &RadioOptions) -> anyhow::Result<()> {
                     d.outage,
                     d.queue_wait(0.5) * 1e3,
                     d.queue_wait(0.99) * 1e3,
+                    d.transit(0.5) * 1e3,
+                    d.transit(0.99) * 1e3,
                 );
             }
         }

@@ -34,6 +34,10 @@ pub struct DirectionStats {
     /// How long the datagrams offered waited in the radio's queue: counts in bins of
     /// [`WAIT_BIN`] seconds, the last bin holding all longer waits.
     pub queue_waits: [u64; WAIT_BINS],
+    /// Transits of those delivered (offered to arrived: queue, delay, jitter and waiting for
+    /// the one ahead), counted in the same bins: the radio's own delay, which whatever crosses
+    /// it cannot beat.
+    pub transits: [u64; WAIT_BINS],
 }
 
 /// The width of a queue-wait bin (s).
@@ -52,28 +56,50 @@ impl Default for DirectionStats {
             queue_full: 0,
             outage: 0,
             queue_waits: [0; WAIT_BINS],
+            transits: [0; WAIT_BINS],
         }
     }
+}
+
+fn bin_of(seconds: f64) -> usize {
+    ((seconds.max(0.0) / WAIT_BIN) as usize).min(WAIT_BINS - 1)
+}
+
+/// The `q` quantile of counts in [`WAIT_BIN`]-wide bins (s, to the bin's upper edge; 0 when
+/// empty).
+fn bins_quantile(bins: &[u64; WAIT_BINS], q: f64) -> f64 {
+    let total: u64 = bins.iter().sum();
+    if total == 0 {
+        return 0.0;
+    }
+    let wanted = ((q * total as f64).ceil() as u64).max(1);
+    let mut seen = 0;
+    for (bin, n) in bins.iter().enumerate() {
+        seen += n;
+        if seen >= wanted {
+            return (bin + 1) as f64 * WAIT_BIN;
+        }
+    }
+    0.0
 }
 
 impl DirectionStats {
     /// The `q` quantile of the waits in the radio's queue (s, to the bin's upper edge).
     pub fn queue_wait(&self, q: f64) -> f64 {
-        let total: u64 = self.queue_waits.iter().sum();
-        let wanted = (q * total as f64).ceil() as u64;
-        let mut seen = 0;
-        for (bin, n) in self.queue_waits.iter().enumerate() {
-            seen += n;
-            if seen >= wanted.max(1) {
-                return (bin + 1) as f64 * WAIT_BIN;
-            }
-        }
-        0.0
+        bins_quantile(&self.queue_waits, q)
+    }
+
+    /// The `q` quantile of the transits of datagrams delivered (s, to the bin's upper edge).
+    pub fn transit(&self, q: f64) -> f64 {
+        bins_quantile(&self.transits, q)
     }
 
     fn waited(&mut self, wait: f64) {
-        let bin = ((wait / WAIT_BIN) as usize).min(WAIT_BINS - 1);
-        self.queue_waits[bin] += 1;
+        self.queue_waits[bin_of(wait)] += 1;
+    }
+
+    fn crossed(&mut self, transit: f64) {
+        self.transits[bin_of(transit)] += 1;
     }
 
     fn count(&mut self, fate: Fate, bytes: usize) {
@@ -225,6 +251,9 @@ async fn run(
                 let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
                 s.up.count(fate, n);
                 s.up.waited(wait);
+                if let Fate::Arrives(arrives) = fate {
+                    s.up.crossed(arrives - at);
+                }
                 drop(s);
                 if let Fate::Arrives(at) = fate {
                     seq += 1;
@@ -238,6 +267,9 @@ async fn run(
                 let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
                 s.down.count(fate, data.len());
                 s.down.waited(wait);
+                if let Fate::Arrives(arrives) = fate {
+                    s.down.crossed(arrives - at);
+                }
                 drop(s);
                 if let Fate::Arrives(at) = fate {
                     seq += 1;
