@@ -79,3 +79,23 @@ fn a_file_that_is_not_a_recording_says_so() {
         "{err}"
     );
 }
+
+#[test]
+fn a_recording_of_another_format_is_refused_naming_both_formats() {
+    use agent::record::{ChunkedWriter, Record};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("old.mcap");
+    // A recording as agents wrote them before formats were named: no format in its channels.
+    let writer = ChunkedWriter::create(&path, "usar-robot", 16).unwrap();
+    writer.add_channel(0, "/loop/idle", std::collections::BTreeMap::new());
+    let idle = proto::codec::encode(&Record::Idle { time: 1.0 }).unwrap();
+    writer.write(0, 1.0, idle);
+    writer.finish().unwrap();
+    let err = agent::record::read(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("old.mcap")
+            && err.contains("format 1, unversioned")
+            && err.contains(&format!("reads format {}", agent::record::RECORDING_FORMAT)),
+        "{err}"
+    );
+}

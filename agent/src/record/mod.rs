@@ -223,6 +223,17 @@ pub enum RecordingError {
         /// Why.
         reason: String,
     },
+    /// The recording was made in another format than this agent reads.
+    #[error(
+        "{path}: recorded in recording format {found}; this agent reads format {RECORDING_FORMAT}: \
+         replay it with the agent that recorded it"
+    )]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// The format it says it is in ("1, unversioned" before versions were written).
+        found: String,
+    },
     /// A message in the recording is not a record.
     #[error("{path}: message {sequence} on {topic} is malformed: {reason}")]
     Malformed {
@@ -236,6 +247,13 @@ pub enum RecordingError {
         reason: String,
     },
 }
+
+/// The recording format this agent writes and reads, in every channel's metadata under
+/// [`FORMAT_KEY`]. 2: depth as 16-bit millimetres. Recordings without it are format 1.
+pub const RECORDING_FORMAT: u32 = 2;
+
+/// The channel metadata key of [`RECORDING_FORMAT`].
+pub const FORMAT_KEY: &str = "usar-recording-format";
 
 /// Where the loop's records go.
 pub trait RecordSink {
@@ -266,8 +284,9 @@ impl Recorder {
         // A recorder that falls 4096 records behind slows the robot's loop rather than losing
         // data.
         let writer = ChunkedWriter::create(path, "usar-robot", 4096)?;
+        let metadata = BTreeMap::from([(FORMAT_KEY.to_string(), RECORDING_FORMAT.to_string())]);
         for (key, topic) in TOPICS.iter().enumerate() {
-            writer.add_channel(key, topic, BTreeMap::new());
+            writer.add_channel(key, topic, metadata.clone());
         }
         Ok(Self { writer })
     }
@@ -359,7 +378,15 @@ pub fn read(path: &Path) -> Result<Recovered, RecordingError> {
 /// decodes wrongly inside an intact chunk is an error.
 pub fn for_each(path: &Path, mut take: impl FnMut(f64, Record)) -> Result<Extent, RecordingError> {
     let mut extent = Extent::default();
+    let format = RECORDING_FORMAT.to_string();
     extent.damage = for_each_message(path, |message| {
+        let found = message.channel.metadata.get(FORMAT_KEY);
+        if found != Some(&format) {
+            return Err(RecordingError::Format {
+                path: path.to_path_buf(),
+                found: found.map_or_else(|| "1, unversioned".to_string(), Clone::clone),
+            });
+        }
         let record: Record =
             proto::codec::decode(&message.data).map_err(|e| RecordingError::Malformed {
                 path: path.to_path_buf(),

@@ -1145,11 +1145,15 @@ pub fn run<P: Platform>(
         if options.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
             break Ending::Stopped;
         }
-        let event = match platform.next_event() {
+        let mut event = match platform.next_event() {
             Ok(Some(event)) => event,
             Ok(None) => break Ending::PlatformEnded,
             Err(e) => break Ending::PlatformFailed(e.to_string()),
         };
+        // Depth to the millimetre, as the recording keeps it: replay perceives the same.
+        if let PlatformEvent::Sensor(SensorEvent::Rgbd(frame)) = &mut event {
+            frame.round_depth_to_mm();
+        }
         let now = event.time();
         let start = *start.get_or_insert(now);
         if options.duration.is_some_and(|d| now - start >= d) {

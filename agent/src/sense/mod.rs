@@ -5,6 +5,7 @@
 //! in radians.
 
 pub mod carmen;
+pub mod depth_mm;
 pub mod hokuyo;
 pub mod imu_log;
 pub mod ros2;
@@ -122,7 +123,9 @@ pub struct RgbdFrame {
     pub time: f64,
     /// Intrinsics shared by colour and depth.
     pub intrinsics: CameraIntrinsics,
-    /// Depth along the optical axis (m), row-major; 0 = no measurement.
+    /// Depth along the optical axis (m), row-major; 0 = no measurement. Held to the
+    /// millimetre once in the robot loop, and recorded so ([`depth_mm`]).
+    #[serde(with = "depth_mm")]
     pub depth: Vec<f32>,
     /// Colour, row-major RGB.
     pub rgb: Vec<[u8; 3]>,
@@ -131,6 +134,14 @@ pub struct RgbdFrame {
 }
 
 impl RgbdFrame {
+    /// Rounds its depth to the millimetre, as the camera's 16-bit depth would be (what a
+    /// recording keeps).
+    pub fn round_depth_to_mm(&mut self) {
+        for d in &mut self.depth {
+            *d = depth_mm::round(*d);
+        }
+    }
+
     /// Whether its depth and colour both hold one value per pixel of its intrinsics (a frame
     /// from a damaged file may not).
     pub fn sizes_agree(&self) -> bool {
