@@ -10,7 +10,7 @@ use proto::messages::{
 };
 use proto::tiles::{TileKey, map_hash};
 use serde::Serialize;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::Arc;
 
 /// What the station knows of the robot. Cheap to clone: tiles and keyframes are shared until
@@ -23,8 +23,10 @@ pub struct Mirror {
     pub telemetry: Option<Telemetry>,
     /// Who controls, e-stop, mode.
     pub control: Option<ControlState>,
-    /// Answers to this station's commands, oldest first.
-    pub acks: Vec<Ack>,
+    /// Answers to this station's commands, oldest first: the latest [`ACKS_KEPT`].
+    pub acks: VecDeque<Ack>,
+    /// Commands the agent refused, all told.
+    pub refused: u64,
     /// Events, oldest first.
     pub events: Vec<Event>,
     /// Map tiles: content hash and quantised log-odds cells.
@@ -56,6 +58,10 @@ pub struct Mirror {
     /// When each stream was last heard, for what the operator is told is out of date.
     pub heard: Heard,
 }
+
+/// Answers kept: enough for any command still awaited (a station hours on sends 40 teleops a
+/// second, whose refusals are answered once a second).
+pub const ACKS_KEPT: usize = 256;
 
 /// Distance between recorded path points (m).
 pub const PATH_STEP: f64 = 0.05;
@@ -115,7 +121,15 @@ impl Mirror {
                 self.heard.telemetry = Some(wall_time);
             }
             AgentMessage::Control(c) => self.control = Some(c),
-            AgentMessage::Ack(a) => self.acks.push(a),
+            AgentMessage::Ack(a) => {
+                if matches!(a.result, proto::messages::AckResult::Refused(_)) {
+                    self.refused += 1;
+                }
+                if self.acks.len() == ACKS_KEPT {
+                    self.acks.pop_front();
+                }
+                self.acks.push_back(a);
+            }
             AgentMessage::Event(e) => self.events.push(e),
             AgentMessage::MapTile(tile) => {
                 s.tiles += 1;
@@ -224,8 +238,8 @@ pub struct StatsReport {
     pub map_hash: u64,
     /// Whether the e-stop was latched as of the agent's latest word (`null` before any).
     pub estop_latched: Option<bool>,
-    /// Commands refused by the agent.
-    pub commands_refused: usize,
+    /// Commands refused by the agent (a refused teleop is answered once a second).
+    pub commands_refused: u64,
     /// What autonomy said it was doing last (`null` if it never ran).
     pub autonomy_activity: Option<String>,
     /// The area autonomy has searched (m², `null` if it never ran).
@@ -267,11 +281,7 @@ impl Mirror {
             map_hash_equal: self.map_equal(),
             map_hash: self.map_hash(),
             estop_latched: self.control.as_ref().map(|c| c.estop_latched),
-            commands_refused: self
-                .acks
-                .iter()
-                .filter(|a| matches!(a.result, proto::messages::AckResult::Refused(_)))
-                .count(),
+            commands_refused: self.refused,
             autonomy_activity: self.autonomy.as_ref().map(|a| a.activity.clone()),
             searched_area_m2: self.autonomy.as_ref().map(|a| a.searched_area),
             landmarks: self.landmarks.len(),

@@ -90,7 +90,14 @@ pub struct Stores {
     pub keyframes: KeyframeStore,
     /// Planes cut from them.
     pub planes: PlaneStore,
+    /// When each station was last told a teleop of its was refused.
+    pub teleop_refusal_told: std::collections::HashMap<StationId, f64>,
 }
+
+/// A station is told again that its teleop is refused after this long (s): teleop comes 40
+/// times a second, and a refusal answered each time would be 40 reliable messages a second
+/// on the control stream, through the same radio as everything else.
+const TELEOP_REFUSAL_PERIOD: f64 = 1.0;
 
 impl Stores {
     /// A station joined or resynced holding `holdings`: it is due what it lacks. Landmarks and
@@ -226,6 +233,7 @@ pub(super) fn handle_link_event(
         }
         LinkEvent::Resync { station, holdings } => stores.joined(link, station, &holdings),
         LinkEvent::Disconnected { station } => {
+            stores.teleop_refusal_told.remove(&station);
             stores.map.left(station);
             stores.keyframes.left(station);
             stores.planes.left(station);
@@ -256,14 +264,30 @@ pub(super) fn handle_link_event(
             if let Some(news) = news {
                 link.broadcast(&news);
             }
-            link.send(
-                station,
-                &AgentMessage::Ack(Ack {
-                    seq: command.seq,
-                    result,
-                }),
-            );
-            if !matches!(command.body, CommandBody::Teleop(_)) {
+            let teleop = matches!(command.body, CommandBody::Teleop(_));
+            // A teleop that is taken needs no answer (the robot moving is one; it is superseded
+            // in 25 ms); one refused is said once a second.
+            let answer = match (&result, teleop) {
+                (_, false) => true,
+                (AckResult::Done, true) => false,
+                (_, true) => stores
+                    .teleop_refusal_told
+                    .get(&station)
+                    .is_none_or(|told| !(*told..*told + TELEOP_REFUSAL_PERIOD).contains(&now)),
+            };
+            if answer {
+                if teleop {
+                    stores.teleop_refusal_told.insert(station, now);
+                }
+                link.send(
+                    station,
+                    &AgentMessage::Ack(Ack {
+                        seq: command.seq,
+                        result,
+                    }),
+                );
+            }
+            if !teleop {
                 publish_control(link, arbiter);
             }
         }
