@@ -7,8 +7,7 @@
 //! and the figures say how long until it holds the agent's map again.
 
 use super::channel::ChannelConfig;
-use super::relay::Relay;
-use crate::demo::{self, DemoOptions, DemoRobot};
+use crate::demo::DemoRobot;
 use crate::link::{ConnectConfig, StationLink};
 use crate::state::{Mirror, quantile};
 use agent::control::Hold;
@@ -230,26 +229,9 @@ fn bench_profile(
     channel: &ChannelConfig,
     options: &BenchRadioOptions,
 ) -> anyhow::Result<RadioFigures> {
-    let runtime = tokio::runtime::Runtime::new()?;
-    let (robot, direct, mut config) = demo::start(
-        &DemoOptions {
-            world: options.world.clone(),
-            seed: 7,
-            record: None,
-            cameras: true,
-        },
-        "bench",
-    )?;
-    drop(direct);
-    let relay = runtime.block_on(Relay::start(
-        "127.0.0.1:0".parse()?,
-        config.agent,
-        channel.clone(),
-        channel.clone(),
-        options.seed,
-    ))?;
-    config.agent = relay.address();
-    let link = StationLink::connect(config.clone())?;
+    // Taken apart field by field: what is left (the relay's runtime) lives to the end.
+    let radio = super::demo_behind(&options.world, channel, options.seed)?;
+    let (robot, link, config, relay) = (radio.robot, radio.link, radio.config, radio.relay);
     let mut op = Operator {
         link,
         config,
@@ -267,7 +249,9 @@ fn bench_profile(
     let press_every = options.seconds / (options.presses + 1) as f64;
     let mut next_press = press_every;
     let mut interruptions = 0u64;
-    let mut was_held = false;
+    // Held since the robot last drove: an interruption is a hold after driving, not the
+    // moments before the first teleop reaches it after an e-stop's release.
+    let mut was_held = true;
     let mut driving_seconds = 0.0;
     let mut scan_asked: Option<(Instant, u64)> = None;
     let teleop_period = Duration::from_secs_f64(1.0 / options.teleop_hz.clamp(1.0, 200.0));
@@ -288,7 +272,7 @@ fn bench_profile(
                 op.gather(Duration::from_millis(50));
             }
             op.take_teleop(Duration::from_secs(120))?;
-            was_held = false;
+            was_held = true;
             continue;
         }
         if scan_asked.is_none() && t >= options.seconds / 2.0 {

@@ -12,6 +12,56 @@ use channel::{ChannelConfig, Loss};
 use std::net::SocketAddr;
 use std::time::Duration;
 
+/// The demo's robot (cameras on) behind a relay whose both ways are `channel`, and a station's
+/// link to it through the relay: what the benches run each profile on.
+pub struct DemoBehindRadio {
+    /// The robot.
+    pub robot: crate::demo::DemoRobot,
+    /// The station's link, through the relay.
+    pub link: crate::link::StationLink,
+    /// How to connect again (through the relay).
+    pub config: crate::link::ConnectConfig,
+    /// The relay.
+    pub relay: relay::Relay,
+    /// What runs the relay: dropped last.
+    _runtime: tokio::runtime::Runtime,
+}
+
+/// Starts the demo's robot in `world` behind `channel` (chance from `seed`) and connects to it.
+pub fn demo_behind(
+    world: &str,
+    channel: &ChannelConfig,
+    seed: u64,
+) -> anyhow::Result<DemoBehindRadio> {
+    let runtime = tokio::runtime::Runtime::new()?;
+    let (robot, direct, mut config) = crate::demo::start(
+        &crate::demo::DemoOptions {
+            world: world.to_string(),
+            seed: 7,
+            record: None,
+            cameras: true,
+        },
+        "bench",
+    )?;
+    drop(direct);
+    let relay = runtime.block_on(relay::Relay::start(
+        "127.0.0.1:0".parse()?,
+        config.agent,
+        channel.clone(),
+        channel.clone(),
+        seed,
+    ))?;
+    config.agent = relay.address();
+    let link = crate::link::StationLink::connect(config.clone())?;
+    Ok(DemoBehindRadio {
+        robot,
+        link,
+        config,
+        relay,
+        _runtime: runtime,
+    })
+}
+
 /// What `station radio` was asked.
 #[derive(clap::Args, Debug, Clone)]
 pub struct RadioOptions {

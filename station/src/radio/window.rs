@@ -6,11 +6,9 @@
 //! takes what has arrived, so a bad radio must not lengthen a frame; the figures show whether
 //! it does, against the good radio's in the same run.
 
-use super::relay::Relay;
 use crate::app::StationApp;
-use crate::demo::{self, DemoOptions};
 use crate::latencies::Latencies;
-use crate::link::{StationLink, wall_time};
+use crate::link::wall_time;
 use crate::panels::Action;
 use crate::robot::{ROBOT_COLOURS, Robot};
 use crate::staleness::Severity;
@@ -102,29 +100,14 @@ fn bench_profile(
     channel: &super::channel::ChannelConfig,
     options: &BenchWindowOptions,
 ) -> anyhow::Result<WindowFigures> {
-    let runtime = tokio::runtime::Runtime::new()?;
-    let (_robot, direct, mut config) = demo::start(
-        &DemoOptions {
-            world: options.world.clone(),
-            seed: 7,
-            record: None,
-            cameras: true,
-        },
-        "bench",
-    )?;
-    drop(direct);
-    let relay = runtime.block_on(Relay::start(
-        "127.0.0.1:0".parse()?,
-        config.agent,
-        channel.clone(),
-        channel.clone(),
-        options.seed,
-    ))?;
-    config.agent = relay.address();
-    let link = StationLink::connect(config.clone())?;
+    let radio = super::demo_behind(&options.world, channel, options.seed)?;
     let mut app = StationApp::new(
         None,
-        vec![Robot::reconnecting(link, config, ROBOT_COLOURS[0])],
+        vec![Robot::reconnecting(
+            radio.link,
+            radio.config,
+            ROBOT_COLOURS[0],
+        )],
     );
     let ctx = egui::Context::default();
     let screen = egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(1280.0, 800.0));
