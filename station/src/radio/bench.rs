@@ -351,5 +351,12 @@ fn press_estop(op: &mut Operator, robot: &DemoRobot, teleop_period: Duration) ->
         }
         op.gather(Duration::from_millis(1));
     }
+    eprintln!(
+        "  an e-stop did not reach the motors in 10 s: the robot's last step {:?}, the link {}",
+        robot.latest_step().map(|s| (s.time, s.hold, s.commanded)),
+        op.link
+            .closed()
+            .map_or("open".to_string(), |why| format!("closed ({why})"))
+    );
     None
 }
