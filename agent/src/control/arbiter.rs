@@ -59,7 +59,14 @@ pub struct Arbiter {
     last_teleop_seq: Option<u64>,
     /// Whether there is a base to drive (false: a laser carried by hand; map only).
     has_base: bool,
+    /// The sequence number of each station's latest e-stop taken. An e-stop may come as a
+    /// datagram and overtake a release or a mode the station sent before it on the control
+    /// stream; those, arriving after, must not undo it.
+    estop_seqs: std::collections::HashMap<StationId, u64>,
 }
+
+/// Why a release or a mode sent before the station's latest e-stop is refused.
+pub const BEFORE_ESTOP: &str = "sent before this station's latest e-stop, which stands";
 
 /// Why a robot with no base refuses to be driven.
 pub const NO_BASE: &str = "this robot has no base: it maps only";
@@ -75,6 +82,7 @@ impl Arbiter {
             teleop: None,
             last_teleop_seq: None,
             has_base: true,
+            estop_seqs: std::collections::HashMap::new(),
         }
     }
 
@@ -147,6 +155,18 @@ impl Arbiter {
                 None => "no station holds control: take control first",
             })
         };
+        let before_estop = self
+            .estop_seqs
+            .get(&station)
+            .is_some_and(|estop| command.seq < *estop);
+        if before_estop
+            && matches!(
+                command.body,
+                CommandBody::ReleaseEStop | CommandBody::SetMode(_)
+            )
+        {
+            return refuse(BEFORE_ESTOP);
+        }
         match &command.body {
             CommandBody::TakeControl => {
                 // Taking over is explicit: the new controller starts from standing still.
@@ -165,6 +185,8 @@ impl Arbiter {
             CommandBody::EStop => {
                 // Anyone watching may stop the robot.
                 self.estop = true;
+                let latest = self.estop_seqs.entry(station).or_insert(command.seq);
+                *latest = (*latest).max(command.seq);
                 self.forget_teleop();
                 Some(AckResult::Done)
             }
@@ -242,6 +264,7 @@ impl Arbiter {
     /// The link to `station` is gone. If it held control: teleop stops at once; autonomy goes on
     /// or stops as configured.
     pub fn disconnected(&mut self, station: StationId) {
+        self.estop_seqs.remove(&station);
         if !self.is_controller(station) {
             return;
         }
@@ -337,6 +360,42 @@ mod tests {
         assert_eq!(a.velocity(0.1, None), (Twist::ZERO, Some(Hold::Stopped)));
         assert_eq!(
             a.handle(1, "op", 0.0, &cmd(4, CommandBody::EStop)),
+            Some(AckResult::Done)
+        );
+    }
+
+    #[test]
+    fn a_release_or_mode_sent_before_an_e_stop_that_overtook_it_does_not_undo_it() {
+        // The station released (7) and chose teleop (8) on the control stream, then pressed
+        // the e-stop (9), whose datagram came first.
+        let mut a = teleop_by(1);
+        assert_eq!(
+            a.handle(1, "op", 1.0, &cmd(9, CommandBody::EStop)),
+            Some(AckResult::Done)
+        );
+        for (seq, body) in [
+            (7, CommandBody::ReleaseEStop),
+            (8, CommandBody::SetMode(Mode::Teleop)),
+        ] {
+            assert_eq!(
+                a.handle(1, "op", 1.1, &cmd(seq, body)),
+                Some(AckResult::Refused(BEFORE_ESTOP.into()))
+            );
+        }
+        assert!(a.estop_latched());
+        assert_eq!(a.velocity(1.1, None), (Twist::ZERO, Some(Hold::EStop)));
+        // The e-stop's own copy on the stream changes nothing; a release sent after it frees.
+        a.handle(1, "op", 1.2, &cmd(9, CommandBody::EStop));
+        assert_eq!(
+            a.handle(1, "op", 1.3, &cmd(10, CommandBody::ReleaseEStop)),
+            Some(AckResult::Done)
+        );
+        assert!(!a.estop_latched());
+        // Another station's numbers are its own.
+        a.handle(1, "op", 1.4, &cmd(11, CommandBody::EStop));
+        a.handle(2, "observer", 1.5, &cmd(1, CommandBody::TakeControl));
+        assert_eq!(
+            a.handle(2, "observer", 1.6, &cmd(2, CommandBody::ReleaseEStop)),
             Some(AckResult::Done)
         );
     }
