@@ -53,6 +53,9 @@ pub struct SceneView {
     arrivals: u64,
     /// Keyframe points the GPU may hold ([`thinning::POINT_BUDGET`]).
     pub point_budget: u64,
+    /// The clouds and budget the thinning last finished for: until either changes there is
+    /// nothing to thin, and the frame skips it.
+    thinned_for: Option<(u64, u64)>,
 }
 
 /// A cloud on the GPU, as the thinning sees it.
@@ -95,6 +98,7 @@ impl SceneView {
             held: HashMap::new(),
             arrivals: 0,
             point_budget: thinning::POINT_BUDGET,
+            thinned_for: None,
         }
     }
 
@@ -146,6 +150,10 @@ impl SceneView {
     /// Holds the clouds within the point budget: those the thinning says must be coarser are
     /// uploaded again at their stride, oldest first, while `started` leaves time this frame.
     fn thin(&mut self, started: Instant) {
+        let state = (self.arrivals, self.point_budget);
+        if self.thinned_for == Some(state) {
+            return;
+        }
         let mut order: Vec<(u64, u64)> = self.held.iter().map(|(k, c)| (c.arrival, *k)).collect();
         order.sort_unstable();
         let full: Vec<u64> = order
@@ -178,6 +186,7 @@ impl SceneView {
                 cloud.stride = stride;
             }
         }
+        self.thinned_for = Some(state);
     }
 
     /// Brings the GPU up to date with the robots' mirrors: new keyframes uploaded once, moved
