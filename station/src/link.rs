@@ -149,7 +149,10 @@ impl StationLink {
         let crypto = quinn::crypto::rustls::QuicClientConfig::try_from(tls)
             .map_err(|e| unreachable(format!("QUIC: {e}")))?;
         let mut client = quinn::ClientConfig::new(Arc::new(crypto));
-        client.transport_config(Arc::new(agent::link::transport(config.idle_timeout)));
+        client.transport_config(Arc::new(agent::link::transport(
+            config.idle_timeout,
+            agent::link::STATION_DATAGRAMS_WAITING,
+        )));
         let own_fingerprint = config.identity.fingerprint();
         let refusal = |error: &quinn::ConnectionError| -> ConnectError {
             match (config.agent_pin, pin.seen()) {

@@ -19,22 +19,29 @@ use std::time::Duration;
 /// last command, whatever the link does.
 pub const IDLE_TIMEOUT: f64 = 10.0;
 
-/// Bytes of datagrams (poses, telemetry: about 120 bytes each, 40 a second) that may wait to be
-/// sent.
-const DATAGRAMS_WAITING: usize = 2_000;
+/// Bytes of the agent's datagrams that may wait to be sent: two poses and a telemetry (quinn
+/// counts about 130 and 80 bytes for each, plus 32 of its own). When the window is shut a pose
+/// waits, and the next one (25 ms later, at 40 Hz) supersedes it: past this the oldest are
+/// dropped, so a pose that does go out is at most two scans old, not a queue of them behind a
+/// stalled window.
+pub const AGENT_DATAGRAMS_WAITING: usize = 450;
+
+/// Bytes of the station's datagrams (teleop at 40 Hz, the e-stop every 50 ms until answered,
+/// each under 100 bytes) that may wait to be sent: an e-stop must not be pushed out by the
+/// teleop queued after it.
+pub const STATION_DATAGRAMS_WAITING: usize = 2_000;
 
 /// The QUIC transport both ends use: a link silent for `idle_timeout` (s) is gone, keep-alives
 /// go at a quarter of it, and the congestion controller keeps the radio's queue short
-/// ([`low_delay`]), so that poses and control never wait behind a buffer full of map tiles.
-pub fn transport(idle_timeout: f64) -> quinn::TransportConfig {
+/// ([`low_delay`]), so that poses and control never wait behind a buffer full of map tiles;
+/// past `datagrams_waiting` bytes the oldest datagrams waiting are dropped.
+pub fn transport(idle_timeout: f64, datagrams_waiting: usize) -> quinn::TransportConfig {
     let mut t = quinn::TransportConfig::default();
     let idle = Duration::from_secs_f64(idle_timeout.max(0.2));
     t.max_idle_timeout(quinn::IdleTimeout::try_from(idle).ok());
     t.keep_alive_interval(Some(idle / 4));
     t.congestion_controller_factory(Arc::new(low_delay::LowDelayConfig));
-    // Poses waiting to be sent are dropped oldest first past this: a pose a third of a second
-    // old is superseded, not worth sending.
-    t.datagram_send_buffer_size(DATAGRAMS_WAITING);
+    t.datagram_send_buffer_size(datagrams_waiting);
     t
 }
 

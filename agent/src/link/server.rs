@@ -102,7 +102,10 @@ impl Link {
         let crypto = quinn::crypto::rustls::QuicServerConfig::try_from(tls)
             .map_err(|e| LinkError::Quic(e.to_string()))?;
         let mut server = quinn::ServerConfig::with_crypto(Arc::new(crypto));
-        server.transport_config(Arc::new(super::transport(config.idle_timeout)));
+        server.transport_config(Arc::new(super::transport(
+            config.idle_timeout,
+            super::AGENT_DATAGRAMS_WAITING,
+        )));
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .thread_name("link")
