@@ -419,8 +419,8 @@ enum Command {
         #[arg(long)]
         odom_topic: Option<String>,
         /// A ROS 2 bag: the laser's mount on the robot `x,y,yaw` (m, m, degrees), where the
-        /// bag's `/tf_static` does not give it.
-        #[arg(long, value_parser = parse_mount)]
+        /// bag's `/tf_static` does not give it; a leading minus is the number's (`-0.03,0,0`).
+        #[arg(long, value_parser = parse_mount, allow_hyphen_values = true)]
         laser_mount: Option<agent::geom::Pose2>,
     },
     /// Fuse RGB-D frames with their poses into a coloured cloud (PLY) and named planes (JSON):

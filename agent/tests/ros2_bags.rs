@@ -309,3 +309,30 @@ fn agent_slam_reads_a_bag_with_odometry_and_names_a_wrong_topic() {
         );
     }
 }
+
+#[test]
+fn a_laser_mount_behind_the_base_parses_with_its_leading_minus() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = sim_log(dir.path());
+    let bag = dir.path().join("run.mcap");
+    write_bag(&log, &bag, false);
+    let out = Command::new(env!("CARGO_BIN_EXE_agent"))
+        .arg("slam")
+        .arg(&bag)
+        .args([
+            "--laser-mount",
+            "-0.03,0,0",
+            "--max-scans",
+            "20",
+            "--trajectory",
+        ])
+        .arg(dir.path().join("t.txt"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("laser mount") && stderr.contains("-0.03"),
+        "the mount given is not said: {stderr}"
+    );
+}

@@ -289,16 +289,39 @@ fn the_agent_maps_a_ros_2_robot_played_by_cyclone_dds_from_a_real_log() {
         .collect();
     let scored = dir.path().join("at_log_times.txt");
     std::fs::write(&scored, at_log_times).unwrap();
+    // The relations among the scans sent: `agent eval` refuses a trajectory that leaves out
+    // more than 1 % of those it is given.
+    let sent: Vec<f64> = times.iter().map(|t| t.as_f64().unwrap()).collect();
+    let among_sent = |t: &str| {
+        let t: f64 = t.parse().unwrap();
+        sent.iter().any(|s| (s - t).abs() <= 1e-3)
+    };
+    let relations: String = std::fs::read_to_string(common::shared_data("intel/intel.relations"))
+        .unwrap()
+        .lines()
+        .filter(|l| {
+            let mut stamps = l.split_whitespace();
+            stamps.next().is_some_and(among_sent) && stamps.next().is_some_and(among_sent)
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let relations_sent = dir.path().join("sent.relations");
+    std::fs::write(&relations_sent, relations).unwrap();
     let eval = Command::new(agent)
         .arg("eval")
         .arg("--trajectory")
         .arg(&scored)
         .arg("--relations")
-        .arg(common::shared_data("intel/intel.relations"))
+        .arg(&relations_sent)
         .output()
         .unwrap();
     let figures = String::from_utf8_lossy(&eval.stdout);
     println!("{figures}");
+    assert!(
+        eval.status.success(),
+        "{figures}{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
     let figure = |label: &str| -> f64 {
         figures
             .lines()

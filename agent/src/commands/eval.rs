@@ -25,10 +25,24 @@ pub fn evaluate(
             "rotation error     {:.3} ± {:.3} °",
             e.rotation_deg.mean, e.rotation_deg.std
         )?;
-        writeln!(out, "relations matched  {} of {}", e.matched, e.total)?;
+        writeln!(
+            out,
+            "relations matched  {} of {} ({} left out: a stamp with no pose within {} ms)",
+            e.matched,
+            e.total,
+            e.left_out.len(),
+            crate::eval::STAMP_TOLERANCE * 1e3
+        )?;
+        // A trajectory that stops short would otherwise be scored on the part it has.
         anyhow::ensure!(
-            e.matched > 0,
-            "no relation matched the trajectory's timestamps"
+            !e.too_many_left_out(),
+            "{} of {} relations of {} have no pose in {} (the first at t1 = {:.6} s): more than {} % left out, so the score is not the trajectory's",
+            e.left_out.len(),
+            e.total,
+            path.display(),
+            trajectory.display(),
+            e.left_out.first().copied().unwrap_or(f64::NAN),
+            crate::eval::MOST_LEFT_OUT * 100.0
         );
         if let Some(plot) = plot {
             crate::eval::plot::error_plot(&e.per_relation)

@@ -149,16 +149,29 @@ pub struct RelationError {
     pub matched: usize,
     /// Relations in the file.
     pub total: usize,
+    /// The first scan's time of each relation left out: one of its stamps has no pose in the
+    /// trajectory.
+    pub left_out: Vec<f64>,
     /// Per matched relation: (t1, translational error, rotational error in degrees).
     pub per_relation: Vec<(f64, f64, f64)>,
 }
 
-/// Finds the pose of the scan at `time` (within 1 ms).
+/// How far a pose's time may be from a relation's stamp and still be its scan (s): the
+/// benchmark's stamps are written to the microsecond, and a laser gives no two scans within it.
+pub const STAMP_TOLERANCE: f64 = 1e-3;
+
+/// The pose of the scan nearest `time` in `sorted` (sorted by time), if one lies within
+/// [`STAMP_TOLERANCE`].
 fn pose_at(sorted: &[(f64, Pose2)], time: f64) -> Option<Pose2> {
-    let i = sorted.partition_point(|(t, _)| *t < time - 1e-3);
-    sorted
-        .get(i)
-        .filter(|(t, _)| (t - time).abs() <= 1e-3)
+    let i = sorted.partition_point(|(t, _)| *t < time);
+    // The nearest is the last before `time` or the first at or after it.
+    let before = i.checked_sub(1).and_then(|j| sorted.get(j));
+    let after = sorted.get(i);
+    [before, after]
+        .into_iter()
+        .flatten()
+        .min_by(|a, b| (a.0 - time).abs().total_cmp(&(b.0 - time).abs()))
+        .filter(|(t, _)| (t - time).abs() <= STAMP_TOLERANCE)
         .map(|(_, p)| *p)
 }
 
@@ -173,6 +186,7 @@ pub fn relation_error(trajectory: &Trajectory, relations: &[Relation]) -> Relati
     let (mut trans, mut rot) = (Vec::new(), Vec::new());
     for r in relations {
         let (Some(a), Some(b)) = (pose_at(&sorted, r.t1), pose_at(&sorted, r.t2)) else {
+            result.left_out.push(r.t1);
             continue;
         };
         let estimated = a.inverse().compose(&b);
@@ -187,6 +201,17 @@ pub fn relation_error(trajectory: &Trajectory, relations: &[Relation]) -> Relati
     result.translation = spread(&trans);
     result.rotation_deg = spread(&rot);
     result
+}
+
+/// The share of relations a score may leave out and still stand for the whole trajectory.
+pub const MOST_LEFT_OUT: f64 = 0.01;
+
+impl RelationError {
+    /// Whether so many relations were left out that the score is not the trajectory's: more
+    /// than [`MOST_LEFT_OUT`] of them, or all.
+    pub fn too_many_left_out(&self) -> bool {
+        self.matched == 0 || self.left_out.len() as f64 > MOST_LEFT_OUT * self.total as f64
+    }
 }
 
 /// Absolute trajectory error against a true trajectory (same scans, matched by time), after
@@ -230,6 +255,107 @@ mod tests {
         let err = read_relations(&path).unwrap_err().to_string();
         assert!(err.contains("t.txt:1:") && err.contains("dyaw"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Writes `text` to a file `name` in a fresh folder; the folder goes with the handle.
+    fn file(name: &str, text: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        (dir, path)
+    }
+
+    #[test]
+    fn relations_laid_out_by_hand_are_read_as_motions_in_the_first_poses_frame() {
+        // A robot at (1, 2) facing +y (90°) drives 1 m forward to (1, 3), then moves 1 m to its
+        // left, to (0, 3), turning to face -x (180°). In the first pose's frame each motion is:
+        // forward 1 m; then 1 m to the left and a quarter turn; the two together 1 m forward,
+        // 1 m left and a quarter turn. Written by hand, in radians, as the benchmark's are.
+        let (_t, trajectory) = file(
+            "t.txt",
+            "10.0 1 2 1.5707963267948966\n11.0 1 3 1.5707963267948966\n12.0 0 3 3.141592653589793\n",
+        );
+        let (_r, relations) = file(
+            "r.relations",
+            "10.0 11.0 1 0 0 0 0 0\n11.0 12.0 0 1 0 0 0 1.5707963267948966\n10.0 12.0 1 1 0 0 0 1.5707963267948966\n",
+        );
+        let trajectory = read_trajectory(&trajectory).unwrap();
+        let e = relation_error(&trajectory, &read_relations(&relations).unwrap());
+        assert_eq!((e.matched, e.left_out.len()), (3, 0));
+        assert!(e.translation.mean < 1e-9, "{e:?}");
+        assert!(e.rotation_deg.mean < 1e-6, "{e:?}");
+        // The same motions written in the world's frame (the mistake a reader could make) are
+        // scored as errors: forward 1 m is +y in the world.
+        let (_w, world) = file(
+            "w.relations",
+            "10.0 11.0 0 1 0 0 0 0\n11.0 12.0 -1 0 0 0 0 1.5707963267948966\n",
+        );
+        let e = relation_error(&trajectory, &read_relations(&world).unwrap());
+        assert!(
+            (e.translation.mean - 2f64.sqrt()).abs() < 1e-9,
+            "a world-frame relation scored {e:?}"
+        );
+        // One relation's error by hand: the estimate drove 1.1 m where the truth says 1 m, and
+        // turned 0.02 rad: the error is 0.1 m and 0.02 rad (1.146°).
+        let (_o, off) = file("o.relations", "10.0 11.0 1 0 0 0 0 0\n");
+        let drove = Trajectory {
+            poses: vec![
+                (10.0, Pose2::new(1.0, 2.0, std::f64::consts::FRAC_PI_2)),
+                (
+                    11.0,
+                    Pose2::new(1.0, 3.1, std::f64::consts::FRAC_PI_2 + 0.02),
+                ),
+            ],
+        };
+        let e = relation_error(&drove, &read_relations(&off).unwrap());
+        assert!((e.translation.mean - 0.1).abs() < 1e-9, "{e:?}");
+        assert!(
+            (e.rotation_deg.mean - 0.02f64.to_degrees()).abs() < 1e-9,
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn each_stamp_is_matched_to_its_nearest_scan_and_what_has_none_is_left_out() {
+        // Two scans 0.4 ms apart, both within the tolerance of 100.0003: the nearer is its.
+        let poses = vec![
+            (99.9999, Pose2::new(5.0, 0.0, 0.0)),
+            (100.0003, Pose2::new(0.0, 0.0, 0.0)),
+            (101.0, Pose2::new(1.0, 0.0, 0.0)),
+        ];
+        let truth = [Relation {
+            t1: 100.0003,
+            t2: 101.0,
+            motion: Pose2::new(1.0, 0.0, 0.0),
+        }];
+        let trajectory = Trajectory { poses };
+        let e = relation_error(&trajectory, &truth);
+        assert_eq!(e.matched, 1);
+        assert!(e.translation.mean < 1e-9, "matched the farther scan: {e:?}");
+        // 200 relations; the trajectory's last scans missing leave out one relation each: 2
+        // (1 %) left out and the score stands, 3 and it does not, all and it does not.
+        let poses: Vec<_> = (0..201)
+            .map(|i| (i as f64, Pose2::new(i as f64, 0.0, 0.0)))
+            .collect();
+        let relations: Vec<Relation> = (0..200)
+            .map(|i| Relation {
+                t1: i as f64,
+                t2: i as f64 + 1.0,
+                motion: Pose2::new(1.0, 0.0, 0.0),
+            })
+            .collect();
+        for (missing, too_many) in [(0, false), (2, false), (3, true), (201, true)] {
+            let kept = Trajectory {
+                poses: poses[..poses.len() - missing].to_vec(),
+            };
+            let e = relation_error(&kept, &relations);
+            assert_eq!(e.matched + e.left_out.len(), 200);
+            assert_eq!(
+                e.too_many_left_out(),
+                too_many,
+                "{missing} scans missing: {e:?}"
+            );
+        }
     }
 
     #[test]
