@@ -364,9 +364,10 @@ enum Command {
     /// Print the simulated robot's description (TOML, documented): a starting point for a real
     /// robot's `robot.toml`.
     RobotConfig,
-    /// Track and map a recorded laser log (CARMEN): encoder-free by default.
+    /// Track and map a recorded laser log (CARMEN) or ROS 2 bag: encoder-free by default.
     Slam {
-        /// The log.
+        /// The log: a CARMEN file, or a ROS 2 bag (its folder with metadata.yaml, or one of
+        /// its .mcap or .db3 files).
         log: PathBuf,
         /// Only the scan-matching tracker, no particle filter, no loop closure.
         #[arg(long)]
@@ -412,7 +413,8 @@ enum Command {
         /// tilted beyond `[tracker] tilt_limit` are dropped.
         #[arg(long)]
         imu: Option<PathBuf>,
-        /// A ROS 2 bag (MCAP, CDR): its `sensor_msgs/msg/LaserScan` topic.
+        /// A ROS 2 bag (its folder, or one .mcap or .db3 file; CDR): its
+        /// `sensor_msgs/msg/LaserScan` topic.
         #[arg(long, default_value = "/scan")]
         scan_topic: String,
         /// A ROS 2 bag: its `nav_msgs/msg/Odometry` topic, used as the tracker's motion prior.

@@ -189,54 +189,69 @@ fn beams(scan: &agent::sense::LaserScan, mount: Pose2) -> Vec<(f64, f32)> {
         .collect()
 }
 
-#[test]
-fn a_ros2_bag_reads_as_its_laser_log_and_slam_follows_the_truth_on_it() {
-    let dir = tempfile::tempdir().unwrap();
-    let log = sim_log(dir.path());
-    let text = std::fs::File::open(&log).unwrap();
-    let logged: Vec<_> = CarmenReader::new(BufReader::new(text), "laser.clf")
+/// The laser log's scans, as `agent sim` wrote them.
+fn logged_scans(log: &Path) -> Vec<agent::sense::carmen::LaserRecord> {
+    let text = std::fs::File::open(log).unwrap();
+    CarmenReader::new(BufReader::new(text), "laser.clf")
         .filter_map(|r| match r.unwrap() {
+            CarmenRecord::Laser(l) => Some(*l),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Checks that `read` gives the very scans of `logged` (bearings in the robot's frame, ranges
+/// bit for bit, the mount); returns how many odometry records it gives.
+fn assert_reads_as_logged(
+    read: &agent::sense::ros2::bag::Ros2Bag,
+    logged: &[agent::sense::carmen::LaserRecord],
+    upside_down: bool,
+) -> usize {
+    let converted = laser_log(read, None);
+    assert_eq!(converted.upside_down, upside_down);
+    let lasers: Vec<_> = converted
+        .records
+        .iter()
+        .filter_map(|r| match r {
             CarmenRecord::Laser(l) => Some(l),
             _ => None,
         })
         .collect();
+    assert_eq!(lasers.len(), logged.len());
+    for (ours, theirs) in lasers.iter().zip(logged) {
+        assert!((ours.scan.time - theirs.scan.time).abs() < 1e-6);
+        assert!(ours.mount.position().distance(theirs.mount.position()) < 1e-6);
+        let (a, b) = (
+            beams(&ours.scan, ours.mount),
+            beams(&theirs.scan, theirs.mount),
+        );
+        assert_eq!(a.len(), b.len(), "valid beams at {}", ours.scan.time);
+        for ((bearing_a, range_a), (bearing_b, range_b)) in a.iter().zip(&b) {
+            assert!(
+                (bearing_a - bearing_b).abs() < 1e-5,
+                "{bearing_a} vs {bearing_b}"
+            );
+            assert_eq!(range_a, range_b);
+        }
+    }
+    converted
+        .records
+        .iter()
+        .filter(|r| matches!(r, CarmenRecord::Odometry(_)))
+        .count()
+}
+
+#[test]
+fn a_ros2_bag_reads_as_its_laser_log_and_slam_follows_the_truth_on_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = sim_log(dir.path());
+    let logged = logged_scans(&log);
     let truth = read_trajectory(&dir.path().join("truth.txt")).unwrap();
     for upside_down in [false, true] {
         let bag = dir.path().join(format!("run-{upside_down}.mcap"));
         let scans = write_bag(&log, &bag, upside_down);
         let read = agent::sense::ros2::bag::read_bag(&bag, "/scan", Some("/odom")).unwrap();
-        let converted = laser_log(&read, None);
-        assert_eq!(converted.upside_down, upside_down);
-        let lasers: Vec<_> = converted
-            .records
-            .iter()
-            .filter_map(|r| match r {
-                CarmenRecord::Laser(l) => Some(l),
-                _ => None,
-            })
-            .collect();
-        assert_eq!(lasers.len(), logged.len());
-        for (ours, theirs) in lasers.iter().zip(&logged) {
-            assert!((ours.scan.time - theirs.scan.time).abs() < 1e-6);
-            assert!(ours.mount.position().distance(theirs.mount.position()) < 1e-9);
-            let (a, b) = (
-                beams(&ours.scan, ours.mount),
-                beams(&theirs.scan, theirs.mount),
-            );
-            assert_eq!(a.len(), b.len(), "valid beams at {}", ours.scan.time);
-            for ((bearing_a, range_a), (bearing_b, range_b)) in a.iter().zip(&b) {
-                assert!(
-                    (bearing_a - bearing_b).abs() < 1e-5,
-                    "{bearing_a} vs {bearing_b}"
-                );
-                assert_eq!(range_a, range_b);
-            }
-        }
-        let odometry = converted
-            .records
-            .iter()
-            .filter(|r| matches!(r, CarmenRecord::Odometry(_)))
-            .count();
+        let odometry = assert_reads_as_logged(&read, &logged, upside_down);
         assert_eq!(odometry, scans);
         let trajectory = dir.path().join(format!("from_bag-{upside_down}.txt"));
         let summary = run(&options(bag, trajectory.clone())).unwrap();
@@ -336,3 +351,108 @@ fn a_laser_mount_behind_the_base_parses_with_its_leading_minus() {
         "the mount given is not said: {stderr}"
     );
 }
+
+/// The run written for the `rosbags` peer: the mount, then one JSON line per scan.
+fn write_run_for_rosbags(log: &Path, out: &Path) {
+    use std::fmt::Write;
+    let text = std::fs::File::open(log).unwrap();
+    let records: Vec<CarmenRecord> = CarmenReader::new(BufReader::new(text), "laser.clf")
+        .map(Result::unwrap)
+        .collect();
+    let mut lines = String::new();
+    let mut mounted = false;
+    for r in &records {
+        let CarmenRecord::Laser(l) = r else { continue };
+        if !mounted {
+            mounted = true;
+            let m = l.mount;
+            writeln!(
+                lines,
+                "{}",
+                serde_json::json!({"mount": [m.x, m.y, 0.3, m.theta]})
+            )
+            .unwrap();
+        }
+        let ranges: Vec<Option<f32>> = (0..l.scan.ranges.len())
+            .map(|i| l.scan.is_valid(i).then_some(l.scan.ranges[i]))
+            .collect();
+        let o = l.odometry;
+        let line = serde_json::json!({
+            "t": l.scan.time,
+            "angle_min": l.scan.angle_min,
+            "angle_increment": l.scan.angle_increment,
+            "range_min": l.scan.range_min,
+            "range_max": l.scan.range_max,
+            "ranges": ranges,
+            "odom": [o.x, o.y, o.theta],
+        });
+        writeln!(lines, "{line}").unwrap();
+    }
+    std::fs::write(out, lines).unwrap();
+}
+
+#[test]
+fn bags_rosbags_writes_read_as_the_laser_log_in_each_storage_and_compression() {
+    // rosbags (PyPI) writes the bag folders: sqlite3 as Humble's recorder does, MCAP as
+    // Jazzy's, and zstd of whole files and of each message; a camera topic rides along.
+    let python = common::peers::python_with("rosbags", ROSBAGS, &[]);
+    let dir = tempfile::tempdir().unwrap();
+    let log = sim_log(dir.path());
+    let logged = logged_scans(&log);
+    let run_file = dir.path().join("run.jsonl");
+    write_run_for_rosbags(&log, &run_file);
+    let mut folders = Vec::new();
+    for (storage, compression) in [
+        ("sqlite3", "none"),
+        ("sqlite3", "file"),
+        ("sqlite3", "message"),
+        ("mcap", "none"),
+    ] {
+        let folder = dir.path().join(format!("bag-{storage}-{compression}"));
+        let out = Command::new(&python)
+            .arg(common::peers::script("rosbags_write.py"))
+            .arg(&run_file)
+            .arg(&folder)
+            .args([storage, compression])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "rosbags could not write the bag: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let read = agent::sense::ros2::bag::read_bag(&folder, "/scan", Some("/odom"))
+            .unwrap_or_else(|e| panic!("{storage}, compression {compression}: {e}"));
+        assert_eq!(read.damage, None);
+        let odometry = assert_reads_as_logged(&read, &logged, false);
+        assert_eq!(odometry, logged.len(), "{storage}, {compression}");
+        folders.push(folder);
+    }
+    // A .db3 file given alone reads as its folder does.
+    let db3 = std::fs::read_dir(&folders[0])
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "db3"))
+        .expect("rosbags wrote a .db3");
+    let alone = agent::sense::ros2::bag::read_bag(&db3, "/scan", Some("/odom")).unwrap();
+    assert_reads_as_logged(&alone, &logged, false);
+    // And `agent slam` takes the folder and follows the truth.
+    let trajectory = dir.path().join("t.txt");
+    let out = Command::new(env!("CARGO_BIN_EXE_agent"))
+        .arg("slam")
+        .arg(&folders[0])
+        .args(["--odom-topic", "/odom", "--particles", "10", "--trajectory"])
+        .arg(&trajectory)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let truth = read_trajectory(&dir.path().join("truth.txt")).unwrap();
+    let (error, matched) = absolute_error(&read_trajectory(&trajectory).unwrap(), &truth).unwrap();
+    println!("agent slam on rosbags' sqlite3 folder: {error:?}");
+    assert_eq!(matched, truth.poses.len());
+    assert!(error.mean < 0.15, "{error:?}");
+}
+
+/// The rosbags release the peer test installs (`.ci/run` installs it too).
+const ROSBAGS: &str = "0.11.9";

@@ -69,7 +69,7 @@ pub struct SlamOptions {
     pub localize: bool,
     /// IMU log giving each scan's roll and pitch, for dropping tilted scans.
     pub imu: Option<PathBuf>,
-    /// For a ROS 2 bag (MCAP): the `sensor_msgs/msg/LaserScan` topic.
+    /// For a ROS 2 bag: the `sensor_msgs/msg/LaserScan` topic.
     pub scan_topic: String,
     /// For a ROS 2 bag: the `nav_msgs/msg/Odometry` topic, used as the tracker's motion prior.
     pub odom_topic: Option<String>,
@@ -103,12 +103,14 @@ impl SlamOptions {
     }
 }
 
-/// Whether `path` is an MCAP file (a ROS 2 bag) rather than a CARMEN log.
-fn is_mcap(path: &std::path::Path) -> bool {
-    let mut magic = [0u8; 8];
-    File::open(path)
-        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
-        .is_ok_and(|()| magic == *mcap::MAGIC)
+/// Whether `path` is a ROS 2 bag (its folder, or an MCAP or rosbag2 sqlite3 file) rather than
+/// a CARMEN log.
+fn is_bag(path: &std::path::Path) -> bool {
+    let mut magic = [0u8; 16];
+    path.is_dir()
+        || File::open(path)
+            .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
+            .is_ok_and(|()| magic.starts_with(mcap::MAGIC) || magic == *b"SQLite format 3\0")
 }
 
 /// A ROS 2 bag's scans and odometry as log records; says where the laser's mount came from.
@@ -253,7 +255,7 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     );
     let input = BufReader::new(progress.wrap_read(file));
     let mut reader = CarmenReader::new(input, &name).skip_bad_lines(options.skip_bad_lines);
-    let bag = if is_mcap(&options.log) {
+    let bag = if is_bag(&options.log) {
         Some(bag_records(options)?)
     } else {
         None

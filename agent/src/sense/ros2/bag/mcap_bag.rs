@@ -1,212 +1,46 @@
-//! Reading laser scans and odometry out of a ROS 2 bag stored as MCAP.
-//!
-//! The whole file is read into memory and walked once with mcap's `ChunkFlattener`, which
-//! yields schema, channel and message records (chunks decompressed) in file order. Walking
-//! records instead of using `MessageStream` lets us see every channel, even one without
-//! messages, so "topic missing" can list what the bag really has.
+//! A bag file stored as MCAP, streamed record by record with the recordings' guarded reader
+//! (schema, channel and message records, chunks decompressed, in file order). Walking records
+//! rather than mcap's `MessageStream` lets us see every channel, even one without messages, so
+//! "topic missing" can list what the bag really has.
 
 use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
 
 use mcap::records::Record;
-use thiserror::Error;
 
-use super::cdr::CdrError;
-use super::msgs::{
-    LASER_SCAN, LaserScan, ODOMETRY, Odometry, TF_MESSAGE, TfMessage, TransformStamped,
-};
+use super::{Asked, BagErrorKind, Collected, Ros2Bag, Want, seconds};
 
-/// The topic of the fixed transforms between the robot's frames.
-pub const TF_STATIC: &str = "/tf_static";
-
-/// One decoded message with the time the recorder logged it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BagMessage<T> {
-    /// Log time (when rosbag2 received it), seconds since the epoch.
-    pub log_time: f64,
-    /// The decoded message.
-    pub message: T,
-}
-
-/// The scans and odometry of a bag, each in log-time order.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Ros2Bag {
-    /// Messages of the scan topic.
-    pub scans: Vec<BagMessage<LaserScan>>,
-    /// Messages of the odometry topic, empty when none was asked for.
-    pub odometry: Vec<BagMessage<Odometry>>,
-    /// The transforms of `/tf_static` (the sensors' mounts), when the bag has them.
-    pub static_transforms: Vec<TransformStamped>,
-    /// `None` if the file is whole; else where it broke off and why (a recorder killed
-    /// mid-file): everything before that is here.
-    pub damage: Option<String>,
-}
-
-/// Why a bag could not be read: the file, and what is wrong with it.
-#[derive(Debug, Error)]
-#[error("{}: {kind}", path.display())]
-pub struct BagError {
-    /// The bag.
-    pub path: PathBuf,
-    /// What went wrong (boxed: mcap's and CDR errors make it large, and errors are rare).
-    pub kind: Box<BagErrorKind>,
-}
-
-/// What is wrong with a bag.
-#[derive(Debug, Error)]
-pub enum BagErrorKind {
-    /// The file could not be read at all.
-    #[error("cannot read: {0}")]
-    Io(#[source] std::io::Error),
-    /// The file does not start with the MCAP magic bytes; holds up to its first 8 bytes.
-    #[error("not an MCAP file (starts with {0:02x?}; convert .db3 bags to MCAP first)")]
-    NotMcap(Vec<u8>),
-    /// The MCAP structure is broken, e.g. the recorder was killed mid-file.
-    #[error("corrupt or truncated MCAP {at}: {source}")]
-    Corrupt {
-        /// Where reading stopped, e.g. `(2763 bytes) after 5 messages, last log time 1.5 s`.
-        at: String,
-        /// mcap's error.
-        source: mcap::McapError,
-    },
-    /// No channel carries the requested topic.
-    #[error("no topic {topic}; the bag has: {available}")]
-    MissingTopic {
-        /// The requested topic.
-        topic: String,
-        /// The bag's topics with their types, e.g. `/scan (sensor_msgs/msg/LaserScan)`.
-        available: String,
-    },
-    /// The topic's schema is another message type (or not a ROS 2 schema).
-    #[error("{topic} carries {found}, expected {expected}{hint}")]
-    WrongType {
-        /// The topic.
-        topic: String,
-        /// The schema name found (or `no schema`).
-        found: String,
-        /// The schema name wanted.
-        expected: &'static str,
-        /// Extra advice, e.g. for ROS 1 schemas; empty otherwise.
-        hint: String,
-    },
-    /// The topic's messages are not CDR.
-    #[error("{topic} has message encoding {found:?}, expected \"cdr\"")]
-    WrongEncoding {
-        /// The topic.
-        topic: String,
-        /// The encoding found.
-        found: String,
-    },
-    /// A message's payload did not decode.
-    #[error("{topic} message sequence {sequence} at log time {log_time:.9} s: {source}")]
-    Decode {
-        /// The topic.
-        topic: String,
-        /// The MCAP message sequence number.
-        sequence: u32,
-        /// The message's log time, s.
-        log_time: f64,
-        /// What went wrong in the payload.
-        source: CdrError,
-    },
-}
-
-/// Which of the requested streams a channel feeds.
-#[derive(Clone, Copy)]
-enum Want {
-    Scan,
-    Odom,
-    StaticTf,
-}
-
-fn seconds(ns: u64) -> f64 {
-    // Split so the sub-second part is not rounded away together with the whole seconds.
-    (ns / 1_000_000_000) as f64 + (ns % 1_000_000_000) as f64 / 1e9
-}
-
-/// Reads `scan_topic` (must be `sensor_msgs/msg/LaserScan`) and, if given, `odom_topic`
-/// (must be `nav_msgs/msg/Odometry`) from the MCAP bag at `path`; messages come back sorted by
-/// log time (file order among equal times), since chunks need not be in time order.
-pub fn read_bag(
-    path: &Path,
-    scan_topic: &str,
-    odom_topic: Option<&str>,
-) -> Result<Ros2Bag, BagError> {
-    let fail = |kind| BagError {
-        path: path.to_path_buf(),
-        kind: Box::new(kind),
-    };
-    let data = std::fs::read(path).map_err(|e| fail(BagErrorKind::Io(e)))?;
-    read_mcap(&data, scan_topic, odom_topic).map_err(fail)
-}
-
-/// Checks that a channel of a requested topic carries `want`'s type as ROS 2 CDR.
-fn check_channel(
-    c: &mcap::records::Channel,
-    schema: Option<&(String, String)>,
-    want: Want,
-) -> Result<(), BagErrorKind> {
-    let expected = match want {
-        Want::Scan => LASER_SCAN,
-        Want::Odom => ODOMETRY,
-        Want::StaticTf => TF_MESSAGE,
-    };
-    let topic = c.topic.clone();
-    let (found, encoding) = schema.map_or(("no schema", ""), |(n, e)| (n.as_str(), e.as_str()));
-    // The decoders do not read the schema text, so either ROS 2 schema language will do.
-    let ros2 = matches!(encoding, "ros2msg" | "ros2idl");
-    if found != expected || !ros2 {
-        let hint = match encoding {
-            "ros1msg" => " (a ROS 1 \"ros1msg\" schema; only ROS 2 bags are read)".to_owned(),
-            _ if ros2 || schema.is_none() => String::new(),
-            other => format!(" (schema encoding {other:?}, expected \"ros2msg\")"),
-        };
-        let found = found.to_owned();
-        return Err(BagErrorKind::WrongType {
-            topic,
-            found,
-            expected,
-            hint,
-        });
-    }
-    if c.message_encoding != "cdr" {
-        let found = c.message_encoding.clone();
-        return Err(BagErrorKind::WrongEncoding { topic, found });
-    }
-    Ok(())
-}
-
-fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, BagErrorKind> {
+/// Reads the asked topics from `source`, an MCAP file of `size` bytes from its start.
+pub(super) fn read_mcap(
+    source: impl std::io::Read,
+    size: u64,
+    asked: &Asked<'_>,
+) -> Result<Ros2Bag, BagErrorKind> {
     use BagErrorKind::*;
-    if !data.starts_with(mcap::MAGIC) {
-        return Err(NotMcap(data.iter().take(8).copied().collect()));
-    }
     let (mut messages, mut last_ns) = (0usize, None::<u64>);
     let at = |messages, last: Option<u64>| {
         let last = last.map_or(String::new(), |ns| {
             format!(", last log time {:.9} s", seconds(ns))
         });
-        format!("({} bytes) after {messages} messages{last}", data.len())
+        format!("({size} bytes) after {messages} messages{last}")
     };
     let corrupt = |source, messages, last| Corrupt {
         at: at(messages, last),
         source,
     };
-    let reader = crate::record::mcap_file::Records::new(data, data.len() as u64, false, false);
+    let mut reader = crate::record::mcap_file::Records::new(source, size, false, false);
     // Schema id -> (name, encoding); channel id -> (topic, schema id).
     let mut schemas: HashMap<u16, (String, String)> = HashMap::new();
     let mut channels: BTreeMap<u16, (String, u16)> = BTreeMap::new();
     let mut wanted: HashMap<u16, Want> = HashMap::new();
-    let (mut scans, mut odometry, mut static_transforms) = (Vec::new(), Vec::new(), Vec::new());
+    let mut collected = Collected::default();
     let mut damage = None;
-    let mut reader = reader;
     while let Some(record) = crate::record::mcap_file::next_guarded(&mut reader) {
         // A record the reader could not take runs past the end of the file.
         let record = record.unwrap_or(Err(mcap::McapError::UnexpectedEof));
         let record = match record {
             Ok(r) => r,
             // A bag cut short keeps what came before the cut, once it has scans to give.
-            Err(e) if !scans.is_empty() => {
+            Err(e) if !collected.scans.is_empty() => {
                 damage = Some(format!("{}: {e}", at(messages, last_ns)));
                 break;
             }
@@ -222,20 +56,8 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
                     let e = mcap::McapError::UnknownSchema(c.topic, c.schema_id);
                     return Err(corrupt(e, messages, last_ns));
                 }
-                let want = if c.topic == scan {
-                    Some(Want::Scan)
-                } else if Some(c.topic.as_str()) == odom {
-                    Some(Want::Odom)
-                } else if c.topic == TF_STATIC {
-                    // Optional: a /tf_static of another make is passed over, not an error.
-                    check_channel(&c, schema, Want::StaticTf)
-                        .is_ok()
-                        .then_some(Want::StaticTf)
-                } else {
-                    None
-                };
-                if let Some(want) = want {
-                    check_channel(&c, schema, want)?;
+                let (name, encoding) = schema.map_or((None, ""), |(n, e)| (Some(n.as_str()), e));
+                if let Some(want) = asked.want(&c.topic, name, encoding, &c.message_encoding)? {
                     wanted.insert(c.id, want);
                 }
                 channels.insert(c.id, (c.topic, c.schema_id));
@@ -246,71 +68,29 @@ fn read_mcap(data: &[u8], scan: &str, odom: Option<&str>) -> Result<Ros2Bag, Bag
                 let Some(&want) = wanted.get(&h.channel_id) else {
                     continue;
                 };
-                let decode_err = |source| Decode {
-                    topic: channels[&h.channel_id].0.clone(),
-                    sequence: h.sequence,
-                    log_time: seconds(h.log_time),
-                    source,
-                };
-                match want {
-                    Want::Scan => {
-                        scans.push((h.log_time, LaserScan::decode(&data).map_err(decode_err)?))
-                    }
-                    Want::Odom => {
-                        odometry.push((h.log_time, Odometry::decode(&data).map_err(decode_err)?))
-                    }
-                    Want::StaticTf => static_transforms
-                        .extend(TfMessage::decode(&data).map_err(decode_err)?.transforms),
-                }
+                collected.take_stored(
+                    asked,
+                    (want, h.log_time, &data),
+                    &channels[&h.channel_id].0,
+                    || format!("sequence {}", h.sequence),
+                )?;
             }
             _ => {}
         }
     }
-    for topic in std::iter::once(scan).chain(odom) {
-        if !channels.values().any(|(t, _)| t == topic) {
-            let name = |s| {
-                schemas
-                    .get(s)
-                    .map_or("no schema", |(n, _): &(String, String)| n)
-            };
-            let mut list: Vec<String> = channels
-                .values()
-                .map(|(t, s)| format!("{t} ({})", name(s)))
-                .collect();
-            list.sort();
-            list.dedup();
-            let available = if list.is_empty() {
-                "no topics".into()
-            } else {
-                list.join(", ")
-            };
-            return Err(MissingTopic {
-                topic: topic.to_owned(),
-                available,
-            });
-        }
-    }
-    fn sorted<T>(mut v: Vec<(u64, T)>) -> Vec<BagMessage<T>> {
-        v.sort_by_key(|(t, _)| *t);
-        v.into_iter()
-            .map(|(t, message)| BagMessage {
-                log_time: seconds(t),
-                message,
-            })
-            .collect()
-    }
-    Ok(Ros2Bag {
-        scans: sorted(scans),
-        odometry: sorted(odometry),
-        static_transforms,
-        damage,
-    })
+    asked.missing(channels.values().map(|(topic, schema)| {
+        let name = schemas.get(schema).map_or("no schema", |(n, _)| n.as_str());
+        (topic.as_str(), name)
+    }))?;
+    Ok(collected.into_bag(damage))
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::{BagMessage, read_bag};
     use super::*;
     use crate::sense::ros2::msgs::tests::{assert_scan_eq, odom, scan};
+    use crate::sense::ros2::msgs::{LASER_SCAN, LaserScan, ODOMETRY};
     use crate::sense::ros2::msgs::{LASER_SCAN_DEFINITION, ODOMETRY_DEFINITION};
     use mcap::records::MessageHeader;
 
@@ -455,22 +235,28 @@ mod tests {
         assert!(e.starts_with("/scan_bad message sequence 41 at log time 2.000000000 s: LaserScan.angle_max: float32 at byte 24 runs past the message's 26 bytes"), "{e}");
     }
 
+    /// The asked topics of the tests: `/scan`, no odometry.
+    const SCAN: Asked<'static> = Asked {
+        scan: "/scan",
+        odom: None,
+        zstd_messages: false,
+    };
+
+    /// Reads `bag` (bytes) with the asked topics of the tests.
+    fn read_bytes(bag: &[u8]) -> Result<Ros2Bag, BagErrorKind> {
+        read_mcap(bag, bag.len() as u64, &SCAN)
+    }
+
     #[test]
-    fn refuses_what_is_not_mcap_and_keeps_what_a_cut_bag_holds() {
-        let e = err(b"SQLite format 3\0garbage", "/scan", None);
-        assert!(
-            e.starts_with("not an MCAP file (starts with [53, 51, 4c, 69, 74, 65, 20, 66]"),
-            "{e}"
-        );
-        assert!(err(b"", "/scan", None).starts_with("not an MCAP file (starts with []"));
+    fn keeps_what_a_cut_bag_holds() {
         let bag = write_test_bag(Some(mcap::Compression::Zstd));
-        let whole = read_mcap(&bag, "/scan", None).unwrap();
+        let whole = read_bytes(&bag).unwrap();
         assert_eq!(whole.damage, None);
         // Cut inside the closing magic: every message was read, and the cut is reported.
         let cut = bag.len() - 3;
         let eof = "MCAP file ended in the middle of a record";
         let last = "after 12 messages, last log time 2.000000000 s";
-        let salvaged = read_mcap(&bag[..cut], "/scan", None).unwrap();
+        let salvaged = read_bytes(&bag[..cut]).unwrap();
         // NaN ranges: compared bit for bit.
         let same = |a: &[BagMessage<LaserScan>], b: &[BagMessage<LaserScan>]| {
             assert_eq!(a.len(), b.len());
@@ -487,7 +273,7 @@ mod tests {
         // Cut in the data section: the scans before the cut, never one after it.
         let (mut kept, mut refused) = (Vec::new(), 0);
         for cut in (64..bag.len()).step_by(97) {
-            match read_mcap(&bag[..cut], "/scan", None) {
+            match read_bytes(&bag[..cut]) {
                 Ok(part) => {
                     assert!(part.damage.is_some(), "a cut at {cut} is reported");
                     same(&part.scans, &whole.scans[..part.scans.len()]);
@@ -519,11 +305,5 @@ mod tests {
             "{e}"
         );
         assert!(e.ends_with(eof), "{e}");
-        let missing = std::env::temp_dir().join("no-such-dir-ros2/bag.mcap");
-        let e = read_bag(&missing, "/scan", None).unwrap_err().to_string();
-        assert!(
-            e.contains("no-such-dir-ros2/bag.mcap: cannot read: "),
-            "{e}"
-        );
     }
 }
