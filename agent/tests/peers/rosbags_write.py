@@ -2,12 +2,12 @@
 writer nobody here wrote: its own sqlite3 and MCAP storage, metadata.yaml, CDR serialiser and
 Humble message definitions.
 
-Usage: rosbags_write.py RUN.jsonl OUT_DIR sqlite3|mcap none|file|message
+Usage: rosbags_write.py RUN.jsonl OUT_DIR sqlite3|mcap none|file|message [IMAGE_EVERY]
 
 RUN.jsonl: a first line {"mount": [x, y, z, yaw]} (the laser in base_link), then one line per
 scan: {"t": s, "angle_min", "angle_increment", "range_min", "range_max", "ranges": [m or null
-for no return], "odom": [x, y, theta]}. Every 20th scan also gets a 300 kB camera image, as a
-real robot's bag has, that a reader of the laser must pass over.
+for no return], "odom": [x, y, theta]}. Every IMAGE_EVERY-th scan (20 unless given) also gets a
+300 kB camera image, as a real robot's bag has, that a reader of the laser must pass over.
 """
 
 import json
@@ -20,6 +20,7 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlu
 from rosbags.typesys import Stores, get_typestore
 
 source, out, storage, compression = sys.argv[1:5]
+image_every = int(sys.argv[5]) if len(sys.argv) > 5 else 20
 store = get_typestore(Stores.ROS2_HUMBLE)
 T = store.types
 LaserScan = T["sensor_msgs/msg/LaserScan"]
@@ -101,7 +102,7 @@ with writer:
                 twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
             )
             writer.write(odom_topic, ns, store.serialize_cdr(odometry, Odometry.__msgtype__))
-            if scans % 20 == 0:
+            if scans % image_every == 0:
                 image = Image(
                     header=header(t, "camera"),
                     height=240,
