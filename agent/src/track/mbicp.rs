@@ -65,6 +65,18 @@ pub fn match_scans(
         return Err(MatchError::TooFewPoints(reference.len().min(new.len())));
     }
     let bearings: Vec<f64> = reference.points.iter().map(|p| p.y.atan2(p.x)).collect();
+    // The length of the surface from each return to the next (0 where they do not join): a
+    // point farther from a return than that plus the reach below cannot be near its surface.
+    let surface: Vec<f64> = (0..reference.len())
+        .map(|j| {
+            let joined = j + 1 < reference.len() && reference.joined[j];
+            if joined {
+                reference.points[j].distance(reference.points[j + 1])
+            } else {
+                0.0
+            }
+        })
+        .collect();
     let mut estimate = guess;
     let mut converged = 0;
     let mut previous = None;
@@ -85,10 +97,21 @@ pub fn match_scans(
             let last = bearings
                 .partition_point(|&b| b <= bearing + window)
                 .min(reference.len() - 1);
+            // The metric is at least L² / (|p|² + L²) times the squared Euclidean distance (the
+            // rotation it forgives is at most all of it), so nothing farther than `reach` in
+            // plain distance can be accepted: those are passed over without the metric's cost.
+            // The pairs found are the same as without this.
+            let reach = (br2 * (moved.length_squared() + config.l * config.l)
+                / (config.l * config.l))
+                .sqrt();
             // Each return, and the surface between it and its neighbour where they join: never
             // across a depth jump, where a point between would be empty space.
-            for j in first..=last {
+            for (j, &surface) in surface.iter().enumerate().take(last + 1).skip(first) {
                 let a = reference.points[j];
+                let within = reach + if j < last { surface } else { 0.0 };
+                if a.distance_squared(moved) >= within * within {
+                    continue;
+                }
                 let c = if j < last && reference.joined[j] {
                     nearest_on_segment(moved, a, reference.points[j + 1], config.l)
                 } else {
