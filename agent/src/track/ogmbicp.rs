@@ -100,8 +100,9 @@ struct Cell {
     tag: (i32, i32),
     observations: u32,
     life: f64,
-    /// Points with their scan successor, when it is close enough to make a segment.
-    points: Vec<(DVec2, Option<DVec2>)>,
+    /// Points with their scan successor, when it is close enough to make a segment, and that
+    /// segment's length (0 without one).
+    points: Vec<(DVec2, Option<DVec2>, f64)>,
 }
 
 /// The local grid of earlier scans.
@@ -155,11 +156,6 @@ impl LocalMap {
         (tag.1.rem_euclid(s) * s + tag.0.rem_euclid(s)) as usize
     }
 
-    fn cell(&self, tag: (i32, i32)) -> Option<&Cell> {
-        let cell = &self.cells[self.slot(tag)];
-        (cell.tag == tag && cell.life > 0.0).then_some(cell)
-    }
-
     /// Adds a scan (points in beam order, in the map frame, `joined[k]` where points k and k + 1
     /// lie on one surface) seen from `origin`, and ages every other cell. Only points within the
     /// window round the robot are kept: farther ones would alias onto near cells of the
@@ -189,7 +185,8 @@ impl LocalMap {
             if cell.points.len() >= self.config.max_points_per_cell {
                 cell.points.remove(0);
             }
-            cell.points.push((p, next));
+            let surface = next.map_or(0.0, |n| n.distance(p));
+            cell.points.push((p, next, surface));
             cell.observations = (cell.observations + 1).min(self.config.max_observations);
             // One more than the ageing below takes away, so a cell seen now stays alive.
             cell.life = self.config.life_ratio * f64::from(cell.observations) + 1.0;
@@ -240,7 +237,23 @@ impl LocalMap {
         let mut estimate = guess;
         let mut previous = None;
         let mut scored: Vec<(f64, Pair)> = Vec::with_capacity(scan.len());
-        let mut ranked: Vec<(f64, (i32, i32))> = Vec::new();
+        let mut ranked: Vec<(f64, usize)> = Vec::new();
+        // The window's columns and rows round a point's cell: (world index, slot), wrapped
+        // without a division per cell.
+        let mut columns: Vec<(i32, usize)> = Vec::new();
+        let mut rows: Vec<(i32, usize)> = Vec::new();
+        let side = self.side as i32;
+        let wrapped = |first: i32, out: &mut Vec<(i32, usize)>| {
+            out.clear();
+            let mut slot = first.rem_euclid(side);
+            for index in first..=first + 2 * c.search_cells {
+                out.push((index, slot as usize));
+                slot += 1;
+                if slot == side {
+                    slot = 0;
+                }
+            }
+        };
         for iteration in 1..=c.max_iterations {
             scored.clear();
             let origin = estimate.position();
@@ -251,11 +264,14 @@ impl LocalMap {
                     (c.l * (c.alignment_fix_distance - range) / c.alignment_fix_distance).max(0.0);
                 let centre_tag = self.index_of(moved);
                 ranked.clear();
-                for dy in -c.search_cells..=c.search_cells {
-                    for dx in -c.search_cells..=c.search_cells {
-                        let tag = (centre_tag.0 + dx, centre_tag.1 + dy);
-                        let Some(cell) = self.cell(tag) else { continue };
-                        if cell.observations < min_count {
+                wrapped(centre_tag.0 - c.search_cells, &mut columns);
+                wrapped(centre_tag.1 - c.search_cells, &mut rows);
+                for &(ty, row) in &rows {
+                    for &(tx, column) in &columns {
+                        let tag = (tx, ty);
+                        let slot = row * self.side + column;
+                        let cell = &self.cells[slot];
+                        if cell.tag != tag || cell.life <= 0.0 || cell.observations < min_count {
                             continue;
                         }
                         let centre = DVec2::new(
@@ -266,7 +282,7 @@ impl LocalMap {
                         if c.rank_by_observations {
                             h *= f64::from(c.max_observations) / f64::from(cell.observations);
                         }
-                        ranked.push((h, tag));
+                        ranked.push((h, slot));
                     }
                 }
                 if ranked.is_empty() {
@@ -275,9 +291,15 @@ impl LocalMap {
                 let keep = c.candidate_cells.min(ranked.len());
                 ranked.select_nth_unstable_by(keep - 1, |a, b| a.0.total_cmp(&b.0));
                 let mut best: Option<(f64, DVec2, u32)> = None;
-                for &(_, tag) in &ranked[..keep] {
-                    let cell = self.cell(tag).expect("ranked cells exist");
-                    for &(a, next) in &cell.points {
+                for &(_, slot) in &ranked[..keep] {
+                    let cell = &self.cells[slot];
+                    for &(a, next, surface) in &cell.points {
+                        // Nothing of a segment is nearer than its start less its length: one
+                        // that far is outside the gate whatever the metric makes of it.
+                        let within = c.max_align_distance + surface;
+                        if a.distance_squared(moved) > within * within {
+                            continue;
+                        }
                         let candidate = match next {
                             Some(b) => nearest_on_segment(rel, a - origin, b - origin, l),
                             None => a - origin,
