@@ -64,20 +64,29 @@ impl LikelihoodField {
         for h in 1..LEVELS {
             let s = 1usize << (h - 1);
             let below = &levels[h - 1];
-            let mut next = vec![0u8; width * height];
-            for y in 0..height {
-                for x in 0..width {
-                    let at = |xx: usize, yy: usize| {
-                        if xx < width && yy < height {
-                            below[yy * width + xx]
-                        } else {
-                            0
-                        }
-                    };
-                    next[y * width + x] = at(x, y)
-                        .max(at(x + s, y))
-                        .max(at(x, y + s))
-                        .max(at(x + s, y + s));
+            // The maximum over the 2 × 2 blocks of level h − 1 cells, s apart, taken along rows
+            // then along columns (cells past the edge count as 0).
+            let mut along_rows = vec![0u8; width * height];
+            for (row, out) in below
+                .chunks_exact(width)
+                .zip(along_rows.chunks_exact_mut(width))
+            {
+                let split = width.saturating_sub(s);
+                for x in 0..split {
+                    out[x] = row[x].max(row[x + s]);
+                }
+                out[split..].copy_from_slice(&row[split..]);
+            }
+            let mut next = along_rows.clone();
+            for y in 0..height.saturating_sub(s) {
+                let (upper, lower) = along_rows.split_at((y + s) * width);
+                let (here, there) = (&upper[y * width..(y + 1) * width], &lower[..width]);
+                for ((out, a), b) in next[y * width..(y + 1) * width]
+                    .iter_mut()
+                    .zip(here)
+                    .zip(there)
+                {
+                    *out = (*a).max(*b);
                 }
             }
             levels.push(next);
@@ -432,6 +441,35 @@ mod tests {
         );
         assert!((found.pose.theta - truth.theta).abs() < 0.01, "{found:?}");
         assert!(found.score > 0.8, "{found:?}");
+    }
+
+    #[test]
+    fn each_coarse_cell_holds_the_maximum_of_its_block() {
+        let mut rng = crate::rng::Rng::new(5, "levels");
+        let cells: Vec<(i32, i32)> = (0..60)
+            .map(|_| {
+                (
+                    (rng.normal(1.0) * 40.0) as i32,
+                    (rng.normal(1.0) * 25.0) as i32,
+                )
+            })
+            .collect();
+        let field = LikelihoodField::from_cells(&cells, 0.05, 0.05).expect("a field");
+        let (w, h) = (field.width as i32, field.height as i32);
+        for level in 1..LEVELS {
+            let block = 1i32 << level;
+            for y in (0..h).step_by(7) {
+                for x in (0..w).step_by(5) {
+                    let mut most = 0;
+                    for dy in 0..block {
+                        for dx in 0..block {
+                            most = most.max(field.at(0, x + dx, y + dy));
+                        }
+                    }
+                    assert_eq!(field.at(level, x, y), most, "level {level} at ({x}, {y})");
+                }
+            }
+        }
     }
 
     #[test]
