@@ -14,6 +14,11 @@ pub fn evaluate(
     let estimate = read_trajectory(trajectory)?;
     if let Some(path) = relations {
         let relations = read_relations(path)?;
+        anyhow::ensure!(
+            !relations.is_empty(),
+            "{} holds no relations: nothing to score against",
+            path.display()
+        );
         let e = relation_error(&estimate, &relations);
         writeln!(
             out,

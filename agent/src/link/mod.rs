@@ -19,11 +19,12 @@ use std::time::Duration;
 /// last command, whatever the link does.
 pub const IDLE_TIMEOUT: f64 = 10.0;
 
-/// Bytes of the agent's datagrams that may wait to be sent: two poses and a telemetry (quinn
-/// counts about 130 and 80 bytes for each, plus 32 of its own). When the window is shut a pose
-/// waits, and the next one (25 ms later, at 40 Hz) supersedes it: past this the oldest are
-/// dropped, so a pose that does go out is at most two scans old, not a queue of them behind a
-/// stalled window.
+/// Bytes of the agent's datagrams that may wait to be sent: three poses, or two and a telemetry
+/// (quinn counts each pose as about 118 bytes and each telemetry as 77, plus 32 of its own).
+/// When the window is shut a pose waits, and the next one (25 ms later, at 40 Hz) supersedes
+/// it: past this the oldest are dropped, whatever they are, so a pose that does go out is at
+/// most three scans old, not a queue of them behind a stalled window. A telemetry (5 Hz) may
+/// be dropped so too; the next one says the same, newer.
 pub const AGENT_DATAGRAMS_WAITING: usize = 450;
 
 /// Bytes of the station's datagrams (teleop at 40 Hz, the e-stop every 50 ms until answered,
@@ -81,4 +82,49 @@ pub enum LinkEvent {
         /// Its connection.
         station: StationId,
     },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proto::messages::{AgentMessage, PoseUpdate, Telemetry, Teleop};
+
+    #[test]
+    fn the_largest_pose_and_telemetry_fit_where_they_wait() {
+        // Every field at its widest: quinn refuses a datagram larger than the room for it.
+        let pose = AgentMessage::Pose(PoseUpdate {
+            seq: u64::MAX,
+            stamp: f64::MAX,
+            pose: proto::geometry::Pose2 {
+                x: f64::MAX,
+                y: f64::MAX,
+                theta: f64::MAX,
+            },
+            covariance: [f64::MAX; 9],
+            sent_wall_time: f64::MAX,
+        });
+        let telemetry = AgentMessage::Telemetry(Telemetry {
+            seq: u64::MAX,
+            stamp: f64::MAX,
+            commanded: Teleop {
+                linear: f64::MAX,
+                angular: f64::MAX,
+            },
+            nearest_obstacle: Some(f64::MAX),
+            safety_stop: true,
+            battery: Some(f64::MAX),
+            slam_real_time_factor: f64::MAX,
+            roll_pitch: [f64::MAX; 2],
+        });
+        // quinn's own count for each datagram waiting.
+        let overhead = std::mem::size_of::<bytes::Bytes>();
+        let size = |m: &AgentMessage| proto::codec::encode_datagram(m).unwrap().len() + overhead;
+        let (pose, telemetry) = (size(&pose), size(&telemetry));
+        assert!(
+            2 * pose + telemetry <= AGENT_DATAGRAMS_WAITING,
+            "two poses of {pose} bytes and a telemetry of {telemetry} do not fit in {AGENT_DATAGRAMS_WAITING}"
+        );
+        // And no more than three poses wait: a fourth would be a tenth of a second old.
+        assert!(4 * pose > AGENT_DATAGRAMS_WAITING, "a pose is {pose} bytes");
+    }
 }

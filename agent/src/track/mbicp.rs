@@ -108,7 +108,8 @@ pub fn match_scans(
             // across a depth jump, where a point between would be empty space.
             for (j, &surface) in surface.iter().enumerate().take(last + 1).skip(first) {
                 let a = reference.points[j];
-                let within = reach + if j < last { surface } else { 0.0 };
+                // A hair of slack keeps the bound on the safe side of rounding.
+                let within = (reach + if j < last { surface } else { 0.0 }) * (1.0 + 1e-9);
                 if a.distance_squared(moved) >= within * within {
                     continue;
                 }

@@ -296,7 +296,8 @@ impl LocalMap {
                     for &(a, next, surface) in &cell.points {
                         // Nothing of a segment is nearer than its start less its length: one
                         // that far is outside the gate whatever the metric makes of it.
-                        let within = c.max_align_distance + surface;
+                        // A hair of slack keeps the bound on the safe side of rounding.
+                        let within = (c.max_align_distance + surface) * (1.0 + 1e-9);
                         if a.distance_squared(moved) > within * within {
                             continue;
                         }

@@ -29,8 +29,37 @@ struct Metadata {
     compression: Compression,
 }
 
+/// The largest `metadata.yaml` read (bytes): rosbag2's are a few kilobytes, a topic's.
+const LARGEST_METADATA: u64 = 1 << 20;
+
+/// A file compressed whole may decompress to at most this many times its size: zstd gives
+/// bags 2 to 10 times, and a file claiming more is a decompression bomb.
+const LARGEST_RATIO: u64 = 64;
+
+/// Counts the aliases (`*name`) of a YAML text as the parser meets them.
+#[derive(Default)]
+struct Aliases(usize);
+
+impl yaml_rust2::parser::EventReceiver for Aliases {
+    fn on_event(&mut self, event: yaml_rust2::Event) {
+        self.0 += usize::from(matches!(event, yaml_rust2::Event::Alias(_)));
+    }
+}
+
 /// Reads `metadata.yaml`'s text; an error says what is missing or wrong.
 fn parse(text: &str) -> Result<Metadata, String> {
+    // rosbag2 writes no aliases, and the loader copies an alias's whole value each time it is
+    // used: a few lines of nested aliases would take all memory.
+    let mut aliases = Aliases::default();
+    yaml_rust2::parser::Parser::new_from_str(text)
+        .load(&mut aliases, true)
+        .map_err(|e| format!("not YAML: {e}"))?;
+    if aliases.0 > 0 {
+        return Err(format!(
+            "{} YAML aliases (*name): rosbag2 writes none, and they are not read",
+            aliases.0
+        ));
+    }
     let documents = YamlLoader::load_from_str(text).map_err(|e| format!("not YAML: {e}"))?;
     let info = &documents
         .first()
@@ -82,9 +111,17 @@ pub(super) fn read_folder(dir: &Path, asked: &Asked<'_>) -> Result<Ros2Bag, BagE
         path: metadata_path.clone(),
         kind: Box::new(BagErrorKind::Metadata(what)),
     };
+    let size = std::fs::metadata(&metadata_path).map_or(0, |m| m.len());
+    if size > LARGEST_METADATA {
+        return Err(fail(format!(
+            "{size} bytes: a bag's metadata.yaml is a few kilobytes, this one is not read"
+        )));
+    }
     let text = std::fs::read_to_string(&metadata_path).map_err(|e| {
         fail(format!(
-            "cannot read it ({e}): a bag folder holds the metadata.yaml `ros2 bag record` writes"
+            "cannot read it ({e}): a bag folder holds the metadata.yaml `ros2 bag record` writes \
+             when it stops (a recorder killed before that leaves none: give the bag's .db3 or \
+             .mcap file itself)"
         ))
     })?;
     let metadata = parse(&text).map_err(fail)?;
@@ -93,22 +130,35 @@ pub(super) fn read_folder(dir: &Path, asked: &Asked<'_>) -> Result<Ros2Bag, BagE
         ..*asked
     };
     let mut whole = Ros2Bag::default();
-    let mut damages = Vec::new();
     for name in &metadata.files {
         let path = dir.join(name);
         let part = if metadata.compression == Compression::ZstdFile {
-            let plain = decompressed(&path)?;
-            super::read_file(plain.path(), &asked).map_err(|e| BagError {
-                path: path.clone(),
-                kind: e.kind,
-            })?
+            decompressed(&path).and_then(|plain| {
+                super::read_file(plain.path(), &asked).map_err(|e| BagError {
+                    path: path.clone(),
+                    kind: e.kind,
+                })
+            })
         } else {
-            super::read_file(&path, &asked)?
+            super::read_file(&path, &asked)
+        };
+        // As for one file cut short: what came before the damage is kept, nothing after it
+        // (a gap in the middle of a run would throw the tracker), once there are scans.
+        let part = match part {
+            Ok(part) => part,
+            Err(e) if !whole.scans.is_empty() => {
+                whole.damage = Some(e.to_string());
+                break;
+            }
+            Err(e) => return Err(e),
         };
         whole.scans.extend(part.scans);
         whole.odometry.extend(part.odometry);
         whole.static_transforms.extend(part.static_transforms);
-        damages.extend(part.damage.map(|d| format!("{}: {d}", path.display())));
+        if let Some(damage) = part.damage {
+            whole.damage = Some(format!("{}: {damage}", path.display()));
+            break;
+        }
     }
     // Each file is in time order; a split bag's files follow one another, but a stable sort
     // costs little and holds whatever the recorder did.
@@ -118,25 +168,47 @@ pub(super) fn read_folder(dir: &Path, asked: &Asked<'_>) -> Result<Ros2Bag, BagE
     whole
         .odometry
         .sort_by(|a, b| a.log_time.total_cmp(&b.log_time));
-    whole.damage = (!damages.is_empty()).then(|| damages.join("; "));
     Ok(whole)
 }
 
-/// The zstd file `path` decompressed into a temporary file (SQLite reads only files).
+/// The zstd file `path` decompressed into a temporary file (SQLite reads only files), at most
+/// [`LARGEST_RATIO`] times its size.
 fn decompressed(path: &Path) -> Result<tempfile::NamedTempFile, BagError> {
+    use std::io::{Read, Write};
     let fail = |e: std::io::Error| BagError {
         path: path.to_path_buf(),
         kind: Box::new(BagErrorKind::Io(e)),
     };
     let source = std::fs::File::open(path).map_err(fail)?;
+    let size = source.metadata().map_err(fail)?.len();
+    let largest = size.saturating_mul(LARGEST_RATIO).max(1 << 20);
+    let mut decoder = zstd::stream::Decoder::new(source).map_err(fail)?;
     let mut plain = tempfile::NamedTempFile::new().map_err(fail)?;
-    zstd::stream::copy_decode(std::io::BufReader::new(source), plain.as_file_mut()).map_err(
-        |e| {
+    let mut buffer = vec![0u8; 1 << 16];
+    let mut written = 0u64;
+    loop {
+        let n = decoder.read(&mut buffer).map_err(|e| {
             fail(std::io::Error::other(format!(
-                "not zstd as metadata.yaml says: {e}"
+                "not zstd as metadata.yaml says (compression_mode FILE): {e}"
             )))
-        },
-    )?;
+        })?;
+        if n == 0 {
+            break;
+        }
+        written += n as u64;
+        if written > largest {
+            return Err(fail(std::io::Error::other(format!(
+                "decompresses to more than {LARGEST_RATIO} times its {size} bytes: not a bag"
+            ))));
+        }
+        plain.write_all(&buffer[..n]).map_err(|e| {
+            fail(std::io::Error::other(format!(
+                "cannot write it decompressed to {}: {e}",
+                plain.path().display()
+            )))
+        })?;
+    }
+    plain.flush().map_err(fail)?;
     Ok(plain)
 }
 
@@ -218,6 +290,10 @@ mod tests {
                 &zstd.replace("compression_format: zstd", "compression_format: lz4"),
                 "compression \"lz4\"",
             ),
+            (
+                "a: &a [x, x]\nb: &b [*a, *a]\nrosbag2_bagfile_information: *b\n",
+                "3 YAML aliases",
+            ),
         ] {
             let e = parse(text).unwrap_err();
             assert!(e.contains(said), "{text:?}: {e}");
@@ -236,5 +312,25 @@ mod tests {
         std::fs::write(dir.path().join("metadata.yaml"), HUMBLE).unwrap();
         let e = read_folder(dir.path(), &asked).unwrap_err().to_string();
         assert!(e.contains("run_0.db3: cannot read"), "{e}");
+        // A split bag whose second file is damaged: the first's scans, and the damage said.
+        super::super::sqlite_bag::tests::write_db3(&dir.path().join("run_0.db3"));
+        std::fs::write(
+            dir.path().join("run_1.db3"),
+            b"SQLite format 3\0 and then garbage",
+        )
+        .unwrap();
+        let bag = read_folder(dir.path(), &asked).unwrap();
+        assert_eq!(bag.scans.len(), 3);
+        let damage = bag.damage.expect("the damage is said");
+        assert!(damage.contains("run_1.db3"), "{damage}");
+        // Damaged from its first file, nothing is read.
+        std::fs::rename(dir.path().join("run_1.db3"), dir.path().join("run_0.db3")).unwrap();
+        let e = read_folder(dir.path(), &asked).unwrap_err().to_string();
+        assert!(e.contains("run_0.db3"), "{e}");
+        // Too large a metadata.yaml is not read.
+        let huge = format!("{HUMBLE}#{}\n", "x".repeat(LARGEST_METADATA as usize));
+        std::fs::write(dir.path().join("metadata.yaml"), huge).unwrap();
+        let e = read_folder(dir.path(), &asked).unwrap_err().to_string();
+        assert!(e.contains("is not read"), "{e}");
     }
 }

@@ -39,8 +39,9 @@ pub(super) fn read_mcap(
         let record = record.unwrap_or(Err(mcap::McapError::UnexpectedEof));
         let record = match record {
             Ok(r) => r,
-            // A bag cut short keeps what came before the cut, once it has scans to give.
-            Err(e) if !collected.scans.is_empty() => {
+            // A bag cut short keeps what came before the cut, once it has scans to give; a disk
+            // that fails to read is no cut, and is said as an error.
+            Err(e) if !collected.scans.is_empty() && !matches!(e, mcap::McapError::Io(_)) => {
                 damage = Some(format!("{}: {e}", at(messages, last_ns)));
                 break;
             }

@@ -5,7 +5,9 @@
 //!
 //! Neither is read whole into memory: MCAP is streamed record by record, and from a `.db3` only
 //! the rows of the wanted topics are taken, in log-time order by the bag's own timestamp
-//! index, so a bag of camera images larger than memory still gives its scans.
+//! index, so a bag of camera images larger than memory still gives its scans. A bag whose
+//! files were compressed whole (`compression_mode: FILE`) is the exception: each file is
+//! decompressed to a temporary file first (SQLite reads only files), at most 64 times its size.
 
 mod folder;
 mod mcap_bag;
@@ -86,6 +88,9 @@ pub enum BagErrorKind {
         /// SQLite's error.
         source: rusqlite::Error,
     },
+    /// An SQLite file laid out otherwise than rosbag2 lays out its bags.
+    #[error("not a rosbag2 sqlite3 bag: {0}")]
+    NotRosbag2(String),
     /// A bag folder's `metadata.yaml` is missing or does not say what the bag holds.
     #[error("{0}")]
     Metadata(String),
@@ -171,7 +176,7 @@ struct Asked<'a> {
 
 /// The most one compressed message may grow to (bytes): a scan or an odometry is kilobytes,
 /// and a hostile frame must not claim gigabytes.
-const LARGEST_MESSAGE: usize = 64 << 20;
+pub(super) const LARGEST_MESSAGE: usize = 64 << 20;
 
 impl Asked<'_> {
     /// What `topic` of type `found` (schema language `schema_encoding`, messages in

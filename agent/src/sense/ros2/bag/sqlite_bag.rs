@@ -23,6 +23,7 @@ pub(super) fn read_sqlite(path: &Path, asked: &Asked<'_>) -> Result<Ros2Bag, Bag
         OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
     )
     .map_err(sqlite("open"))?;
+    harden(&connection)?;
     let topics = read_topics(&connection).map_err(sqlite("topics table"))?;
     let mut wanted: HashMap<i64, (Want, &str)> = HashMap::new();
     for (id, name, kind, format) in &topics {
@@ -78,6 +79,52 @@ pub(super) fn read_sqlite(path: &Path, asked: &Asked<'_>) -> Result<Ros2Bag, Bag
     Ok(collected.into_bag(damage))
 }
 
+/// A bag is someone else's file, possibly hostile: its two tables must be tables (a view could
+/// compute rows without end), none of its values may be larger than a message we would
+/// decompress, its schema may call no function with side effects, and damaged pages are
+/// found rather than trusted.
+fn harden(connection: &Connection) -> Result<(), BagErrorKind> {
+    let sqlite = |source| BagErrorKind::Sqlite {
+        at: "open".into(),
+        source,
+    };
+    let largest = i32::try_from(super::LARGEST_MESSAGE).unwrap_or(i32::MAX);
+    connection
+        .set_limit(rusqlite::limits::Limit::SQLITE_LIMIT_LENGTH, largest)
+        .map_err(sqlite)?;
+    connection
+        .pragma_update(None, "trusted_schema", "OFF")
+        .map_err(sqlite)?;
+    connection
+        .pragma_update(None, "cell_size_check", "ON")
+        .map_err(sqlite)?;
+    for table in ["topics", "messages"] {
+        let kind: Option<String> = connection
+            .query_row(
+                "SELECT type FROM sqlite_schema WHERE name = ?1",
+                [table],
+                |row| row.get(0),
+            )
+            .or_else(|e| match e {
+                rusqlite::Error::QueryReturnedNoRows => Ok(None),
+                e => Err(e),
+            })
+            .map_err(sqlite)?;
+        match kind.as_deref() {
+            Some("table") => {}
+            Some(other) => {
+                return Err(BagErrorKind::NotRosbag2(format!(
+                    "its {table} is a {other}, not a table"
+                )));
+            }
+            None => {
+                return Err(BagErrorKind::NotRosbag2(format!("no {table} table")));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Every topic: (id, name, type, serialization format).
 fn read_topics(connection: &Connection) -> rusqlite::Result<Vec<(i64, String, String, String)>> {
     let mut statement =
@@ -90,14 +137,14 @@ fn read_topics(connection: &Connection) -> rusqlite::Result<Vec<(i64, String, St
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::super::read_bag;
     use crate::sense::ros2::msgs::tests::{assert_scan_eq, odom, scan};
     use crate::sense::ros2::msgs::{LASER_SCAN, ODOMETRY};
 
     /// A `.db3` laid out as rosbag2 Humble writes it: `/scan` (3 scans, rows out of time
     /// order), `/odom` (2), a `/camera` image and a `/scan_bad` whose payload is cut.
-    fn write_db3(path: &std::path::Path) {
+    pub(in crate::sense::ros2::bag) fn write_db3(path: &std::path::Path) {
         let db = rusqlite::Connection::open(path).unwrap();
         db.execute_batch(
             "CREATE TABLE schema(schema_version INTEGER PRIMARY KEY, ros_distro TEXT NOT NULL);
@@ -195,8 +242,21 @@ mod tests {
             .unwrap();
         let e = read_bag(&other, "/scan", None).unwrap_err().to_string();
         assert!(
-            e.contains("rosbag2 sqlite3 topics table: no such table: topics"),
+            e.contains("not a rosbag2 sqlite3 bag: no topics table"),
             "{e}"
         );
+        // A hostile one: `messages` a view that would count without end.
+        let hostile = dir.path().join("hostile.db3");
+        write_db3(&hostile);
+        rusqlite::Connection::open(&hostile)
+            .unwrap()
+            .execute_batch(
+                "DROP TABLE messages;
+                 CREATE VIEW messages AS WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n)
+                     SELECT i AS id, 1 AS topic_id, i AS timestamp, zeroblob(1000) AS data FROM n;",
+            )
+            .unwrap();
+        let e = read_bag(&hostile, "/scan", None).unwrap_err().to_string();
+        assert!(e.contains("its messages is a view, not a table"), "{e}");
     }
 }
