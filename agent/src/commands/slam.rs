@@ -103,16 +103,6 @@ impl SlamOptions {
     }
 }
 
-/// Whether `path` is a ROS 2 bag (its folder, or an MCAP or rosbag2 sqlite3 file) rather than
-/// a CARMEN log.
-fn is_bag(path: &std::path::Path) -> bool {
-    let mut magic = [0u8; 16];
-    path.is_dir()
-        || File::open(path)
-            .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
-            .is_ok_and(|()| magic.starts_with(mcap::MAGIC) || magic == *b"SQLite format 3\0")
-}
-
 /// A ROS 2 bag's scans and odometry as log records; says where the laser's mount came from.
 fn bag_records(options: &SlamOptions) -> Result<Vec<CarmenRecord>> {
     use crate::sense::ros2::{bag, laser_log};
@@ -255,7 +245,7 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     );
     let input = BufReader::new(progress.wrap_read(file));
     let mut reader = CarmenReader::new(input, &name).skip_bad_lines(options.skip_bad_lines);
-    let bag = if is_bag(&options.log) {
+    let bag = if crate::sense::ros2::bag::is_bag(&options.log) {
         Some(bag_records(options)?)
     } else {
         None

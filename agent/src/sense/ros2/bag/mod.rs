@@ -372,6 +372,16 @@ pub fn read_bag(
     }
 }
 
+/// Whether `path` is a ROS 2 bag: a folder, or a file starting as MCAP or SQLite does.
+pub fn is_bag(path: &Path) -> bool {
+    use std::io::Read;
+    let mut start = Vec::with_capacity(SQLITE_MAGIC.len());
+    path.is_dir()
+        || std::fs::File::open(path)
+            .and_then(|f| f.take(SQLITE_MAGIC.len() as u64).read_to_end(&mut start))
+            .is_ok_and(|_| start.starts_with(mcap::MAGIC) || start.starts_with(SQLITE_MAGIC))
+}
+
 /// One file of a bag, by what its first bytes say it is.
 fn read_file(path: &Path, asked: &Asked<'_>) -> Result<Ros2Bag, BagError> {
     use std::io::Read;
