@@ -374,30 +374,34 @@ pub fn read_bag(
 
 /// Whether `path` is a ROS 2 bag: a folder, or a file starting as MCAP or SQLite does.
 pub fn is_bag(path: &Path) -> bool {
-    use std::io::Read;
-    let mut start = Vec::with_capacity(SQLITE_MAGIC.len());
     path.is_dir()
         || std::fs::File::open(path)
-            .and_then(|f| f.take(SQLITE_MAGIC.len() as u64).read_to_end(&mut start))
-            .is_ok_and(|_| start.starts_with(mcap::MAGIC) || start.starts_with(SQLITE_MAGIC))
+            .and_then(|f| first_bytes(&f))
+            .is_ok_and(|start| start.starts_with(mcap::MAGIC) || start.starts_with(SQLITE_MAGIC))
+}
+
+/// The first bytes of `file`, enough to tell MCAP from SQLite (fewer if it is shorter).
+fn first_bytes(file: &std::fs::File) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut start = Vec::with_capacity(SQLITE_MAGIC.len());
+    file.take(SQLITE_MAGIC.len() as u64)
+        .read_to_end(&mut start)?;
+    Ok(start)
 }
 
 /// One file of a bag, by what its first bytes say it is.
 fn read_file(path: &Path, asked: &Asked<'_>) -> Result<Ros2Bag, BagError> {
-    use std::io::Read;
+    use std::io::{Seek, SeekFrom};
     let fail = |kind| BagError {
         path: path.to_path_buf(),
         kind: Box::new(kind),
     };
     let io = |e| fail(BagErrorKind::Io(e));
-    let file = std::fs::File::open(path).map_err(io)?;
+    let mut file = std::fs::File::open(path).map_err(io)?;
     let size = file.metadata().map_err(io)?.len();
-    let mut start = Vec::with_capacity(SQLITE_MAGIC.len());
-    file.take(SQLITE_MAGIC.len() as u64)
-        .read_to_end(&mut start)
-        .map_err(io)?;
+    let start = first_bytes(&file).map_err(io)?;
     if start.starts_with(mcap::MAGIC) {
-        let file = std::fs::File::open(path).map_err(io)?;
+        file.seek(SeekFrom::Start(0)).map_err(io)?;
         mcap_bag::read_mcap(std::io::BufReader::new(file), size, asked).map_err(fail)
     } else if start.starts_with(SQLITE_MAGIC) {
         sqlite_bag::read_sqlite(path, asked).map_err(fail)
