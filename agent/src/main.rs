@@ -104,7 +104,7 @@ enum Command {
     /// Play a Hokuyo laser over SCIP 2.0 on TCP: the simulator's laser carried along a world's
     /// route, with the model's steps, range and rate, and a sensor clock of its own.
     LaserEmulator {
-        /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
+        /// A built-in world (maze, arena, lab, office, collapsed, large), a world TOML file, or a map_server YAML file.
         #[arg(long, default_value = "arena")]
         world: String,
         /// urg-04lx, utm-30lx, utm-30lx-ew, ust-10lx or ust-20lx.
@@ -156,7 +156,7 @@ enum Command {
     /// (its laser over SCIP 2.0 with `--scip-laser`), or on a real laser (`--laser`), which
     /// maps with no base.
     Serve {
-        /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
+        /// A built-in world (maze, arena, lab, office, collapsed, large), a world TOML file, or a map_server YAML file.
         #[arg(long, default_value = "arena")]
         world: String,
         /// A real Hokuyo laser instead of the simulator: tcp://HOST[:PORT] (Ethernet) or
@@ -268,7 +268,7 @@ enum Command {
     /// Explore a simulated world autonomously, in lockstep (faster than real time), and report
     /// how well it was covered.
     Explore {
-        /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
+        /// A built-in world (maze, arena, lab, office, collapsed, large), a world TOML file, or a map_server YAML file.
         #[arg(long, default_value = "arena")]
         world: String,
         /// left or right (wall following with loop escape), or frontier (the baseline).
@@ -305,7 +305,7 @@ enum Command {
     },
     /// Simulate the robot in a world and write its sensor logs with ground truth.
     Sim {
-        /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
+        /// A built-in world (maze, arena, lab, office, collapsed, large), a world TOML file, or a map_server YAML file.
         #[arg(long, default_value = "arena")]
         world: String,
         /// Simulated seconds.
@@ -335,7 +335,7 @@ enum Command {
         /// it does).
         #[arg(long, required = true)]
         ros2: bool,
-        /// A built-in world (maze, arena, lab), a world TOML file, or a map_server YAML file.
+        /// A built-in world (maze, arena, lab, office, collapsed, large), a world TOML file, or a map_server YAML file.
         #[arg(long, default_value = "arena")]
         world: String,
         /// Seed of the simulator's noise.

@@ -1,7 +1,8 @@
 //! The explorer in the closed loop on the built-in maze (an island the corridor loops round),
 //! with the true pose so that exploration is judged apart from localisation: wall following
 //! detects going round the island and escapes, and both strategies cover the maze without a
-//! collision; the keyframes taken on the way are reconstructed as on the live robot.
+//! collision; the keyframes taken on the way are reconstructed as on the live robot. In the lab,
+//! with someone walking across it, every victim is reported once and the walker never.
 
 use agent::commands::explore::{
     self as exploration, ExplorationOptions, ExplorationSettings, PoseSource,
@@ -9,8 +10,12 @@ use agent::commands::explore::{
 use agent::explore::explorer::Strategy;
 
 fn explore(strategy: Strategy) -> exploration::ExplorationReport {
+    explore_in("maze", strategy)
+}
+
+fn explore_in(world: &str, strategy: Strategy) -> exploration::ExplorationReport {
     exploration::run(&ExplorationOptions {
-        world: "maze".into(),
+        world: world.into(),
         strategy,
         seed: 7,
         max_time: 900.0,
@@ -19,7 +24,7 @@ fn explore(strategy: Strategy) -> exploration::ExplorationReport {
         settings: ExplorationSettings::default(),
         record: None,
     })
-    .expect("the maze runs")
+    .unwrap_or_else(|e| panic!("{world} runs: {e}"))
     .report
 }
 
@@ -63,5 +68,20 @@ fn the_frontier_baseline_covers_the_maze() {
         r.coverage, r.t99_s, r.path_length_m, r.collisions
     );
     assert!(r.coverage >= 0.99, "coverage {}", r.coverage);
+    assert_eq!(r.collisions, 0);
+}
+
+#[test]
+fn in_the_lab_every_victim_is_reported_once_and_the_person_walking_never() {
+    let r = explore_in("lab", Strategy::Left);
+    println!(
+        "lab: coverage {:.3}, victims {} of {} ({} reported), {} collisions",
+        r.coverage, r.victims_found, r.victims_total, r.victims_reported, r.collisions
+    );
+    assert!(r.coverage >= 0.99, "coverage {}", r.coverage);
+    assert_eq!(r.victims_total, 2);
+    assert_eq!(r.victims_found, 2, "{r:?}");
+    // Someone walking past is no victim, nor is a victim seen twice two victims.
+    assert_eq!(r.victims_reported, 2, "{r:?}");
     assert_eq!(r.collisions, 0);
 }

@@ -133,7 +133,8 @@ fn a_missing_world_file_names_the_built_in_worlds() {
     let err = load_world("no/such/world.toml", &RobotConfig::default()).unwrap_err();
     let text = err.to_string();
     assert!(
-        text.contains("no/such/world.toml") && text.contains("maze, arena, lab"),
+        text.contains("no/such/world.toml")
+            && text.contains("maze, arena, lab, office, collapsed, large"),
         "{text}"
     );
 }

@@ -31,7 +31,7 @@ struct Cli {
     /// the window on it.
     #[arg(long)]
     demo: bool,
-    /// The demo robot's world: arena, maze, lab, a world TOML or a map_server YAML.
+    /// The demo robot's world: arena, maze, lab, office, collapsed, large, a world TOML or a map_server YAML.
     #[arg(long, default_value = "arena")]
     world: String,
     /// The demo robot's simulator seed.

@@ -268,13 +268,16 @@ impl Figures {
         self.next += self.every;
         let mb = |b: Option<u64>| b.map_or("–".to_string(), |b| format!("{:.1}", b as f64 / 1e6));
         let cpu = &robot.report().cpu;
+        let heap = crate::process::heap();
         let wall = self.started.elapsed().as_secs_f64();
         println!(
-            "figures at {robot_seconds:.0} s (wall {wall:.0} s, {:.1}× real time): RSS {} MB, \
+            "figures at {robot_seconds:.0} s (wall {wall:.0} s, {:.1}× real time): RSS {} MB (heap {} MB in use of {} MB held), \
              recording {} MB; CPU {} s (tracking {:.1}, SLAM {:.1}, explorer {:.1}, \
              reconstruction {:.1}); {} scans, {} keyframes, {} tiles sent",
             robot_seconds / wall.max(1e-9),
             mb(crate::process::resident_memory()),
+            mb(heap.map(|h| h.in_use)),
+            mb(heap.map(|h| h.held)),
             mb(recording
                 .and_then(|p| std::fs::metadata(p).ok())
                 .map(|m| m.len())),

@@ -75,6 +75,29 @@ pub fn aim(config: &GazeConfig, pose: Pose2, waypoint: Option<DVec2>, time: f64)
     [pan, shoulder, elbow, wrist]
 }
 
+/// How far beyond the base joint's reach (rad) a target is still in view with the camera turned
+/// as far as it goes: the thermal camera's half field of view (25°), less 10° so that a figure
+/// there is not cut by the image's edge.
+const SEEN_BEYOND_PAN: f64 = 0.26;
+
+/// The arm's joints that turn the camera, looking out, to `target` (m, map frame) from a robot
+/// at `pose`; `None` where the camera cannot be turned to have it in view.
+pub fn aim_at(config: &GazeConfig, pose: Pose2, target: DVec2) -> Option<[f64; 4]> {
+    let d = target - pose.position();
+    if d.length() < 1e-6 {
+        return None;
+    }
+    let bearing = normalize_angle(d.y.atan2(d.x) - pose.theta);
+    let [shoulder, elbow, _] = config.joints;
+    let pan = bearing.clamp(-config.max_pan, config.max_pan);
+    ((bearing - pan).abs() <= SEEN_BEYOND_PAN).then_some([
+        pan,
+        shoulder,
+        elbow,
+        config.look_out_wrist,
+    ])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -98,6 +121,27 @@ mod tests {
         assert_eq!(aim(&config, pose, Some(behind), 0.0)[0], -config.max_pan);
         assert_eq!(aim(&config, pose, None, 0.0)[0], 0.0);
         assert_eq!(aim(&config, pose, None, 0.0)[1..], config.joints);
+    }
+
+    #[test]
+    fn the_camera_looks_out_at_a_target_within_reach_and_not_beyond() {
+        let config = GazeConfig::default();
+        let pose = Pose2::new(1.0, 1.0, std::f64::consts::FRAC_PI_2);
+        // 2 m ahead and 2 m right: 45° right.
+        let joints = aim_at(&config, pose, DVec2::new(3.0, 3.0)).expect("within reach");
+        assert!(
+            (joints[0] + std::f64::consts::FRAC_PI_4).abs() < 1e-9,
+            "{joints:?}"
+        );
+        assert_eq!(joints[3], config.look_out_wrist);
+        assert_eq!(joints[1..3], config.joints[..2]);
+        // A little beyond the base joint's reach: turned as far as it goes, still in view.
+        let past = config.max_pan + 0.2;
+        let aside = DVec2::new(1.0 + past.sin() * 2.0, 1.0 + past.cos() * 2.0);
+        let joints = aim_at(&config, pose, aside).expect("in view at the joint's limit");
+        assert!((joints[0] + config.max_pan).abs() < 1e-9, "{joints:?}");
+        // Behind: the camera cannot be turned to it.
+        assert_eq!(aim_at(&config, pose, DVec2::new(1.0, -1.0)), None);
     }
 
     #[test]

@@ -1,6 +1,10 @@
 //! Victims seen by the thermal camera: pixels well above the ambient temperature, grouped into
 //! blobs; each blob is placed in the map by the depth camera's range along its direction (the two
-//! cameras share the arm's mount), and blobs near a victim already found are the same victim.
+//! cameras share the arm's mount). A warm figure is a candidate until it has been seen in one
+//! place several times over a couple of seconds: only then is it a victim, reported once. A
+//! figure seen walking is a person on their feet, not a victim, unless they stay put for long;
+//! and a candidate is forgotten when the camera looks where it was and sees nothing warm there.
+//! Blobs near a victim already reported are that victim.
 
 use crate::geom::{Pose2, Pose3};
 use crate::sense::{RgbdFrame, ThermalFrame};
@@ -16,10 +20,10 @@ pub struct VictimConfig {
     pub warm_above_ambient: f64,
     /// Fewest warm pixels in a blob.
     pub min_pixels: usize,
-    /// Blobs this near a victim already found are that victim (m).
+    /// Blobs this near a victim already reported are that victim (m).
     pub same_victim: f64,
     /// A person may walk this fast (m/s): a blob within `placement_error` plus that far, since
-    /// then, of where a victim was last seen is that person moved on, not another victim ...
+    /// then, of where a candidate was last seen is that person moved on, not another one ...
     pub walking_speed: f64,
     /// ... for this long after the last sighting (s): one seen again later elsewhere may be
     /// someone else.
@@ -35,6 +39,20 @@ pub struct VictimConfig {
     /// placement is some 0.2 m off, so a disc large enough to keep the robot off a person by
     /// a wall also closes the gap it is in, and trapped it there (arena, seed 2).
     pub keep_out: f64,
+    /// A candidate is a victim once seen this many times in one place (two: a victim glimpsed in
+    /// passing is often seen only twice; someone walking is seen to walk, or found gone) ...
+    pub confirm_sightings: usize,
+    /// ... over at least this long (s). Someone walking at 0.7 m/s who turns back stays within
+    /// `placement_error` for about a second, never two.
+    pub confirm_time: f64,
+    /// A candidate seen walking is a victim only once it has stayed in one place this long (s):
+    /// someone who collapsed, not someone pausing.
+    pub settle_time: f64,
+    /// A candidate unseen for this long is forgotten (s), so that the list stays short.
+    pub forget_after: f64,
+    /// The camera is turned to a candidate glimpsed, to confirm or refute it, for this long
+    /// after it was first seen (s); 0: never.
+    pub look_again_for: f64,
 }
 
 impl Default for VictimConfig {
@@ -48,6 +66,11 @@ impl Default for VictimConfig {
             placement_error: 0.3,
             max_range: 5.0,
             keep_out: 0.0,
+            confirm_sightings: 2,
+            confirm_time: 2.0,
+            settle_time: 10.0,
+            forget_after: 120.0,
+            look_again_for: 5.0,
         }
     }
 }
@@ -55,9 +78,9 @@ impl Default for VictimConfig {
 /// A victim found.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Victim {
-    /// Position (m, map frame), the mean of its sightings since it last moved.
+    /// Position (m, map frame), the mean of its sightings in one place.
     pub position: DVec2,
-    /// Sightings since it last moved.
+    /// Sightings.
     pub seen: usize,
     /// Where (m) and when (s) it was last seen.
     pub last_seen: (DVec2, f64),
@@ -65,11 +88,43 @@ pub struct Victim {
     pub temperature: f64,
 }
 
+/// A warm figure not yet known to be a victim.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    /// Sum of the placements since it last moved, their count, and when the first was (s).
+    sum: DVec2,
+    count: usize,
+    since: f64,
+    /// Where (m) and when (s) it was last seen ...
+    last_seen: (DVec2, f64),
+    /// ... and the point placed then (m, map frame, 3D): where the camera would see it again.
+    last_point: DVec3,
+    /// Whether it has been seen walking.
+    walked: bool,
+    /// Warmest pixel seen (K).
+    temperature: f64,
+}
+
+impl Candidate {
+    fn mean(&self) -> DVec2 {
+        self.sum / self.count as f64
+    }
+}
+
+/// A blob placed in the map.
+struct Placement {
+    position: DVec2,
+    point: DVec3,
+    temperature: f64,
+}
+
 /// The victims found so far.
 #[derive(Clone, Debug, Default)]
 pub struct VictimFinder {
     config: VictimConfig,
     victims: Vec<Victim>,
+    candidates: Vec<Candidate>,
+    walkers: usize,
 }
 
 impl VictimFinder {
@@ -78,6 +133,8 @@ impl VictimFinder {
         Self {
             config,
             victims: Vec::new(),
+            candidates: Vec::new(),
+            walkers: 0,
         }
     }
 
@@ -86,9 +143,26 @@ impl VictimFinder {
         &self.victims
     }
 
+    /// Where the camera should look at `time` (s) to confirm a candidate (m, map frame, 3D):
+    /// the one glimpsed most lately, within `look_again_for` of first seeing it, that has not
+    /// been seen walking. A victim glimpsed once in passing is then seen again, or found gone.
+    pub fn to_confirm(&self, time: f64) -> Option<DVec3> {
+        let c = &self.config;
+        self.candidates
+            .iter()
+            .filter(|k| !k.walked && time - k.since <= c.look_again_for && time >= k.since)
+            .max_by(|a, b| a.last_seen.1.total_cmp(&b.last_seen.1))
+            .map(|k| k.last_point)
+    }
+
+    /// Times a warm figure was seen walking (one person may count again after being lost).
+    pub fn walkers_seen(&self) -> usize {
+        self.walkers
+    }
+
     /// Takes a thermal frame and the depth frame taken with it (the same mount, the same time),
     /// with the robot at `robot` tilted by `attitude` (roll, pitch) and the camera at
-    /// `camera_in_base`; returns the victims seen for the first time.
+    /// `camera_in_base`; returns the victims confirmed by it.
     pub fn take(
         &mut self,
         thermal: &ThermalFrame,
@@ -97,6 +171,183 @@ impl VictimFinder {
         attitude: (f64, f64),
         camera_in_base: Pose3,
     ) -> Vec<Victim> {
+        let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, attitude.0, attitude.1, robot.theta);
+        let camera = base.compose(&camera_in_base);
+        let placements = self.blobs(thermal, depth, &camera);
+        let time = thermal.time;
+        let mut new = Vec::new();
+        for placed in &placements {
+            if let Some(v) = self.confirmed_match(placed, &camera) {
+                let v = &mut self.victims[v];
+                if v.position.distance(placed.position) < self.config.placement_error {
+                    // Where it was: the mean of the sightings places it best.
+                    v.position =
+                        (v.position * v.seen as f64 + placed.position) / (v.seen as f64 + 1.0);
+                }
+                v.seen += 1;
+                v.temperature = v.temperature.max(placed.temperature);
+                v.last_seen = (placed.position, time);
+                continue;
+            }
+            let candidate = self.candidate_seen(placed, time);
+            if let Some(victim) = self.confirmed(candidate) {
+                self.candidates.swap_remove(candidate);
+                self.victims.push(victim);
+                new.push(victim);
+            }
+        }
+        self.forget(&placements, &camera, depth, thermal);
+        new
+    }
+
+    /// The reported victim a placement is of: one within `same_victim`, or one nearer the
+    /// camera than the placement and on its line of sight (the depth ranged past its edge).
+    fn confirmed_match(&self, placed: &Placement, camera: &Pose3) -> Option<usize> {
+        let c = &self.config;
+        let eye = DVec2::new(camera.translation.x, camera.translation.y);
+        let along = placed.position - eye;
+        let length = along.length();
+        self.victims
+            .iter()
+            .enumerate()
+            .filter_map(|(i, v)| {
+                let d = v.position.distance(placed.position);
+                if d < c.same_victim {
+                    return Some((i, d));
+                }
+                let t = (v.position - eye).dot(along) / length.max(1e-9);
+                let off = (v.position - eye - along * (t / length.max(1e-9))).length();
+                (t > 0.0 && t < length && off < c.placement_error).then_some((i, d))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i)
+    }
+
+    /// Adds a sighting to the candidate it is of (one in the same place, else one that could
+    /// have walked there since), or a new one; returns its index.
+    fn candidate_seen(&mut self, placed: &Placement, time: f64) -> usize {
+        let c = &self.config;
+        let nearest = |candidates: &[Candidate], distance: &dyn Fn(&Candidate) -> Option<f64>| {
+            candidates
+                .iter()
+                .enumerate()
+                .filter_map(|(i, k)| distance(k).map(|d| (i, d)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .map(|(i, _)| i)
+        };
+        let position = placed.position;
+        // A track seen lately comes first, whether it stood or walked: else a candidate left
+        // where someone once passed would take their sightings as they pass again.
+        let tracked = nearest(&self.candidates, &|k| {
+            let (last, at) = k.last_seen;
+            let since = time - at;
+            let reach = c.placement_error + c.walking_speed * since;
+            let d = last.distance(position);
+            (since >= 0.0 && since <= c.track_time && d < reach).then_some(d)
+        });
+        let still_at = |k: &Candidate| k.mean().distance(position) < c.placement_error;
+        let matched = tracked
+            .map(|i| (i, still_at(&self.candidates[i])))
+            .or_else(|| {
+                nearest(&self.candidates, &|k| {
+                    still_at(k).then(|| k.mean().distance(position))
+                })
+                .map(|i| (i, true))
+            });
+        let index = match matched {
+            Some((i, still)) => {
+                let k = &mut self.candidates[i];
+                if still && !(k.walked && time - k.last_seen.1 > c.track_time) {
+                    k.sum += position;
+                    k.count += 1;
+                } else if still {
+                    // Someone seen walking, back where they were after a while unseen: they
+                    // may have walked off and back, so they have stayed put only from now.
+                    k.sum = position;
+                    k.count = 1;
+                    k.since = time;
+                } else {
+                    // Walked on: a person on their feet, from here.
+                    if !k.walked {
+                        self.walkers += 1;
+                    }
+                    k.walked = true;
+                    k.sum = position;
+                    k.count = 1;
+                    k.since = time;
+                }
+                i
+            }
+            None => {
+                self.candidates.push(Candidate {
+                    sum: position,
+                    count: 1,
+                    since: time,
+                    last_seen: (position, time),
+                    last_point: placed.point,
+                    walked: false,
+                    temperature: placed.temperature,
+                });
+                self.candidates.len() - 1
+            }
+        };
+        let k = &mut self.candidates[index];
+        k.last_seen = (position, time);
+        k.last_point = placed.point;
+        k.temperature = k.temperature.max(placed.temperature);
+        index
+    }
+
+    /// The victim a candidate has become, if it has been in one place long enough.
+    fn confirmed(&self, index: usize) -> Option<Victim> {
+        let c = &self.config;
+        let k = &self.candidates[index];
+        let needed = if k.walked {
+            c.settle_time
+        } else {
+            c.confirm_time
+        };
+        let stayed = k.last_seen.1 - k.since;
+        (k.count >= c.confirm_sightings && stayed >= needed).then(|| Victim {
+            position: k.mean(),
+            seen: k.count,
+            last_seen: k.last_seen,
+            temperature: k.temperature,
+        })
+    }
+
+    /// Forgets the candidates this frame should have shown and did not (nothing warm placed
+    /// within `same_victim` of one the camera had in view, unhidden): someone who walked away,
+    /// or a warm patch that was not a person. And those unseen for `forget_after`.
+    fn forget(
+        &mut self,
+        placements: &[Placement],
+        camera: &Pose3,
+        depth: &RgbdFrame,
+        thermal: &ThermalFrame,
+    ) {
+        let c = self.config.clone();
+        let to_camera = camera.inverse();
+        let time = thermal.time;
+        self.candidates.retain(|k| {
+            if time - k.last_seen.1 > c.forget_after {
+                return false;
+            }
+            let shown = placements
+                .iter()
+                .any(|p| p.position.distance(k.mean()) < c.same_victim);
+            shown
+                || !in_view(
+                    to_camera.transform_point(k.last_point),
+                    thermal,
+                    depth,
+                    c.max_range,
+                )
+        });
+    }
+
+    /// The warm blobs of a thermal frame, placed in the map.
+    fn blobs(&self, thermal: &ThermalFrame, depth: &RgbdFrame, camera: &Pose3) -> Vec<Placement> {
         let t = &thermal.intrinsics;
         let (w, h) = (t.width as usize, t.height as usize);
         let mut sorted: Vec<f32> = thermal.kelvin.clone();
@@ -110,10 +361,8 @@ impl VictimFinder {
             .iter()
             .map(|&k| f64::from(k) > threshold)
             .collect();
-        let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, attitude.0, attitude.1, robot.theta);
-        let camera = base.compose(&camera_in_base);
         let mut seen = vec![false; w * h];
-        let mut new = Vec::new();
+        let mut placements = Vec::new();
         for start in 0..w * h {
             if !warm[start] || seen[start] {
                 continue;
@@ -145,68 +394,16 @@ impl VictimFinder {
                 continue;
             };
             let world = camera.transform_point(point);
-            let position = DVec2::new(world.x, world.y);
-            let temperature = blob
-                .iter()
-                .map(|&i| f64::from(thermal.kelvin[i]))
-                .fold(f64::MIN, f64::max);
-            let c = &self.config;
-            let time = thermal.time;
-            let nearest = |victims: &[Victim], distance: &dyn Fn(&Victim) -> Option<f64>| {
-                victims
+            placements.push(Placement {
+                position: DVec2::new(world.x, world.y),
+                point: world,
+                temperature: blob
                     .iter()
-                    .enumerate()
-                    .filter_map(|(i, v)| distance(v).map(|d| (i, d)))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .map(|(i, _)| i)
-            };
-            // Where a victim already is comes first: someone walking past one lying still must
-            // not carry that one's record off with them.
-            let still = nearest(&self.victims, &|v| {
-                let d = v.position.distance(position);
-                (d < c.same_victim).then_some(d)
+                    .map(|&i| f64::from(thermal.kelvin[i]))
+                    .fold(f64::MIN, f64::max),
             });
-            let walked_on = || {
-                nearest(&self.victims, &|v| {
-                    let (last, at) = v.last_seen;
-                    let since = time - at;
-                    let reach = c.placement_error + c.walking_speed * since;
-                    let d = last.distance(position);
-                    (since >= 0.0 && since <= c.track_time && d < reach).then_some(d)
-                })
-            };
-            match still
-                .map(|i| (i, false))
-                .or_else(|| walked_on().map(|i| (i, true)))
-            {
-                Some((i, moved)) => {
-                    let v = &mut self.victims[i];
-                    if moved {
-                        // Walked on: where it is now.
-                        v.position = position;
-                        v.seen = 1;
-                    } else {
-                        // Still where it was: the mean of the sightings places it best.
-                        v.position =
-                            (v.position * v.seen as f64 + position) / (v.seen as f64 + 1.0);
-                        v.seen += 1;
-                    }
-                    v.temperature = v.temperature.max(temperature);
-                    v.last_seen = (position, time);
-                }
-                None => {
-                    let v = Victim {
-                        position,
-                        seen: 1,
-                        temperature,
-                        last_seen: (position, time),
-                    };
-                    self.victims.push(v);
-                    new.push(v);
-                }
-            }
         }
-        new
+        placements
     }
 
     /// Moves the victim nearest `from` (within the distance at which sightings are one victim)
@@ -264,6 +461,36 @@ impl VictimFinder {
     }
 }
 
+/// Whether a point in the camera's optical frame (m) is in the thermal camera's view, within
+/// `max_range` and not hidden behind something the depth camera saw nearer. Where the depth
+/// camera has no range, it is not known to be in view.
+fn in_view(point: DVec3, thermal: &ThermalFrame, depth: &RgbdFrame, max_range: f64) -> bool {
+    // Figures at the image's edge are cut into blobs too small to count: a margin of pixels.
+    const MARGIN: f64 = 6.0;
+    // A surface this much nearer than the point hides it (m): a figure's own far side does not.
+    const HIDDEN_BY: f64 = 0.4;
+    if point.z < 0.3 || point.z > max_range {
+        return false;
+    }
+    let (x, y) = (point.x / point.z, point.y / point.z);
+    let t = &thermal.intrinsics;
+    let (u, v) = (t.cx + t.fx * x, t.cy + t.fy * y);
+    if u < MARGIN
+        || v < MARGIN
+        || u >= f64::from(t.width) - MARGIN
+        || v >= f64::from(t.height) - MARGIN
+    {
+        return false;
+    }
+    let d = &depth.intrinsics;
+    let (du, dv) = (d.cx + d.fx * x, d.cy + d.fy * y);
+    if du < 0.0 || dv < 0.0 || du >= f64::from(d.width) || dv >= f64::from(d.height) {
+        return false;
+    }
+    let z = f64::from(depth.depth[du as usize + dv as usize * d.width as usize]);
+    z.is_finite() && z > 0.0 && z > point.z - HIDDEN_BY
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -301,8 +528,98 @@ mod tests {
         (thermal, depth, camera_in_base)
     }
 
+    /// A thermal frame without anything warm, and its depth frame, at `time`.
+    fn empty_frames(time: f64) -> (ThermalFrame, RgbdFrame, Pose3) {
+        let (mut thermal, depth, camera) = figure_frames(time);
+        thermal.kelvin.fill(293.0);
+        (thermal, depth, camera)
+    }
+
+    /// Shows the figure of [`figure_frames`] at `at` (the robot 2 m behind it, facing +x) at
+    /// each of `times`; returns the victims confirmed.
+    fn show(finder: &mut VictimFinder, sightings: &[(f64, DVec2)]) -> Vec<Victim> {
+        let mut new = Vec::new();
+        for &(time, at) in sightings {
+            let (thermal, depth, camera) = figure_frames(time);
+            // The figure is placed 2 m ahead and 0.4 m right of the robot (see below).
+            let robot = Pose2::new(at.x - 2.0, at.y + FIGURE_RIGHT, 0.0);
+            new.extend(finder.take(&thermal, &depth, robot, (0.0, 0.0), camera));
+        }
+        new
+    }
+
+    /// How far right of the robot the figure of [`figure_frames`] is placed (m).
+    const FIGURE_RIGHT: f64 = 0.396;
+
     #[test]
-    fn a_person_walking_through_the_view_is_one_victim_that_follows_them() {
+    fn the_figure_of_the_tests_is_placed_where_show_says() {
+        let mut finder = VictimFinder::new(VictimConfig::default());
+        let at = DVec2::new(5.0, 3.0);
+        let sightings: Vec<(f64, DVec2)> = (0..5).map(|k| (0.5 * f64::from(k), at)).collect();
+        let new = show(&mut finder, &sightings);
+        assert_eq!(new.len(), 1, "{new:?}");
+        assert!(new[0].position.distance(at) < 0.05, "{new:?}");
+    }
+
+    #[test]
+    fn a_person_walking_back_and_forth_in_and_out_of_view_is_never_a_victim() {
+        let mut finder = VictimFinder::new(VictimConfig::default());
+        // At 0.7 m/s between x = 1 and x = 4, seen twice a second except for 3 s in every 10
+        // (the camera looks away, or they are behind a shelf): turning back, they stay within
+        // the placement error for about a second.
+        let walk = |t: f64| {
+            let phase = (0.7 * t) % 6.0;
+            DVec2::new(1.0 + if phase < 3.0 { phase } else { 6.0 - phase }, 2.0)
+        };
+        let sightings: Vec<(f64, DVec2)> = (0..234)
+            .map(|k| 0.5 * f64::from(k))
+            .filter(|t| t % 10.0 < 7.0)
+            .map(|t| (t, walk(t)))
+            .collect();
+        let new = show(&mut finder, &sightings);
+        assert!(new.is_empty(), "{new:?}");
+        assert!(finder.victims().is_empty());
+        assert!(finder.walkers_seen() >= 1);
+        // Then they collapse where they are and lie there: a victim once they have stayed put
+        // for the settling time, not before.
+        let fell = walk(116.5);
+        let lying: Vec<(f64, DVec2)> = (234..256).map(|k| (0.5 * f64::from(k), fell)).collect();
+        let new = show(&mut finder, &lying[..19]);
+        assert!(new.is_empty(), "{new:?}");
+        let new = show(&mut finder, &lying[19..]);
+        assert_eq!(new.len(), 1, "{new:?}");
+        assert!(new[0].position.distance(fell) < 0.05);
+    }
+
+    #[test]
+    fn a_candidate_the_camera_looks_at_again_and_finds_cold_is_forgotten() {
+        let mut finder = VictimFinder::new(VictimConfig::default());
+        let at = DVec2::new(3.0, 0.0);
+        show(&mut finder, &[(0.0, at), (0.5, at), (1.0, at)]);
+        // The same view, nothing warm in it: whoever it was has gone.
+        let (thermal, depth, camera) = empty_frames(1.5);
+        let robot = Pose2::new(at.x - 2.0, at.y + FIGURE_RIGHT, 0.0);
+        finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
+        // Seen again from 2.0 s: not a victim on its 3rd sighting since (the 6th in all) ...
+        let again: Vec<(f64, DVec2)> = (4..9).map(|k| (0.5 * f64::from(k), at)).collect();
+        assert!(show(&mut finder, &again[..3]).is_empty());
+        // ... but two seconds on.
+        assert_eq!(show(&mut finder, &again[3..]).len(), 1);
+        // A candidate the camera cannot see (behind a wall nearer than it) is kept.
+        let mut finder = VictimFinder::new(VictimConfig::default());
+        show(&mut finder, &[(0.0, at), (0.5, at), (1.0, at)]);
+        let (thermal, mut depth, camera) = empty_frames(1.5);
+        depth.depth.fill(1.0);
+        finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
+        assert_eq!(
+            show(&mut finder, &[(2.0, at)]).len(),
+            1,
+            "kept while hidden"
+        );
+    }
+
+    #[test]
+    fn a_person_walking_through_the_view_is_not_a_victim_and_one_standing_is() {
         let mut finder = VictimFinder::new(VictimConfig::default());
         // The robot keeps pace with someone walking at 1.2 m/s, seen twice a second.
         let mut found = 0;
@@ -314,56 +631,73 @@ mod tests {
                 .take(&thermal, &depth, robot, (0.0, 0.0), camera)
                 .len();
         }
-        assert_eq!(found, 1, "{:?}", finder.victims());
-        let v = finder.victims()[0];
-        let last = 1.2 * 5.5 + 2.0;
-        assert!((v.last_seen.0.x - last).abs() < 0.05, "{v:?}");
-        assert!((v.position.x - last).abs() < 1.0, "{v:?}");
-        // Someone seen a minute later 3 m on is not that person.
-        let (thermal, depth, camera) = figure_frames(66.0);
+        assert_eq!(found, 0, "{:?}", finder.victims());
+        assert_eq!(finder.walkers_seen(), 1);
+        // Someone seen a minute later 3 m on, standing still for 2 s, is a victim.
         let robot = Pose2::new(1.2 * 5.5 + 3.0, 0.0, 0.0);
-        let new = finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
+        let mut new = Vec::new();
+        for k in 0..5 {
+            let (thermal, depth, camera) = figure_frames(66.0 + 0.5 * f64::from(k));
+            new.extend(finder.take(&thermal, &depth, robot, (0.0, 0.0), camera));
+        }
         assert_eq!(new.len(), 1);
-        assert_eq!(finder.victims().len(), 2);
+        assert_eq!(finder.victims().len(), 1);
     }
 
     #[test]
     fn a_placement_that_ranged_past_a_victim_lying_still_does_not_move_it() {
         let mut finder = VictimFinder::new(VictimConfig::default());
         let robot = Pose2::new(0.0, 0.0, 0.0);
-        for k in 0..3 {
+        for k in 0..5 {
             let (thermal, depth, camera) = figure_frames(0.5 * f64::from(k));
             finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
         }
         let placed = finder.victims()[0].position;
-        // Half a second on, the depth along the blob hits the wall 1.3 m behind the figure.
-        let (thermal, mut depth, camera) = figure_frames(1.5);
-        depth.depth.fill(3.3);
-        finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
+        // Half a second on, the depth along the blob hits the wall 1.3 m behind the figure,
+        // three times: along the victim's line of sight, so that victim, not another.
+        for k in 5..8 {
+            let (thermal, mut depth, camera) = figure_frames(0.5 * f64::from(k));
+            depth.depth.fill(3.3);
+            finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
+        }
+        assert_eq!(finder.victims().len(), 1, "{:?}", finder.victims());
         let v = finder.victims()[0];
         assert!(v.position.distance(placed) < 1e-9, "{placed:?} → {v:?}");
         assert!((v.position.x - 2.0).abs() < 0.1, "{v:?}");
     }
 
     #[test]
-    fn a_warm_blob_is_placed_by_the_depth_along_its_direction_and_seen_once() {
+    fn a_warm_blob_is_placed_by_the_depth_along_its_direction_and_reported_once() {
         let (mut thermal, depth, camera_in_base) = figure_frames(0.0);
         // One hot pixel alone: noise, not a victim.
         thermal.kelvin[5 + 5 * 80] = 320.0;
         let mut finder = VictimFinder::new(VictimConfig::default());
-        let new = finder.take(
-            &thermal,
-            &depth,
-            Pose2::new(1.0, 1.0, 0.0),
-            (0.0, 0.0),
-            camera_in_base,
-        );
-        assert_eq!(new.len(), 1, "{new:?}");
+        let mut new = Vec::new();
+        for k in 0..5 {
+            thermal.time = 0.5 * f64::from(k);
+            let got = finder.take(
+                &thermal,
+                &depth,
+                Pose2::new(1.0, 1.0, 0.0),
+                (0.0, 0.0),
+                camera_in_base,
+            );
+            // A victim once seen in one place for two seconds, not before.
+            assert_eq!(
+                got.len(),
+                usize::from(k == 4),
+                "at {} s: {got:?}",
+                thermal.time
+            );
+            new.extend(got);
+        }
         let v = new[0];
         // 2 m ahead, a little to the right (image right is the robot's −y).
         assert!((v.position.x - 3.0).abs() < 0.05, "{v:?}");
         assert!(v.position.y < 1.0 && v.position.y > 0.5, "{v:?}");
+        assert!((v.position.y - (1.0 - FIGURE_RIGHT)).abs() < 0.05, "{v:?}");
         // Seen again: the same victim.
+        thermal.time = 3.0;
         let again = finder.take(
             &thermal,
             &depth,
@@ -373,15 +707,18 @@ mod tests {
         );
         assert!(again.is_empty());
         assert_eq!(finder.victims().len(), 1);
-        assert_eq!(finder.victims()[0].seen, 2);
+        assert_eq!(finder.victims()[0].seen, 6);
     }
 
     #[test]
     fn a_victim_moves_with_the_path_it_was_seen_from_and_is_not_found_twice() {
-        let (thermal, depth, camera) = figure_frames(1.0);
         let mut finder = VictimFinder::new(VictimConfig::default());
         let robot = Pose2::new(0.0, 0.0, 0.0);
-        let first = finder.take(&thermal, &depth, robot, (0.0, 0.0), camera);
+        let mut first = Vec::new();
+        for k in 0..5 {
+            let (thermal, depth, camera) = figure_frames(1.0 + 0.5 * f64::from(k));
+            first.extend(finder.take(&thermal, &depth, robot, (0.0, 0.0), camera));
+        }
         assert_eq!(first.len(), 1);
         let at = first[0].position;
         // SLAM learns that the robot stood 1.5 m further along x when it saw it: the victim
@@ -390,10 +727,12 @@ mod tests {
         assert!(!finder.moved(at + DVec2::new(3.0, 0.0), at + shift));
         assert!(finder.moved(at, at + shift));
         assert!(finder.victims()[0].position.distance(at + shift) < 1e-9);
-        let (thermal, depth, camera) = figure_frames(30.0);
         let corrected = Pose2::new(1.5, 0.0, 0.0);
-        let again = finder.take(&thermal, &depth, corrected, (0.0, 0.0), camera);
-        assert!(again.is_empty(), "found twice: {again:?}");
+        for k in 0..5 {
+            let (thermal, depth, camera) = figure_frames(30.0 + 0.5 * f64::from(k));
+            let again = finder.take(&thermal, &depth, corrected, (0.0, 0.0), camera);
+            assert!(again.is_empty(), "found twice: {again:?}");
+        }
         assert_eq!(finder.victims().len(), 1);
     }
 }

@@ -22,7 +22,7 @@ pub mod stations;
 use crate::control::arbiter::Arbiter;
 use crate::control::safety::Surroundings;
 use crate::control::{Hold, Twist};
-use crate::explore::gaze::aim;
+use crate::explore::gaze::{aim, aim_at};
 use crate::geom::{Pose2, Pose3};
 use crate::mission::MissionScan;
 use crate::platform::{Platform, PlatformEvent, Shown, ShownKeyframe};
@@ -250,6 +250,8 @@ pub struct RobotLoop {
     start_time: Option<f64>,
     /// Each scan's time, by its index.
     scan_times: Vec<f64>,
+    /// The latest keyframe: a victim reported after it was taken may be in it.
+    latest_keyframe: Option<ShownKeyframe>,
     /// The SLAM path when the run ended: (scan time, pose).
     path_at_end: Vec<(f64, Pose2)>,
     keep_keyframes: bool,
@@ -324,6 +326,7 @@ impl RobotLoop {
             report: LoopReport::default(),
             start_time: None,
             scan_times: Vec::new(),
+            latest_keyframe: None,
             path_at_end: Vec::new(),
             keep_keyframes: false,
             keep_scans: false,
@@ -728,7 +731,13 @@ impl RobotLoop {
             let gaze = &self.settings.explorer.gaze;
             // Only an arm can be aimed; a fixed camera looks where the robot does.
             if gaze.enabled && self.description.arm.is_some() {
-                let joints = aim(gaze, map_pose, decision.waypoint, now);
+                // A warm figure glimpsed is looked at again before the way ahead: a victim
+                // is confirmed by a few seconds' sight of it, someone passing is found gone.
+                let joints = self
+                    .perception
+                    .victim_to_confirm(now)
+                    .and_then(|t| aim_at(gaze, map_pose, glam::DVec2::new(t.x, t.y)))
+                    .unwrap_or_else(|| aim(gaze, map_pose, decision.waypoint, now));
                 body.aim = Some(Some(joints));
                 self.aiming = true;
             }
@@ -935,11 +944,13 @@ impl RobotLoop {
                         camera_pose: k.header.camera_pose,
                     });
                     self.stores.keyframes.add(k, camera_in_base, robot);
-                    self.shown.keyframe = Some(ShownKeyframe {
+                    let taken = ShownKeyframe {
                         id,
                         frame: Box::new(frame.clone()),
                         camera: keyframe::camera_pose(robot, camera_in_base).into(),
-                    });
+                    };
+                    self.shown.keyframe = Some(taken.clone());
+                    self.latest_keyframe = Some(taken);
                     let job = KeyframeJob {
                         id,
                         frame: frame.clone(),
@@ -1015,6 +1026,18 @@ impl RobotLoop {
                     .landmarks
                     .add_evidence(id, self.report.keyframes)
                 {
+                    stations.broadcast(&news);
+                }
+            }
+        }
+        // A victim is reported a few seconds after it was first glimpsed: the latest keyframe,
+        // taken since, may show it.
+        if !victims.is_empty()
+            && !keyframe
+            && let Some(latest) = &self.latest_keyframe
+        {
+            for id in victims_in_view(&self.stores.landmarks, &latest.frame, &latest.camera) {
+                if let Some(news) = self.stores.landmarks.add_evidence(id, latest.id) {
                     stations.broadcast(&news);
                 }
             }

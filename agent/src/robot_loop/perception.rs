@@ -144,6 +144,11 @@ impl Perception {
             })
     }
 
+    /// Where the camera should look now to confirm a warm figure glimpsed (m, map frame).
+    pub fn victim_to_confirm(&self, time: f64) -> Option<glam::DVec3> {
+        self.finder.to_confirm(time)
+    }
+
     /// Victims found so far.
     pub fn victims(&self) -> &[Victim] {
         self.finder.victims()

@@ -431,7 +431,7 @@ mod tests {
     #[test]
     fn grid_traversal_finds_what_testing_every_solid_finds() {
         let robot = RobotConfig::default();
-        for name in ["arena", "maze", "lab"] {
+        for name in crate::sense::sim::world::BUILTIN_WORLDS {
             let world = load_world(name, &robot).unwrap();
             let scene = Scene::new(&world);
             let (lo, hi) = world.bounds();
