@@ -6,6 +6,7 @@
 //! the SLAM stage, which goes on from that map and pose, so the map, the keyframes and the
 //! landmarks (placed along the SLAM path) all move with it.
 
+use super::scan_poses::ScanPoses;
 use super::settings::LoopSettings;
 use super::stage_thread::StageThread;
 use super::stages::StageStopped;
@@ -48,8 +49,8 @@ pub struct Correction {
     pub tracker: Pose2,
     /// How far the correction moves the robot's pose at it (m, rad).
     pub shift: (f64, f64),
-    /// The corrected pose of every scan up to `index`, by scan index.
-    pub poses: Vec<Pose2>,
+    /// The corrected pose of every scan up to `index` that the graph took, by scan index.
+    pub poses: ScanPoses,
     /// The map drawn from the graph's node scans at their corrected poses.
     pub map: OccupancyGrid,
     /// What the graph has done so far.
@@ -92,7 +93,7 @@ pub struct Closer {
     graph: LoopClosing,
     /// The chain as the graph takes it, by scan index: SLAM's path with the jumps that the
     /// graph's own corrections made in it taken out (see [`Closer::continuous_chain`]).
-    tracker: Vec<(usize, Pose2)>,
+    tracker: ScanPoses,
     /// What turns SLAM's chain into the graph's since the latest correction SLAM took, and that
     /// correction's version.
     chain_offset: (Pose2, usize),
@@ -117,7 +118,7 @@ impl Closer {
         } = settings;
         Self {
             graph: LoopClosing::new(graph).with_trust(trust),
-            tracker: Vec::new(),
+            tracker: ScanPoses::new(),
             chain_offset: (Pose2::default(), 0),
             latest: None,
             node_scans: Vec::new(),
@@ -137,7 +138,7 @@ impl Closer {
         self.latest = Some((s.tracker, chain));
         self.graph
             .process(s.index, &s.scan, s.mount, chain, s.matched);
-        self.tracker.push((s.index, chain));
+        self.tracker.push(s.index, chain);
         let after = self.graph.stats();
         if after.nodes > before.nodes {
             self.node_scans.push((s.index, s.scan, s.mount));
@@ -147,7 +148,9 @@ impl Closer {
             return None;
         }
         self.closures_corrected = after.closures;
-        let poses = self.graph.poses_at(&self.tracker);
+        // Every scan's chain, for the graph to bend: only while a correction is made.
+        let scans: Vec<(usize, Pose2)> = self.tracker.iter().collect();
+        let poses = self.graph.poses_at(&scans);
         let now = poses.last().copied().unwrap_or_default();
         let shift = (
             now.position().distance(s.chain.position()),
@@ -160,7 +163,7 @@ impl Closer {
         let mut map = OccupancyGrid::new(self.resolution);
         for (index, scan, mount) in &self.node_scans {
             // Scan indices are those of `tracker`, every one of them, from 0.
-            if let Some(pose) = self.position_of(*index).map(|i| poses[i]) {
+            if let Some(pose) = position_of(&scans, *index).map(|i| poses[i]) {
                 integrate_scan(
                     &mut map,
                     scan,
@@ -170,11 +173,9 @@ impl Closer {
                 );
             }
         }
-        let mut by_index = vec![Pose2::default(); s.index + 1];
-        for (&(index, _), pose) in self.tracker.iter().zip(&poses) {
-            if let Some(slot) = by_index.get_mut(index) {
-                *slot = *pose;
-            }
+        let mut by_index = ScanPoses::new();
+        for (&(index, _), pose) in scans.iter().zip(&poses) {
+            by_index.push(index, *pose);
         }
         Some(Correction {
             version: self.version,
@@ -204,10 +205,11 @@ impl Closer {
         }
         self.chain_offset.0.compose(&s.chain)
     }
+}
 
-    fn position_of(&self, index: usize) -> Option<usize> {
-        self.tracker.binary_search_by_key(&index, |t| t.0).ok()
-    }
+/// Where scan `index` is among `scans` (in index order).
+fn position_of(scans: &[(usize, Pose2)], index: usize) -> Option<usize> {
+    scans.binary_search_by_key(&index, |t| t.0).ok()
 }
 
 /// The loop-closure stage as the loop sees it.
@@ -353,8 +355,9 @@ mod tests {
             };
             closer.take(scan_at(k, tracker, chain, version));
         }
-        for (k, chain) in &closer.tracker {
-            let expected = Pose2::new(0.1 * *k as f64, 0.0, 0.0);
+        assert_eq!(closer.tracker.len(), 10);
+        for (k, chain) in closer.tracker.iter() {
+            let expected = Pose2::new(0.1 * k as f64, 0.0, 0.0);
             assert!(
                 chain.position().distance(expected.position()) < 1e-9 && chain.theta.abs() < 1e-9,
                 "scan {k}: the graph's chain is {chain:?}, not {expected:?}"

@@ -11,6 +11,7 @@
 //! an external localisation system's fixes instead.
 
 use super::closure::Correction;
+use super::scan_poses::ScanPoses;
 use super::stage_thread::StageThread;
 use super::stages::{SlamStage, StageStopped};
 use crate::geom::Pose2;
@@ -109,7 +110,7 @@ impl Relocation {
     /// The robot's pose at scan `scan` (`tracker` the tracker's pose then), up to `latest`.
     fn pose_at(&self, scan: usize, tracker: Pose2) -> Pose2 {
         match self.correction.poses.get(scan) {
-            Some(pose) if scan <= self.correction.index => *pose,
+            Some(pose) if scan <= self.correction.index => pose,
             _ => self.carried(tracker),
         }
     }
@@ -128,8 +129,8 @@ pub struct Mapper {
     relocation: Option<Relocation>,
     /// Filter updates before the latest relocation (the count goes on across them).
     earlier_updates: usize,
-    /// (scan index, tracker pose) of every scan taken, in order.
-    tracker_at: Vec<(usize, Pose2)>,
+    /// The tracker's pose at every scan taken.
+    tracker_at: ScanPoses,
     keyframes: Vec<(u64, usize, Pose2)>,
     updates_seen: Option<usize>,
     first_time: Option<f64>,
@@ -143,7 +144,7 @@ impl Mapper {
             filter: FastSlam::new(config),
             relocation: None,
             earlier_updates: 0,
-            tracker_at: Vec::new(),
+            tracker_at: ScanPoses::new(),
             keyframes: Vec::new(),
             updates_seen: None,
             first_time: None,
@@ -168,7 +169,7 @@ impl Mapper {
         };
         let started = Instant::now();
         self.filter.process(s.index, &s.scan, s.mount, s.increment);
-        self.tracker_at.push((s.index, s.tracker));
+        self.tracker_at.push(s.index, s.tracker);
         self.busy_seconds += started.elapsed().as_secs_f64();
         let first = *self.first_time.get_or_insert(s.scan.time);
         let updates = self.updates();
@@ -195,13 +196,8 @@ impl Mapper {
         let (latest, tracker_latest) = self
             .tracker_at
             .last()
-            .copied()
             .unwrap_or((correction.index, correction.tracker));
-        let at_index = correction
-            .poses
-            .get(correction.index)
-            .copied()
-            .unwrap_or_default();
+        let at_index = correction.poses.get(correction.index).unwrap_or_default();
         // The graph may lag the filter by a few scans: the tracker carries it on.
         let pose_latest = at_index.compose(&correction.tracker.inverse().compose(&tracker_latest));
         self.earlier_updates += self.filter.updates();
@@ -268,10 +264,11 @@ impl Mapper {
     /// now: the trajectory after every correction, not the poses as they were sent. Scans
     /// before the filter's first update have none (but those a loop closure placed).
     pub fn trajectory(&self) -> Vec<(usize, Pose2)> {
+        let scans: Vec<(usize, Pose2)> = self.tracker_at.iter().collect();
         let filter = self
             .filter
-            .best_poses_at(&self.tracker_at, |k| self.tracker_at_scan(k));
-        self.tracker_at
+            .best_poses_at(&scans, |k| self.tracker_at_scan(k));
+        scans
             .iter()
             .zip(filter)
             .filter_map(|(&(index, tracker), pose)| {
@@ -296,10 +293,7 @@ impl Mapper {
     }
 
     fn tracker_at_scan(&self, index: usize) -> Option<Pose2> {
-        self.tracker_at
-            .binary_search_by_key(&index, |t| t.0)
-            .ok()
-            .map(|i| self.tracker_at[i].1)
+        self.tracker_at.get(index)
     }
 }
 
@@ -717,9 +711,9 @@ mod tests {
         let path_before = mapper.trajectory();
         // The graph says the whole path lies 1 m further along x than the filter has it.
         let shifted = |p: Pose2| Pose2::new(p.x + 1.0, p.y, p.theta);
-        let mut poses = vec![Pose2::default(); index + 1];
+        let mut poses = ScanPoses::new();
         for &(k, pose) in &path_before {
-            poses[k] = shifted(pose);
+            poses.push(k, shifted(pose));
         }
         let correction = Arc::new(Correction {
             version: 1,

@@ -14,6 +14,7 @@ pub mod mapping;
 pub mod motion;
 pub mod perception;
 pub mod reconstruction;
+pub mod scan_poses;
 pub mod settings;
 pub mod stage_thread;
 pub mod stages;
