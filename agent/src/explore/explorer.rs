@@ -144,8 +144,11 @@ pub struct ExploreConfig {
     pub min_new_area: f64,
     /// Stop and scan after this many metres driven (0: never).
     pub scan_every_distance: f64,
-    /// Stop and scan after this many seconds (0: never).
+    /// Stop and scan after this many seconds (0: never) ...
     pub scan_every_time: f64,
+    /// ... once the robot has driven this far since the last (m): one standing still (its
+    /// search finished, or held) sees nothing new, and its keyframes would fill memory.
+    pub scan_time_needs_distance: f64,
 }
 
 impl Default for ExploreConfig {
@@ -176,6 +179,7 @@ impl Default for ExploreConfig {
             min_new_area: 1.0,
             scan_every_distance: 8.0,
             scan_every_time: 90.0,
+            scan_time_needs_distance: 0.5,
         }
     }
 }
@@ -707,8 +711,7 @@ impl Explorer {
         let c = &self.config.explore;
         let (at_path, at_time) = self.last_scan;
         let path = self.loops.path_length();
-        let due = (c.scan_every_distance > 0.0 && path - at_path >= c.scan_every_distance)
-            || (c.scan_every_time > 0.0 && time - at_time >= c.scan_every_time);
+        let due = scan_due(c, path - at_path, time - at_time);
         if due {
             self.last_scan = (path, time);
         }
@@ -1068,9 +1071,31 @@ fn way_out(grid: &VoronoiGrid, planner: &PlannerConfig, pose: Pose2) -> Option<D
         .filter(|p| p.distance(from) > 1e-6)
 }
 
+/// Whether a stop-and-scan is due, `driven` metres and `elapsed` seconds after the last.
+fn scan_due(c: &ExploreConfig, driven: f64, elapsed: f64) -> bool {
+    (c.scan_every_distance > 0.0 && driven >= c.scan_every_distance)
+        || (c.scan_every_time > 0.0
+            && elapsed >= c.scan_every_time
+            && driven >= c.scan_time_needs_distance)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_robot_standing_still_takes_no_timed_keyframes() {
+        let c = ExploreConfig::default();
+        // Every 8 m driven, however soon.
+        assert!(scan_due(&c, 8.0, 1.0));
+        assert!(!scan_due(&c, 7.9, 1.0));
+        // Every 90 s, once it has moved.
+        assert!(scan_due(&c, 1.0, 90.0));
+        assert!(!scan_due(&c, 1.0, 89.0));
+        // Standing (its search done, or held) for an hour: none.
+        assert!(!scan_due(&c, 0.0, 3600.0));
+        assert!(!scan_due(&c, 0.4, 3600.0));
+    }
 
     /// A room 6 m × 4 m, all of it seen: walls round it, free inside.
     fn room() -> OccupancyGrid {

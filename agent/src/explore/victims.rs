@@ -26,7 +26,8 @@ pub struct VictimConfig {
     /// then, of where a candidate was last seen is that person moved on, not another one ...
     pub walking_speed: f64,
     /// ... for this long after the last sighting (s): one seen again later elsewhere may be
-    /// someone else.
+    /// someone else, and one seen again later in the same place may have walked off and back
+    /// (two sightings in one place further apart than this are not one figure standing).
     pub track_time: f64,
     /// How far apart two placements of one figure standing still may be (m): the thermal
     /// placement is some 0.2 m off. Not `same_victim`: with that much slack a placement that
@@ -257,12 +258,13 @@ impl VictimFinder {
         let index = match matched {
             Some((i, still)) => {
                 let k = &mut self.candidates[i];
-                if still && !(k.walked && time - k.last_seen.1 > c.track_time) {
+                if still && time - k.last_seen.1 <= c.track_time {
                     k.sum += position;
                     k.count += 1;
                 } else if still {
-                    // Someone seen walking, back where they were after a while unseen: they
-                    // may have walked off and back, so they have stayed put only from now.
+                    // Seen there again after a while unseen: they may have walked off and back
+                    // (someone walking back and forth passes the same places again and again),
+                    // so they have stayed put only from now.
                     k.sum = position;
                     k.count = 1;
                     k.since = time;
@@ -589,6 +591,21 @@ mod tests {
         let new = show(&mut finder, &lying[19..]);
         assert_eq!(new.len(), 1, "{new:?}");
         assert!(new[0].position.distance(fell) < 0.05);
+    }
+
+    #[test]
+    fn someone_glimpsed_twice_at_one_place_long_apart_is_not_a_victim() {
+        let mut finder = VictimFinder::new(VictimConfig::default());
+        let at = DVec2::new(6.2, 4.2);
+        // Glimpsed once crossing the room, the camera looking elsewhere since; 19.5 s on, they
+        // cross the same place again (lab, frontier, seed 1).
+        let new = show(
+            &mut finder,
+            &[(8.5, at), (28.0, at + DVec2::new(-0.05, -0.1))],
+        );
+        assert!(new.is_empty(), "{new:?}");
+        // Seen there twice over two seconds: a victim.
+        assert_eq!(show(&mut finder, &[(29.0, at), (30.0, at)]).len(), 1);
     }
 
     #[test]
