@@ -146,8 +146,8 @@ pub struct ExploreConfig {
     pub scan_every_distance: f64,
     /// Stop and scan after this many seconds (0: never) ...
     pub scan_every_time: f64,
-    /// ... once the robot has driven this far since the last (m): one standing still (its
-    /// search finished, or held) sees nothing new, and its keyframes would fill memory.
+    /// ... once the robot is this far from where it took the last (m): one standing still
+    /// (its search finished, or held) sees nothing new, and its keyframes would fill memory.
     pub scan_time_needs_distance: f64,
 }
 
@@ -329,7 +329,7 @@ pub struct Explorer {
     resolution: f64,
     /// When the searched area last grew by the minimum, and its size then (cells).
     search_progress: (f64, usize),
-    last_scan: (f64, f64),
+    last_scan: (f64, f64, DVec2),
     stats: ExplorerStats,
 }
 
@@ -368,7 +368,7 @@ impl Explorer {
             search_progress: (0.0, 0),
             // The first check waits a period: at the start the map holds next to nothing.
             finished_checked: 0.0,
-            last_scan: (0.0, 0.0),
+            last_scan: (0.0, 0.0, DVec2::ZERO),
             stats: ExplorerStats::default(),
         }
     }
@@ -593,7 +593,7 @@ impl Explorer {
             self.clearing = None;
         }
         let looped = self.loops.update(time, pose);
-        let scan_here = self.scan_due(time);
+        let scan_here = self.scan_due(time, here);
         if self.finished {
             return self.decision(Twist::ZERO, Activity::Finished, None, scan_here, None);
         }
@@ -707,13 +707,13 @@ impl Explorer {
         cell_center(c, self.resolution)
     }
 
-    fn scan_due(&mut self, time: f64) -> bool {
+    fn scan_due(&mut self, time: f64, here: DVec2) -> bool {
         let c = &self.config.explore;
-        let (at_path, at_time) = self.last_scan;
+        let (at_path, at_time, at) = self.last_scan;
         let path = self.loops.path_length();
-        let due = scan_due(c, path - at_path, time - at_time);
+        let due = scan_due(c, path - at_path, here.distance(at), time - at_time);
         if due {
-            self.last_scan = (path, time);
+            self.last_scan = (path, time, here);
         }
         due
     }
@@ -1071,12 +1071,14 @@ fn way_out(grid: &VoronoiGrid, planner: &PlannerConfig, pose: Pose2) -> Option<D
         .filter(|p| p.distance(from) > 1e-6)
 }
 
-/// Whether a stop-and-scan is due, `driven` metres and `elapsed` seconds after the last.
-fn scan_due(c: &ExploreConfig, driven: f64, elapsed: f64) -> bool {
+/// Whether a stop-and-scan is due, `driven` metres along the path, `moved` metres away and
+/// `elapsed` seconds after the last. The time rule takes the distance moved, not driven: a
+/// pose standing still wavers by millimetres a scan, and that adds up along a path.
+fn scan_due(c: &ExploreConfig, driven: f64, moved: f64, elapsed: f64) -> bool {
     (c.scan_every_distance > 0.0 && driven >= c.scan_every_distance)
         || (c.scan_every_time > 0.0
             && elapsed >= c.scan_every_time
-            && driven >= c.scan_time_needs_distance)
+            && moved >= c.scan_time_needs_distance)
 }
 
 #[cfg(test)]
@@ -1087,14 +1089,15 @@ mod tests {
     fn a_robot_standing_still_takes_no_timed_keyframes() {
         let c = ExploreConfig::default();
         // Every 8 m driven, however soon.
-        assert!(scan_due(&c, 8.0, 1.0));
-        assert!(!scan_due(&c, 7.9, 1.0));
+        assert!(scan_due(&c, 8.0, 8.0, 1.0));
+        assert!(!scan_due(&c, 7.9, 7.9, 1.0));
         // Every 90 s, once it has moved.
-        assert!(scan_due(&c, 1.0, 90.0));
-        assert!(!scan_due(&c, 1.0, 89.0));
-        // Standing (its search done, or held) for an hour: none.
-        assert!(!scan_due(&c, 0.0, 3600.0));
-        assert!(!scan_due(&c, 0.4, 3600.0));
+        assert!(scan_due(&c, 1.0, 1.0, 90.0));
+        assert!(!scan_due(&c, 1.0, 1.0, 89.0));
+        // Standing (its search done, or held) for an hour, its pose wavering a metre's worth
+        // of path: none.
+        assert!(!scan_due(&c, 0.0, 0.0, 3600.0));
+        assert!(!scan_due(&c, 1.0, 0.4, 3600.0));
     }
 
     /// A room 6 m × 4 m, all of it seen: walls round it, free inside.
