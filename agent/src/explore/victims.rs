@@ -328,7 +328,8 @@ impl VictimFinder {
         depth: &RgbdFrame,
         thermal: &ThermalFrame,
     ) {
-        let c = self.config.clone();
+        // The fields apart: the settings read while the candidates are kept or dropped.
+        let c = &self.config;
         let to_camera = camera.inverse();
         let time = thermal.time;
         self.candidates.retain(|k| {
