@@ -9,7 +9,7 @@ use crate::export::map_picture::{self, MapPicture, MapStyle, VictimMark};
 use crate::export::{foxglove, geotiff, victims};
 use crate::mission::Mission;
 use crate::recon::cloud::VoxelCloud;
-use crate::recon::fuse::{ReconConfig, Reconstruction};
+use crate::recon::fuse::{KEPT_CLOUDS, ReconConfig, Reconstruction};
 use crate::recon::ply;
 use crate::robot_loop::LoopSettings;
 use crate::robot_loop::reconstruction::add_robot_keyframe;
@@ -17,9 +17,6 @@ use anyhow::{Context, Result, bail, ensure};
 use glam::{DVec2, DVec3};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-
-/// Keyframes whose pixels are kept for aligning the next ones against (about 8 MB each).
-const KEPT_CLOUDS: usize = 24;
 
 /// What to export and where.
 #[derive(Clone, Debug, Default)]
@@ -147,7 +144,7 @@ pub fn fuse(mission: &Mission, voxel: f64) -> (VoxelCloud, Reconstruction) {
             k.scan.as_ref(),
         );
         cloud.add_cloud(&done.cloud, &done.rgb, &done.camera);
-        reconstruction.keep_clouds(KEPT_CLOUDS);
+        reconstruction.thin_clouds(KEPT_CLOUDS);
     }
     (cloud, reconstruction)
 }

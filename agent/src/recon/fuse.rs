@@ -37,12 +37,27 @@ pub struct FrameInput<'a> {
     pub scan: Option<&'a ScanWalls>,
 }
 
+/// Keyframes whose points and normals are kept for aligning new ones against, at most (about
+/// 7 MB each at 640 × 480; see [`Reconstruction::thin_clouds`]).
+pub const KEPT_CLOUDS: usize = 24;
 /// Earlier keyframes a new one is aligned against, at most.
 const REFERENCES: usize = 3;
 /// A keyframe overlaps another if their cameras are this near (m) ...
 const OVERLAP_DISTANCE: f64 = 3.0;
 /// ... and look within this angle of each other (rad).
 const OVERLAP_ANGLE: f64 = 1.2;
+/// A newer keyframe whose camera is this near (m) and turned this little (rad) from an older
+/// one's sees what it saw: half the overlap's reach, so whatever overlapped the older overlaps
+/// the newer.
+const SUPERSEDED: (f64, f64) = (OVERLAP_DISTANCE / 2.0, OVERLAP_ANGLE / 2.0);
+
+/// Whether cameras `a` and `b` look at the same place ([`SUPERSEDED`]).
+fn same_view(a: &Pose3, b: &Pose3) -> bool {
+    a.translation.distance(b.translation) < SUPERSEDED.0
+        && a.transform_vector(DVec3::Z)
+            .angle_between(b.transform_vector(DVec3::Z))
+            < SUPERSEDED.1
+}
 
 /// One keyframe of the reconstruction.
 pub struct ReconKeyframe {
@@ -226,17 +241,31 @@ impl Reconstruction {
         self.keyframes.iter().find(|k| k.id == id)
     }
 
-    /// Keeps the pixels of the newest `count` keyframes only (about 8 MB each at 640 × 480):
-    /// older ones keep their pose and planes, and are no longer aligned against.
-    pub fn keep_clouds(&mut self, count: usize) {
-        let n = self.keyframes.len();
-        for k in self.keyframes.iter_mut().take(n.saturating_sub(count)) {
-            if !k.cloud.points.is_empty() {
-                k.cloud.points = Vec::new();
-                k.normals = Vec::new();
+    /// Thins the pixels kept for aligning new keyframes against, so that they are bounded by the
+    /// places and views seen, not by the time spent: the newest keyframe keeps all of its pixels
+    /// (the caller may still want its colour); an older one keeps only what ICP reads (points and
+    /// normals, about 7 MB at 640 × 480), drops them when a newer kept keyframe looks at the same
+    /// place (cameras within [`SUPERSEDED`]: any keyframe that would have been aligned against it
+    /// finds the newer one there), and drops them beyond the newest `count`. A thinned keyframe
+    /// keeps its pose and planes.
+    pub fn thin_clouds(&mut self, count: usize) {
+        let newest = self.keyframes.len().saturating_sub(1);
+        // Newest first: a keyframe gives way only to newer ones that keep their pixels.
+        let mut kept: Vec<Pose3> = Vec::new();
+        for (i, k) in self.keyframes.iter_mut().enumerate().rev() {
+            if k.cloud.points.is_empty() {
+                continue;
+            }
+            if i != newest {
                 k.rgb = Vec::new();
                 k.segmentation.labels = Vec::new();
+                if kept.len() >= count || kept.iter().any(|newer| same_view(newer, &k.camera)) {
+                    k.cloud.points = Vec::new();
+                    k.normals = Vec::new();
+                    continue;
+                }
             }
+            kept.push(k.camera);
         }
     }
 
@@ -462,4 +491,70 @@ pub fn estimate_floor(
     // The lowest large horizontal plane with that up is the floor (a table may be larger).
     let height = find_floor(planes, up, config).unwrap_or(floor.centroid.dot(up));
     Some((up, height))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Adds a keyframe of a flat wall 2 m in front of a camera at `x` metres, turned `turn`
+    /// radians about its own x axis.
+    fn add_wall(reconstruction: &mut Reconstruction, id: u64, x: f64, turn: f64) {
+        let k = CameraIntrinsics::kinect(64, 48);
+        let depth = vec![2.0f32; k.pixel_count()];
+        let rgb = vec![[100u8, 120, 140]; k.pixel_count()];
+        let frame = FrameInput {
+            depth: &depth,
+            rgb: &rgb,
+            intrinsics: &k,
+            placed: Pose3::from_xyz_rpy(x, 0.0, 1.0, turn, 0.0, 0.0),
+            scan: None,
+        };
+        reconstruction.add(id, frame, None, false);
+    }
+
+    fn points_kept(reconstruction: &Reconstruction) -> Vec<bool> {
+        let keyframes = reconstruction.keyframes();
+        keyframes
+            .iter()
+            .map(|k| !k.cloud.points.is_empty())
+            .collect()
+    }
+
+    #[test]
+    fn pixels_kept_are_one_keyframe_per_view_and_colour_only_for_the_newest() {
+        let mut reconstruction = Reconstruction::new(ReconConfig::default(), None);
+        let views = [(0.0, 0.0), (0.5, 0.0), (5.0, 0.0), (0.0, 1.0)];
+        for (id, &(x, turn)) in views.iter().enumerate() {
+            add_wall(&mut reconstruction, id as u64, x, turn);
+            reconstruction.thin_clouds(KEPT_CLOUDS);
+        }
+        // The first is seen again from 0.5 m away; the third is elsewhere, the fourth looks
+        // another way (1 rad) from where the first stood.
+        assert_eq!(points_kept(&reconstruction), [false, true, true, true]);
+        let keyframes = reconstruction.keyframes();
+        assert!(keyframes[1].normals.len() == 64 * 48 && keyframes[1].rgb.is_empty());
+        assert!(keyframes[1].segmentation.labels.is_empty());
+        assert_eq!(keyframes[3].rgb.len(), 64 * 48);
+        assert_eq!(keyframes[3].segmentation.labels.len(), 64 * 48);
+        // A thinned keyframe keeps its place and planes.
+        assert!(!keyframes[0].segmentation.planes.is_empty());
+        assert_eq!(keyframes[0].camera.translation, DVec3::new(0.0, 0.0, 1.0));
+        // And the count bounds them where every view is new.
+        reconstruction.thin_clouds(2);
+        assert_eq!(points_kept(&reconstruction), [false, false, true, true]);
+    }
+
+    #[test]
+    fn a_robot_going_round_one_room_for_hours_keeps_the_pixels_of_a_few_views() {
+        let mut reconstruction = Reconstruction::new(ReconConfig::default(), None);
+        // A keyframe every few minutes from one of five places, over and over.
+        for id in 0..200u64 {
+            let place = (id * 7 % 5) as f64;
+            add_wall(&mut reconstruction, id, place * 2.0, 0.0);
+            reconstruction.thin_clouds(KEPT_CLOUDS);
+        }
+        let kept = points_kept(&reconstruction).iter().filter(|&&k| k).count();
+        assert_eq!(kept, 5, "one keyframe's pixels for each of the five places");
+    }
 }

@@ -9,7 +9,7 @@ use super::keyframes::camera_pose;
 use super::stage_thread::StageThread;
 use super::stages::{ReconstructionStage, StageStopped};
 use crate::geom::{Pose2, Pose3};
-use crate::recon::fuse::{FrameInput, ReconConfig, ReconKeyframe, Reconstruction};
+use crate::recon::fuse::{FrameInput, KEPT_CLOUDS, ReconConfig, ReconKeyframe, Reconstruction};
 use crate::recon::icp::Alignment;
 use crate::recon::icp::SCAN_HEIGHTS;
 use crate::recon::icp::ScanWalls;
@@ -20,8 +20,6 @@ use proto::messages::{Plane, PlaneLabel, PlaneSet};
 use std::collections::HashMap;
 use std::time::Instant;
 
-/// Keyframes whose pixels are kept for aligning new ones against (about 8 MB each).
-const KEPT_CLOUDS: usize = 24;
 /// A keyframe moved by SLAM this far (m) or this much (rad) has its planes sent again.
 const MOVED: (f64, f64) = (0.01, 0.0035);
 
@@ -134,7 +132,7 @@ impl Reconstructor {
                 let alignment = k.alignment.clone();
                 let camera_in_base = base(job.robot).inverse().compose(&k.camera);
                 self.placed.insert(job.id, (job.robot, camera_in_base));
-                self.reconstruction.keep_clouds(KEPT_CLOUDS);
+                self.reconstruction.thin_clouds(KEPT_CLOUDS);
                 vec![FromReconstruction::Refined {
                     id: job.id,
                     camera_in_base,
