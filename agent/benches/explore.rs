@@ -1,12 +1,16 @@
 //! Speed of the exploration stages on a 1000 × 1000 grid (a 50 m × 50 m building at 5 cm: rooms
 //! of 5 m with doors, boxes in them): the whole Voronoi grid, its incremental update for one
-//! scan's changes (someone walking past), and A* across the building.
+//! scan's changes (someone walking past), A* across the building, and the search's goal scoring
+//! over the whole of it.
 //! `cargo bench -p agent --bench explore`
 
 use agent::explore::astar::{self, Goal, PlannerConfig};
+use agent::explore::goals::{GoalConfig, UnsearchedArea};
+use agent::explore::searched::Searched;
 use agent::explore::voronoi::{VoronoiConfig, VoronoiGrid};
 use agent::rng::Rng;
 use criterion::{Criterion, criterion_group, criterion_main};
+use glam::DVec2;
 use std::hint::black_box;
 
 const SIDE: usize = 1000;
@@ -110,9 +114,29 @@ fn planning(c: &mut Criterion) {
     });
 }
 
+/// Goal scoring as the search does it at each choice: the table of unsearched cells over the
+/// whole grid, then every candidate valued, with the west half of the building searched.
+fn goal_scoring(c: &mut Criterion) {
+    let g = grid(&building());
+    let mut searched = Searched::new(0.05);
+    for row in 0..SIDE {
+        let y = row as f64 * 0.05 + 0.025;
+        searched.look(DVec2::new(0.0, y), &[DVec2::new(25.0, y)], 30.0);
+    }
+    let config = GoalConfig::default();
+    let here = DVec2::new(20.0, 20.0);
+    c.bench_function("goal scoring across 1000 x 1000 (half searched)", |b| {
+        b.iter(|| {
+            let unsearched = UnsearchedArea::new(&g, Some(&searched));
+            let goals = unsearched.candidates(&config, 4.0, black_box(here), &[], 1.0);
+            black_box(goals.len())
+        })
+    });
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20);
-    targets = voronoi, planning
+    targets = voronoi, planning, goal_scoring
 }
 criterion_main!(benches);

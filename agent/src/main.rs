@@ -210,8 +210,9 @@ enum Command {
         /// mission in minutes, with stations attached (they see the robot's time).
         #[arg(long, conflicts_with_all = ["laser", "ros2", "scip_laser"])]
         lockstep: bool,
-        /// Let the robot loose on its own from the start: left or right (wall following with
-        /// loop escape), or frontier.
+        /// Let the robot loose on its own from the start: search (to the unsearched place worth
+        /// most, place after place), left or right (wall following with loop escape), or
+        /// frontier.
         #[arg(long)]
         autonomy: Option<agent::explore::explorer::Strategy>,
         /// Print the process's memory, CPU by stage and the recording's size every this many
@@ -271,7 +272,8 @@ enum Command {
         /// A built-in world (maze, arena, lab, office, collapsed, large), a world TOML file, or a map_server YAML file.
         #[arg(long, default_value = "arena")]
         world: String,
-        /// left or right (wall following with loop escape), or frontier (the baseline).
+        /// search (to the unsearched place worth most, place after place), left or right (wall
+        /// following with loop escape), or frontier (the baseline).
         #[arg(long, default_value = "left")]
         strategy: agent::explore::explorer::Strategy,
         /// Seed of the simulator's noise.

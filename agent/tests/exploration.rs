@@ -1,7 +1,7 @@
 //! The explorer in the closed loop on the built-in maze (an island the corridor loops round),
 //! with the true pose so that exploration is judged apart from localisation: wall following
-//! detects going round the island and escapes, and both strategies cover the maze without a
-//! collision; the keyframes taken on the way are reconstructed as on the live robot. In the lab,
+//! detects going round the island and escapes, and every strategy covers the maze without a
+//! collision, the search with every victim found; the keyframes taken on the way are reconstructed as on the live robot. In the lab,
 //! with someone walking across it, every victim is reported once and the walker never.
 
 use agent::commands::explore::{
@@ -68,6 +68,28 @@ fn the_frontier_baseline_covers_the_maze() {
         r.coverage, r.t99_s, r.path_length_m, r.collisions
     );
     assert!(r.coverage >= 0.99, "coverage {}", r.coverage);
+    assert_eq!(r.collisions, 0);
+}
+
+#[test]
+fn the_search_covers_the_maze_and_finds_every_victim_once() {
+    let r = explore(Strategy::Search);
+    println!(
+        "search: coverage {:.3}, T99 {:?} s, path {:.1} m, victims {} of {} ({} reported), {} collisions",
+        r.coverage,
+        r.t99_s,
+        r.path_length_m,
+        r.victims_found,
+        r.victims_total,
+        r.victims_reported,
+        r.collisions
+    );
+    assert!(r.coverage >= 0.99, "coverage {}", r.coverage);
+    assert!(r.finished, "the search did not say it had finished");
+    assert_eq!(r.victims_total, 3);
+    // The cameras are brought past every place: the baseline's way through leaves some unseen.
+    assert_eq!(r.victims_found, r.victims_total, "{r:?}");
+    assert_eq!(r.victims_reported, r.victims_total, "{r:?}");
     assert_eq!(r.collisions, 0);
 }
 

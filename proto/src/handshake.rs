@@ -7,7 +7,7 @@ use std::fmt;
 
 /// The protocol this build speaks. Any change to a message's encoding bumps it: bincode has no
 /// field names or tags to fall back on, so two versions never talk.
-pub const PROTOCOL_VERSION: u32 = 4;
+pub const PROTOCOL_VERSION: u32 = 5;
 
 /// Magic bytes opening a hello, so that a peer speaking something else entirely is told so
 /// instead of being decoded as garbage.

@@ -161,6 +161,8 @@ pub enum Strategy {
     WallFollowLeft,
     /// Keep a wall on the right.
     WallFollowRight,
+    /// To the unsearched place worth most for the way there, place after place.
+    Search,
 }
 
 /// A velocity command in the robot frame.

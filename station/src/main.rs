@@ -78,8 +78,8 @@ struct Cli {
     /// for a keyframe and stands, "estop [DURATIONs]" presses the e-stop and stands.
     #[arg(long)]
     teleop: Option<String>,
-    /// Take control and let the robot explore on its own: left or right (wall following), or
-    /// frontier. With --teleop, the script drives first and autonomy takes over after it.
+    /// Take control and let the robot explore on its own: search (to the unsearched place worth
+    /// most, place after place), left or right (wall following), or frontier. With --teleop, the script drives first and autonomy takes over after it.
     #[arg(long)]
     autonomy: Option<String>,
 }
@@ -190,7 +190,10 @@ fn parse_strategy(text: Option<&str>) -> anyhow::Result<Option<Strategy>> {
         Some("left") => Some(Strategy::WallFollowLeft),
         Some("right") => Some(Strategy::WallFollowRight),
         Some("frontier") => Some(Strategy::Frontier),
-        Some(other) => anyhow::bail!("--autonomy {other:?}: expected left, right or frontier"),
+        Some("search") => Some(Strategy::Search),
+        Some(other) => {
+            anyhow::bail!("--autonomy {other:?}: expected search, left, right or frontier")
+        }
     })
 }
 

@@ -334,6 +334,7 @@ pub fn run(options: &ExplorationOptions) -> Result<ExplorationRun> {
         Strategy::Left => proto::messages::Strategy::WallFollowLeft,
         Strategy::Right => proto::messages::Strategy::WallFollowRight,
         Strategy::Frontier => proto::messages::Strategy::Frontier,
+        Strategy::Search => proto::messages::Strategy::Search,
     });
     // A line per explorer step on standard error, for looking into what it did.
     let trace = std::env::var_os("AGENT_EXPLORE_TRACE").is_some();

@@ -238,6 +238,7 @@ fn autonomy_mode(strategy: Strategy) -> Mode {
         Strategy::Left => proto::messages::Strategy::WallFollowLeft,
         Strategy::Right => proto::messages::Strategy::WallFollowRight,
         Strategy::Frontier => proto::messages::Strategy::Frontier,
+        Strategy::Search => proto::messages::Strategy::Search,
     })
 }
 

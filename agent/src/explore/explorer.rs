@@ -5,8 +5,11 @@
 //!   section nearby that it has not followed, else by A* over the whole map's Voronoi grid to the
 //!   nearest unexplored area (frontier); on arrival, follow walls again.
 //! - **Frontier** (the baseline): always drive to the nearest frontier by the same planner.
+//! - **Search** (the default): drive to the unsearched place worth most, its unsearched
+//!   surroundings discounted by the way there ([`super::goals`]), and on to the next as soon as
+//!   it has been searched.
 //!
-//! Both stop and scan (an RGB-D keyframe) every so many metres or seconds, and finish when no
+//! All stop and scan (an RGB-D keyframe) every so many metres or seconds, and finish when no
 //! frontier can be reached. The local grid is built from the map and the latest scan, so people
 //! walking past are obstacles; it is updated incrementally while the robot stays near its centre.
 
@@ -15,6 +18,7 @@ use super::drive::{self, DriveConfig};
 use super::follower::{FollowError, FollowerConfig, Side, WallFollower};
 use super::frontier::{self, Frontier, FrontierConfig};
 use super::gaze::GazeConfig;
+use super::goals::{self, GoalConfig, ScoredGoal, UnsearchedArea};
 use super::loops::{LoopConfig, LoopDetector};
 use super::low_obstacles::LowObstacleConfig;
 use super::searched::Searched;
@@ -38,6 +42,15 @@ pub enum Strategy {
     Right,
     /// Drive to the nearest frontier (Yamauchi), the baseline.
     Frontier,
+    /// Drive to the unsearched place worth most for the way there (the default).
+    Search,
+}
+
+impl Strategy {
+    /// Whether it drives from goal to goal on the whole map (else it follows walls).
+    fn plans_goals(self) -> bool {
+        matches!(self, Strategy::Frontier | Strategy::Search)
+    }
 }
 
 impl std::str::FromStr for Strategy {
@@ -47,8 +60,9 @@ impl std::str::FromStr for Strategy {
             "left" => Ok(Strategy::Left),
             "right" => Ok(Strategy::Right),
             "frontier" => Ok(Strategy::Frontier),
+            "search" => Ok(Strategy::Search),
             other => Err(format!(
-                "unknown strategy {other:?}: expected left, right or frontier"
+                "unknown strategy {other:?}: expected search, left, right or frontier"
             )),
         }
     }
@@ -68,6 +82,8 @@ pub struct ExplorerConfig {
     pub loops: LoopConfig,
     /// Frontiers.
     pub frontier: FrontierConfig,
+    /// Goal scoring for the search.
+    pub goals: GoalConfig,
     /// The waypoint controller.
     pub drive: DriveConfig,
     /// Obstacles below the laser, from the depth camera.
@@ -135,6 +151,12 @@ pub struct ExploreConfig {
     pub clear_margin: f64,
     /// A place counts as searched once it has been this near the robot, in its sight (m).
     pub search_range: f64,
+    /// A search goal no way was found to is tried again after this long (s).
+    pub unreachable_retry: f64,
+    /// The search counts a place searched only once it has been in the cameras' view (the
+    /// arm's aim, see [`GazeConfig`], and the thermal camera's field of view), not merely in the
+    /// laser's: a victim is found by the cameras.
+    pub search_in_camera_view: bool,
     /// Following walls this long (s) without searching `min_new_area` more is going round in
     /// circles too, even where the path never quite closes: escape as from a loop. Along new
     /// ground the robot searches square metres every second; 10 s without one is a wall whose
@@ -175,6 +197,8 @@ impl Default for ExploreConfig {
             clear_time: 4.0,
             clear_margin: 0.1,
             search_range: 4.0,
+            unreachable_retry: 30.0,
+            search_in_camera_view: true,
             no_progress_time: 10.0,
             min_new_area: 1.0,
             scan_every_distance: 8.0,
@@ -194,6 +218,8 @@ pub enum Activity {
     Escaping,
     /// Driving to a frontier along a planned path.
     ToFrontier,
+    /// Driving to the unsearched place worth most along a planned path.
+    Searching,
     /// Nothing left to explore that can be reached.
     Finished,
 }
@@ -330,6 +356,13 @@ pub struct Explorer {
     /// When the searched area last grew by the minimum, and its size then (cells).
     search_progress: (f64, usize),
     last_scan: (f64, f64, DVec2),
+    /// The search's goal, and why (its unsearched area and the way there).
+    goal: Option<ScoredGoal>,
+    /// The last step's waypoint: where the arm aims the cameras.
+    last_waypoint: Option<DVec2>,
+    /// Search goals no way was found to (m), when last, and how many times: avoided until the
+    /// retry time is up.
+    unreachable: Vec<(DVec2, f64, u32)>,
     stats: ExplorerStats,
 }
 
@@ -369,6 +402,9 @@ impl Explorer {
             // The first check waits a period: at the start the map holds next to nothing.
             finished_checked: 0.0,
             last_scan: (0.0, 0.0, DVec2::ZERO),
+            goal: None,
+            last_waypoint: None,
+            unreachable: Vec::new(),
             stats: ExplorerStats::default(),
         }
     }
@@ -386,8 +422,17 @@ impl Explorer {
         match strategy {
             Strategy::Left => self.follower.set_side(Side::Left),
             Strategy::Right => self.follower.set_side(Side::Right),
-            Strategy::Frontier => {}
+            Strategy::Frontier | Strategy::Search => {}
         }
+    }
+
+    /// The search's goal being driven to, and why: its unsearched area and the way there.
+    pub fn goal(&self) -> Option<&ScoredGoal> {
+        self.goal.as_ref().filter(|_| {
+            self.route
+                .as_ref()
+                .is_some_and(|r| r.activity == Activity::Searching)
+        })
     }
 
     /// What it did so far.
@@ -398,6 +443,11 @@ impl Explorer {
     /// The path driven (m of path).
     pub fn path_length(&self) -> f64 {
         self.loops.path_length()
+    }
+
+    /// The range within which a place counts as searched (m).
+    pub fn search_range(&self) -> f64 {
+        self.config.explore.search_range
     }
 
     /// The area searched so far (m²).
@@ -432,6 +482,7 @@ impl Explorer {
     ) -> Decision {
         let decision = self.decide(time, pose, map, obstacles);
         self.last_asked = decision.twist;
+        self.last_waypoint = decision.waypoint;
         decision
     }
 
@@ -545,9 +596,10 @@ impl Explorer {
                 here.x, here.y
             ));
         }
+        let in_view = self.in_camera_view(time, pose, obstacles);
         self.searched
             .get_or_insert_with(|| Searched::new(map.resolution()))
-            .look(here, obstacles, self.config.explore.search_range);
+            .look(here, &in_view, self.config.explore.search_range);
         let mut seen: Vec<DVec2> = obstacles.to_vec();
         seen.extend_from_slice(&self.bumps);
         self.update_local(map, here, &seen);
@@ -604,7 +656,13 @@ impl Explorer {
             let grid = self.map_grid(map);
             // Finished only when nothing is left: a frontier that cannot be reached from here
             // now may be reachable once the map or the robot has moved.
-            if self.nearest_frontier(&grid, &self.frontiers(&grid), pose) == Err(NoGoal::NoneLeft) {
+            let left = if self.strategy == Strategy::Search {
+                self.best_goal(time, &grid, pose).map(|_| ())
+            } else {
+                self.nearest_frontier(&grid, &self.frontiers(&grid), pose)
+                    .map(|_| ())
+            };
+            if left == Err(NoGoal::NoneLeft) {
                 self.finished = true;
                 return self.decision(
                     Twist::ZERO,
@@ -616,7 +674,7 @@ impl Explorer {
             }
         }
         let stale = self.no_progress(time);
-        if self.strategy != Strategy::Frontier && self.route.is_none() {
+        if !self.strategy.plans_goals() && self.route.is_none() {
             let why = match (looped, stale) {
                 (Some(found), _) => Some(format!(
                     "loop detected ({:.0} m round): escaping",
@@ -644,10 +702,15 @@ impl Explorer {
                 });
             }
         }
-        if self.strategy == Strategy::Frontier && self.route.is_none() {
-            self.plan_to_frontier(time, pose, map, Activity::ToFrontier);
+        if self.strategy.plans_goals() && self.route.is_none() {
+            let activity = self.goal_activity();
+            if self.strategy == Strategy::Search {
+                self.plan_to_goal(time, pose, map);
+            } else {
+                self.plan_to_frontier(time, pose, map, activity);
+            }
             if self.route.is_none() {
-                return self.decision(Twist::ZERO, Activity::ToFrontier, None, scan_here, event);
+                return self.decision(Twist::ZERO, activity, None, scan_here, event);
             }
         }
         if let Some(route) = self.route.clone() {
@@ -660,12 +723,39 @@ impl Explorer {
                 return d;
             }
             // Arrived or given up: back to the strategy's own behaviour.
-            if self.strategy == Strategy::Frontier {
-                return self.decision(Twist::ZERO, Activity::ToFrontier, None, scan_here, event);
+            if self.strategy.plans_goals() {
+                let activity = self.goal_activity();
+                return self.decision(Twist::ZERO, activity, None, scan_here, event);
             }
         }
         let (twist, waypoint) = self.follow_wall(pose);
         self.decision(twist, Activity::FollowingWall, waypoint, scan_here, event)
+    }
+
+    /// The returns of `obstacles` that the cameras look towards, for a search that counts only
+    /// what they saw (all of them otherwise): the arm aims as the robot loop aims it for the
+    /// last waypoint ([`super::gaze::aim`]), and the camera takes in its field of view round
+    /// that.
+    fn in_camera_view(&self, time: f64, pose: Pose2, obstacles: &[DVec2]) -> Vec<DVec2> {
+        let gaze = &self.config.gaze;
+        if self.strategy != Strategy::Search || !self.config.explore.search_in_camera_view {
+            return obstacles.to_vec();
+        }
+        let pan = if gaze.enabled {
+            super::gaze::aim(gaze, pose, self.last_waypoint, time)[0]
+        } else {
+            0.0
+        };
+        let here = pose.position();
+        let towards = pose.theta + pan;
+        obstacles
+            .iter()
+            .copied()
+            .filter(|p| {
+                let d = *p - here;
+                normalize_angle(d.y.atan2(d.x) - towards).abs() <= super::gaze::CAMERA_HALF_VIEW
+            })
+            .collect()
     }
 
     /// Whether the searched area has not grown by the minimum for the no-progress time.
@@ -885,6 +975,141 @@ impl Explorer {
         })
     }
 
+    /// What a goal-planning strategy is doing while it drives.
+    fn goal_activity(&self) -> Activity {
+        if self.strategy == Strategy::Search {
+            Activity::Searching
+        } else {
+            Activity::ToFrontier
+        }
+    }
+
+    /// The unsearched place worth most from `pose` on `grid`, and the way there: the best few
+    /// by straight-line distance planned with A*, then valued by their ways' lengths.
+    fn best_goal(
+        &mut self,
+        time: f64,
+        grid: &VoronoiGrid,
+        pose: Pose2,
+    ) -> Result<(Plan, ScoredGoal), NoGoal> {
+        let started = Instant::now();
+        let here = pose.position();
+        let config = &self.config.clone();
+        let avoid = config.explore.arrive_distance.max(1.0);
+        let unsearched = UnsearchedArea::new(grid, self.searched.as_ref());
+        let candidates = unsearched.candidates(
+            &config.goals,
+            config.explore.search_range,
+            here,
+            &self.given_up,
+            avoid,
+        );
+        if candidates.is_empty() {
+            self.stats.planning_s += started.elapsed().as_secs_f64();
+            return Err(NoGoal::NoneLeft);
+        }
+        let retry = config.explore.unreachable_retry;
+        let unreachable = &self.unreachable;
+        let candidates: Vec<ScoredGoal> = candidates
+            .into_iter()
+            .filter(|g| {
+                unreachable
+                    .iter()
+                    .all(|(p, at, _)| time - at >= retry || p.distance(g.position) >= avoid)
+            })
+            .collect();
+        if candidates.is_empty() {
+            self.stats.planning_s += started.elapsed().as_secs_f64();
+            return Err(NoGoal::Unreachable);
+        }
+        let start = grid.cell_of(here);
+        let mut best: Option<(Plan, ScoredGoal)> = None;
+        for mut goal in goals::to_plan(&config.goals, &candidates) {
+            self.stats.plans += 1;
+            let Ok(plan) = astar::plan(grid, &config.planner, start, Goal::Cell(goal.cell)) else {
+                // Not planned for again at every step: the search goes elsewhere, and tries
+                // again later (the map or the robot may have moved by then).
+                self.stats.failed_plans += 1;
+                self.found_unreachable(goal.position, time);
+                continue;
+            };
+            goal.distance = path_length(&plan.cells, grid.resolution());
+            goal.score = goals::value(&config.goals, goal.area, goal.distance);
+            if best.as_ref().is_none_or(|(_, b)| goal.score > b.score) {
+                best = Some((plan, goal));
+            }
+        }
+        if best.is_none() {
+            // None of the best few can be reached: the nearest candidate that can.
+            let cells: HashSet<Cell> = candidates.iter().map(|g| g.cell).collect();
+            let is_goal = |c: Cell| cells.contains(&c);
+            self.stats.plans += 1;
+            if let Ok(plan) = astar::plan(grid, &config.planner, start, Goal::Nearest(&is_goal))
+                && let Some(mut goal) = plan
+                    .cells
+                    .last()
+                    .and_then(|c| candidates.iter().find(|g| g.cell == *c))
+                    .copied()
+            {
+                goal.distance = path_length(&plan.cells, grid.resolution());
+                goal.score = goals::value(&config.goals, goal.area, goal.distance);
+                best = Some((plan, goal));
+            } else {
+                // None at all: all are tried again after the retry time.
+                self.stats.failed_plans += 1;
+                for g in &candidates {
+                    self.found_unreachable(g.position, time);
+                }
+            }
+        }
+        self.stats.planning_s += started.elapsed().as_secs_f64();
+        best.ok_or(NoGoal::Unreachable)
+    }
+
+    /// Whether map cell `c` is searched and borders on no cell never seen (by the local grid):
+    /// no goal for a search.
+    fn goal_searched(&self, c: Cell) -> bool {
+        let Some((grid, _)) = &self.local else {
+            return false;
+        };
+        self.searched.as_ref().is_some_and(|s| s.contains(c))
+            && [(1, 0), (-1, 0), (0, 1), (0, -1)]
+                .iter()
+                .all(|(dx, dy)| grid.is_known((c.0 + dx, c.1 + dy)))
+    }
+
+    /// No way was found to the search goal at `at`: it is avoided for the retry time, and given
+    /// up after [`UNREACHABLE_TRIES`] tries.
+    fn found_unreachable(&mut self, at: DVec2, time: f64) {
+        let near = self.config.explore.arrive_distance.max(1.0);
+        match self
+            .unreachable
+            .iter_mut()
+            .find(|(p, _, _)| p.distance(at) < near)
+        {
+            Some(entry) => {
+                entry.1 = time;
+                entry.2 += 1;
+                if entry.2 >= UNREACHABLE_TRIES {
+                    self.given_up.push(at);
+                    self.stats.goals_given_up += 1;
+                }
+            }
+            None => self.unreachable.push((at, time, 1)),
+        }
+    }
+
+    fn plan_to_goal(&mut self, time: f64, pose: Pose2, map: &OccupancyGrid) {
+        let grid = self.map_grid(map);
+        self.route = match self.best_goal(time, &grid, pose) {
+            Ok((plan, goal)) => {
+                self.goal = Some(goal);
+                Some(Route::to_frontier(plan, Activity::Searching, time))
+            }
+            Err(_) => None,
+        };
+    }
+
     fn plan_to_frontier(
         &mut self,
         time: f64,
@@ -913,8 +1138,12 @@ impl Explorer {
         let c = self.config.explore.clone();
         if goal.distance(here) <= c.arrive_distance {
             // A frontier still there once the robot stands at it cannot be seen from the floor
-            // (behind a ramp's rise, under a table): it is not a goal again.
-            if route.activity != Activity::FollowingWall {
+            // (behind a ramp's rise, under a table): it is not a goal again. A search's goal
+            // searched on the way is no goal anyway, and giving it up would take the places
+            // round it, which the cameras may not have looked at yet, with it.
+            let searched_now =
+                route.activity == Activity::Searching && self.goal_searched(goal_cell);
+            if route.activity != Activity::FollowingWall && !searched_now {
                 self.given_up.push(goal);
             }
             self.route = None;
@@ -940,6 +1169,9 @@ impl Explorer {
             && route.cells.len() > 1
         {
             let grid = self.map_grid(map);
+            if route.activity == Activity::Searching {
+                return self.follow_search(time, pose, &grid, goal_cell);
+            }
             let regions = self.frontiers(&grid);
             let still_frontier = regions.iter().any(|r| r.cells.contains(&goal_cell));
             // The baseline goes on to the next frontier wherever it is; an escape does only to
@@ -948,7 +1180,7 @@ impl Explorer {
             let onward = (!still_frontier && route.to_frontier)
                 .then(|| self.nearest_frontier(&grid, &regions, pose))
                 .filter(|onward| {
-                    self.strategy == Strategy::Frontier
+                    self.strategy.plans_goals()
                         || onward.as_ref().is_ok_and(|plan| {
                             path_length(&plan.cells, grid.resolution()) <= c.chain_distance
                         })
@@ -985,6 +1217,63 @@ impl Explorer {
                 }
             }
         }
+        self.drive_along_route(pose, goal)
+    }
+
+    /// A search's route, re-planned: on to the best goal once this one has been searched (seen
+    /// from near enough), else the way to it planned again on the grown map.
+    fn follow_search(
+        &mut self,
+        time: f64,
+        pose: Pose2,
+        grid: &VoronoiGrid,
+        goal_cell: Cell,
+    ) -> Option<(Twist, DVec2)> {
+        let goal = self.grid_center(goal_cell);
+        let searched = !UnsearchedArea::new(grid, self.searched.as_ref()).contains(goal_cell);
+        let plan = if searched {
+            self.best_goal(time, grid, pose).ok().map(|(plan, scored)| {
+                self.goal = Some(scored);
+                plan
+            })
+        } else {
+            let start = Instant::now();
+            let replanned = astar::plan(
+                grid,
+                &self.config.planner,
+                grid.cell_of(pose.position()),
+                Goal::Cell(goal_cell),
+            );
+            self.stats.plans += 1;
+            self.stats.planning_s += start.elapsed().as_secs_f64();
+            if replanned.is_err() {
+                self.stats.failed_plans += 1;
+                self.stats.goals_given_up += 1;
+                self.given_up.push(goal);
+            }
+            replanned.ok()
+        };
+        let Some(plan) = plan else {
+            self.route = None;
+            return None;
+        };
+        let same_goal = plan.cells.last() == Some(&goal_cell);
+        match self.route.as_mut() {
+            Some(r) if same_goal => {
+                r.cells = plan.cells;
+                r.planned = time;
+            }
+            _ => self.route = Some(Route::to_frontier(plan, Activity::Searching, time)),
+        }
+        let goal = self.grid_center(*self.route.as_ref()?.cells.last()?);
+        self.drive_along_route(pose, goal)
+    }
+
+    /// The twist along the route towards `goal`, and the waypoint; `None` (the route given up)
+    /// when nothing of the way ahead can be seen.
+    fn drive_along_route(&mut self, pose: Pose2, goal: DVec2) -> Option<(Twist, DVec2)> {
+        let here = pose.position();
+        let c = &self.config.explore;
         let route = self.route.as_ref()?;
         let (grid, _) = self.local.as_ref()?;
         // The farthest cell of the path within the look-ahead that can be seen from here.
@@ -1019,6 +1308,10 @@ impl Explorer {
         Some((drive::towards(&self.config.drive, pose, waypoint), waypoint))
     }
 }
+
+/// Tries after which a search goal no way is found to is given up for good: the map has had
+/// a minute or more to open a way there.
+const UNREACHABLE_TRIES: u32 = 3;
 
 /// Length (m) of a path through the centres of `cells`.
 fn path_length(cells: &[Cell], resolution: f64) -> f64 {

@@ -5,7 +5,7 @@
 //! goals.
 
 use super::searched::Searched;
-use super::voronoi::VoronoiGrid;
+use super::voronoi::{Status, VoronoiGrid};
 use crate::slam::grid::Cell;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -41,6 +41,48 @@ fn is_frontier(grid: &VoronoiGrid, searched: Option<&Searched>, c: Cell) -> bool
             || [(1, 0), (-1, 0), (0, 1), (0, -1)]
                 .iter()
                 .any(|(dx, dy)| !grid.is_known((c.0 + dx, c.1 + dy))))
+}
+
+/// Whether each cell of `grid` (row-major over its window) is unexplored: a cell the robot may
+/// stand on that borders on cells never seen or, with `searched`, that has not been searched.
+/// The same test as the frontier regions', in one pass by index.
+pub fn unexplored(grid: &VoronoiGrid, searched: Option<&Searched>) -> Vec<bool> {
+    unexplored_and_known(grid, searched).0
+}
+
+/// As [`unexplored`], with whether each cell has been seen.
+pub fn unexplored_and_known(
+    grid: &VoronoiGrid,
+    searched: Option<&Searched>,
+) -> (Vec<bool>, Vec<bool>) {
+    let (w, h) = (grid.width(), grid.height());
+    let (ox, oy) = grid.origin();
+    let known = grid.known_cells().to_vec();
+    let status = grid.statuses();
+    let mut out = vec![false; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let i = x + y * w;
+            if !known[i] {
+                continue;
+            }
+            if matches!(status[i], Status::Wall | Status::Restricted) {
+                continue;
+            }
+            // Outside the window counts as never seen.
+            let open_edge = x == 0
+                || y == 0
+                || x + 1 == w
+                || y + 1 == h
+                || !known[i - 1]
+                || !known[i + 1]
+                || !known[i - w]
+                || !known[i + w];
+            out[i] =
+                open_edge || searched.is_some_and(|s| !s.contains((x as i32 + ox, y as i32 + oy)));
+        }
+    }
+    (out, known)
 }
 
 /// The frontier regions of `grid` (with `searched`: the regions not yet searched too), largest

@@ -75,10 +75,14 @@ pub fn aim(config: &GazeConfig, pose: Pose2, waypoint: Option<DVec2>, time: f64)
     [pan, shoulder, elbow, wrist]
 }
 
+/// Half the thermal camera's horizontal field of view (rad): 25°, of the simulated camera's 50°
+/// and the common 320 × 240 thermal cores'.
+pub const CAMERA_HALF_VIEW: f64 = 0.436;
+
 /// How far beyond the base joint's reach (rad) a target is still in view with the camera turned
-/// as far as it goes: the thermal camera's half field of view (25°), less 10° so that a figure
-/// there is not cut by the image's edge.
-const SEEN_BEYOND_PAN: f64 = 0.26;
+/// as far as it goes: the camera's half field of view, less 10° so that a figure there is not
+/// cut by the image's edge.
+const SEEN_BEYOND_PAN: f64 = CAMERA_HALF_VIEW - 0.175;
 
 /// The arm's joints that turn the camera, looking out, to `target` (m, map frame) from a robot
 /// at `pose`; `None` where the camera cannot be turned to have it in view.

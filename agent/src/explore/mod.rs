@@ -8,6 +8,7 @@ pub mod explorer;
 pub mod follower;
 pub mod frontier;
 pub mod gaze;
+pub mod goals;
 pub mod loops;
 pub mod low_obstacles;
 pub mod searched;

@@ -332,6 +332,16 @@ impl VoronoiGrid {
         )
     }
 
+    /// Whether each window cell has been seen, row-major.
+    pub fn known_cells(&self) -> &[bool] {
+        &self.known
+    }
+
+    /// What each window cell is, row-major.
+    pub fn statuses(&self) -> &[Status] {
+        &self.status
+    }
+
     /// The window coordinates of index `i`.
     #[inline]
     pub fn coords(&self, i: u32) -> (i32, i32) {

@@ -38,8 +38,12 @@ pub struct FrameInput<'a> {
 }
 
 /// Keyframes whose points and normals are kept for aligning new ones against, at most (about
-/// 7 MB each at 640 × 480; see [`Reconstruction::thin_clouds`]).
-pub const KEPT_CLOUDS: usize = 24;
+/// 7 MB each at 640 × 480; see [`Reconstruction::thin_clouds`]). A new keyframe is aligned
+/// against at most [`REFERENCES`] within [`OVERLAP_DISTANCE`], and a robot exploring takes one
+/// every 8 m: eight cover the last 60 m of its way, all that a new one can overlap but on a
+/// return, where the laser map and scan hold it instead. With 24, a two-hour mission's memory
+/// rose by 3.5 MB a keyframe until the 24th, in its second hour.
+pub const KEPT_CLOUDS: usize = 8;
 /// Earlier keyframes a new one is aligned against, at most.
 const REFERENCES: usize = 3;
 /// A keyframe overlaps another if their cameras are this near (m) ...

@@ -34,6 +34,7 @@ fn strategy(s: proto::messages::Strategy) -> Strategy {
         proto::messages::Strategy::Frontier => Strategy::Frontier,
         proto::messages::Strategy::WallFollowLeft => Strategy::Left,
         proto::messages::Strategy::WallFollowRight => Strategy::Right,
+        proto::messages::Strategy::Search => Strategy::Search,
     }
 }
 
@@ -140,6 +141,18 @@ impl AutonomyStage {
             }
             Activity::Escaping => "escaping a loop".into(),
             Activity::ToFrontier => "heading for unexplored ground".into(),
+            Activity::Searching => match explorer.goal() {
+                Some(g) => format!(
+                    "searching: to ({:.1}, {:.1}), {:.0} m² unsearched within {:.0} m of it, \
+                     {:.1} m away",
+                    g.position.x,
+                    g.position.y,
+                    g.area,
+                    explorer.search_range(),
+                    g.distance
+                ),
+                None => "searching: choosing the next place".into(),
+            },
             Activity::Finished => "finished: nothing left to explore".into(),
         };
         let goal = last.path.last().map(|p| proto::geometry::Pose2 {

@@ -165,6 +165,7 @@ fn drive_and_mode(
         }
     };
     mode_button(ui, "Teleop", Mode::Teleop);
+    mode_button(ui, "Autonomy: search", Mode::Autonomy(Strategy::Search));
     mode_button(
         ui,
         "Autonomy: left wall",

@@ -16,6 +16,7 @@ pub fn mode_name(mode: Option<Mode>) -> &'static str {
         Some(Mode::Autonomy(Strategy::WallFollowLeft)) => "autonomy: left wall",
         Some(Mode::Autonomy(Strategy::WallFollowRight)) => "autonomy: right wall",
         Some(Mode::Autonomy(Strategy::Frontier)) => "autonomy: frontier",
+        Some(Mode::Autonomy(Strategy::Search)) => "autonomy: search",
     }
 }
 
