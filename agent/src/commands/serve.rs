@@ -274,7 +274,8 @@ impl Figures {
         println!(
             "figures at {robot_seconds:.0} s (wall {wall:.0} s, {:.1}× real time): RSS {} MB (heap {} MB in use of {} MB held), \
              recording {} MB; CPU {} s (tracking {:.1}, SLAM {:.1}, explorer {:.1}, \
-             reconstruction {:.1}); {} scans, {} keyframes, {} tiles sent",
+             reconstruction {:.1}); {} scans, {} keyframes ({:.1} MB of packed images held), \
+             {} tiles sent",
             robot_seconds / wall.max(1e-9),
             mb(crate::process::resident_memory()),
             mb(heap.map(|h| h.in_use)),
@@ -289,6 +290,7 @@ impl Figures {
             cpu.reconstruction,
             robot.report().scans,
             robot.report().keyframes,
+            robot.keyframe_image_bytes() as f64 / 1e6,
             robot.report().tiles_sent,
         );
     }

@@ -28,6 +28,17 @@ pub struct KeyframeStore {
     held: HashMap<StationId, BTreeSet<u64>>,
 }
 
+impl KeyframeStore {
+    /// Bytes of packed images held (depth PNG and colour JPEG, every keyframe kept for the
+    /// stations that have yet to get it): a long mission's figure.
+    pub fn image_bytes(&self) -> usize {
+        self.frames
+            .values()
+            .map(|s| s.keyframe.depth_png.len() + s.keyframe.colour_jpeg.len())
+            .sum()
+    }
+}
+
 /// The camera's pose in the map, on the wire: the robot's pose (on the floor) ∘ the arm.
 pub fn camera_pose(robot: Pose2, camera_in_base: Pose3) -> geometry::Pose3 {
     let base = Pose3::from_xyz_rpy(robot.x, robot.y, 0.0, 0.0, 0.0, robot.theta);

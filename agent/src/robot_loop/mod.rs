@@ -387,6 +387,11 @@ impl RobotLoop {
         &self.report
     }
 
+    /// Bytes of the packed keyframe images held for the stations.
+    pub fn keyframe_image_bytes(&self) -> usize {
+        self.stores.keyframes.image_bytes()
+    }
+
     /// The body the loop runs.
     pub fn description(&self) -> &RobotDescription {
         &self.description
