@@ -87,7 +87,7 @@ fn the_search_covers_the_maze_and_finds_every_victim_once() {
     assert!(r.coverage >= 0.99, "coverage {}", r.coverage);
     assert!(r.finished, "the search did not say it had finished");
     assert_eq!(r.victims_total, 3);
-    // The cameras are brought past every place: the baseline's way through leaves some unseen.
+    // It counts a place searched only once the cameras have looked at it.
     assert_eq!(r.victims_found, r.victims_total, "{r:?}");
     assert_eq!(r.victims_reported, r.victims_total, "{r:?}");
     assert_eq!(r.collisions, 0);

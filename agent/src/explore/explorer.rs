@@ -5,7 +5,7 @@
 //!   section nearby that it has not followed, else by A* over the whole map's Voronoi grid to the
 //!   nearest unexplored area (frontier); on arrival, follow walls again.
 //! - **Frontier** (the baseline): always drive to the nearest frontier by the same planner.
-//! - **Search** (the default): drive to the unsearched place worth most, its unsearched
+//! - **Search** (by name; not yet the default): drive to the unsearched place worth most, its unsearched
 //!   surroundings discounted by the way there ([`super::goals`]), and on to the next as soon as
 //!   it has been searched.
 //!
@@ -29,6 +29,7 @@ use crate::sense::Twist;
 use crate::slam::grid::{Cell, OccupancyGrid, cell_center};
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::collections::HashSet;
 use std::time::Instant;
 
@@ -42,7 +43,7 @@ pub enum Strategy {
     Right,
     /// Drive to the nearest frontier (Yamauchi), the baseline.
     Frontier,
-    /// Drive to the unsearched place worth most for the way there (the default).
+    /// Drive to the unsearched place worth most for the way there.
     Search,
 }
 
@@ -597,9 +598,10 @@ impl Explorer {
             ));
         }
         let in_view = self.in_camera_view(time, pose, obstacles);
+        let in_view: &[DVec2] = &in_view;
         self.searched
             .get_or_insert_with(|| Searched::new(map.resolution()))
-            .look(here, &in_view, self.config.explore.search_range);
+            .look(here, in_view, self.config.explore.search_range);
         let mut seen: Vec<DVec2> = obstacles.to_vec();
         seen.extend_from_slice(&self.bumps);
         self.update_local(map, here, &seen);
@@ -736,10 +738,15 @@ impl Explorer {
     /// what they saw (all of them otherwise): the arm aims as the robot loop aims it for the
     /// last waypoint ([`super::gaze::aim`]), and the camera takes in its field of view round
     /// that.
-    fn in_camera_view(&self, time: f64, pose: Pose2, obstacles: &[DVec2]) -> Vec<DVec2> {
+    fn in_camera_view<'a>(
+        &self,
+        time: f64,
+        pose: Pose2,
+        obstacles: &'a [DVec2],
+    ) -> Cow<'a, [DVec2]> {
         let gaze = &self.config.gaze;
         if self.strategy != Strategy::Search || !self.config.explore.search_in_camera_view {
-            return obstacles.to_vec();
+            return Cow::Borrowed(obstacles);
         }
         let pan = if gaze.enabled {
             super::gaze::aim(gaze, pose, self.last_waypoint, time)[0]
@@ -755,7 +762,8 @@ impl Explorer {
                 let d = *p - here;
                 normalize_angle(d.y.atan2(d.x) - towards).abs() <= super::gaze::CAMERA_HALF_VIEW
             })
-            .collect()
+            .collect::<Vec<_>>()
+            .into()
     }
 
     /// Whether the searched area has not grown by the minimum for the no-progress time.
@@ -994,7 +1002,7 @@ impl Explorer {
     ) -> Result<(Plan, ScoredGoal), NoGoal> {
         let started = Instant::now();
         let here = pose.position();
-        let config = &self.config.clone();
+        let config = &self.config;
         let avoid = config.explore.arrive_distance.max(1.0);
         let unsearched = UnsearchedArea::new(grid, self.searched.as_ref());
         let candidates = unsearched.candidates(
@@ -1024,13 +1032,14 @@ impl Explorer {
         }
         let start = grid.cell_of(here);
         let mut best: Option<(Plan, ScoredGoal)> = None;
+        // Not planned for again at every step: the search goes elsewhere, and tries again later
+        // (the map or the robot may have moved by then).
+        let mut unreachable: Vec<DVec2> = Vec::new();
         for mut goal in goals::to_plan(&config.goals, &candidates) {
             self.stats.plans += 1;
             let Ok(plan) = astar::plan(grid, &config.planner, start, Goal::Cell(goal.cell)) else {
-                // Not planned for again at every step: the search goes elsewhere, and tries
-                // again later (the map or the robot may have moved by then).
                 self.stats.failed_plans += 1;
-                self.found_unreachable(goal.position, time);
+                unreachable.push(goal.position);
                 continue;
             };
             goal.distance = path_length(&plan.cells, grid.resolution());
@@ -1057,10 +1066,11 @@ impl Explorer {
             } else {
                 // None at all: all are tried again after the retry time.
                 self.stats.failed_plans += 1;
-                for g in &candidates {
-                    self.found_unreachable(g.position, time);
-                }
+                unreachable.extend(candidates.iter().map(|g| g.position));
             }
+        }
+        for at in unreachable {
+            self.found_unreachable(at, time);
         }
         self.stats.planning_s += started.elapsed().as_secs_f64();
         best.ok_or(NoGoal::Unreachable)
@@ -1230,7 +1240,7 @@ impl Explorer {
         goal_cell: Cell,
     ) -> Option<(Twist, DVec2)> {
         let goal = self.grid_center(goal_cell);
-        let searched = !UnsearchedArea::new(grid, self.searched.as_ref()).contains(goal_cell);
+        let searched = !goals::is_unsearched(grid, self.searched.as_ref(), goal_cell);
         let plan = if searched {
             self.best_goal(time, grid, pose).ok().map(|(plan, scored)| {
                 self.goal = Some(scored);

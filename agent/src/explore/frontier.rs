@@ -9,7 +9,6 @@ use super::voronoi::{Status, VoronoiGrid};
 use crate::slam::grid::Cell;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
-use std::collections::HashSet;
 
 /// Frontier detection parameters (`[frontier]`).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -34,7 +33,9 @@ pub struct Frontier {
     pub centroid: DVec2,
 }
 
-fn is_frontier(grid: &VoronoiGrid, searched: Option<&Searched>, c: Cell) -> bool {
+/// Whether map cell `c` is unexplored: a cell the robot may stand on that borders on cells never
+/// seen or, with `searched`, that has not been searched. Frontier regions are made of them.
+pub fn is_unexplored(grid: &VoronoiGrid, searched: Option<&Searched>, c: Cell) -> bool {
     grid.is_known(c)
         && grid.is_allowed(c)
         && (searched.is_some_and(|s| !s.contains(c))
@@ -43,30 +44,17 @@ fn is_frontier(grid: &VoronoiGrid, searched: Option<&Searched>, c: Cell) -> bool
                 .any(|(dx, dy)| !grid.is_known((c.0 + dx, c.1 + dy))))
 }
 
-/// Whether each cell of `grid` (row-major over its window) is unexplored: a cell the robot may
-/// stand on that borders on cells never seen or, with `searched`, that has not been searched.
-/// The same test as the frontier regions', in one pass by index.
+/// [`is_unexplored`] for every cell of `grid`'s window (row-major), in one pass by index.
 pub fn unexplored(grid: &VoronoiGrid, searched: Option<&Searched>) -> Vec<bool> {
-    unexplored_and_known(grid, searched).0
-}
-
-/// As [`unexplored`], with whether each cell has been seen.
-pub fn unexplored_and_known(
-    grid: &VoronoiGrid,
-    searched: Option<&Searched>,
-) -> (Vec<bool>, Vec<bool>) {
     let (w, h) = (grid.width(), grid.height());
     let (ox, oy) = grid.origin();
-    let known = grid.known_cells().to_vec();
+    let known = grid.known_cells();
     let status = grid.statuses();
     let mut out = vec![false; w * h];
     for y in 0..h {
         for x in 0..w {
             let i = x + y * w;
-            if !known[i] {
-                continue;
-            }
-            if matches!(status[i], Status::Wall | Status::Restricted) {
+            if !known[i] || matches!(status[i], Status::Wall | Status::Restricted) {
                 continue;
             }
             // Outside the window counts as never seen.
@@ -82,7 +70,7 @@ pub fn unexplored_and_known(
                 open_edge || searched.is_some_and(|s| !s.contains((x as i32 + ox, y as i32 + oy)));
         }
     }
-    (out, known)
+    out
 }
 
 /// The frontier regions of `grid` (with `searched`: the regions not yet searched too), largest
@@ -94,17 +82,21 @@ pub fn frontiers(
 ) -> Vec<Frontier> {
     let (w, h) = (grid.width() as i32, grid.height() as i32);
     let (ox, oy) = grid.origin();
-    let mut seen: HashSet<Cell> = HashSet::new();
+    let mut open = unexplored(grid, searched);
+    // Takes window cell (x, y) if it is unexplored and not yet in a region.
+    let mut take = |x: i32, y: i32| {
+        let inside = x >= 0 && y >= 0 && x < w && y < h;
+        let i = (x + y * w) as usize;
+        inside && std::mem::take(&mut open[i])
+    };
     let mut regions = Vec::new();
     let min_cells = (config.min_length / grid.resolution()).ceil() as usize;
     for y in 0..h {
         for x in 0..w {
-            let c = (ox + x, oy + y);
-            if seen.contains(&c) || !is_frontier(grid, searched, c) {
+            if !take(x, y) {
                 continue;
             }
-            seen.insert(c);
-            let mut cells = vec![c];
+            let mut cells = vec![(ox + x, oy + y)];
             let mut k = 0;
             while k < cells.len() {
                 let at = cells[k];
@@ -112,8 +104,7 @@ pub fn frontiers(
                 for dy in -1..=1 {
                     for dx in -1..=1 {
                         let n = (at.0 + dx, at.1 + dy);
-                        if !seen.contains(&n) && is_frontier(grid, searched, n) {
-                            seen.insert(n);
+                        if take(n.0 - ox, n.1 - oy) {
                             cells.push(n);
                         }
                     }
@@ -152,6 +143,17 @@ mod tests {
         map.integrate_beam(DVec2::new(6.0, 1.0), DVec2::new(6.01, 1.0), false, &model);
         let grid = VoronoiGrid::of_map(VoronoiConfig::default(), &map);
         let found = frontiers(&grid, &FrontierConfig::default(), None);
+        // The pass by index is the per-cell test, cell for cell.
+        let (ox, oy) = grid.origin();
+        let mask = unexplored(&grid, None);
+        for (i, &m) in mask.iter().enumerate() {
+            let c = (
+                ox + (i % grid.width()) as i32,
+                oy + (i / grid.width()) as i32,
+            );
+            assert_eq!(m, is_unexplored(&grid, None, c), "cell {c:?}");
+        }
+        assert!(mask.iter().any(|&m| m) && mask.iter().any(|&m| !m));
         assert!(!found.is_empty());
         // The open edges (far end, top, bottom) are frontier; the wall and the space behind it
         // are not; the lone cell is too small to count.
@@ -173,6 +175,14 @@ mod tests {
             searched.look(DVec2::new(0.0, row(k)), &[DVec2::new(4.0, row(k))], 2.0);
         }
         let unsearched = frontiers(&grid, &FrontierConfig::default(), Some(&searched));
+        let mask = unexplored(&grid, Some(&searched));
+        for (i, &m) in mask.iter().enumerate() {
+            let c = (
+                ox + (i % grid.width()) as i32,
+                oy + (i / grid.width()) as i32,
+            );
+            assert_eq!(m, is_unexplored(&grid, Some(&searched), c), "cell {c:?}");
+        }
         let cells: usize = unsearched.iter().map(|f| f.cells.len()).sum();
         assert!(cells > found.iter().map(|f| f.cells.len()).sum::<usize>() + 500);
         let near: Vec<DVec2> = unsearched

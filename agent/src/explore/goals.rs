@@ -1,4 +1,4 @@
-//! Goals for a search, the default strategy: the places not yet searched (frontier cells, and
+//! Goals for a search (the `search` strategy): the places not yet searched (frontier cells, and
 //! cells seen by the laser but never from near enough, see [`Searched`]), each scored by the
 //! unsearched area around it that the robot's cameras would take in from there and by the way
 //! to it. A goal's value is that area discounted by e for every `distance_scale` metres of the
@@ -10,7 +10,7 @@
 //! table of the unsearched cells, after which a candidate's area is four lookups; only the best
 //! few by straight-line distance have their way planned with A*.
 
-use super::frontier::unexplored_and_known;
+use super::frontier::{is_unexplored, unexplored};
 use super::searched::Searched;
 use super::voronoi::VoronoiGrid;
 use crate::slam::grid::Cell;
@@ -83,8 +83,8 @@ impl UnsearchedArea {
     /// The table of `grid`'s unexplored cells (with `searched`, the unsearched ones too).
     pub fn new(grid: &VoronoiGrid, searched: Option<&Searched>) -> Self {
         let (width, height) = (grid.width(), grid.height());
-        let (cells, known) = unexplored_and_known(grid, searched);
-        let cells = without_specks(&cells, width, height);
+        let cells = without_specks(&unexplored(grid, searched), width, height);
+        let known = grid.known_cells();
         let stride = width + 1;
         let mut sums = vec![0u32; stride * (height + 1)];
         for y in 0..height {
@@ -196,6 +196,33 @@ impl UnsearchedArea {
     }
 }
 
+/// Whether map cell `c` of `grid` is unsearched as [`UnsearchedArea::contains`] would say of a
+/// table made now: unexplored, inside the window's border, with at least two of its eight
+/// neighbours unexplored. Asks a handful of cells, not the whole grid.
+pub fn is_unsearched(grid: &VoronoiGrid, searched: Option<&Searched>, c: Cell) -> bool {
+    let (x, y) = (c.0 - grid.origin().0, c.1 - grid.origin().1);
+    let interior = x > 0 && y > 0 && x + 1 < grid.width() as i32 && y + 1 < grid.height() as i32;
+    interior
+        && is_unexplored(grid, searched, c)
+        && NEIGHBOURS
+            .iter()
+            .filter(|(dx, dy)| is_unexplored(grid, searched, (c.0 + dx, c.1 + dy)))
+            .count()
+            >= 2
+}
+
+/// The eight neighbours of a cell.
+const NEIGHBOURS: [(i32, i32); 8] = [
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+    (-1, 0),
+    (1, 0),
+    (-1, 1),
+    (0, 1),
+    (1, 1),
+];
+
 /// `cells` (row-major, `width` × `height`) less those with fewer than two of their eight
 /// neighbours set: the specks a fan of laser rays leaves unswept between its rays far out, which
 /// no one would drive to, while a frontier one cell thin keeps its two neighbours along it.
@@ -207,17 +234,10 @@ fn without_specks(cells: &[bool], width: usize, height: usize) -> Vec<bool> {
             if !cells[i] {
                 continue;
             }
-            let around = [
-                i - width - 1,
-                i - width,
-                i - width + 1,
-                i - 1,
-                i + 1,
-                i + width - 1,
-                i + width,
-                i + width + 1,
-            ];
-            out[i] = around.iter().filter(|&&j| cells[j]).count() >= 2;
+            let set = |&(dx, dy): &(i32, i32)| {
+                cells[(x as i32 + dx) as usize + (y as i32 + dy) as usize * width]
+            };
+            out[i] = NEIGHBOURS.iter().filter(|d| set(d)).count() >= 2;
         }
     }
     out
@@ -281,6 +301,16 @@ mod tests {
             }
         }
         let unsearched = UnsearchedArea::new(&grid, Some(&searched));
+        // The one-cell question answers as the table does, cell for cell.
+        for y in -1..=grid.height() as i32 {
+            for x in -1..=grid.width() as i32 {
+                let c = (x, y);
+                assert_eq!(
+                    unsearched.contains(c),
+                    is_unsearched(&grid, Some(&searched), c)
+                );
+            }
+        }
         assert!(!unsearched.contains(grid.cell_of(DVec2::new(5.0, 3.0))));
         assert!(unsearched.contains(grid.cell_of(DVec2::new(1.5, 2.5))));
         assert!(unsearched.contains(grid.cell_of(DVec2::new(9.0, 3.0))));

@@ -55,12 +55,19 @@ const OVERLAP_ANGLE: f64 = 1.2;
 /// the newer.
 const SUPERSEDED: (f64, f64) = (OVERLAP_DISTANCE / 2.0, OVERLAP_ANGLE / 2.0);
 
+/// How far apart cameras `a` and `b` are (m), and the angle between their optical axes (rad).
+fn view_gap(a: &Pose3, b: &Pose3) -> (f64, f64) {
+    let axis = |c: &Pose3| c.transform_vector(DVec3::Z);
+    (
+        a.translation.distance(b.translation),
+        axis(a).angle_between(axis(b)),
+    )
+}
+
 /// Whether cameras `a` and `b` look at the same place ([`SUPERSEDED`]).
 fn same_view(a: &Pose3, b: &Pose3) -> bool {
-    a.translation.distance(b.translation) < SUPERSEDED.0
-        && a.transform_vector(DVec3::Z)
-            .angle_between(b.transform_vector(DVec3::Z))
-            < SUPERSEDED.1
+    let (d, angle) = view_gap(a, b);
+    d < SUPERSEDED.0 && angle < SUPERSEDED.1
 }
 
 /// One keyframe of the reconstruction.
@@ -286,15 +293,13 @@ impl Reconstruction {
 
     /// Earlier keyframes that overlap a camera at `camera`, nearest first.
     fn references(&self, camera: &Pose3) -> Vec<usize> {
-        let axis = camera.transform_vector(DVec3::Z);
         let mut near: Vec<(f64, usize)> = self
             .keyframes
             .iter()
             .enumerate()
             .filter(|(_, k)| !k.cloud.points.is_empty())
             .filter_map(|(i, k)| {
-                let d = k.camera.translation.distance(camera.translation);
-                let angle = k.camera.transform_vector(DVec3::Z).angle_between(axis);
+                let (d, angle) = view_gap(&k.camera, camera);
                 (d < OVERLAP_DISTANCE && angle < OVERLAP_ANGLE).then_some((d + angle, i))
             })
             .collect();
