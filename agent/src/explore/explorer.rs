@@ -13,7 +13,7 @@
 //! frontier can be reached. The local grid is built from the map and the latest scan, so people
 //! walking past are obstacles; it is updated incrementally while the robot stays near its centre.
 
-use super::astar::{self, Goal, Plan, PlannerConfig};
+use super::astar::{self, Goal, Plan, PlanError, PlannerConfig};
 use super::drive::{self, DriveConfig};
 use super::follower::{FollowError, FollowerConfig, Side, WallFollower};
 use super::frontier::{self, Frontier, FrontierConfig};
@@ -158,6 +158,11 @@ pub struct ExploreConfig {
     /// arm's aim, see [`GazeConfig`], and the thermal camera's field of view), not merely in the
     /// laser's: a victim is found by the cameras.
     pub search_in_camera_view: bool,
+    /// Where no place left to search can be reached, the way is planned again taking as walls
+    /// only cells whose log-odds is above this: seen occupied about three times more often than
+    /// free. A person walking by leaves cells hit by a scan or two, which can box the robot in
+    /// until it looks at them again; a wall seen for seconds is at the log-odds' clamp.
+    pub boxed_in_wall_log_odds: f32,
     /// Following walls this long (s) without searching `min_new_area` more is going round in
     /// circles too, even where the path never quite closes: escape as from a loop. Along new
     /// ground the robot searches square metres every second; 10 s without one is a wall whose
@@ -200,6 +205,7 @@ impl Default for ExploreConfig {
             search_range: 4.0,
             unreachable_retry: 30.0,
             search_in_camera_view: true,
+            boxed_in_wall_log_odds: 2.5,
             no_progress_time: 10.0,
             min_new_area: 1.0,
             scan_every_distance: 8.0,
@@ -274,6 +280,9 @@ enum NoGoal {
     NoneLeft,
     /// Something is, but no way there was found from here.
     Unreachable,
+    /// Nothing left can be reached from here, even through cells seen occupied only a few
+    /// times: the fault is where the robot stands (or what the map holds of round it).
+    BoxedIn,
 }
 
 /// A path being followed.
@@ -288,6 +297,9 @@ struct Route {
     moved: Option<(f64, DVec2)>,
     /// Whether its goal is a frontier (else a skeleton section nearby).
     to_frontier: bool,
+    /// Planned on the map's confirmed walls only (see `boxed_in_wall_log_odds`), and so
+    /// planned again.
+    confirmed_walls: bool,
 }
 
 impl Route {
@@ -300,6 +312,7 @@ impl Route {
             planned: time,
             moved: None,
             to_frontier: false,
+            confirmed_walls: false,
         }
     }
 
@@ -322,6 +335,13 @@ pub struct Explorer {
     route: Option<Route>,
     /// Goals given up (m), avoided from then on.
     given_up: Vec<DVec2>,
+    /// Why goals were given up since the last step, for the operator.
+    notices: Vec<String>,
+    /// No search goal is planned for before this time (s): none could be reached from where
+    /// the robot stood, which is the robot's place's fault, not the goals'.
+    plan_after: f64,
+    /// Turning on the spot until this time (s), to look round: see [`NoGoal::BoxedIn`].
+    looking_round_until: f64,
     finished: bool,
     finished_checked: f64,
     /// The wall follower's waypoint being driven to.
@@ -382,6 +402,9 @@ impl Explorer {
             local: None,
             route: None,
             given_up: Vec::new(),
+            notices: Vec::new(),
+            plan_after: f64::NEG_INFINITY,
+            looking_round_until: f64::NEG_INFINITY,
             finished: false,
             held_waypoint: None,
             bumps: Vec::new(),
@@ -481,7 +504,11 @@ impl Explorer {
         map: &OccupancyGrid,
         obstacles: &[DVec2],
     ) -> Decision {
-        let decision = self.decide(time, pose, map, obstacles);
+        let mut decision = self.decide(time, pose, map, obstacles);
+        if decision.event.is_none() && !self.notices.is_empty() {
+            decision.event = Some(self.notices.join("; "));
+        }
+        self.notices.clear();
         self.last_asked = decision.twist;
         self.last_waypoint = decision.waypoint;
         decision
@@ -618,11 +645,14 @@ impl Explorer {
             // Held again where it was held last: the way this route takes does not pass.
             let again = self.last_hold.is_some_and(|p| p.distance(here) < 0.3);
             self.last_hold = Some(here);
-            if again && let Some(route) = self.route.take() {
-                if let Some(goal) = route.cells.last() {
-                    self.given_up.push(self.grid_center(*goal));
-                }
-                self.stats.goals_given_up += 1;
+            if again
+                && let Some(route) = self.route.take()
+                && let Some(goal) = route.cells.last()
+            {
+                self.give_up(
+                    self.grid_center(*goal),
+                    "held twice at the same place on the way",
+                );
             }
             let target = self.more_room(pose);
             self.clearing = Some((time + self.config.explore.clear_time, target));
@@ -645,6 +675,13 @@ impl Explorer {
                 return self.decision(twist, activity, Some(target), false, event);
             }
             self.clearing = None;
+        }
+        if time < self.looking_round_until {
+            let twist = Twist {
+                linear: 0.0,
+                angular: self.config.drive.max_angular,
+            };
+            return self.decision(twist, Activity::Searching, None, false, event);
         }
         let looped = self.loops.update(time, pose);
         let scan_here = self.scan_due(time, here);
@@ -838,10 +875,23 @@ impl Explorer {
     }
 
     fn map_grid(&mut self, map: &OccupancyGrid) -> VoronoiGrid {
+        self.map_grid_with(map, self.config.voronoi.clone())
+    }
+
+    /// The map's grid with only its confirmed walls (`boxed_in_wall_log_odds`).
+    fn confirmed_walls_grid(&mut self, map: &OccupancyGrid) -> VoronoiGrid {
+        let config = VoronoiConfig {
+            wall_log_odds: self.config.explore.boxed_in_wall_log_odds,
+            ..self.config.voronoi.clone()
+        };
+        self.map_grid_with(map, config)
+    }
+
+    fn map_grid_with(&mut self, map: &OccupancyGrid, config: VoronoiConfig) -> VoronoiGrid {
         let started = Instant::now();
         let mut extra = self.bumps.clone();
         extra.extend_from_slice(&self.low_obstacles);
-        let grid = VoronoiGrid::of_map_and(self.config.voronoi.clone(), map, &extra);
+        let grid = VoronoiGrid::of_map_and(config, map, &extra);
         self.stats.map_grid_s += started.elapsed().as_secs_f64();
         grid
     }
@@ -1035,39 +1085,65 @@ impl Explorer {
         // Not planned for again at every step: the search goes elsewhere, and tries again later
         // (the map or the robot may have moved by then).
         let mut unreachable: Vec<DVec2> = Vec::new();
+        let mut start_blocked = false;
         for mut goal in goals::to_plan(&config.goals, &candidates) {
             self.stats.plans += 1;
-            let Ok(plan) = astar::plan(grid, &config.planner, start, Goal::Cell(goal.cell)) else {
-                self.stats.failed_plans += 1;
-                unreachable.push(goal.position);
-                continue;
+            let plan = match astar::plan(grid, &config.planner, start, Goal::Cell(goal.cell)) {
+                Ok(plan) => plan,
+                Err(PlanError::BadStart) => {
+                    self.stats.failed_plans += 1;
+                    start_blocked = true;
+                    break;
+                }
+                Err(PlanError::Unreachable { .. }) => {
+                    self.stats.failed_plans += 1;
+                    unreachable.push(goal.position);
+                    continue;
+                }
             };
-            goal.distance = path_length(&plan.cells, grid.resolution());
+            goal.distance = way_length(config, grid, pose, &plan.cells);
             goal.score = goals::value(&config.goals, goal.area, goal.distance);
             if best.as_ref().is_none_or(|(_, b)| goal.score > b.score) {
                 best = Some((plan, goal));
             }
         }
-        if best.is_none() {
+        if best.is_none() && !start_blocked {
             // None of the best few can be reached: the nearest candidate that can.
             let cells: HashSet<Cell> = candidates.iter().map(|g| g.cell).collect();
             let is_goal = |c: Cell| cells.contains(&c);
             self.stats.plans += 1;
-            if let Ok(plan) = astar::plan(grid, &config.planner, start, Goal::Nearest(&is_goal))
-                && let Some(mut goal) = plan
-                    .cells
-                    .last()
-                    .and_then(|c| candidates.iter().find(|g| g.cell == *c))
-                    .copied()
-            {
-                goal.distance = path_length(&plan.cells, grid.resolution());
-                goal.score = goals::value(&config.goals, goal.area, goal.distance);
-                best = Some((plan, goal));
-            } else {
-                // None at all: all are tried again after the retry time.
-                self.stats.failed_plans += 1;
-                unreachable.extend(candidates.iter().map(|g| g.position));
+            match astar::plan(grid, &config.planner, start, Goal::Nearest(&is_goal)) {
+                Ok(plan) => {
+                    if let Some(mut goal) = plan
+                        .cells
+                        .last()
+                        .and_then(|c| candidates.iter().find(|g| g.cell == *c))
+                        .copied()
+                    {
+                        goal.distance = way_length(config, grid, pose, &plan.cells);
+                        goal.score = goals::value(&config.goals, goal.area, goal.distance);
+                        best = Some((plan, goal));
+                    }
+                }
+                Err(PlanError::Unreachable { expanded }) if !boxed_in(grid, expanded) => {
+                    // The robot reaches most of what it has seen: what is left lies where no
+                    // way goes (seen through a gap, past a wall); all of it is tried again after
+                    // the retry time, and given up after the tries.
+                    self.stats.failed_plans += 1;
+                    unreachable.extend(candidates.iter().map(|g| g.position));
+                }
+                Err(_) => {
+                    self.stats.failed_plans += 1;
+                    start_blocked = true;
+                }
             }
+        }
+        if start_blocked {
+            // No place left to search can be reached from here, or the robot's own cell is a
+            // wall on the map: the fault is where the robot stands, not in the goals, none of
+            // which is counted against.
+            self.stats.planning_s += started.elapsed().as_secs_f64();
+            return Err(NoGoal::BoxedIn);
         }
         for at in unreachable {
             self.found_unreachable(at, time);
@@ -1088,6 +1164,16 @@ impl Explorer {
                 .all(|(dx, dy)| grid.is_known((c.0 + dx, c.1 + dy)))
     }
 
+    /// `goal` is no goal again (a search does not go within a metre of it), for the reason `why`.
+    fn give_up(&mut self, goal: DVec2, why: &str) {
+        self.stats.goals_given_up += 1;
+        self.given_up.push(goal);
+        self.notices.push(format!(
+            "gave up the goal at ({:.2}, {:.2}): {why}",
+            goal.x, goal.y
+        ));
+    }
+
     /// No way was found to the search goal at `at`: it is avoided for the retry time, and given
     /// up after [`UNREACHABLE_TRIES`] tries.
     fn found_unreachable(&mut self, at: DVec2, time: f64) {
@@ -1101,8 +1187,7 @@ impl Explorer {
                 entry.1 = time;
                 entry.2 += 1;
                 if entry.2 >= UNREACHABLE_TRIES {
-                    self.given_up.push(at);
-                    self.stats.goals_given_up += 1;
+                    self.give_up(at, "no way found there in three tries");
                 }
             }
             None => self.unreachable.push((at, time, 1)),
@@ -1110,11 +1195,49 @@ impl Explorer {
     }
 
     fn plan_to_goal(&mut self, time: f64, pose: Pose2, map: &OccupancyGrid) {
+        if time < self.plan_after {
+            return;
+        }
         let grid = self.map_grid(map);
-        self.route = match self.best_goal(time, &grid, pose) {
+        let mut found = self.best_goal(time, &grid, pose);
+        let mut confirmed_walls = false;
+        if found.as_ref().err() == Some(&NoGoal::BoxedIn) {
+            // Boxed in by the map as it is: perhaps by what someone walking by left in it.
+            let grid = self.confirmed_walls_grid(map);
+            found = self.best_goal(time, &grid, pose);
+            confirmed_walls = found.is_ok();
+        }
+        let here = pose.position();
+        self.route = match found {
             Ok((plan, goal)) => {
+                if confirmed_walls {
+                    self.notices.push(format!(
+                        "no way out of ({:.2}, {:.2}) on the map: heading for ({:.2}, {:.2}) \
+                         through cells seen occupied only a few times",
+                        here.x, here.y, goal.position.x, goal.position.y
+                    ));
+                }
                 self.goal = Some(goal);
-                Some(Route::to_frontier(plan, Activity::Searching, time))
+                let mut route = Route::to_frontier(plan, Activity::Searching, time);
+                route.confirmed_walls = confirmed_walls;
+                Some(route)
+            }
+            Err(NoGoal::BoxedIn) => {
+                // Drives out to more room (off a low obstacle marked under it), then turns
+                // round on the spot: the map takes no scan from a robot standing still, so what
+                // boxed it in (someone who stood in a doorway) is not cleared until it moves.
+                let target = self.more_room(pose);
+                let drive = &self.config.drive;
+                let turn = std::f64::consts::TAU / drive.max_angular.max(1e-3);
+                self.clearing = Some((time + self.config.explore.clear_time, target));
+                self.looking_round_until = time + turn;
+                self.plan_after = self.looking_round_until;
+                self.notices.push(format!(
+                    "no place left to search can be reached from ({:.2}, {:.2}): driving out to \
+                     ({:.2}, {:.2}), looking round, and trying again",
+                    here.x, here.y, target.x, target.y
+                ));
+                None
             }
             Err(_) => None,
         };
@@ -1154,7 +1277,7 @@ impl Explorer {
             let searched_now =
                 route.activity == Activity::Searching && self.goal_searched(goal_cell);
             if route.activity != Activity::FollowingWall && !searched_now {
-                self.given_up.push(goal);
+                self.give_up(goal, "still unseen with the robot standing at it");
             }
             self.route = None;
             return None;
@@ -1165,8 +1288,12 @@ impl Explorer {
         };
         let stuck = moved.is_some_and(|(since, _)| time - since > c.route_stuck_time);
         if time - route.started > c.goal_timeout || stuck {
-            self.stats.goals_given_up += 1;
-            self.given_up.push(goal);
+            let why = if stuck {
+                "the robot made no way towards it"
+            } else {
+                "not reached in time"
+            };
+            self.give_up(goal, why);
             self.route = None;
             return None;
         }
@@ -1178,7 +1305,11 @@ impl Explorer {
             && time - route.planned >= c.replan_period
             && route.cells.len() > 1
         {
-            let grid = self.map_grid(map);
+            let grid = if route.confirmed_walls {
+                self.confirmed_walls_grid(map)
+            } else {
+                self.map_grid(map)
+            };
             if route.activity == Activity::Searching {
                 return self.follow_search(time, pose, &grid, goal_cell);
             }
@@ -1219,8 +1350,7 @@ impl Explorer {
                     }
                     Err(_) => {
                         self.stats.failed_plans += 1;
-                        self.stats.goals_given_up += 1;
-                        self.given_up.push(goal);
+                        self.give_up(goal, "no way there on the grown map");
                         self.route = None;
                         return None;
                     }
@@ -1258,8 +1388,7 @@ impl Explorer {
             self.stats.planning_s += start.elapsed().as_secs_f64();
             if replanned.is_err() {
                 self.stats.failed_plans += 1;
-                self.stats.goals_given_up += 1;
-                self.given_up.push(goal);
+                self.give_up(goal, "no way there on the grown map");
             }
             replanned.ok()
         };
@@ -1268,19 +1397,23 @@ impl Explorer {
             return None;
         };
         let same_goal = plan.cells.last() == Some(&goal_cell);
+        let confirmed_walls = self.route.as_ref().is_some_and(|r| r.confirmed_walls);
         match self.route.as_mut() {
             Some(r) if same_goal => {
                 r.cells = plan.cells;
                 r.planned = time;
             }
-            _ => self.route = Some(Route::to_frontier(plan, Activity::Searching, time)),
+            _ => {
+                let mut route = Route::to_frontier(plan, Activity::Searching, time);
+                route.confirmed_walls = confirmed_walls;
+                self.route = Some(route);
+            }
         }
         let goal = self.grid_center(*self.route.as_ref()?.cells.last()?);
         self.drive_along_route(pose, goal)
     }
 
-    /// The twist along the route towards `goal`, and the waypoint; `None` (the route given up)
-    /// when nothing of the way ahead can be seen.
+    /// The twist along the route towards `goal`, and the waypoint.
     fn drive_along_route(&mut self, pose: Pose2, goal: DVec2) -> Option<(Twist, DVec2)> {
         let here = pose.position();
         let c = &self.config.explore;
@@ -1305,23 +1438,61 @@ impl Explorer {
             }
             waypoint = p;
         }
-        // Nothing of the way ahead can be seen from here (something new blocks it): give the
-        // goal up rather than creep on the spot.
+        // Nothing of the way ahead can be seen from here: the plan passes closer to something
+        // than the robot stands now (a narrow gap), or something new blocks it. The plan says
+        // it passes, so the robot goes on along it a step at a time; something that blocks it
+        // holds it (safety), and a route it makes no way along is given up (`route_stuck_time`).
         if waypoint.distance(here) < 2.0 * grid.resolution()
             && goal.distance(here) > c.path_look_ahead
         {
-            self.stats.goals_given_up += 1;
-            self.given_up.push(goal);
-            self.route = None;
-            return None;
+            let step = BLIND_STEP.max(2.0 * grid.resolution());
+            waypoint = route.cells[nearest..]
+                .iter()
+                .map(|cell| grid.center_of(*cell))
+                .find(|p| p.distance(here) >= step)
+                .unwrap_or(goal);
         }
         Some((drive::towards(&self.config.drive, pose, waypoint), waypoint))
     }
 }
 
+/// Whether a robot that reaches `expanded` cells of `grid` is boxed in: fewer than half of the
+/// free cells seen. It drove to all of them, so they were reachable; a map that now shuts it in
+/// a small part of them is wrong round it (what someone standing in a doorway left).
+fn boxed_in(grid: &VoronoiGrid, expanded: usize) -> bool {
+    let free = grid
+        .known_cells()
+        .iter()
+        .zip(grid.statuses())
+        .filter(|(known, status)| **known && **status != Status::Wall)
+        .count();
+    2 * expanded < free
+}
+
+/// How far along its path (m) a robot goes at a time where it cannot see its way ahead.
+const BLIND_STEP: f64 = 0.15;
+
 /// Tries after which a search goal no way is found to is given up for good: the map has had
 /// a minute or more to open a way there.
 const UNREACHABLE_TRIES: u32 = 3;
+
+/// The way along `cells` from a robot at `pose`, as the distance it could have driven in the
+/// time it takes (m): the path's length, and the turn on the spot to set off along it at the
+/// top speed the turn costs (a way behind the robot is 1.6 m longer at 0.4 m/s and 0.8 rad/s).
+fn way_length(config: &ExplorerConfig, grid: &VoronoiGrid, pose: Pose2, cells: &[Cell]) -> f64 {
+    let length = path_length(cells, grid.resolution());
+    let here = pose.position();
+    let ahead = cells
+        .iter()
+        .map(|c| grid.center_of(*c))
+        .find(|p| p.distance(here) >= config.explore.path_look_ahead);
+    let turn = ahead.map_or(0.0, |p| {
+        let d = p - here;
+        normalize_angle(d.y.atan2(d.x) - pose.theta).abs()
+    });
+    let drive = &config.drive;
+    length + turn * drive.max_linear / drive.max_angular.max(1e-3)
+}
 
 /// Length (m) of a path through the centres of `cells`.
 fn path_length(cells: &[Cell], resolution: f64) -> f64 {
@@ -1387,6 +1558,7 @@ fn scan_due(c: &ExploreConfig, driven: f64, moved: f64, elapsed: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::PI;
 
     #[test]
     fn a_robot_standing_still_takes_no_timed_keyframes() {
@@ -1470,6 +1642,72 @@ mod tests {
             time += 0.5;
         }
         assert!(explorer.given_up.is_empty());
+    }
+
+    /// A room split by a wall at x = 0.5 m whose doorway (y 0.5–1.5 m) holds cells of log-odds
+    /// `doorway`; beyond it, the room is known up to x = 4 m and unseen after.
+    fn split_room(doorway: f32) -> OccupancyGrid {
+        let mut map = OccupancyGrid::new(0.05);
+        for x in -20..100 {
+            for y in -20..60 {
+                let outer = x == -20 || x == 99 || y == -20 || y == 59;
+                let inner = x == 10;
+                let l = if inner && (10..30).contains(&y) {
+                    doorway
+                } else if outer || inner {
+                    3.0
+                } else if x >= 80 {
+                    continue;
+                } else {
+                    -3.0
+                };
+                map.add((x, y), l, 10.0);
+            }
+        }
+        map
+    }
+
+    #[test]
+    fn a_robot_shut_in_by_cells_seen_occupied_only_a_few_times_plans_through_them() {
+        let pose = Pose2::new(-0.5, 1.0, 0.0);
+        let search = |map: &OccupancyGrid| {
+            let mut explorer = Explorer::new(ExplorerConfig::default(), Strategy::Search);
+            explorer.update_local(map, pose.position(), &[]);
+            explorer.plan_to_goal(10.0, pose, map);
+            explorer
+        };
+        // Someone stood in the doorway: its cells were seen occupied a scan or two.
+        let explorer = search(&split_room(1.0));
+        let route = explorer.route.as_ref().expect("a way through the doorway");
+        assert!(route.confirmed_walls);
+        assert!(route.cells.iter().any(|c| c.0 > 10), "{route:?}");
+        assert!(explorer.given_up.is_empty());
+        // A wall seen for seconds: boxed in. It looks round and tries again, and no goal is
+        // counted against: the fault is where it stands.
+        let explorer = search(&split_room(3.0));
+        assert!(explorer.route.is_none());
+        assert!(explorer.looking_round_until > 10.0);
+        assert!(explorer.given_up.is_empty() && explorer.unreachable.is_empty());
+        // The doorway open: an ordinary route.
+        let explorer = search(&split_room(-3.0));
+        let route = explorer.route.as_ref().expect("a way through the doorway");
+        assert!(!route.confirmed_walls);
+    }
+
+    #[test]
+    fn a_way_behind_the_robot_costs_the_turn_to_set_off_along_it() {
+        let config = ExplorerConfig::default();
+        let grid = VoronoiGrid::of_map(config.voronoi.clone(), &room());
+        let ahead: Vec<Cell> = (0..60).map(|x| (x, 10)).collect();
+        let (east, west) = (Pose2::new(0.025, 0.525, 0.0), Pose2::new(0.025, 0.525, PI));
+        let length = path_length(&ahead, 0.05);
+        assert!((way_length(&config, &grid, east, &ahead) - length).abs() < 1e-9);
+        let turn = PI * config.drive.max_linear / config.drive.max_angular;
+        let behind = way_length(&config, &grid, west, &ahead);
+        assert!(
+            (behind - length - turn).abs() < 1e-6,
+            "{behind} against {length}"
+        );
     }
 
     #[test]

@@ -3,7 +3,10 @@
 //! of the floor ahead; a cell is an obstacle where the floor rises more than the robot can step
 //! within a cell or two (an edge), not where it rises gently (a ramp the robot can climb). The
 //! camera sees only part of the surroundings at a time, so what it found is kept, cell by cell,
-//! until it sees the cell again as passable floor (people and things move).
+//! until it sees the cell again as passable floor (people and things move). What the laser sees
+//! at the same moment (a person's legs and feet, a chair) is left to the laser, whose map and
+//! grid clear it when it moves: kept here, a person walking by would leave a trail of obstacles
+//! that only the camera could clear, and it seldom looks back.
 
 use crate::geom::{Pose2, Pose3};
 use crate::sense::RgbdFrame;
@@ -28,6 +31,9 @@ pub struct LowObstacleConfig {
     pub min_distance: f64,
     /// Every n-th pixel along rows and columns is used.
     pub pixel_step: usize,
+    /// A cell this near a return of the laser's scan of the same moment is the laser's (m):
+    /// the toes lie up to 0.2 m ahead of the leg the laser hits.
+    pub laser_seen_radius: f64,
 }
 
 impl Default for LowObstacleConfig {
@@ -39,6 +45,7 @@ impl Default for LowObstacleConfig {
             max_distance: 3.0,
             min_distance: 0.35,
             pixel_step: 4,
+            laser_seen_radius: 0.2,
         }
     }
 }
@@ -107,13 +114,15 @@ impl LowObstacles {
 
     /// Takes a depth frame taken with the robot at `robot` (map frame), tilted by `attitude`
     /// (roll, pitch from the IMU: on a ramp the camera looks across it, not down at the floor)
-    /// and the camera at `camera_in_base`; returns what it changed.
+    /// and the camera at `camera_in_base`, with `laser` the returns of the latest laser scan
+    /// (map frame); returns what it changed.
     pub fn take(
         &mut self,
         frame: &RgbdFrame,
         robot: Pose2,
         attitude: (f64, f64),
         camera_in_base: Pose3,
+        laser: &[DVec2],
     ) -> LowChanges {
         let c = &self.config;
         let (roll, pitch) = attitude;
@@ -173,6 +182,7 @@ impl LowObstacles {
         }
         // An edge: the cell stands more than a step above a cell up to two away. A ramp rises
         // well under a step over that distance.
+        let laser_seen = self.laser_seen(laser, robot.position());
         let mut changes = LowChanges::default();
         for (&cell, &(top, _)) in &heights {
             let mut edge = false;
@@ -186,7 +196,7 @@ impl LowObstacles {
                 }
             }
             if edge || rims.contains(&cell) {
-                if self.cells.insert(cell) {
+                if !laser_seen.contains(&cell) && self.cells.insert(cell) {
                     changes.added.push(cell);
                 }
             } else if surrounded && top.abs() <= c.max_step {
@@ -204,6 +214,27 @@ impl LowObstacles {
         changes.added.sort_unstable();
         changes.cleared.sort_unstable();
         changes
+    }
+
+    /// The cells within `laser_seen_radius` of a laser return that may be in the camera's reach
+    /// of the robot at `here`.
+    fn laser_seen(&self, laser: &[DVec2], here: DVec2) -> HashSet<Cell> {
+        let c = &self.config;
+        let reach = c.max_distance + c.laser_seen_radius;
+        let r = (c.laser_seen_radius / c.resolution).ceil() as i32;
+        let mut cells = HashSet::new();
+        for p in laser.iter().filter(|p| p.distance(here) <= reach) {
+            let centre = cell_at(*p, c.resolution);
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let cell = (centre.0 + dx, centre.1 + dy);
+                    if cell_center(cell, c.resolution).distance(*p) <= c.laser_seen_radius {
+                        cells.insert(cell);
+                    }
+                }
+            }
+        }
+        cells
     }
 
     /// Applies what a frame changed (as `take` returned it, say from a recording).
@@ -264,7 +295,7 @@ mod tests {
         let mut found = LowObstacles::new(config);
         // A 0.2 m box ahead-left: below a laser at 0.3 m would still be seen, one at 0.15 m not.
         let (frame, arm) = frame_of(|x, y| if x > 1.05 && y > 0.0 { 0.2 } else { 0.0 });
-        found.take(&frame, Pose2::default(), (0.0, 0.0), arm);
+        found.take(&frame, Pose2::default(), (0.0, 0.0), arm, &[]);
         assert!(!found.is_empty());
         let near = found.near(DVec2::ZERO, 5.0);
         assert!(near.iter().all(|p| p.x > 0.9 && p.y > -0.15), "{near:?}");
@@ -290,12 +321,47 @@ mod tests {
             ..LowObstacleConfig::default()
         });
         let (frame, arm) = frame_of(|x, _| (x - 0.8).max(0.0) * 15f64.to_radians().tan());
-        ramp.take(&frame, Pose2::default(), (0.0, 0.0), arm);
+        ramp.take(&frame, Pose2::default(), (0.0, 0.0), arm, &[]);
         assert!(ramp.is_empty(), "{} cells on a ramp", ramp.len());
         // The box is gone: the floor seen there again clears it.
         let (frame, arm) = frame_of(|_, _| 0.0);
-        found.take(&frame, Pose2::default(), (0.0, 0.0), arm);
+        found.take(&frame, Pose2::default(), (0.0, 0.0), arm, &[]);
         assert!(found.is_empty(), "{} cells left", found.len());
+    }
+
+    #[test]
+    fn what_the_laser_sees_is_left_to_it() {
+        let config = LowObstacleConfig {
+            pixel_step: 1,
+            ..LowObstacleConfig::default()
+        };
+        // A foot and a leg 0.5 m high ahead-left (the laser hits the leg's face at x = 1.2), and
+        // a low box ahead-right the laser passes over.
+        let (frame, arm) = frame_of(|x, y| {
+            let leg = (1.2..1.35).contains(&x) && (0.1..0.25).contains(&y);
+            let foot = (1.1..1.35).contains(&x) && (0.1..0.25).contains(&y);
+            let box_ = (1.2..1.5).contains(&x) && (-0.4..-0.1).contains(&y);
+            if leg {
+                0.5
+            } else if foot || box_ {
+                0.1
+            } else {
+                0.0
+            }
+        });
+        let laser: Vec<DVec2> = (0..4)
+            .map(|k| DVec2::new(1.2, 0.1 + 0.05 * k as f64))
+            .collect();
+        let mut found = LowObstacles::new(config.clone());
+        found.take(&frame, Pose2::default(), (0.0, 0.0), arm, &laser);
+        let near = found.near(DVec2::ZERO, 5.0);
+        assert!(!near.is_empty(), "the box is not found");
+        assert!(near.iter().all(|p| p.y < 0.0), "the leg kept: {near:?}");
+        // Without the laser's returns, the leg and foot would have been kept.
+        let mut unseen = LowObstacles::new(config);
+        unseen.take(&frame, Pose2::default(), (0.0, 0.0), arm, &[]);
+        let unseen = unseen.near(DVec2::ZERO, 5.0);
+        assert!(unseen.iter().any(|p| p.y > 0.0), "{unseen:?}");
     }
 
     #[test]
@@ -312,7 +378,7 @@ mod tests {
             x if x < 1.15 => f64::NAN,
             _ => -0.3,
         });
-        found.take(&frame, Pose2::default(), (0.0, 0.0), arm);
+        found.take(&frame, Pose2::default(), (0.0, 0.0), arm, &[]);
         let near = found.near(DVec2::ZERO, 5.0);
         assert!(!near.is_empty(), "no rim found");
         assert!(

@@ -236,7 +236,10 @@ pub struct RobotLoop {
     perception: Perception,
     /// Whether the explorer aims the arm now (it gives it back when autonomy stops).
     aiming: bool,
+    /// The latest scan's returns (map frame), then the low obstacles round the robot.
     obstacles: Vec<glam::DVec2>,
+    /// How many of `obstacles` are the scan's returns.
+    laser_returns: usize,
     stores: Stores,
     scan: ScanHere,
     /// The newest scan while a keyframe is under way, taken with it.
@@ -315,6 +318,7 @@ impl RobotLoop {
             perception: Perception::new(&settings.explorer),
             aiming: false,
             obstacles: Vec::new(),
+            laser_returns: 0,
             stores: Stores::default(),
             scan: ScanHere::default(),
             last_scan: None,
@@ -906,6 +910,7 @@ impl RobotLoop {
         }
         let map_pose = self.here.map_pose();
         self.obstacles = scan_points(laser, map_pose.compose(&mount));
+        self.laser_returns = self.obstacles.len();
         let map = self.here.estimate.as_ref().map(|e| &e.map);
         // What the depth camera found below the laser stops the robot too, and the explorer
         // goes round it.
@@ -1001,9 +1006,12 @@ impl RobotLoop {
             }
             self.scan.done();
         }
-        let seen = self
-            .perception
-            .rgbd(frame, self.here.map_pose(), camera_in_base);
+        let seen = self.perception.rgbd(
+            frame,
+            self.here.map_pose(),
+            camera_in_base,
+            &self.obstacles[..self.laser_returns],
+        );
         let victims: Vec<([f64; 2], f64)> = seen
             .victims
             .iter()

@@ -82,11 +82,20 @@ impl Perception {
         self.thermal = Some(frame.clone());
     }
 
-    /// Takes a depth frame, the robot at `robot` (map frame) and the camera at `camera_in_base`:
-    /// the low obstacles it shows and, with the thermal frame of the same moment, the victims.
-    pub fn rgbd(&mut self, frame: &RgbdFrame, robot: Pose2, camera_in_base: Pose3) -> Seen {
+    /// Takes a depth frame, the robot at `robot` (map frame) and the camera at `camera_in_base`,
+    /// with `laser` the latest scan's returns (map frame): the low obstacles it shows and, with
+    /// the thermal frame of the same moment, the victims.
+    pub fn rgbd(
+        &mut self,
+        frame: &RgbdFrame,
+        robot: Pose2,
+        camera_in_base: Pose3,
+        laser: &[DVec2],
+    ) -> Seen {
         let t = Instant::now();
-        let low = self.low.take(frame, robot, self.attitude, camera_in_base);
+        let low = self
+            .low
+            .take(frame, robot, self.attitude, camera_in_base, laser);
         self.seconds.low_obstacles += t.elapsed().as_secs_f64();
         let t = Instant::now();
         let victims = match self
