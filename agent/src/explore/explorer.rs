@@ -1413,7 +1413,8 @@ impl Explorer {
         self.drive_along_route(pose, goal)
     }
 
-    /// The twist along the route towards `goal`, and the waypoint.
+    /// The twist along the route towards `goal`, and the waypoint; `None` (the route given up)
+    /// when nothing of the way ahead can be seen on a route that is not a search's.
     fn drive_along_route(&mut self, pose: Pose2, goal: DVec2) -> Option<(Twist, DVec2)> {
         let here = pose.position();
         let c = &self.config.explore;
@@ -1439,12 +1440,20 @@ impl Explorer {
             waypoint = p;
         }
         // Nothing of the way ahead can be seen from here: the plan passes closer to something
-        // than the robot stands now (a narrow gap), or something new blocks it. The plan says
-        // it passes, so the robot goes on along it a step at a time; something that blocks it
-        // holds it (safety), and a route it makes no way along is given up (`route_stuck_time`).
+        // than the robot stands now (a narrow gap), or something new blocks it. A search goes
+        // on along its plan a step at a time, for the plan says it passes: something that
+        // blocks it holds it (safety), and a route it makes no way along is given up
+        // (`route_stuck_time`). An escape or a frontier gives the goal up, and the wall
+        // follower or the next frontier takes over: stepping on, a wall follower wedged itself
+        // in the collapsed world's gaps (43.6 % searched, 2 036 near misses).
         if waypoint.distance(here) < 2.0 * grid.resolution()
             && goal.distance(here) > c.path_look_ahead
         {
+            if route.activity != Activity::Searching {
+                self.give_up(goal, "nothing of the way ahead can be seen");
+                self.route = None;
+                return None;
+            }
             let step = BLIND_STEP.max(2.0 * grid.resolution());
             waypoint = route.cells[nearest..]
                 .iter()
