@@ -337,9 +337,6 @@ pub struct Explorer {
     given_up: Vec<DVec2>,
     /// Why goals were given up since the last step, for the operator.
     notices: Vec<String>,
-    /// No search goal is planned for before this time (s): none could be reached from where
-    /// the robot stood, which is the robot's place's fault, not the goals'.
-    plan_after: f64,
     /// Turning on the spot until this time (s), to look round: see [`NoGoal::BoxedIn`].
     looking_round_until: f64,
     finished: bool,
@@ -403,7 +400,6 @@ impl Explorer {
             route: None,
             given_up: Vec::new(),
             notices: Vec::new(),
-            plan_after: f64::NEG_INFINITY,
             looking_round_until: f64::NEG_INFINITY,
             finished: false,
             held_waypoint: None,
@@ -1195,9 +1191,6 @@ impl Explorer {
     }
 
     fn plan_to_goal(&mut self, time: f64, pose: Pose2, map: &OccupancyGrid) {
-        if time < self.plan_after {
-            return;
-        }
         let grid = self.map_grid(map);
         let mut found = self.best_goal(time, &grid, pose);
         let mut confirmed_walls = false;
@@ -1230,8 +1223,8 @@ impl Explorer {
                 let drive = &self.config.drive;
                 let turn = std::f64::consts::TAU / drive.max_angular.max(1e-3);
                 self.clearing = Some((time + self.config.explore.clear_time, target));
+                // No goal is planned for until the turn is done (`decide` turns first).
                 self.looking_round_until = time + turn;
-                self.plan_after = self.looking_round_until;
                 self.notices.push(format!(
                     "no place left to search can be reached from ({:.2}, {:.2}): driving out to \
                      ({:.2}, {:.2}), looking round, and trying again",
