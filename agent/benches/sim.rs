@@ -21,7 +21,15 @@ fn laser_scan(c: &mut Criterion) {
     let mut rng = Rng::new(1, "bench");
     let pose = sim.robot().pose3();
     c.bench_function("laser scan, UTM-30LX 1081 beams, arena", |b| {
-        b.iter(|| black_box(sim.laser().scan(0.0, &pose, sim.scene(), &mut rng)))
+        b.iter(|| {
+            black_box(sim.laser().scan(
+                0.0,
+                &pose,
+                agent::control::Twist::default(),
+                sim.scene(),
+                &mut rng,
+            ))
+        })
     });
     // Baseline: the same 1081 rays tested against every solid, without the grid.
     let origin = sim.laser().sensor_pose(&pose);

@@ -328,6 +328,10 @@ enum Command {
         /// Seconds between RGB-D frames; 0 turns the camera off.
         #[arg(long)]
         rgbd_every: Option<f64>,
+        /// Also write the laser and odometry as a ROS 2 bag (bag.mcap), with the beams' timing
+        /// a CARMEN log cannot carry.
+        #[arg(long)]
+        ros2_bag: bool,
     },
     /// The simulator as a ROS 2 robot, speaking DDS (no ROS installation needed): publishes
     /// the laser on `scan` and odometry on `odom`, and obeys `cmd_vel` (a command older than
@@ -897,6 +901,7 @@ fn main() -> ExitCode {
             config,
             realtime,
             rgbd_every,
+            ros2_bag,
         } => {
             let options = SimRunOptions {
                 world,
@@ -907,6 +912,7 @@ fn main() -> ExitCode {
                 realtime,
                 rgbd_every,
                 progress: true,
+                ros2_bag,
             };
             match record(&options) {
                 Ok(summary) => {

@@ -135,6 +135,7 @@ fn simulated_arena_frames_are_scored_against_the_true_surfaces() {
         realtime: false,
         rgbd_every: Some(6.0),
         progress: false,
+        ros2_bag: false,
     })
     .expect("the simulator records");
     let summary = run(&ReconOptions {

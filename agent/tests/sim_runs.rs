@@ -163,6 +163,7 @@ fn options(world: &str, seed: u64, out: &Path) -> SimRunOptions {
         realtime: false,
         rgbd_every: Some(4.0),
         progress: false,
+        ros2_bag: false,
     }
 }
 

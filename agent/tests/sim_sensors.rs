@@ -329,3 +329,108 @@ fn grazing_surfaces_and_surfaces_out_of_range_give_no_depth() {
         "validity ended by range, not by angle: {last_valid}"
     );
 }
+
+#[test]
+fn a_low_cost_lidar_sweeps_a_full_turn_with_its_drivers_figures_and_gaps() {
+    use agent::control::Twist;
+    use agent::geom::Pose3;
+    use agent::rng::Rng;
+    use agent::sense::sim::laser::{Laser, LaserConfig, LaserModel};
+    use agent::sense::sim::scene::Scene;
+    let world = room(2.0, "");
+    let scene = Scene::new(&world);
+    for (model, rate, beams) in [
+        (LaserModel::Lds02, 5.0, 460.0),
+        (LaserModel::RplidarA2, 10.0, 800.0),
+    ] {
+        let laser = Laser::new(LaserConfig {
+            model,
+            position: [0.0, 0.0, 0.2],
+            ..LaserConfig::default()
+        });
+        let mut rng = Rng::new(4, "lidar");
+        let still = Pose3::from_xyz_rpy(0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let scans: Vec<_> = (0..50)
+            .map(|i| laser.scan(i as f64 / rate, &still, Twist::default(), &scene, &mut rng))
+            .collect();
+        let counts: std::collections::BTreeSet<usize> =
+            scans.iter().map(|s| s.ranges.len()).collect();
+        assert!(
+            counts.len() > 5,
+            "{model:?}: the beam count follows the motor: {counts:?}"
+        );
+        let (low, high) = (
+            *counts.first().unwrap() as f64,
+            *counts.last().unwrap() as f64,
+        );
+        assert!(
+            low > 0.85 * beams && high < 1.15 * beams,
+            "{model:?}: {counts:?}"
+        );
+        let (mut nan, mut total) = (0usize, 0usize);
+        for s in &scans {
+            // As its driver reports it; a full turn, its last beam not on its first.
+            assert_eq!((s.range_min, s.range_max), (0.0, 100.0));
+            let n = s.ranges.len() as f64;
+            assert!((s.angle_increment * n - std::f64::consts::TAU).abs() < 1e-9);
+            assert!((s.sweep_duration() - (n - 1.0) / n / rate).abs() < 0.15 / rate);
+            nan += s.ranges.iter().filter(|r| r.is_nan()).count();
+            total += s.ranges.len();
+            for (i, &r) in s.ranges.iter().enumerate().filter(|(_, r)| !r.is_nan()) {
+                let expected = square_range(0.0, 2.0, s.bearing(i));
+                assert!(
+                    (f64::from(r) - expected).abs() < 0.1,
+                    "{model:?} beam {i}: {r} for {expected}"
+                );
+            }
+        }
+        let share = nan as f64 / total as f64;
+        assert!(
+            (0.12..0.22).contains(&share),
+            "{model:?}: {share} of beams NaN"
+        );
+        // Turning at 1 rad/s, the last beams are cast a fifth (a tenth) of a turn later.
+        let quiet = Laser::new(LaserConfig {
+            model,
+            position: [0.0, 0.0, 0.2],
+            noise: Some(0.0),
+            noise_per_metre: Some(0.0),
+            dropout: Some(0.0),
+            ..LaserConfig::default()
+        });
+        let mut rng = Rng::new(5, "lidar");
+        let turning = Twist {
+            linear: 0.0,
+            angular: 1.0,
+        };
+        let off_square = Pose3::from_xyz_rpy(0.5, 0.3, 0.0, 0.0, 0.0, 0.0);
+        let s = quiet.scan(0.0, &off_square, turning, &scene, &mut rng);
+        let first = f64::from(s.ranges[0]);
+        let last = s.ranges.len() - 1;
+        let at = |i: usize, turned: f64| square_range_from(0.5, 0.3, 2.0, s.bearing(i) + turned);
+        assert!(
+            (first - at(0, 0.0)).abs() < 1e-3,
+            "the first beam is cast at the scan's time"
+        );
+        let late = s.sweep_duration();
+        assert!(
+            (f64::from(s.ranges[last]) - at(last, late)).abs() < 1e-3,
+            "the last beam is cast {late} s later, the robot turned {late} rad"
+        );
+    }
+}
+
+/// Range from (ox, oy) along bearing `a` to the inside of a square of half-size `half`.
+fn square_range_from(ox: f64, oy: f64, half: f64, a: f64) -> f64 {
+    let (s, c) = a.sin_cos();
+    let mut t = f64::INFINITY;
+    for (d, o) in [(c, ox), (s, oy)] {
+        if d > 1e-12 {
+            t = t.min((half - o) / d);
+        }
+        if d < -1e-12 {
+            t = t.min((-half - o) / d);
+        }
+    }
+    t
+}

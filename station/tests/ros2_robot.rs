@@ -105,6 +105,7 @@ fn an_operator_drives_a_ros_2_robot_and_the_team_sees_the_map_it_builds() {
         realtime: false,
         rgbd_every: Some(0.0),
         progress: false,
+        ros2_bag: false,
     })
     .expect("the simulator records");
     let log = log_dir.join("laser.clf");

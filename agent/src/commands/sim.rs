@@ -2,6 +2,7 @@
 //! and what was true: a CARMEN laser log, the true trajectory, TUM-layout RGB-D frames with
 //! ground truth, and a top view of the world with the driven path.
 
+use crate::export::ros2_bag::BagWriter;
 use crate::files::AtomicFile;
 use crate::geom::Pose2;
 use crate::sense::SensorEvent;
@@ -39,6 +40,9 @@ pub struct SimRunOptions {
     pub rgbd_every: Option<f64>,
     /// Show a progress bar (on a terminal).
     pub progress: bool,
+    /// Also write the laser and odometry as a ROS 2 bag (`bag.mcap`), which keeps the beams'
+    /// timing that a CARMEN log cannot.
+    pub ros2_bag: bool,
 }
 
 /// Figures of a finished run.
@@ -137,6 +141,10 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
         spec.fov / (spec.beams - 1) as f64,
         spec.range_max,
     )?;
+    let mut bag = options
+        .ros2_bag
+        .then(|| BagWriter::create(&out.join("bag.mcap"), laser_offset))
+        .transpose()?;
     let mut truth = open("truth.txt")?;
     writeln!(
         truth,
@@ -205,6 +213,9 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
         match &event.sensor {
             SensorEvent::Odometry(o) => {
                 carmen.odometry(o)?;
+                if let Some(bag) = bag.as_mut() {
+                    bag.odometry(o)?;
+                }
                 last_odometry = o.pose;
                 summary.odometry += 1;
             }
@@ -219,6 +230,9 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
                 // The odometry pose at the scan's own tick (odometry messages come at their rate).
                 let odometry = sim.encoders().pose();
                 carmen.laser(scan, odometry.compose(&laser_offset), odometry)?;
+                if let Some(bag) = bag.as_mut() {
+                    bag.scan(scan, 1.0 / spec.rate_hz)?;
+                }
                 let p = event.truth.robot.to_pose2();
                 writeln!(
                     truth,
@@ -257,6 +271,9 @@ pub fn record(options: &SimRunOptions) -> Result<SimSummary> {
     }
     progress.finish_and_clear();
     carmen.finish()?.commit()?;
+    if let Some(bag) = bag {
+        bag.finish()?;
+    }
     truth.commit()?;
     imu.commit()?;
     if let Some(writer) = tum {

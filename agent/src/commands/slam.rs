@@ -312,7 +312,7 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
             break;
         }
         let record = record?;
-        let laser = match record {
+        let mut laser = match record {
             CarmenRecord::Laser(l) if l.kind != LaserKind::Rear => l,
             CarmenRecord::Odometry(o) => {
                 last_odometry = Some(o.pose);
@@ -329,7 +329,15 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
             Some(imu) => imu.attitude_at(laser.scan.time)?,
             None => None,
         };
-        let update = tracker.track(&laser.scan, laser.mount, odometry, attitude);
+        let mut update = tracker.track(&laser.scan, laser.mount, odometry, attitude);
+        // The filter and the graph take the scan as the motion found mends it.
+        if let Some(deskewed) = update
+            .deskewed
+            .take()
+            .filter(|_| std::env::var("RAW_DOWNSTREAM").is_err())
+        {
+            laser.scan = deskewed;
+        }
         if let Err(e) = &update.outcome {
             failed += 1;
             *reasons.entry(e.kind().to_string()).or_insert(0usize) += 1;

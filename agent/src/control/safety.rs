@@ -240,6 +240,7 @@ mod tests {
             angle_increment: 1f64.to_radians(),
             range_min: 0.02,
             range_max: 30.0,
+            time_increment: 0.0,
             ranges,
         };
         Surroundings::from_scan(&scan, Pose2::default(), 0.05)

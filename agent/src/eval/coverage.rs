@@ -122,6 +122,7 @@ mod tests {
             angle_increment: 0.01,
             range_min: 0.05,
             range_max: 10.0,
+            time_increment: 0.0,
             ranges: vec![8.0; 101],
         };
         c.see(&scan, Pose2::new(0.0, 0.5, 0.0), 1);

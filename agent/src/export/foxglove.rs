@@ -380,6 +380,7 @@ mod tests {
                     angle_increment: 0.5,
                     range_min: 0.1,
                     range_max: 10.0,
+                    time_increment: 0.0,
                     ranges: vec![1.0, 2.0, 10.0, f32::NAN, 3.0],
                 },
                 mount: Pose2::default(),

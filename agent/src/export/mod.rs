@@ -1,10 +1,11 @@
 //! The files a team hands in after a run, and the formats others read: a GeoTIFF of the map
-//! in RoboCup styling, the victim report, and a Foxglove-ready MCAP. Each takes what the run
+//! in RoboCup styling, the victim report, a Foxglove-ready MCAP, and a ROS 2 bag of a run's laser. Each takes what the run
 //! ended with ([`crate::mission::Mission`]) and writes one format.
 
 pub mod foxglove;
 pub mod geotiff;
 pub mod map_picture;
+pub mod ros2_bag;
 pub mod victims;
 
 /// Seconds as minutes and seconds, to the tenth (`02:05.2`): the report's times, and the

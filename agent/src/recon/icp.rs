@@ -865,6 +865,7 @@ mod tests {
             angle_increment: step,
             range_min: 0.1,
             range_max: 30.0,
+            time_increment: 0.0,
             ranges,
         }
     }

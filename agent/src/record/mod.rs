@@ -249,8 +249,9 @@ pub enum RecordingError {
 }
 
 /// The recording format this agent writes and reads, in every channel's metadata under
-/// [`FORMAT_KEY`]. 2: depth as 16-bit millimetres. Recordings without it are format 1.
-pub const RECORDING_FORMAT: u32 = 2;
+/// [`FORMAT_KEY`]. 2: depth as 16-bit millimetres; 3: laser scans carry their beams' timing. Recordings
+/// without it are format 1.
+pub const RECORDING_FORMAT: u32 = 3;
 
 /// The channel metadata key of [`RECORDING_FORMAT`].
 pub const FORMAT_KEY: &str = "usar-recording-format";

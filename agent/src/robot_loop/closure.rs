@@ -325,6 +325,7 @@ mod tests {
                 angle_increment: 0.1,
                 range_min: 0.1,
                 range_max: 30.0,
+                time_increment: 0.0,
                 ranges: vec![2.0; 10],
             },
             mount: Pose2::default(),

@@ -735,15 +735,17 @@ mod tests {
                 .distance(shifted(last_pose).position())
                 < 1e-9
         );
+        // Within what the path's runs hold a scan's pose to.
+        let kept = 2.0 * super::super::scan_poses::SAME_POSE.0;
         let after = mapper.keyframe_poses()[0].1;
         assert!(
-            after.position().distance(shifted(before).position()) < 1e-9,
+            after.position().distance(shifted(before).position()) < kept,
             "{before:?} -> {after:?}"
         );
         // The path the hand-in files draw moved with it, and updates go on counting.
         let path_after = mapper.trajectory();
         assert_eq!(path_after.len(), path_before.len());
-        assert!((path_after[10].1.x - path_before[10].1.x - 1.0).abs() < 1e-9);
+        assert!((path_after[10].1.x - path_before[10].1.x - 1.0).abs() < kept);
         assert!(estimate.updates >= 1);
     }
 }

@@ -843,17 +843,20 @@ impl RobotLoop {
 
     /// A laser scan: tracked, handed to SLAM, its obstacles placed and its pose sent.
     fn laser(&mut self, laser: &LaserScan, stages: &mut Stages<'_>, now: f64) {
-        if self.scan.under_way() {
-            self.last_scan = Some(laser.clone());
-        }
         let mount = self.mount;
         self.surroundings = Surroundings::from_scan(laser, mount, self.settings.safety.min_range);
         let t = Instant::now();
-        let update = stages
+        let mut update = stages
             .slam
             .needs_tracker()
             .then(|| self.tracker.track(laser, mount, None, None));
         self.report.cpu.tracking += t.elapsed().as_secs_f64();
+        // Every stage after the tracker takes the scan as the motion found mends it.
+        let deskewed = update.as_mut().and_then(|u| u.deskewed.take());
+        let laser = deskewed.as_ref().unwrap_or(laser);
+        if self.scan.under_way() {
+            self.last_scan = Some(laser.clone());
+        }
         let matched = update.as_ref().is_some_and(|u| u.outcome.is_ok());
         let (pose, increment) = update.map_or((Pose2::default(), Pose2::default()), |u| {
             (u.pose, u.increment)
@@ -1340,6 +1343,7 @@ mod tests {
             angle_increment: 0.01,
             range_min: 0.1,
             range_max: 30.0,
+            time_increment: 0.0,
             ranges: vec![4.0; 401],
         }))
     }

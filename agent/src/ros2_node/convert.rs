@@ -116,9 +116,9 @@ pub fn laser_scan(
         angle_min: scan.angle_min as f32,
         angle_max: (scan.angle_min + scan.angle_increment * n.saturating_sub(1) as f64) as f32,
         angle_increment: scan.angle_increment as f32,
-        // Between beams: the mirror's turn over one step, not the scan time over the beams (a
-        // 270° laser turns a full circle per scan).
-        time_increment: (scan_time * scan.angle_increment / std::f64::consts::TAU) as f32,
+        // The scan's own timing: 0 for one taken at once (the simulator's Hokuyos), which a
+        // reader must not deskew.
+        time_increment: scan.time_increment as f32,
         scan_time: scan_time as f32,
         range_min: scan.range_min as f32,
         range_max: scan.range_max as f32,
@@ -373,6 +373,7 @@ mod tests {
             angle_increment: 0.5,
             range_min: 0.1,
             range_max: 30.0,
+            time_increment: 2e-5,
             ranges: vec![1.0, 30.0, 2.5, 40.0, 3.0],
         };
         let m = laser_scan(&scan, "laser", stamp(12.25), 0.025);
@@ -384,8 +385,8 @@ mod tests {
         // A whole second's nanoseconds carry into the seconds.
         let carried = stamp(1.999_999_999_9);
         assert_eq!((carried.sec, carried.nanosec), (2, 0));
-        // A 270° scan of 5 beams 0.5 rad apart, 25 ms per full turn.
-        assert!((f64::from(m.time_increment) - 0.025 * 0.5 / std::f64::consts::TAU).abs() < 1e-9);
+        // The beams' timing as the scan has it.
+        assert!((f64::from(m.time_increment) - 2e-5).abs() < 1e-9);
         assert!(
             twist(&msgs::Twist {
                 linear: [f64::NAN, 0.0, 0.0],

@@ -27,9 +27,19 @@ pub struct LaserScan {
     pub range_min: f64,
     /// Longest range (m); a reading at or above it means "no return".
     pub range_max: f64,
+    /// Time from one beam's measurement to the next (s): a spinning lidar takes its beams one
+    /// after another over a turn, so a robot that moves meanwhile skews the scan (see
+    /// [`LaserScan::beam_time`]). 0 where all beams are taken at `time` or the timing is not
+    /// known; negative where the beams run from the last measured to the first.
+    pub time_increment: f64,
     /// Measured ranges (m), one per beam.
     pub ranges: Vec<f32>,
 }
+
+/// Readings nearer than this are never returns, whatever the driver says its `range_min` is:
+/// no laser of these kinds measures nearer (the URG-04LX, nearest of them, from 2 cm), and
+/// drivers that report `range_min` 0 give 0 for "no return".
+pub const NEAREST_RETURN: f64 = 0.02;
 
 impl LaserScan {
     /// Bearing of beam `i` in the laser frame (rad).
@@ -37,10 +47,27 @@ impl LaserScan {
         self.angle_min + self.angle_increment * i as f64
     }
 
-    /// Whether beam `i` is a valid return.
+    /// Whether beam `i` is a valid return: within the driver's limits, and never nearer than
+    /// [`NEAREST_RETURN`] (NaN and infinity are none).
     pub fn is_valid(&self, i: usize) -> bool {
         let r = f64::from(self.ranges[i]);
-        r >= self.range_min && r < self.range_max
+        r >= self.range_min.max(NEAREST_RETURN) && r < self.range_max
+    }
+
+    /// When beam `i` was measured, after `time` (s).
+    pub fn beam_time(&self, i: usize) -> f64 {
+        if self.time_increment >= 0.0 {
+            i as f64 * self.time_increment
+        } else {
+            (self.ranges.len().saturating_sub(1) - i.min(self.ranges.len().saturating_sub(1)))
+                as f64
+                * -self.time_increment
+        }
+    }
+
+    /// How long the beams took, first to last (s).
+    pub fn sweep_duration(&self) -> f64 {
+        self.ranges.len().saturating_sub(1) as f64 * self.time_increment.abs()
     }
 }
 

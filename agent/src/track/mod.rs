@@ -5,6 +5,7 @@
 //! grid of many earlier scans. Both use the MBICP metric and closed-form step of `metric`.
 
 pub mod correlative;
+pub mod deskew;
 pub mod mbicp;
 pub mod metric;
 pub mod ogmbicp;
@@ -13,6 +14,7 @@ pub mod points;
 use crate::geom::Pose2;
 use crate::sense::LaserScan;
 use correlative::{LikelihoodField, SearchWindow};
+use deskew::Motion;
 use glam::DVec2;
 use mbicp::{MbicpConfig, match_scans};
 use ogmbicp::{LocalMap, OgMbicpConfig};
@@ -218,6 +220,13 @@ pub struct TrackerConfig {
     /// A match that associates less than this fraction of the points it could reach is
     /// refused: it has locked onto something else.
     pub min_matched_fraction: f64,
+    /// OG-MBICP adds a scan to its grid only once the laser has moved this far (m) or turned
+    /// this much (rad) since the last it added: half a grid cell, and a turn that moves a return
+    /// 5 m away as far.
+    pub insert_motion: (f64, f64),
+    /// Deskew scans whose beams carry their timing (a spinning lidar's) by the robot's motion
+    /// during the turn, before matching and for every stage after (see [`deskew`]).
+    pub deskew: bool,
     /// Finding the pose again after a failed match.
     pub recovery: RecoveryConfig,
     /// Scan-to-scan matcher settings.
@@ -242,6 +251,8 @@ impl Default for TrackerConfig {
             scan_to_scan_prior: true,
             try_standing_still: false,
             min_matched_fraction: 0.5,
+            insert_motion: (0.025, 0.005),
+            deskew: true,
             recovery: RecoveryConfig::default(),
             mbicp: MbicpConfig::default(),
             ogmbicp: OgMbicpConfig::default(),
@@ -250,7 +261,7 @@ impl Default for TrackerConfig {
 }
 
 /// The tracker's answer for one scan.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct TrackUpdate {
     /// The robot's pose in the tracker's frame (origin at the first scan).
     pub pose: Pose2,
@@ -258,6 +269,9 @@ pub struct TrackUpdate {
     pub increment: Pose2,
     /// The match, or why there was none (the pose then follows the motion prior).
     pub outcome: Result<MatchQuality, MatchError>,
+    /// The scan deskewed by the motion found (see [`deskew`]), for the stages after the
+    /// tracker; None where it needed no mending (beams taken at once, or a robot standing).
+    pub deskewed: Option<LaserScan>,
 }
 
 /// Most points per scan in the scan-to-scan prior match.
@@ -275,6 +289,12 @@ pub struct Tracker {
     local: LocalMap,
     failures: usize,
     started: bool,
+    /// The laser's pose at the last scan added to the local grid.
+    last_inserted: Option<Pose2>,
+    /// The first scan was a sweep that could not be deskewed: the grid starts with the next.
+    awaiting_motion: bool,
+    /// The previous scan's time.
+    last_time: Option<f64>,
 }
 
 impl Tracker {
@@ -290,6 +310,9 @@ impl Tracker {
             reference: None,
             failures: 0,
             started: false,
+            last_inserted: None,
+            awaiting_motion: false,
+            last_time: None,
         }
     }
 
@@ -318,13 +341,16 @@ impl Tracker {
             _ => None,
         };
         self.last_odometry = odometry;
-        let points =
-            ScanPoints::from_scan(scan, c.beam_step, c.min_range, c.max_range, &c.surfaces);
+        // A time step is never negative (real logs' stamps go backwards now and then).
+        let span = self.last_time.map(|t| (scan.time - t).max(0.0));
+        self.last_time = Some(scan.time);
+        let raw = ScanPoints::from_scan(scan, c.beam_step, c.min_range, c.max_range, &c.surfaces);
         // OG-MBICP keeps the previous scan only for its prior, and a prior needs no more than a
         // degree's resolution (MBICP's cost grows with the points): thinned once, kept as the
-        // next scan's reference.
+        // next scan's reference. Both scans of that match are taken as measured: bent alike by
+        // a steady motion, they still give the motion between them.
         let prior_points = (c.kind == TrackerKind::OgMbicp && c.scan_to_scan_prior)
-            .then(|| points.thinned(PRIOR_POINTS, &c.surfaces));
+            .then(|| raw.thinned(PRIOR_POINTS, &c.surfaces));
         let prior = match (odometry_prior, &prior_points) {
             (Some(p), _) => p,
             (None, Some(thinned)) => self
@@ -333,6 +359,31 @@ impl Tracker {
                 .unwrap_or(self.last_increment),
             (None, None) => self.last_increment,
         };
+        // The beams are deskewed by this very span's motion prior, taken as steady over the
+        // scan. Not by the previous match's motion: a match of a scan deskewed by too fast a
+        // turn comes out short by half the excess over its sweep, so the next deskewing is too
+        // slow, and the heading rang from scan to scan (0.5 rad off within two turns on the spot).
+        let mover = span.filter(|_| c.deskew).and_then(|seconds| {
+            deskew::beam_mover(
+                scan,
+                mount,
+                Motion {
+                    increment: prior,
+                    seconds,
+                },
+            )
+        });
+        let points = match &mover {
+            Some(mover) => ScanPoints::from_moved_scan(
+                scan,
+                c.beam_step,
+                c.min_range,
+                c.max_range,
+                &c.surfaces,
+                Some(mover),
+            ),
+            None => raw,
+        };
         let guess = self.pose.compose(&prior);
         if let Some((roll, pitch)) = attitude
             && (roll.abs() > c.tilt_limit || pitch.abs() > c.tilt_limit)
@@ -340,19 +391,35 @@ impl Tracker {
             return self.fail(guess, prior, MatchError::Tilted { roll, pitch });
         }
         if !self.started {
-            self.started = true;
-            self.last_matched = Some((self.pose, scan.time));
-            self.insert(&points, self.pose.compose(&mount));
-            self.reference = Some((prior_points.unwrap_or(points), self.pose));
+            // The very first scan of a lidar whose beams are timed cannot be deskewed (no motion
+            // is known yet): it is only the next scan's reference, and the grid starts with the
+            // next, mended by the motion between them. Started with it, the grid kept its bend,
+            // and every later match was half a sweep's turn off.
+            let unmended_sweep = c.deskew && span.is_none() && scan.sweep_duration() > 0.0;
+            let pose = if self.awaiting_motion {
+                guess
+            } else {
+                self.pose
+            };
+            self.awaiting_motion = unmended_sweep;
+            if !unmended_sweep {
+                self.started = true;
+                self.last_matched = Some((pose, scan.time));
+                self.insert(&points, pose.compose(&mount));
+            }
+            let increment = self.pose.inverse().compose(&pose);
+            self.pose = pose;
+            self.reference = Some((prior_points.unwrap_or(points), pose));
             return TrackUpdate {
-                pose: self.pose,
-                increment: Pose2::default(),
+                pose,
+                increment,
                 outcome: Ok(MatchQuality {
                     iterations: 0,
                     associations: 0,
                     points: 0,
                     mean_residual: 0.0,
                 }),
+                deskewed: None,
             };
         }
         let after_gap = self
@@ -366,13 +433,22 @@ impl Tracker {
             // After a gap whose search found nothing, searching again would find nothing too.
             None => self.iterate(&points, mount, guess, prior, scan.time, !after_gap),
         };
+        let (checked, points) = match (checked, span) {
+            (Ok(((pose, quality), false)), Some(seconds)) if mover.is_some() => {
+                self.mend_again(scan, mount, seconds, prior, (pose, quality), points)
+            }
+            (checked, _) => (checked, points),
+        };
         match checked {
             Ok(((pose, quality), placed_by_search)) => {
                 let increment = self.pose.inverse().compose(&pose);
                 self.pose = pose;
                 // The motion over a gap is no scan's velocity: taken as the next prior it
-                // would throw the next scans as far again.
-                self.last_increment = if placed_by_search {
+                // would throw the next scans as far again. A search that places a scan one
+                // step on (its match failed) finds that step's motion, which is: taken as
+                // standing still, ACES went from 0.059 to 0.21 m.
+                let over_gap = placed_by_search && after_gap;
+                self.last_increment = if over_gap {
                     Pose2::default()
                 } else {
                     increment
@@ -381,10 +457,16 @@ impl Tracker {
                 self.last_matched = Some((pose, scan.time));
                 self.insert(&points, pose.compose(&mount));
                 self.reference = Some((prior_points.unwrap_or(points), pose));
+                // The stages after the tracker get the scan mended by the motion found (a
+                // search's motion spans a gap: no velocity).
+                let deskewed = span
+                    .filter(|_| self.config.deskew && !over_gap)
+                    .and_then(|seconds| deskew::deskew(scan, mount, Motion { increment, seconds }));
                 TrackUpdate {
                     pose,
                     increment,
                     outcome: Ok(quality),
+                    deskewed,
                 }
             }
             Err(e) => self.fail(guess, prior, e),
@@ -549,8 +631,61 @@ impl Tracker {
         matched.and_then(|m| self.plausible(robot, m)).ok()
     }
 
+    /// Where the match (`found`, of `points` deskewed by `prior` over `seconds`) moved the
+    /// motion the beams were deskewed by enough to bend them a milliradian or millimetre more,
+    /// deskews them again by the motion found and matches once more from there: a steady turn
+    /// deskewed by too slow a prior leaves the match short by half the difference over the
+    /// sweep. The better of the two matches, and its points.
+    #[allow(clippy::type_complexity)]
+    fn mend_again(
+        &self,
+        scan: &LaserScan,
+        mount: Pose2,
+        seconds: f64,
+        prior: Pose2,
+        found: (Pose2, MatchQuality),
+        points: ScanPoints,
+    ) -> (
+        Result<((Pose2, MatchQuality), bool), MatchError>,
+        ScanPoints,
+    ) {
+        let c = &self.config;
+        let increment = self.pose.inverse().compose(&found.0);
+        let off = prior.inverse().compose(&increment);
+        let bend = scan.sweep_duration() / seconds.max(1e-3);
+        if off.theta.abs() * bend < 1e-3 && off.position().length() * bend < 1e-3 {
+            return (Ok((found, false)), points);
+        }
+        let Some(mover) = deskew::beam_mover(scan, mount, Motion { increment, seconds }) else {
+            return (Ok((found, false)), points);
+        };
+        let again = ScanPoints::from_moved_scan(
+            scan,
+            c.beam_step,
+            c.min_range,
+            c.max_range,
+            &c.surfaces,
+            Some(&mover),
+        );
+        match self.iterate(&again, mount, found.0, increment, scan.time, false) {
+            Ok((second, _)) => (Ok((second, false)), again),
+            Err(_) => (Ok((found, false)), points),
+        }
+    }
+
+    /// Adds a scan to the local grid, where the laser (at `laser`) has moved since the last
+    /// scan added by [`TrackerConfig::insert_motion`] or more: a robot standing still matches
+    /// against a grid that stands still too. Adding every scan, each match's own small bias
+    /// moved the grid with it, and a robot standing in an empty room drifted 4 mm and 1 mrad a
+    /// second (1.3 m in 5 minutes).
     fn insert(&mut self, points: &ScanPoints, laser: Pose2) {
-        if self.config.kind == TrackerKind::OgMbicp {
+        let (distance, angle) = self.config.insert_motion;
+        let moved = self.last_inserted.is_none_or(|last| {
+            let off = last.inverse().compose(&laser);
+            off.position().length() >= distance || off.theta.abs() >= angle
+        });
+        if self.config.kind == TrackerKind::OgMbicp && moved {
+            self.last_inserted = Some(laser);
             let world: Vec<_> = points
                 .points
                 .iter()
@@ -584,6 +719,7 @@ impl Tracker {
         self.failures += 1;
         if self.failures >= self.config.max_failures {
             self.local.clear();
+            self.last_inserted = None;
             self.started = false;
             self.last_matched = None;
             self.last_increment = Pose2::default();
@@ -593,6 +729,7 @@ impl Tracker {
             pose: guess,
             increment: prior,
             outcome: Err(error),
+            deskewed: None,
         }
     }
 }

@@ -136,9 +136,7 @@ impl LocalMap {
     /// Forgets everything.
     pub fn clear(&mut self) {
         for &i in &self.active {
-            self.cells[i].life = 0.0;
-            self.cells[i].points.clear();
-            self.cells[i].observations = 0;
+            self.cells[i] = Cell::default();
         }
         self.active.clear();
         self.scans = 0;
@@ -196,8 +194,10 @@ impl LocalMap {
             let cell = &mut cells[i];
             cell.life -= 1.0;
             if cell.life <= 0.0 {
-                cell.points.clear();
-                cell.observations = 0;
+                // The memory goes with the points: people walking by touch every cell of the
+                // floor in time, and a cleared cell that kept its capacity held 60 MB of the
+                // toroidal grid after an hour where the live cells need 2.
+                *cell = Cell::default();
                 false
             } else {
                 true

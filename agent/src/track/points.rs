@@ -55,6 +55,8 @@ pub struct ScanPoints {
 
 impl ScanPoints {
     /// Every `step`-th valid beam no nearer than `min_range` and no farther than `max_range`.
+    /// The tracker's own limits bound the driver's: some report `range_min` 0 and `range_max`
+    /// 100 whatever the laser measures.
     pub fn from_scan(
         scan: &LaserScan,
         step: usize,
@@ -62,16 +64,44 @@ impl ScanPoints {
         max_range: f64,
         breaks: &SurfaceBreaks,
     ) -> Self {
+        Self::from_moved_scan(scan, step, min_range, max_range, breaks, None)
+    }
+
+    /// As [`Self::from_scan`], each beam's point (by beam index) then moved by `mover` where
+    /// given (a deskewing: [`super::deskew::beam_mover`]).
+    pub fn from_moved_scan(
+        scan: &LaserScan,
+        step: usize,
+        min_range: f64,
+        max_range: f64,
+        breaks: &SurfaceBreaks,
+        mover: Option<&dyn Fn(usize, DVec2) -> DVec2>,
+    ) -> Self {
         let mut out = Self::default();
         let max_range = max_range.min(scan.range_max);
         for i in (0..scan.ranges.len()).step_by(step.max(1)) {
             let r = f64::from(scan.ranges[i]);
-            if !(r >= min_range.max(scan.range_min) && r < max_range) {
+            if !(r
+                >= min_range
+                    .max(scan.range_min)
+                    .max(crate::sense::NEAREST_RETURN)
+                && r < max_range)
+            {
                 continue;
             }
             let a = scan.bearing(i);
-            out.points.push(DVec2::new(r * a.cos(), r * a.sin()));
-            out.ranges.push(r);
+            let p = DVec2::new(r * a.cos(), r * a.sin());
+            match mover {
+                Some(mover) => {
+                    let moved = mover(i, p);
+                    out.points.push(moved);
+                    out.ranges.push(moved.length());
+                }
+                None => {
+                    out.points.push(p);
+                    out.ranges.push(r);
+                }
+            }
         }
         out.join(breaks);
         out

@@ -24,7 +24,7 @@ pub fn noiseless() -> SimConfig {
     let mut c = SimConfig::default();
     c.laser.noise = Some(0.0);
     c.laser.noise_per_metre = Some(0.0);
-    c.laser.dropout = 0.0;
+    c.laser.dropout = Some(0.0);
     c.rgbd.noise_coefficient = 0.0;
     c.rgbd.disparity_step = 1e-6;
     c.rgbd.color_noise = 0.0;
@@ -92,6 +92,7 @@ pub fn sim_log(dir: &std::path::Path, world: &str, seconds: f64, seed: u64) -> s
         realtime: false,
         rgbd_every: Some(0.0),
         progress: false,
+        ros2_bag: false,
     })
     .expect("the simulator records");
     dir.join("laser.clf")

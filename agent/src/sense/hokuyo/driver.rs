@@ -594,6 +594,12 @@ pub fn to_laser_scan(p: &SensorParameters, raw: &RawScan, time: f64) -> LaserSca
         angle_increment: p.step_angle(),
         range_min: f64::from(p.min_range_mm) * 1e-3,
         range_max,
+        // One step of the mirror's turn a reading.
+        time_increment: if p.rpm > 0 && p.steps_per_turn > 0 {
+            60.0 / (f64::from(p.rpm) * f64::from(p.steps_per_turn))
+        } else {
+            0.0
+        },
         ranges,
     }
 }

@@ -237,6 +237,8 @@ pub fn configure_mounted_laser(config: &mut crate::sense::sim::SimConfig, model:
     laser.range_max = Some(model.rated_range());
     laser.rate_hz = Some(f64::from(p.rpm) / 60.0);
     laser.noise = Some(model.range_sigma());
+    // The mirror takes its steps one after another, as the driver's beam timing says.
+    laser.timed_beams = Some(true);
 }
 
 /// Starts the sensor carried along the world's route: a thread that reads the simulator's

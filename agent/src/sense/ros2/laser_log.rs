@@ -174,10 +174,18 @@ pub fn scan(m: &msgs::LaserScan, time: f64, upside_down: bool) -> LaserScan {
         step = -step;
     }
     let mut ranges = m.ranges.clone();
+    // A driver's beam timing is believed only where a sweep could take it: under a second a
+    // turn, and zero where it is not given.
+    let mut time_increment = f64::from(m.time_increment);
+    if !time_increment.is_finite() || time_increment.abs() * n as f64 > 1.0 {
+        time_increment = 0.0;
+    }
     if step < 0.0 {
         start += step * n.saturating_sub(1) as f64;
         step = -step;
         ranges.reverse();
+        // Beams now run from the last measured to the first.
+        time_increment = -time_increment;
     }
     LaserScan {
         time,
@@ -187,6 +195,7 @@ pub fn scan(m: &msgs::LaserScan, time: f64, upside_down: bool) -> LaserScan {
         // Ours: a reading at or beyond range_max is "no return"; ROS keeps range_max itself
         // valid, so the limit moves a hair out.
         range_max: f64::from(m.range_max) * (1.0 + 1e-6),
+        time_increment,
         ranges,
     }
 }

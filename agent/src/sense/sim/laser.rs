@@ -4,7 +4,7 @@
 use super::scene::Scene;
 use crate::geom::Pose3;
 use crate::rng::Rng;
-use crate::sense::LaserScan;
+use crate::sense::{LaserScan, Twist};
 use glam::{DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
@@ -17,6 +17,15 @@ pub enum LaserModel {
     Utm30lx,
     /// Hokuyo URG-04LX: 240°, 683 beams, 0.02–5.6 m, 10 Hz.
     Urg04lx,
+    /// LDS-02 (TurtleBot 3 and 4's 360° lidar): 5 Hz, about 2300 samples a second (some 460 a
+    /// turn, as many as the motor's speed gives), 0.16–8 m, a centimetre and more of noise,
+    /// many beams without a return; its driver says `range_min` 0 and `range_max` 100.
+    #[serde(rename = "lds-02")]
+    Lds02,
+    /// SLAMTEC RPLIDAR A2 (M8): 360° at 10 Hz, 8000 samples a second (some 800 a turn),
+    /// 0.15–12 m, about 1 % of the range of noise; its driver too says 0 and 100.
+    #[serde(rename = "rplidar-a2")]
+    RplidarA2,
 }
 
 /// How the scanner is mounted.
@@ -56,10 +65,14 @@ pub struct LaserConfig {
     pub noise: Option<f64>,
     /// Growth of the range noise per metre of range (m/m).
     pub noise_per_metre: Option<f64>,
-    /// Probability that a beam returns nothing.
-    pub dropout: f64,
+    /// Probability that a beam returns nothing (the model's figure if unset).
+    pub dropout: Option<f64>,
     /// Beams hitting a surface more obliquely than this (rad from the normal) return nothing.
     pub grazing_limit: f64,
+    /// Whether each beam is cast from where the robot is when it is measured, over the
+    /// model's turn (the model's choice if unset: the spinning 360° lidars yes; the Hokuyos,
+    /// whose 270° take 19 ms, are cast at once).
+    pub timed_beams: Option<bool>,
 }
 
 impl Default for LaserConfig {
@@ -76,8 +89,9 @@ impl Default for LaserConfig {
             rate_hz: None,
             noise: None,
             noise_per_metre: None,
-            dropout: 0.001,
+            dropout: None,
             grazing_limit: 85f64.to_radians(),
+            timed_beams: None,
         }
     }
 }
@@ -87,7 +101,7 @@ impl Default for LaserConfig {
 pub struct LaserSpec {
     /// Field of view (rad).
     pub fov: f64,
-    /// Number of beams.
+    /// Number of beams (at the nominal rate, for a model whose count follows its motor).
     pub beams: usize,
     /// Minimum range (m).
     pub range_min: f64,
@@ -99,6 +113,18 @@ pub struct LaserSpec {
     pub noise: f64,
     /// Noise growth (m/m).
     pub noise_per_metre: f64,
+    /// Probability that a beam returns nothing.
+    pub dropout: f64,
+    /// Spread of the motor's speed from turn to turn (fraction, one standard deviation): the
+    /// beam count of a turn follows it, as a sampling lidar's does.
+    pub rate_spread: f64,
+    /// Whether the beams are cast over the turn, each from where the robot then is.
+    pub timed_beams: bool,
+    /// What the driver reports as `range_min` and `range_max`, where not the true limits.
+    pub reported_limits: Option<(f64, f64)>,
+    /// What a beam without a return reads: `range_max` (the Hokuyos as our driver gives them)
+    /// or NaN.
+    pub no_return_nan: bool,
 }
 
 impl LaserConfig {
@@ -113,6 +139,11 @@ impl LaserConfig {
                 rate_hz: 40.0,
                 noise: 0.01,
                 noise_per_metre: 0.0007,
+                dropout: 0.001,
+                rate_spread: 0.0,
+                timed_beams: false,
+                reported_limits: None,
+                no_return_nan: false,
             },
             LaserModel::Urg04lx => LaserSpec {
                 fov: 240f64.to_radians(),
@@ -122,6 +153,39 @@ impl LaserConfig {
                 rate_hz: 10.0,
                 noise: 0.003,
                 noise_per_metre: 0.005,
+                dropout: 0.001,
+                rate_spread: 0.0,
+                timed_beams: false,
+                reported_limits: None,
+                no_return_nan: false,
+            },
+            LaserModel::Lds02 => LaserSpec {
+                fov: std::f64::consts::TAU,
+                beams: 460,
+                range_min: 0.16,
+                range_max: 8.0,
+                rate_hz: 5.0,
+                noise: 0.01,
+                noise_per_metre: 0.004,
+                dropout: 0.17,
+                rate_spread: 0.03,
+                timed_beams: true,
+                reported_limits: Some((0.0, 100.0)),
+                no_return_nan: true,
+            },
+            LaserModel::RplidarA2 => LaserSpec {
+                fov: std::f64::consts::TAU,
+                beams: 800,
+                range_min: 0.15,
+                range_max: 12.0,
+                rate_hz: 10.0,
+                noise: 0.005,
+                noise_per_metre: 0.004,
+                dropout: 0.15,
+                rate_spread: 0.03,
+                timed_beams: true,
+                reported_limits: Some((0.0, 100.0)),
+                no_return_nan: true,
             },
         };
         LaserSpec {
@@ -132,8 +196,17 @@ impl LaserConfig {
             rate_hz: self.rate_hz.unwrap_or(base.rate_hz),
             noise: self.noise.unwrap_or(base.noise),
             noise_per_metre: self.noise_per_metre.unwrap_or(base.noise_per_metre),
+            dropout: self.dropout.unwrap_or(base.dropout),
+            timed_beams: self.timed_beams.unwrap_or(base.timed_beams),
+            ..base
         }
     }
+}
+
+/// Whether a field of view closes the circle, beams spread over it without the last falling
+/// on the first.
+fn full_turn(fov: f64) -> bool {
+    fov >= std::f64::consts::TAU - 1e-9
 }
 
 /// A laser scanner ready to scan.
@@ -141,24 +214,13 @@ impl LaserConfig {
 pub struct Laser {
     config: LaserConfig,
     spec: LaserSpec,
-    bearings: Vec<(f64, f64)>,
 }
 
 impl Laser {
     /// A scanner with the given configuration.
     pub fn new(config: LaserConfig) -> Self {
         let spec = config.spec();
-        let bearings = (0..spec.beams)
-            .map(|i| {
-                let a = -spec.fov / 2.0 + spec.fov * i as f64 / (spec.beams.max(2) - 1) as f64;
-                (a.cos(), a.sin())
-            })
-            .collect();
-        Self {
-            config,
-            spec,
-            bearings,
-        }
+        Self { config, spec }
     }
 
     /// The figures in force.
@@ -188,41 +250,95 @@ impl Laser {
         }
     }
 
-    /// One scan from the body pose `body` at `time`.
-    pub fn scan(&self, time: f64, body: &Pose3, scene: &Scene, rng: &mut Rng) -> LaserScan {
-        let pose = self.sensor_pose(body);
-        let ax = pose.rotation * DVec3::X;
-        let ay = pose.rotation * DVec3::Y;
+    /// One scan begun at `time` with the body at `body` and moving at `velocity` (body frame):
+    /// a model with timed beams casts each from where the body will be when it is measured,
+    /// as a spinning lidar on a moving robot does.
+    pub fn scan(
+        &self,
+        time: f64,
+        body: &Pose3,
+        velocity: Twist,
+        scene: &Scene,
+        rng: &mut Rng,
+    ) -> LaserScan {
         let s = &self.spec;
+        // A sampling lidar's beams a turn follow its motor's speed.
+        let rate = if s.rate_spread > 0.0 {
+            s.rate_hz * (1.0 + s.rate_spread * rng.gaussian()).clamp(0.8, 1.2)
+        } else {
+            s.rate_hz
+        };
+        let beams = ((s.beams as f64 * s.rate_hz / rate).round() as usize).max(2);
+        let full = full_turn(s.fov);
+        let increment = if full {
+            s.fov / beams as f64
+        } else {
+            s.fov / (beams - 1) as f64
+        };
+        // 360° lidars start behind (as their drivers give them, -π to π); others on the right.
+        let angle_min = -s.fov / 2.0;
+        let time_increment = if s.timed_beams {
+            increment / std::f64::consts::TAU / rate
+        } else {
+            0.0
+        };
+        let at_once = self.sensor_pose(body);
         let cos_grazing = self.config.grazing_limit.cos();
-        let ranges = self
-            .bearings
-            .iter()
-            .map(|&(c, sn)| {
-                let dir = ax * c + ay * sn;
+        let no_return = if s.no_return_nan {
+            f32::NAN
+        } else {
+            s.range_max as f32
+        };
+        let ranges = (0..beams)
+            .map(|i| {
+                let pose = if time_increment > 0.0 {
+                    self.sensor_pose(&moved(body, velocity, i as f64 * time_increment))
+                } else {
+                    at_once
+                };
+                let a = if full {
+                    angle_min + increment * i as f64
+                } else {
+                    angle_min + s.fov * i as f64 / (beams - 1) as f64
+                };
+                let dir = pose.rotation * DVec3::X * a.cos() + pose.rotation * DVec3::Y * a.sin();
                 let Some(hit) = scene.cast_ray(pose.translation, dir, s.range_max) else {
-                    return s.range_max as f32;
+                    return no_return;
                 };
                 let oblique = hit.normal.dot(dir).abs() < cos_grazing;
-                if oblique || rng.chance(self.config.dropout) {
-                    return s.range_max as f32;
+                if oblique || rng.chance(s.dropout) {
+                    return no_return;
                 }
                 let sigma = s.noise + s.noise_per_metre * hit.distance;
                 let r = hit.distance + sigma * rng.gaussian_fast();
                 if r < s.range_min {
-                    0.0
+                    if s.no_return_nan { f32::NAN } else { 0.0 }
                 } else {
                     r.min(s.range_max) as f32
                 }
             })
             .collect();
+        let (range_min, range_max) = s.reported_limits.unwrap_or((s.range_min, s.range_max));
         LaserScan {
             time,
-            angle_min: -s.fov / 2.0,
-            angle_increment: s.fov / (s.beams.max(2) - 1) as f64,
-            range_min: s.range_min,
-            range_max: s.range_max,
+            angle_min,
+            angle_increment: increment,
+            range_min,
+            range_max,
+            time_increment,
             ranges,
         }
     }
+}
+
+/// Where a body at `body` moving at `velocity` (body frame, level) is `seconds` later.
+fn moved(body: &Pose3, velocity: Twist, seconds: f64) -> Pose3 {
+    let turn = velocity.angular * seconds;
+    let (forward, left) = if turn.abs() < 1e-9 {
+        (velocity.linear * seconds, 0.0)
+    } else {
+        let radius = velocity.linear / velocity.angular;
+        (radius * turn.sin(), radius * (1.0 - turn.cos()))
+    };
+    body.compose(&Pose3::from_xyz_rpy(forward, left, 0.0, 0.0, 0.0, turn))
 }

@@ -190,7 +190,7 @@ impl SimConfig {
             ("imu.attitude_bias_sigma", self.imu.attitude_bias_sigma),
             ("imu.gyro_noise", self.imu.gyro_noise),
             ("imu.gyro_bias_sigma", self.imu.gyro_bias_sigma),
-            ("laser.dropout", self.laser.dropout),
+            ("laser.dropout", self.laser.dropout.unwrap_or(0.0)),
             ("laser.level_limit", self.laser.level_limit),
             ("rgbd.noise_coefficient", self.rgbd.noise_coefficient),
             ("rgbd.color_noise", self.rgbd.color_noise),
@@ -579,6 +579,7 @@ impl Simulator {
             let scan = self.laser.scan(
                 time,
                 &self.robot.pose3(),
+                self.robot.velocity(),
                 &self.scene,
                 &mut self.streams.laser,
             );
