@@ -209,14 +209,7 @@ fn assert_reads_as_logged(
 ) -> usize {
     let converted = laser_log(read, None);
     assert_eq!(converted.upside_down, upside_down);
-    let lasers: Vec<_> = converted
-        .records
-        .iter()
-        .filter_map(|r| match r {
-            CarmenRecord::Laser(l) => Some(l),
-            _ => None,
-        })
-        .collect();
+    let lasers: Vec<_> = converted.lasers().collect();
     assert_eq!(lasers.len(), logged.len());
     for (ours, theirs) in lasers.iter().zip(logged) {
         assert!((ours.scan.time - theirs.scan.time).abs() < 1e-6);
@@ -456,3 +449,69 @@ fn bags_rosbags_writes_read_as_the_laser_log_in_each_storage_and_compression() {
 
 /// The rosbags release the peer test installs (`.ci/run` installs it too).
 const ROSBAGS: &str = "0.11.9";
+
+#[test]
+fn a_bag_the_simulator_writes_reads_in_rosbags_as_in_ours() {
+    // rosbags (PyPI) reads `agent sim --ros2-bag` of a low-cost lidar: the same scans, each with
+    // its beam timing and its own beam count, the odometry, and the laser's mount.
+    let python = common::peers::python_with("rosbags", ROSBAGS, &[]);
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("lds02.toml");
+    std::fs::write(&config, "[laser]\nmodel = \"lds-02\"\n").unwrap();
+    let out_dir = dir.path().join("run");
+    let sim = Command::new(env!("CARGO_BIN_EXE_agent"))
+        .args([
+            "sim",
+            "--world",
+            "lab",
+            "--duration",
+            "6",
+            "--rgbd-every",
+            "0",
+            "--ros2-bag",
+        ])
+        .arg("--config")
+        .arg(&config)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let bag = out_dir.join("bag.mcap");
+    let peer = Command::new(&python)
+        .arg(common::peers::script("rosbags_read.py"))
+        .arg(&bag)
+        .output()
+        .unwrap();
+    assert!(
+        peer.status.success(),
+        "rosbags could not read the bag: {}",
+        String::from_utf8_lossy(&peer.stderr)
+    );
+    let theirs: serde_json::Value = serde_json::from_slice(&peer.stdout).unwrap();
+    let ours = agent::sense::ros2::bag::read_bag(&bag, "/scan", Some("/odom")).unwrap();
+    assert_eq!(theirs["topics"]["/scan"], ours.scans.len());
+    assert_eq!(theirs["topics"]["/odom"], ours.odometry.len());
+    assert_eq!(ours.scans.len(), 31, "5 Hz for 6 s");
+    let scans = theirs["scans"].as_array().unwrap();
+    let counts: std::collections::BTreeSet<u64> =
+        scans.iter().map(|s| s[2].as_u64().unwrap()).collect();
+    assert!(counts.len() > 1, "beam counts that vary: {counts:?}");
+    for (t, o) in scans.iter().zip(&ours.scans) {
+        let stamp = t[0].as_f64().unwrap();
+        assert!((stamp - o.message.header.stamp.seconds()).abs() < 1e-6);
+        let increment = t[1].as_f64().unwrap();
+        assert!(increment > 0.0 && (increment - f64::from(o.message.time_increment)).abs() < 1e-9);
+        assert_eq!(t[2].as_u64().unwrap() as usize, o.message.ranges.len());
+    }
+    let tf = &theirs["tf_static"][0];
+    assert_eq!(
+        (tf[0].as_str(), tf[1].as_str()),
+        (Some("base_link"), Some("laser"))
+    );
+    assert!((tf[2].as_f64().unwrap() - 0.12).abs() < 1e-9);
+}

@@ -140,7 +140,6 @@ impl BagWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sense::carmen::CarmenRecord;
     use crate::sense::ros2::bag::read_bag;
     use crate::sense::ros2::laser_log::laser_log;
 
@@ -175,14 +174,7 @@ mod tests {
         assert_eq!((read.scans.len(), read.odometry.len()), (3, 3));
         assert!(read.damage.is_none());
         let log = laser_log(&read, None);
-        let lasers: Vec<_> = log
-            .records
-            .iter()
-            .filter_map(|r| match r {
-                CarmenRecord::Laser(l) => Some(l),
-                _ => None,
-            })
-            .collect();
+        let lasers: Vec<_> = log.lasers().collect();
         assert_eq!(lasers.len(), 3);
         let first = &lasers[0];
         assert!((first.scan.time - 1.0).abs() < 1e-9);

@@ -80,7 +80,7 @@ pub fn beam_mover(
     scan: &LaserScan,
     mount: Pose2,
     motion: Motion,
-) -> Option<impl Fn(usize, DVec2) -> DVec2> {
+) -> Option<impl Fn(usize, DVec2) -> DVec2 + '_> {
     let sweep = scan.sweep_duration();
     if sweep <= 0.0 {
         return None;
@@ -92,16 +92,11 @@ pub fn beam_mover(
         return None;
     }
     let unmount = mount.inverse();
-    let time_increment = scan.time_increment;
-    let last = scan.ranges.len().saturating_sub(1);
     Some(move |i: usize, p: DVec2| {
-        let t = if time_increment >= 0.0 {
-            i as f64 * time_increment
-        } else {
-            (last - i.min(last)) as f64 * -time_increment
-        };
         // The laser at the beam's time, seen from the laser at the scan's.
-        let laser = unmount.compose(&velocity.over(t)).compose(&mount);
+        let laser = unmount
+            .compose(&velocity.over(scan.beam_time(i)))
+            .compose(&mount);
         laser.transform_point(p)
     })
 }

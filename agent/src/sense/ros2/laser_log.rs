@@ -33,6 +33,16 @@ pub struct LaserLog {
     pub unusable: usize,
 }
 
+impl LaserLog {
+    /// The laser records, in time order.
+    pub fn lasers(&self) -> impl Iterator<Item = &LaserRecord> {
+        self.records.iter().filter_map(|r| match r {
+            CarmenRecord::Laser(l) => Some(l.as_ref()),
+            _ => None,
+        })
+    }
+}
+
 fn pose3(t: &TransformStamped) -> Pose3 {
     let [x, y, z, w] = t.rotation;
     let q = DQuat::from_xyzw(x, y, z, w);
