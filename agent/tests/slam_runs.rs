@@ -1,5 +1,5 @@
 //! Tracking and FastSLAM end to end: on simulated runs with ground truth, and on a slice of the
-//! real Intel log with its relations.
+//! real Intel log with its relations, and on the whole ACES log.
 
 mod common;
 
@@ -306,5 +306,40 @@ fn loop_closure_on_a_slice_of_the_intel_log_corrects_the_trackers_drift() {
         "final pass {:?}, online closures only {:?}",
         after.translation,
         without_final.translation
+    );
+}
+
+#[test]
+fn the_whole_aces_log_keeps_its_benchmark_figures() {
+    // `agent slam` with its defaults over the whole ACES log, scored on all its relations:
+    // release build 0.0586 m mean, 18 relations over 0.5 m. A tracker change once made it
+    // 0.217 m and 50 (broken places at the log's end, against its start), and no test caught it.
+    let dir = tempfile::tempdir().unwrap();
+    let options = SlamOptions {
+        map: None,
+        ..SlamOptions::new(
+            shared_data("aces/aces.clf"),
+            dir.path().join("trajectory.txt"),
+        )
+    };
+    let summary = run(&options).unwrap();
+    assert!(summary.failed_matches <= 5, "{summary}");
+    let estimate = read_trajectory(&options.trajectory).unwrap();
+    let relations = read_relations(&shared_data("aces/aces.relations")).unwrap();
+    let error = relation_error(&estimate, &relations);
+    assert_eq!(error.matched, error.total, "{:?}", error.left_out);
+    let broken = error
+        .per_relation
+        .iter()
+        .filter(|(_, translation, _)| *translation > 0.5)
+        .count();
+    eprintln!(
+        "ACES: {:?}, {broken} over 0.5 m; {summary}",
+        error.translation
+    );
+    assert!(
+        error.translation.mean < 0.07 && broken <= 20,
+        "{:?}, {broken} relations off by more than 0.5 m",
+        error.translation
     );
 }

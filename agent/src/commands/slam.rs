@@ -228,6 +228,62 @@ impl fmt::Display for SlamSummary {
     }
 }
 
+/// Tracked scans that may wait for the filter and the graph (a minute of Intel's log): the
+/// tracker runs ahead while an optimisation or a wide search holds the mapping up.
+const TRACKED_QUEUE: usize = 4096;
+
+/// A laser record as the tracker mended it (deskewed where it could be), with what the tracker
+/// made of it.
+struct Tracked {
+    laser: Box<crate::sense::carmen::LaserRecord>,
+    update: crate::track::TrackUpdate,
+}
+
+/// Reads the log's laser records, tracks each, and hands them on in order; stops at
+/// `--max-scans`, at the first bad record (its error returned), or when the receiver is gone.
+fn track_log(
+    records: impl Iterator<Item = Result<CarmenRecord>>,
+    mut tracker: Tracker,
+    mut imu: Option<ImuLog>,
+    options: &SlamOptions,
+    to_mapping: std::sync::mpsc::SyncSender<Tracked>,
+) -> Result<()> {
+    let mut last_odometry: Option<Pose2> = None;
+    let mut sent = 0;
+    for record in records {
+        if options.max_scans.is_some_and(|n| sent >= n) {
+            break;
+        }
+        let mut laser = match record? {
+            CarmenRecord::Laser(l) if l.kind != LaserKind::Rear => l,
+            CarmenRecord::Odometry(o) => {
+                last_odometry = Some(o.pose);
+                continue;
+            }
+            _ => continue,
+        };
+        let odometry = if laser.kind == LaserKind::Robot || laser.odometry != Pose2::default() {
+            Some(laser.odometry)
+        } else {
+            last_odometry
+        };
+        let attitude = match imu.as_mut() {
+            Some(imu) => imu.attitude_at(laser.scan.time)?,
+            None => None,
+        };
+        let mut update = tracker.track(&laser.scan, laser.mount, odometry, attitude);
+        // The filter and the graph take the scan as the motion found mends it.
+        if let Some(deskewed) = update.deskewed.take() {
+            laser.scan = deskewed;
+        }
+        if to_mapping.send(Tracked { laser, update }).is_err() {
+            break;
+        }
+        sent += 1;
+    }
+    Ok(())
+}
+
 /// Runs the log through the tracker (and FastSLAM) and writes the outputs.
 pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     let file = File::open(&options.log)
@@ -250,7 +306,7 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     } else {
         None
     };
-    let records: Box<dyn Iterator<Item = Result<CarmenRecord>> + '_> = match bag {
+    let records: Box<dyn Iterator<Item = Result<CarmenRecord>> + Send + '_> = match bag {
         Some(records) => Box::new(records.into_iter().map(Ok)),
         None => Box::new(reader.by_ref().map(|r| r.map_err(anyhow::Error::from))),
     };
@@ -260,7 +316,7 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
         kind: options.tracker,
         ..options.config.tracker.clone()
     };
-    let mut tracker = Tracker::new(tracker_config);
+    let tracker = Tracker::new(tracker_config);
     let slam_config = FastSlamConfig {
         particles: options.particles.max(1),
         ..options.config.fastslam.clone()
@@ -305,70 +361,53 @@ pub fn run(options: &SlamOptions) -> Result<SlamSummary> {
     let mut failed = 0;
     let mut reasons = std::collections::BTreeMap::new();
     let (mut first_time, mut last_time) = (None, 0.0);
-    let mut last_odometry: Option<Pose2> = None;
-    let mut imu = options.imu.as_deref().map(ImuLog::open).transpose()?;
-    for record in records {
-        if options.max_scans.is_some_and(|n| stamps.len() >= n) {
-            break;
-        }
-        let record = record?;
-        let mut laser = match record {
-            CarmenRecord::Laser(l) if l.kind != LaserKind::Rear => l,
-            CarmenRecord::Odometry(o) => {
-                last_odometry = Some(o.pose);
-                continue;
+    let imu = options.imu.as_deref().map(ImuLog::open).transpose()?;
+    // The tracker runs on a thread of its own, ahead of the filter and the graph, which take
+    // its output in order: nothing flows back to it, so the figures are those of one thread,
+    // and on two cores the tracking no longer waits for the mapping.
+    std::thread::scope(|scope| -> Result<()> {
+        let (to_mapping, tracked) = std::sync::mpsc::sync_channel::<Tracked>(TRACKED_QUEUE);
+        let tracking = scope.spawn(move || track_log(records, tracker, imu, options, to_mapping));
+        for t in tracked {
+            let Tracked { laser, update } = t;
+            if let Err(e) = &update.outcome {
+                failed += 1;
+                *reasons.entry(e.kind().to_string()).or_insert(0usize) += 1;
             }
-            _ => continue,
-        };
-        let odometry = if laser.kind == LaserKind::Robot || laser.odometry != Pose2::default() {
-            Some(laser.odometry)
-        } else {
-            last_odometry
-        };
-        let attitude = match imu.as_mut() {
-            Some(imu) => imu.attitude_at(laser.scan.time)?,
-            None => None,
-        };
-        let mut update = tracker.track(&laser.scan, laser.mount, odometry, attitude);
-        // The filter and the graph take the scan as the motion found mends it.
-        if let Some(deskewed) = update
-            .deskewed
-            .take()
-            .filter(|_| std::env::var("RAW_DOWNSTREAM").is_err())
-        {
-            laser.scan = deskewed;
+            first_time.get_or_insert(laser.scan.time);
+            last_time = laser.scan.time;
+            let index = stamps.len();
+            stamps.push(laser.stamp.clone());
+            tracker_poses.push(update.pose);
+            if let Some(filter) = filter.as_mut() {
+                pool.install(|| filter.process(index, &laser.scan, laser.mount, update.increment));
+            }
+            if let Some(graph) = loop_closing.as_mut() {
+                pool.install(|| {
+                    graph.process(
+                        index,
+                        &laser.scan,
+                        laser.mount,
+                        update.pose,
+                        update.outcome.is_ok(),
+                    )
+                });
+            }
+            if options.map.is_some() && (filter.is_none() || loop_closing.is_some()) {
+                scans_for_map.push((laser.scan, laser.mount));
+            }
+            if index.is_multiple_of(200) {
+                progress.set_message(format!("{index} scans"));
+            }
         }
-        if let Err(e) = &update.outcome {
-            failed += 1;
-            *reasons.entry(e.kind().to_string()).or_insert(0usize) += 1;
+        match tracking.join() {
+            Ok(result) => result,
+            Err(panic) => std::panic::resume_unwind(panic),
         }
-        first_time.get_or_insert(laser.scan.time);
-        last_time = laser.scan.time;
-        let index = stamps.len();
-        stamps.push(laser.stamp.clone());
-        tracker_poses.push(update.pose);
-        if let Some(filter) = filter.as_mut() {
-            pool.install(|| filter.process(index, &laser.scan, laser.mount, update.increment));
-        }
-        if let Some(graph) = loop_closing.as_mut() {
-            graph.process(
-                index,
-                &laser.scan,
-                laser.mount,
-                update.pose,
-                update.outcome.is_ok(),
-            );
-        }
-        if options.map.is_some() && (filter.is_none() || loop_closing.is_some()) {
-            scans_for_map.push((laser.scan.clone(), laser.mount));
-        }
-        if index.is_multiple_of(200) {
-            progress.set_message(format!("{index} scans"));
-        }
-    }
+    })?;
     progress.finish_and_clear();
     let poses = match (&mut loop_closing, &filter) {
-        (Some(graph), _) => graph.trajectory(&tracker_poses),
+        (Some(graph), _) => pool.install(|| graph.trajectory(&tracker_poses)),
         (None, Some(f)) => f.best_trajectory(&tracker_poses),
         (None, None) => tracker_poses.clone(),
     };

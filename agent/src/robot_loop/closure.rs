@@ -295,8 +295,18 @@ impl ClosureThread {
             None,
             STOPPED,
             move || {
+                // The searches run in parallel on all cores but one, as the filter's particles
+                // do: the control loop and the link keep a core.
+                let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(cores.saturating_sub(1).max(1))
+                    .thread_name(|i| format!("loop closure search {i}"))
+                    .build();
                 let mut closer = Closer::new(settings);
-                move |scan| closer.take(scan).map(Arc::new)
+                move |scan| match &pool {
+                    Ok(pool) => pool.install(|| closer.take(scan)).map(Arc::new),
+                    Err(_) => closer.take(scan).map(Arc::new),
+                }
             },
         ))
     }

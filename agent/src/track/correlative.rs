@@ -169,6 +169,55 @@ struct Candidate {
     score: u32,
 }
 
+/// The scan's points at one rotation of the search, as the grid cells they fall in with no
+/// translation. The search scores each point at every offset of its window: a point whose
+/// cell stays inside the field at every offset is kept as its index into the field's arrays
+/// (one add per score, most of a search's time); the few near the field's edge keep their
+/// cells and are looked up with bounds; a point outside the field at every offset adds
+/// nothing and is dropped.
+struct Rotation {
+    theta: f64,
+    inside: Vec<u32>,
+    edge: Vec<(i32, i32)>,
+}
+
+impl Rotation {
+    fn new(field: &LikelihoodField, pose: Pose2, points: &[DVec2], cells: i32) -> Self {
+        let (w, h) = (field.width as i32, field.height as i32);
+        let mut inside = Vec::with_capacity(points.len());
+        let mut edge = Vec::new();
+        for p in points {
+            let (x, y) = field.cell_of(pose.transform_point(*p));
+            if x - cells >= 0 && x + cells < w && y - cells >= 0 && y + cells < h {
+                inside.push((y * w + x) as u32);
+            } else if x + cells >= 0 && x - cells < w && y + cells >= 0 && y - cells < h {
+                edge.push((x, y));
+            }
+        }
+        Self {
+            theta: pose.theta,
+            inside,
+            edge,
+        }
+    }
+
+    /// Sum of the level's values under the points moved by (`dx`, `dy`) cells, each within
+    /// the window the rotation was made for.
+    #[inline]
+    fn total(&self, field: &LikelihoodField, level: usize, dx: i32, dy: i32) -> u32 {
+        let values = &field.levels[level];
+        let shift = i64::from(dy) * field.width as i64 + i64::from(dx);
+        let mut sum = 0u32;
+        for &i in &self.inside {
+            sum += u32::from(values[(i64::from(i) + shift) as usize]);
+        }
+        for &(x, y) in &self.edge {
+            sum += u32::from(field.at(level, x + dx, y + dy));
+        }
+        sum
+    }
+}
+
 /// How the discrete search space is covered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Strategy {
@@ -218,23 +267,15 @@ pub fn search_with(
         .max(1e-4);
     let angles = (window.angular / angle_step).ceil() as i32;
     let cells = (window.linear / res).ceil() as i32;
-    let rotated: Vec<(f64, Vec<(i32, i32)>)> = (-angles..=angles)
+    let rotated: Vec<Rotation> = (-angles..=angles)
         .map(|k| {
             let theta = guess.theta + f64::from(k) * angle_step;
             let pose = Pose2::new(guess.x, guess.y, theta);
-            let cells = points
-                .iter()
-                .map(|p| field.cell_of(pose.transform_point(*p)))
-                .collect();
-            (theta, cells)
+            Rotation::new(field, pose, points, cells)
         })
         .collect();
     let total = |angle: usize, dx: i32, dy: i32, level: usize| -> u32 {
-        rotated[angle]
-            .1
-            .iter()
-            .map(|&(x, y)| u32::from(field.at(level, x + dx, y + dy)))
-            .sum()
+        rotated[angle].total(field, level, dx, dy)
     };
     let threshold = (min_score * 255.0 * points.len() as f64).ceil() as u32;
     let best = match strategy {
@@ -244,7 +285,7 @@ pub fn search_with(
     let coarse = Pose2::new(
         guess.x + f64::from(best.dx) * res,
         guess.y + f64::from(best.dy) * res,
-        rotated[best.angle].0,
+        rotated[best.angle].theta,
     );
     let (pose, curvature) = refine(field, coarse, points);
     let score = field.score(pose, points);
@@ -283,7 +324,7 @@ fn exhaustive(
 
 /// The best cell-level candidate scoring at least `threshold`, by branch and bound.
 fn branch_and_bound(
-    rotated: &[(f64, Vec<(i32, i32)>)],
+    rotated: &[Rotation],
     cells: i32,
     threshold: u32,
     total: &dyn Fn(usize, i32, i32, usize) -> u32,

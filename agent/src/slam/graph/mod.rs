@@ -17,6 +17,7 @@ use crate::track::correlative::{self, LikelihoodField, Match, SearchWindow};
 use crate::track::points::{ScanPoints, SurfaceBreaks};
 use glam::{DMat3, DVec2, DVec3};
 use pose_graph::{Edge, PoseGraph};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Loop-closure and optimisation parameters.
@@ -454,17 +455,23 @@ impl LoopClosing {
                     .min(c.search_angular_max.max(c.lost_search_angular_max)),
             }
         };
-        let mut found = Vec::new();
-        let mut searches = 0;
-        for (k, submap) in self.submaps.iter().enumerate() {
-            // The submap just before the node's own is already tied to it by the chain.
-            if submap.last + self.config.submap_nodes >= node {
-                continue;
-            }
-            if let Some(m) = self.match_submap(submap, node, window_for(submap), &mut searches) {
-                found.push((k, m));
-            }
-        }
+        // The submap just before the node's own is already tied to it by the chain.
+        let near: Vec<(usize, SearchWindow)> = self
+            .submaps
+            .iter()
+            .enumerate()
+            .filter(|(_, submap)| submap.last + self.config.submap_nodes < node)
+            .map(|(k, submap)| (k, window_for(submap)))
+            .filter(|&(k, window)| self.within_reach(&self.submaps[k], node, window))
+            .collect();
+        let searches = near.len();
+        // Each search stands alone: run on the worker threads there are, kept in order.
+        let found: Vec<(usize, Match)> = near
+            .par_iter()
+            .filter_map(|&(k, window)| {
+                Some((k, self.match_submap(&self.submaps[k], node, window)?))
+            })
+            .collect();
         self.stats.searches += searches;
         let found = self.trusted(node, found);
         if !found.is_empty() {
@@ -559,23 +566,18 @@ impl LoopClosing {
             && d.theta.abs() <= 3.0 * c.closure_sigma_angle
     }
 
-    /// Node `node`'s scan matched against `submap` within `window` of where the graph puts it,
-    /// if the node is within the window of the submap's area at all (each search run is
-    /// counted in `searches`).
-    fn match_submap(
-        &self,
-        submap: &Submap,
-        node: usize,
-        window: SearchWindow,
-        searches: &mut usize,
-    ) -> Option<Match> {
+    /// Whether node `node` is within `window` of the submap's area at all, as the graph has
+    /// them.
+    fn within_reach(&self, submap: &Submap, node: usize, window: SearchWindow) -> bool {
+        let pose = self.graph.poses[node];
+        let centre = self.graph.poses[submap.anchor].transform_point(submap.centre);
+        centre.distance(pose.position()) <= submap.radius + window.linear
+    }
+
+    /// Node `node`'s scan matched against `submap` within `window` of where the graph puts it.
+    fn match_submap(&self, submap: &Submap, node: usize, window: SearchWindow) -> Option<Match> {
         let pose = self.graph.poses[node];
         let anchor = self.graph.poses[submap.anchor];
-        let centre = anchor.transform_point(submap.centre);
-        if centre.distance(pose.position()) > submap.radius + window.linear {
-            return None;
-        }
-        *searches += 1;
         let guess = anchor.inverse().compose(&pose);
         let points = &self.nodes[node].points;
         correlative::search(&submap.field, points, guess, window, self.config.min_score)
@@ -721,22 +723,33 @@ impl LoopClosing {
             .filter(|e| e.robust)
             .map(|e| (e.from, e.to))
             .collect();
-        let mut found = Vec::new();
-        let mut searches = 0;
-        for node in (0..self.nodes.len()).step_by(c.final_search_every) {
-            for submap in &self.submaps {
+        let pairs: Vec<(usize, usize)> = (0..self.nodes.len())
+            .step_by(c.final_search_every)
+            .flat_map(|node| (0..self.submaps.len()).map(move |k| (node, k)))
+            .filter(|&(node, k)| {
+                let submap = &self.submaps[k];
                 // A submap the node helped build, or one ending just before or after it, is
                 // tied by the chain.
                 let near_in_time = node + c.final_skip_nodes >= submap.anchor
                     && node <= submap.last + c.final_skip_nodes;
-                if near_in_time || tied.contains(&(submap.anchor, node)) {
-                    continue;
-                }
-                if let Some(m) = self.match_submap(submap, node, window, &mut searches) {
-                    found.push((submap.anchor, node, m));
-                }
-            }
-        }
+                !near_in_time
+                    && !tied.contains(&(submap.anchor, node))
+                    && self.within_reach(submap, node, window)
+            })
+            .collect();
+        let searches = pairs.len();
+        // Every search stands alone: run on the worker threads there are, kept in order.
+        let found: Vec<(usize, usize, Match)> = pairs
+            .par_iter()
+            .filter_map(|&(node, k)| {
+                let submap = &self.submaps[k];
+                Some((
+                    submap.anchor,
+                    node,
+                    self.match_submap(submap, node, window)?,
+                ))
+            })
+            .collect();
         self.stats.searches += searches;
         self.stats.final_searches += searches;
         self.stats.final_closures += found.len();
