@@ -31,6 +31,30 @@ fn intel_scans(n: usize) -> Vec<LaserScan> {
         .collect()
 }
 
+/// Scans of the simulator's Hokuyo UTM-30LX (1081 beams, 40 Hz) driving the arena, and the
+/// laser's mount: the robot's own laser, where Intel's has 180 beams.
+fn simulated_scans(n: usize) -> (Vec<LaserScan>, Pose2) {
+    use agent::sense::SensorEvent;
+    use agent::sense::sim::world::load_world;
+    use agent::sense::sim::{SimConfig, Simulator};
+    let mut config = SimConfig::default();
+    config.rgbd.enabled = false;
+    config.thermal.enabled = false;
+    let world = load_world("arena", &config.robot).expect("the built-in arena loads");
+    let mount = agent::platform::sim::describe(&config).laser_mount();
+    let mut sim = Simulator::new(world, config, 1);
+    let mut scans = Vec::new();
+    while scans.len() < n {
+        let event = sim.next_event();
+        if let SensorEvent::Laser(scan) = event.sensor
+            && sim.time() > 2.0
+        {
+            scans.push(scan);
+        }
+    }
+    (scans, mount)
+}
+
 fn tracking(c: &mut Criterion) {
     let scans = intel_scans(SCANS);
     for kind in [TrackerKind::OgMbicp, TrackerKind::Mbicp] {
@@ -46,6 +70,18 @@ fn tracking(c: &mut Criterion) {
             })
         });
     }
+    let (scans, mount) = simulated_scans(SCANS);
+    c.bench_function(
+        &format!("track {SCANS} simulated UTM-30LX scans (1081 beams), OgMbicp"),
+        |b| {
+            b.iter(|| {
+                let mut tracker = Tracker::new(TrackerConfig::default());
+                for scan in &scans {
+                    black_box(tracker.track(scan, mount, None, None));
+                }
+            })
+        },
+    );
 }
 
 fn filter_update(c: &mut Criterion) {

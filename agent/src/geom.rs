@@ -2,6 +2,19 @@
 
 use glam::{DMat3, DQuat, DVec2, DVec3};
 
+/// `x.floor() as i32`, without the call to libm's `floor` that it compiles to on processors
+/// without SSE4.1 (the scan matchers take a cell of every point many times a scan); the same
+/// for every input, saturating alike (NaN gives 0).
+#[inline]
+pub fn floor_i32(x: f64) -> i32 {
+    let truncated = x as i32;
+    if f64::from(truncated) > x {
+        truncated.saturating_sub(1)
+    } else {
+        truncated
+    }
+}
+
 /// Wraps an angle to (−π, π].
 pub fn normalize_angle(angle: f64) -> f64 {
     let wrapped = angle.rem_euclid(std::f64::consts::TAU);
@@ -196,6 +209,36 @@ impl Pose3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_i32_is_floor_as_i32_everywhere() {
+        let mut rng = crate::rng::Rng::new(9, "floor");
+        let edges = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999_999_999,
+            -2.999_999_999_999,
+            1e-300,
+            -1e-300,
+            2147483647.5,
+            2147483648.0,
+            -2147483648.0,
+            -2147483649.5,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        let random = (0..10_000).map(|_| rng.normal(1000.0));
+        for x in edges.into_iter().chain(random) {
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+        }
+    }
 
     #[test]
     fn a_blend_goes_the_shorter_way_round() {

@@ -3,6 +3,7 @@
 //! it, so the memory of many particles grows with what differs between their maps, not with
 //! particles × map.
 
+use crate::geom::floor_i32;
 use glam::DVec2;
 use std::sync::Arc;
 
@@ -70,10 +71,7 @@ pub type Cell = (i32, i32);
 /// The cell of side `resolution` (m) containing `p`: every grid over the map (occupancy,
 /// Voronoi, searched, height) shares these cells.
 pub fn cell_at(p: DVec2, resolution: f64) -> Cell {
-    (
-        (p.x / resolution).floor() as i32,
-        (p.y / resolution).floor() as i32,
-    )
+    (floor_i32(p.x / resolution), floor_i32(p.y / resolution))
 }
 
 /// The centre of cell `c` of side `resolution` (m).

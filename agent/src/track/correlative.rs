@@ -5,7 +5,7 @@
 //! Gauss–Newton on the interpolated field. Used where an iterative matcher has no good first
 //! guess: loop closures, and the tracker's recovery after a gap in the data.
 
-use crate::geom::Pose2;
+use crate::geom::{Pose2, floor_i32};
 use glam::{DMat3, DVec2, DVec3};
 
 /// Coarsest level: blocks of 2^6 = 64 cells (3.2 m at 0.05 m).
@@ -111,7 +111,7 @@ impl LikelihoodField {
 
     fn cell_of(&self, p: DVec2) -> (i32, i32) {
         let g = (p - self.origin) / self.resolution;
-        (g.x.floor() as i32, g.y.floor() as i32)
+        (floor_i32(g.x), floor_i32(g.y))
     }
 
     /// Bilinear field value in [0, 1] at `p`, and its gradient (per metre).

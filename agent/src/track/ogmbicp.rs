@@ -10,7 +10,7 @@ use super::metric::{
 };
 use super::points::ScanPoints;
 use super::{MatchError, MatchQuality};
-use crate::geom::Pose2;
+use crate::geom::{Pose2, floor_i32};
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
@@ -144,8 +144,8 @@ impl LocalMap {
 
     fn index_of(&self, p: DVec2) -> (i32, i32) {
         (
-            (p.x / self.config.cell_size).floor() as i32,
-            (p.y / self.config.cell_size).floor() as i32,
+            floor_i32(p.x / self.config.cell_size),
+            floor_i32(p.y / self.config.cell_size),
         )
     }
 
@@ -291,13 +291,19 @@ impl LocalMap {
                 let keep = c.candidate_cells.min(ranked.len());
                 ranked.select_nth_unstable_by(keep - 1, |a, b| a.0.total_cmp(&b.0));
                 let mut best: Option<(f64, DVec2, u32)> = None;
+                // The metric is at least l² / (|p|² + l²) times the squared plain distance: once
+                // a candidate is found, nothing farther than this can beat it.
+                let k_over_l2 = (rel.length_squared() + l * l) / (l * l);
+                let mut beaten_beyond = f64::INFINITY;
                 for &(_, slot) in &ranked[..keep] {
                     let cell = &self.cells[slot];
                     for &(a, next, surface) in &cell.points {
                         // Nothing of a segment is nearer than its start less its length: one
-                        // that far is outside the gate whatever the metric makes of it.
+                        // that far is outside the gate whatever the metric makes of it, or
+                        // beyond what the best so far can be beaten from.
                         // A hair of slack keeps the bound on the safe side of rounding.
-                        let within = (c.max_align_distance + surface) * (1.0 + 1e-9);
+                        let within =
+                            (c.max_align_distance.min(beaten_beyond) + surface) * (1.0 + 1e-9);
                         if a.distance_squared(moved) > within * within {
                             continue;
                         }
@@ -311,6 +317,8 @@ impl LocalMap {
                         let d = distance_squared(rel, candidate, l);
                         if best.is_none_or(|b| d < b.0) {
                             best = Some((d, candidate, cell.observations));
+                            // With l = 0 (a far point) the bound is infinite: no cut.
+                            beaten_beyond = (d.max(0.0) * k_over_l2).sqrt();
                         }
                     }
                 }
