@@ -13,6 +13,7 @@ use station::script;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 #[derive(Parser)]
@@ -413,6 +414,8 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
         Some(text) => Some(script::parse(text)?),
         None => None,
     };
+    // Ctrl-C or TERM ends the run early with its figures written, as the duration's end does.
+    let stop = agent::commands::interrupt::stop_on_interrupt()?;
     // A robot whose link is made again (every 2 s, saying what the station holds) when the
     // radio drops it, as the window's are: a long mission outlives its outages.
     let (link, config) = connect(cli, addr)?;
@@ -431,7 +434,7 @@ fn headless(cli: &Cli) -> anyhow::Result<()> {
     let mut next_teleop = Instant::now();
     let mut segment = None;
     let mut was_live = true;
-    while start.elapsed().as_secs_f64() < cli.duration {
+    while start.elapsed().as_secs_f64() < cli.duration && !stop.load(Ordering::Relaxed) {
         if let Some(segments) = &segments
             && driving
             && Instant::now() >= next_teleop
