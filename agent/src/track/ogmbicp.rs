@@ -292,8 +292,9 @@ impl LocalMap {
                 ranked.select_nth_unstable_by(keep - 1, |a, b| a.0.total_cmp(&b.0));
                 let mut best: Option<(f64, DVec2, u32)> = None;
                 // The metric is at least l² / (|p|² + l²) times the squared plain distance: once
-                // a candidate is found, nothing farther than this can beat it.
-                let k_over_l2 = (rel.length_squared() + l * l) / (l * l);
+                // a candidate is found, nothing farther than this can beat it. A far point's
+                // l is 0, and the bound then says nothing: no cut.
+                let k_over_l2 = (l > 0.0).then(|| (rel.length_squared() + l * l) / (l * l));
                 let mut beaten_beyond = f64::INFINITY;
                 for &(_, slot) in &ranked[..keep] {
                     let cell = &self.cells[slot];
@@ -317,8 +318,9 @@ impl LocalMap {
                         let d = distance_squared(rel, candidate, l);
                         if best.is_none_or(|b| d < b.0) {
                             best = Some((d, candidate, cell.observations));
-                            // With l = 0 (a far point) the bound is infinite: no cut.
-                            beaten_beyond = (d.max(0.0) * k_over_l2).sqrt();
+                            if let Some(k_over_l2) = k_over_l2 {
+                                beaten_beyond = (d.max(0.0) * k_over_l2).sqrt();
+                            }
                         }
                     }
                 }
